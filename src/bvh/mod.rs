@@ -1,0 +1,1 @@
+//! Bounding volume hierarchy: build and traversal kernels. (Being written.)

@@ -1,0 +1,85 @@
+//! Rays and hits, one at a time and as structure-of-arrays packets.
+//!
+//! The single-ray types are the reference path: every packet kernel is tested ray for ray against it.
+
+use glam::Vec3;
+
+/// A ray `origin + t * direction` for `t` in `[tnear, tfar]`. The direction need not be normalised.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ray {
+    /// Origin.
+    pub origin: Vec3,
+    /// Direction; its length scales `t`.
+    pub direction: Vec3,
+    /// Start of the valid interval.
+    pub tnear: f32,
+    /// End of the valid interval.
+    pub tfar: f32,
+}
+
+/// The closest hit of a ray: distance `t` and the triangle's index in scene order.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// Ray parameter of the hit, `+inf` on a miss.
+    pub t: f32,
+    /// Triangle index, [`Hit::MISS`] on a miss.
+    pub prim: u32,
+}
+
+impl Hit {
+    /// The triangle index of a miss.
+    pub const MISS: u32 = u32::MAX;
+    /// No hit yet.
+    pub const NONE: Hit = Hit { t: f32::INFINITY, prim: Hit::MISS };
+
+    /// True when the ray hit something.
+    pub fn is_hit(&self) -> bool {
+        self.prim != Hit::MISS
+    }
+}
+
+/// The largest packet any kernel takes: 16x16 pixels.
+pub const MAX_PACKET: usize = 256;
+
+/// A packet of rays as borrowed structure-of-arrays slices, all of one length `n <= MAX_PACKET`.
+#[derive(Clone, Copy, Debug)]
+pub struct PacketRays<'a> {
+    /// Origins, x components.
+    pub ox: &'a [f32],
+    /// Origins, y components.
+    pub oy: &'a [f32],
+    /// Origins, z components.
+    pub oz: &'a [f32],
+    /// Directions, x components.
+    pub dx: &'a [f32],
+    /// Directions, y components.
+    pub dy: &'a [f32],
+    /// Directions, z components.
+    pub dz: &'a [f32],
+    /// Interval starts.
+    pub tnear: &'a [f32],
+    /// Interval ends.
+    pub tfar: &'a [f32],
+}
+
+impl PacketRays<'_> {
+    /// Number of rays.
+    pub fn len(&self) -> usize {
+        self.ox.len()
+    }
+
+    /// True when the packet holds no rays.
+    pub fn is_empty(&self) -> bool {
+        self.ox.is_empty()
+    }
+
+    /// Ray `i` as a single [`Ray`].
+    pub fn ray(&self, i: usize) -> Ray {
+        Ray {
+            origin: Vec3::new(self.ox[i], self.oy[i], self.oz[i]),
+            direction: Vec3::new(self.dx[i], self.dy[i], self.dz[i]),
+            tnear: self.tnear[i],
+            tfar: self.tfar[i],
+        }
+    }
+}

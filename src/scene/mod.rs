@@ -1,0 +1,195 @@
+//! What is rendered: geometry, materials, lights, camera and the settings that bound the ray tree.
+//!
+//! A [`Scene`] is plain data. It comes from a TOML scene file, a bare Wavefront OBJ, the embedded default scene,
+//! or a program that fills it in itself; the loaders live in the submodules and all end in the same type.
+
+use glam::Vec3;
+
+/// Materials, the closed set the shade stage dispatches on once per batch.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Material {
+    /// Lambertian diffuse plus a normalised Phong highlight, with an optional perfect-mirror term.
+    Phong(Phong),
+    /// A perfect mirror.
+    Mirror(Mirror),
+    /// A smooth dielectric interface (glass, water) with exact unpolarised Fresnel.
+    Dielectric(Dielectric),
+}
+
+/// Parameters of [`Material::Phong`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Phong {
+    /// Diffuse albedo (MTL `Kd`). The BRDF's diffuse part is `kd / pi`.
+    pub kd: Vec3,
+    /// Specular colour of the highlight (MTL `Ks`).
+    pub ks: Vec3,
+    /// Phong exponent of the highlight (MTL `Ns`).
+    pub ns: f32,
+    /// Weight of a perfect-mirror reflection ray (MTL `illum 3` takes `Ks`). Zero spawns no reflection ray.
+    pub kr: Vec3,
+    /// Emitted radiance (MTL `Ke`). Reserved for area lights; added when a camera or secondary ray hits it.
+    pub emission: Vec3,
+}
+
+/// Parameters of [`Material::Mirror`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mirror {
+    /// Reflectance of the mirror, per channel.
+    pub kr: Vec3,
+}
+
+/// Parameters of [`Material::Dielectric`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Dielectric {
+    /// Index of refraction of the inside (MTL `Ni`).
+    pub ior: f32,
+    /// Colour multiplied into both the reflected and the transmitted ray (MTL `Kd`/`Tf`; white for clear glass).
+    pub tint: Vec3,
+}
+
+impl Material {
+    /// A grey diffuse material: what faces without a material get.
+    pub fn default_diffuse() -> Self {
+        Material::Phong(Phong { kd: Vec3::splat(0.7), ks: Vec3::ZERO, ns: 1.0, kr: Vec3::ZERO, emission: Vec3::ZERO })
+    }
+}
+
+/// A named material, as the scene declares it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NamedMaterial {
+    /// The name from the TOML table or the MTL `newmtl` line.
+    pub name: String,
+    /// The material.
+    pub material: Material,
+}
+
+/// An isotropic point light: radiant intensity `intensity` (per channel, W/sr), so the irradiance at distance `r`
+/// facing the light is `intensity / r^2`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PointLight {
+    /// Position in world space.
+    pub position: Vec3,
+    /// Radiant intensity per channel.
+    pub intensity: Vec3,
+}
+
+/// A pinhole camera (thin lens once depth of field exists).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Camera {
+    /// Eye position.
+    pub eye: Vec3,
+    /// The point the camera looks at.
+    pub look_at: Vec3,
+    /// Up direction; need not be orthogonal to the view direction.
+    pub up: Vec3,
+    /// Vertical field of view in degrees.
+    pub fov_y: f32,
+    /// Lens aperture diameter, reserved for depth of field; 0 is a pinhole.
+    pub aperture: f32,
+    /// Distance to the plane in focus, reserved for depth of field.
+    pub focus_distance: f32,
+}
+
+/// Image size and sampling.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ImageSettings {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Samples per pixel. One sample goes through the pixel centre; more are jittered, keyed by pixel and sample.
+    pub spp: u32,
+}
+
+/// Limits on the ray tree.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TreeSettings {
+    /// The deepest bounce traced: camera rays are depth 0, and nothing is spawned from depth `max_depth`.
+    pub max_depth: u32,
+    /// Ray-tree attenuation cutoff: a secondary ray whose largest throughput channel is below this is not spawned.
+    pub cutoff: f32,
+}
+
+impl Default for TreeSettings {
+    fn default() -> Self {
+        TreeSettings { max_depth: DEFAULT_MAX_DEPTH, cutoff: DEFAULT_CUTOFF }
+    }
+}
+
+/// Default `max_depth`, as in Boulos et al. 2007.
+pub const DEFAULT_MAX_DEPTH: u32 = 50;
+/// Default ray-tree attenuation cutoff (Rayshade used 0.002; Hall & Greenberg 1983 introduced the idea).
+pub const DEFAULT_CUTOFF: f32 = 1e-3;
+
+/// Triangle geometry, flattened: every mesh of the scene, transformed to world space, in declaration order.
+///
+/// Triangle `i` has corners `positions[indices[i][k]]` and material `materials[material_of[i]]`. For a scene made
+/// from one OBJ, `i` counts triangles in OBJ face order after fan triangulation, the numbering that
+/// `../shared/anchors/embree-rays` uses.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Geometry {
+    /// Vertex positions in world space.
+    pub positions: Vec<Vec3>,
+    /// Three vertex indices per triangle.
+    pub indices: Vec<[u32; 3]>,
+    /// Material index per triangle, into [`Scene::materials`].
+    pub material_of: Vec<u32>,
+}
+
+impl Geometry {
+    /// Number of triangles.
+    pub fn len(&self) -> usize {
+        self.indices.len()
+    }
+
+    /// True when there are no triangles.
+    pub fn is_empty(&self) -> bool {
+        self.indices.is_empty()
+    }
+
+    /// The three corners of triangle `i`.
+    pub fn triangle(&self, i: usize) -> [Vec3; 3] {
+        let [a, b, c] = self.indices[i];
+        [self.positions[a as usize], self.positions[b as usize], self.positions[c as usize]]
+    }
+
+    /// All triangles as corner triples, the form the BVH builder takes.
+    pub fn triangles(&self) -> Vec<[Vec3; 3]> {
+        (0..self.len()).map(|i| self.triangle(i)).collect()
+    }
+
+    /// Axis-aligned bounds of all vertices referenced by triangles, or `None` when empty.
+    pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
+        let mut lo = Vec3::splat(f32::INFINITY);
+        let mut hi = Vec3::splat(f32::NEG_INFINITY);
+        for tri in &self.indices {
+            for &v in tri {
+                let p = self.positions[v as usize];
+                lo = lo.min(p);
+                hi = hi.max(p);
+            }
+        }
+        (!self.is_empty()).then_some((lo, hi))
+    }
+}
+
+/// A complete scene, ready to render.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scene {
+    /// All triangles.
+    pub geometry: Geometry,
+    /// Materials, indexed by [`Geometry::material_of`].
+    pub materials: Vec<NamedMaterial>,
+    /// Point lights.
+    pub lights: Vec<PointLight>,
+    /// The camera.
+    pub camera: Camera,
+    /// Image size and samples per pixel.
+    pub image: ImageSettings,
+    /// Ray-tree limits.
+    pub tree: TreeSettings,
+    /// Radiance of rays that leave the scene.
+    pub background: Vec3,
+    /// Non-fatal findings of the loader (a missing MTL, dropped faces), one line each, for the CLI to print.
+    pub warnings: Vec<String>,
+}
