@@ -1,1 +1,33 @@
-fn main() {}
+//! The `raystream` command line: `render` and `trace`.
+
+mod cli;
+
+use clap::{Parser, Subcommand};
+
+/// A data-oriented ray-stream renderer (Whitted ray tracing through staged queues).
+#[derive(Parser)]
+#[command(name = "raystream", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scene (the embedded default scene when none is given).
+    Render(cli::render::RenderArgs),
+    /// Trace an externally given ray set through raystream's BVH and write the answers.
+    Trace(cli::trace::TraceArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Render(args) => cli::render::run(args),
+        Command::Trace(args) => cli::trace::run(args),
+    };
+    if let Err(err) = result {
+        eprintln!("error: {err:#}");
+        std::process::exit(1);
+    }
+}
