@@ -1,0 +1,132 @@
+//! Assembly policies: how a batch of secondary rays is cut into the packets that traverse together.
+//!
+//! The paper compares two ways of grouping each bounce's rays: by ray type (all reflection rays of a bounce form
+//! one stream, all shadow rays another, ...) and in runs by material (Manta: the rays spawned by one run of
+//! consecutive same-material hits stay together). Its baseline traces camera rays in packets and everything else
+//! alone. Here each is a named type implementing [`AssemblyPolicy`], and a caller can plug in its own.
+//!
+//! A policy only decides grouping. Every ray's answer is the same whichever packet it travels in, so every policy
+//! gives the same image, bit for bit; what changes is speed and the packet statistics.
+
+use bumpalo::collections::Vec as BVec;
+
+use crate::stream::{Packet, RayStream};
+
+/// Cuts batches of secondary rays into packets.
+///
+/// The render loop calls [`AssemblyPolicy::assemble`] once per batch taken from a queue. A batch holds rays of
+/// one type and one depth, in the order they were spawned. Camera rays are not assembled: the generate stage lays
+/// them out in pixel blocks already.
+pub trait AssemblyPolicy: Sync {
+    /// A short name for reports.
+    fn name(&self) -> &str;
+
+    /// Cuts `rays` into packets of at most `max_packet` rays, pushed onto `packets` (empty on entry) in any order.
+    /// Every ray must fall in exactly one packet. The policy may reorder `rays` first (for instance to sort them),
+    /// but must not change them.
+    fn assemble(&self, rays: &mut RayStream<'_>, max_packet: usize, packets: &mut BVec<'_, Packet>);
+}
+
+/// Cuts a batch into consecutive packets of `max_packet` rays; the last may be shorter.
+pub fn chunks(len: usize, max_packet: usize, packets: &mut BVec<'_, Packet>) {
+    let step = max_packet.max(1);
+    for start in (0..len).step_by(step) {
+        packets.push(Packet { start: start as u32, len: step.min(len - start) as u32 });
+    }
+}
+
+/// Grouping by ray type, as in Boulos et al. 2007: the queue already holds one type of one bounce, so the batch is
+/// simply cut into full packets in spawn order.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RayTypePolicy;
+
+impl AssemblyPolicy for RayTypePolicy {
+    fn name(&self) -> &str {
+        "ray-type"
+    }
+
+    fn assemble(&self, rays: &mut RayStream<'_>, max_packet: usize, packets: &mut BVec<'_, Packet>) {
+        chunks(rays.len(), max_packet, packets);
+    }
+}
+
+/// Runs by material, as in Manta: a packet never spans two runs, where a run is the rays spawned by consecutive
+/// hits of one parent packet that share a material (and, for shadow rays, one light).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RunsPolicy;
+
+impl AssemblyPolicy for RunsPolicy {
+    fn name(&self) -> &str {
+        "runs"
+    }
+
+    fn assemble(&self, rays: &mut RayStream<'_>, max_packet: usize, packets: &mut BVec<'_, Packet>) {
+        let mut start = 0;
+        for i in 1..=rays.len() {
+            if i == rays.len() || rays.run[i] != rays.run[start] || i - start == max_packet {
+                packets.push(Packet { start: start as u32, len: (i - start) as u32 });
+                start = i;
+            }
+        }
+    }
+}
+
+/// The paper's baseline: camera rays in packets, every secondary ray traced alone.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SinglePolicy;
+
+impl AssemblyPolicy for SinglePolicy {
+    fn name(&self) -> &str {
+        "single"
+    }
+
+    fn assemble(&self, rays: &mut RayStream<'_>, _max_packet: usize, packets: &mut BVec<'_, Packet>) {
+        chunks(rays.len(), 1, packets);
+    }
+}
+
+/// The built-in policies, for choosing one at run time (the CLI's `--policy`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Policy {
+    /// [`RayTypePolicy`].
+    #[default]
+    RayType,
+    /// [`RunsPolicy`].
+    Runs,
+    /// [`SinglePolicy`].
+    Single,
+}
+
+impl Policy {
+    /// Every built-in policy.
+    pub const ALL: [Policy; 3] = [Policy::RayType, Policy::Runs, Policy::Single];
+}
+
+impl AssemblyPolicy for Policy {
+    fn name(&self) -> &str {
+        match self {
+            Policy::RayType => RayTypePolicy.name(),
+            Policy::Runs => RunsPolicy.name(),
+            Policy::Single => SinglePolicy.name(),
+        }
+    }
+
+    fn assemble(&self, rays: &mut RayStream<'_>, max_packet: usize, packets: &mut BVec<'_, Packet>) {
+        match self {
+            Policy::RayType => RayTypePolicy.assemble(rays, max_packet, packets),
+            Policy::Runs => RunsPolicy.assemble(rays, max_packet, packets),
+            Policy::Single => SinglePolicy.assemble(rays, max_packet, packets),
+        }
+    }
+}
+
+impl std::str::FromStr for Policy {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Policy::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| format!("unknown policy '{s}' (expected ray-type, runs or single)"))
+    }
+}

@@ -1,0 +1,296 @@
+//! The render loop: generate, traverse, shade, spawn, with secondary rays waiting in per-depth queues.
+//!
+//! For every tile and sample index the loop generates a batch of camera rays and sends it through the stages;
+//! then, until every queue is empty, it takes the deepest non-empty queue, lets the assembly policy cut it into
+//! packets, and sends that batch through the same stages. Draining deepest first bounds the rays in flight by
+//! `(max_depth + 1) * 3 * capacity` (see [`crate::queue`]). Each worker thread renders whole tiles in its own
+//! arena, reset per tile.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use bumpalo::collections::Vec as BVec;
+use bumpalo::Bump;
+use rayon::prelude::*;
+
+use crate::bvh::Bvh;
+use crate::error::{Error, Result};
+use crate::film::{Image, Tile, TileFilm};
+use crate::generate::{camera_rays, CameraFrame, PacketShape};
+use crate::policy::{AssemblyPolicy, Policy};
+use crate::queue::{QueueSet, RayQueue};
+use crate::scene::{ImageSettings, Scene, TreeSettings};
+use crate::shade::{shade, MaterialGroups, Shaded, ShadingScene};
+use crate::spawn::{number_runs, spawn_children, SpawnLimits};
+use crate::stats::Stats;
+use crate::stream::{HitStream, Packet, RayStream, RayType};
+use crate::traverse;
+
+/// The deepest ray tree the renderer accepts.
+pub const MAX_TREE_DEPTH: u32 = 1000;
+/// The largest image side the renderer accepts, in pixels.
+pub const MAX_IMAGE_SIDE: u32 = 1 << 15;
+/// The most camera samples (pixels times samples per pixel) one render accepts.
+pub const MAX_CAMERA_SAMPLES: u64 = 1 << 32;
+
+/// How to render: the knobs that change speed but never the image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderOptions {
+    /// Pixel block of a camera-ray packet, and the largest packet any policy may form.
+    pub packet: PacketShape,
+    /// Worker threads; 0 uses every core.
+    pub threads: usize,
+    /// Side of the square tiles that workers take, in pixels.
+    pub tile_size: u32,
+    /// Rays each queue holds, and the largest batch taken from one. Must hold a whole tile.
+    pub queue_capacity: usize,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        RenderOptions { packet: PacketShape { width: 8, height: 8 }, threads: 0, tile_size: 32, queue_capacity: 1024 }
+    }
+}
+
+impl RenderOptions {
+    fn validate(&self) -> Result<()> {
+        let tile_rays = self.tile_size as usize * self.tile_size as usize;
+        if self.tile_size == 0 || self.queue_capacity < tile_rays || self.queue_capacity < self.packet.rays() {
+            return Err(Error::Setting(format!(
+                "queue capacity {} must hold a whole {}x{} tile and a {} packet",
+                self.queue_capacity, self.tile_size, self.tile_size, self.packet
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// A finished render.
+#[derive(Clone, Debug)]
+pub struct RenderOutput {
+    /// The image, linear RGB.
+    pub image: Image,
+    /// What was traced, per depth and ray type.
+    pub stats: Stats,
+    /// Wall-clock time of the render itself (not of loading or building).
+    pub elapsed: Duration,
+}
+
+/// A scene prepared for rendering: its BVH built and its shading data laid out.
+pub struct Renderer {
+    bvh: Bvh,
+    shading: ShadingScene,
+    frame: CameraFrame,
+    image: ImageSettings,
+    tree: TreeSettings,
+    build_time: Duration,
+}
+
+impl Renderer {
+    /// Builds the BVH and shading tables for `scene`, after checking its settings.
+    pub fn new(scene: &Scene) -> Result<Renderer> {
+        let ImageSettings { width, height, spp } = scene.image;
+        if width == 0 || height == 0 || width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE || spp == 0 {
+            return Err(Error::Setting(format!(
+                "image size {width}x{height} at {spp} spp is out of range (1 to {MAX_IMAGE_SIDE} per side, spp at least 1)"
+            )));
+        }
+        if u64::from(width) * u64::from(height) * u64::from(spp) > MAX_CAMERA_SAMPLES {
+            return Err(Error::Setting(format!(
+                "{width}x{height} at {spp} spp is more than {MAX_CAMERA_SAMPLES} samples"
+            )));
+        }
+        if scene.tree.max_depth > MAX_TREE_DEPTH || scene.tree.cutoff.is_nan() || scene.tree.cutoff < 0.0 {
+            return Err(Error::Setting(format!(
+                "max_depth {} (at most {MAX_TREE_DEPTH}) or cutoff {} (at least 0) out of range",
+                scene.tree.max_depth, scene.tree.cutoff
+            )));
+        }
+        let g = &scene.geometry;
+        if g.material_of.len() != g.len() || g.material_of.iter().any(|&m| m as usize >= scene.materials.len()) {
+            return Err(Error::Setting("a triangle names a material the scene does not have".into()));
+        }
+        if g.indices.iter().flatten().any(|&v| v as usize >= g.positions.len()) {
+            return Err(Error::Setting("a triangle names a vertex the scene does not have".into()));
+        }
+        let start = Instant::now();
+        let bvh = Bvh::build(&g.triangles());
+        let build_time = start.elapsed();
+        Ok(Renderer {
+            bvh,
+            shading: ShadingScene::new(scene),
+            frame: CameraFrame::new(&scene.camera, width, height),
+            image: scene.image.clone(),
+            tree: scene.tree.clone(),
+            build_time,
+        })
+    }
+
+    /// The scene's BVH.
+    pub fn bvh(&self) -> &Bvh {
+        &self.bvh
+    }
+
+    /// How long building the BVH took.
+    pub fn build_time(&self) -> Duration {
+        self.build_time
+    }
+
+    /// Renders with `policy` grouping the secondary rays.
+    pub fn render<P: AssemblyPolicy>(&self, policy: &P, options: &RenderOptions) -> Result<RenderOutput> {
+        self.render_with_progress(policy, options, &|_, _| {})
+    }
+
+    /// Renders like [`Renderer::render`], calling `progress(tiles_done, tiles_total)` after every tile.
+    pub fn render_with_progress<P: AssemblyPolicy>(
+        &self,
+        policy: &P,
+        options: &RenderOptions,
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<RenderOutput> {
+        options.validate()?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(options.threads)
+            .build()
+            .map_err(|e| Error::Setting(format!("cannot start {} worker threads: {e}", options.threads)))?;
+        let tiles = Tile::grid(self.image.width, self.image.height, options.tile_size);
+        let done = AtomicUsize::new(0);
+        let start = Instant::now();
+        let results: Vec<(Tile, Vec<[f32; 3]>, Stats)> = pool.install(|| {
+            tiles
+                .par_iter()
+                .map_init(Bump::new, |arena, &tile| {
+                    arena.reset();
+                    let (pixels, stats) = self.render_tile(policy, options, tile, arena);
+                    progress(done.fetch_add(1, Ordering::Relaxed) + 1, tiles.len());
+                    (tile, pixels, stats)
+                })
+                .collect()
+        });
+        let elapsed = start.elapsed();
+        let mut image = Image::new(self.image.width, self.image.height);
+        let mut stats = Stats::default();
+        for (tile, pixels, tile_stats) in &results {
+            image.put_tile(*tile, pixels);
+            stats.merge(tile_stats);
+        }
+        Ok(RenderOutput { image, stats, elapsed })
+    }
+
+    fn render_tile<P: AssemblyPolicy>(
+        &self,
+        policy: &P,
+        options: &RenderOptions,
+        tile: Tile,
+        arena: &Bump,
+    ) -> (Vec<[f32; 3]>, Stats) {
+        let mut work = TileWork::new_in(self, options, tile, arena);
+        for sample in 0..self.image.spp {
+            camera_rays(&self.frame, tile, sample, self.image.spp, options.packet, &mut work.batch, &mut work.packets);
+            self.process_batch(policy, options, 0, RayType::Primary, &mut work);
+            while let Some((depth, kind)) = work.queues.deepest() {
+                if kind == RayType::Shadow {
+                    let queue = work.queues.queue(depth, kind);
+                    trace_shadows(self, policy, options, depth, queue, &mut work.shadow);
+                } else {
+                    work.queues.queue(depth, kind).rays.pop_batch_into(options.queue_capacity, &mut work.batch);
+                    work.packets.clear();
+                    policy.assemble(&mut work.batch, options.packet.rays(), &mut work.packets);
+                    self.process_batch(policy, options, depth, kind, &mut work);
+                }
+            }
+        }
+        work.shadow.stats.peak_rays_in_flight = work.queues.peak_in_flight() as u64;
+        work.shadow.stats.rejected_contributions = work.shadow.film.rejected;
+        (work.shadow.film.resolve(self.image.spp), work.shadow.stats)
+    }
+
+    /// Traverse, shade and spawn one batch, whose packets are already in `work.packets`.
+    fn process_batch<P: AssemblyPolicy>(
+        &self,
+        policy: &P,
+        options: &RenderOptions,
+        depth: u32,
+        kind: RayType,
+        work: &mut TileWork<'_>,
+    ) {
+        work.queues.note_in_flight(work.batch.len());
+        let sink = &mut work.shadow;
+        traverse::closest(&self.bvh, &work.batch, &work.packets, &mut work.hits, sink.stats.bounce_mut(depth, kind));
+        shade(&self.shading, &work.batch, &work.hits, &mut sink.film, &mut work.groups, &mut work.shaded);
+        number_runs(&work.packets, &work.shaded, &mut work.next_run, &mut work.runs);
+        let limits = SpawnLimits { lights: &self.shading.lights, tree: &self.tree };
+        spawn_children(&work.batch, &work.runs, &work.shaded, depth, &limits, &mut work.queues, |queue| {
+            trace_shadows(self, policy, options, depth, queue, sink)
+        });
+    }
+}
+
+/// Where shadow rays end up: the film they light and the statistics they count in, plus their scratch.
+struct ShadowSink<'a> {
+    film: TileFilm<'a>,
+    stats: Stats,
+    packets: BVec<'a, Packet>,
+    occluded: BVec<'a, bool>,
+}
+
+/// Traces every ray in a shadow queue, adds the unoccluded ones' contributions, and empties the queue.
+fn trace_shadows<P: AssemblyPolicy>(
+    renderer: &Renderer,
+    policy: &P,
+    options: &RenderOptions,
+    depth: u32,
+    queue: &mut RayQueue<'_>,
+    sink: &mut ShadowSink<'_>,
+) {
+    sink.packets.clear();
+    policy.assemble(&mut queue.rays, options.packet.rays(), &mut sink.packets);
+    let stats = sink.stats.bounce_mut(depth, RayType::Shadow);
+    traverse::occluded(&renderer.bvh, &queue.rays, &sink.packets, &mut sink.occluded, stats);
+    let rays = &queue.rays;
+    for i in (0..rays.len()).filter(|&i| !sink.occluded[i]) {
+        sink.film.add(rays.pixel[i], glam::Vec3::new(rays.wr[i], rays.wg[i], rays.wb[i]));
+    }
+    queue.rays.clear();
+}
+
+/// One tile's streams and queues, all in the worker's arena.
+struct TileWork<'a> {
+    queues: QueueSet<'a>,
+    batch: RayStream<'a>,
+    packets: BVec<'a, Packet>,
+    hits: HitStream<'a>,
+    shaded: Shaded<'a>,
+    groups: MaterialGroups<'a>,
+    runs: BVec<'a, u32>,
+    next_run: u32,
+    shadow: ShadowSink<'a>,
+}
+
+impl<'a> TileWork<'a> {
+    fn new_in(renderer: &Renderer, options: &RenderOptions, tile: Tile, arena: &'a Bump) -> Self {
+        let capacity = options.queue_capacity;
+        let lights = renderer.shading.lights.len();
+        TileWork {
+            queues: QueueSet::new_in(renderer.tree.max_depth, capacity, arena),
+            batch: RayStream::with_capacity_in(capacity, arena),
+            packets: BVec::with_capacity_in(capacity, arena),
+            hits: HitStream::with_capacity_in(capacity, arena),
+            shaded: Shaded::with_capacity_in(capacity, lights, arena),
+            groups: MaterialGroups::with_capacity_in(capacity, renderer.shading.materials.len(), arena),
+            runs: BVec::with_capacity_in(capacity, arena),
+            next_run: 0,
+            shadow: ShadowSink {
+                film: TileFilm::new_in(tile, renderer.image.width, arena),
+                stats: Stats::default(),
+                packets: BVec::with_capacity_in(capacity, arena),
+                occluded: BVec::with_capacity_in(capacity, arena),
+            },
+        }
+    }
+}
+
+/// Loads nothing and builds everything: renders `scene` with one of the built-in policies.
+pub fn render(scene: &Scene, policy: Policy, options: &RenderOptions) -> Result<RenderOutput> {
+    Renderer::new(scene)?.render(&policy, options)
+}

@@ -1,0 +1,141 @@
+//! Stage 4, spawn: turn shaded hits into shadow, reflection and refraction rays and queue them by type and depth.
+//!
+//! This is where the ray tree is pruned. A reflection or refraction ray is spawned only below `max_depth` and only
+//! when its throughput reaches the attenuation cutoff in some channel. It is also where runs are numbered: consecutive
+//! hits of one packet that share a material form a run, and every ray they spawn carries the run's key, which
+//! [`crate::policy::RunsPolicy`] reads.
+
+use bumpalo::collections::Vec as BVec;
+use glam::Vec3;
+
+use crate::queue::{QueueSet, RayQueue};
+use crate::scene::{PointLight, TreeSettings};
+use crate::shade::{Shaded, NO_MATERIAL};
+use crate::stream::{Packet, RayRecord, RayStream, RayType};
+
+/// Shadow rays end just short of the light, so that geometry at the light itself cannot occlude it.
+pub const SHADOW_TFAR: f32 = 1.0 - 4.0 * f32::EPSILON;
+
+/// Moves a hit point off its surface along the normal `n` (pointing to the side the new ray leaves on), by a
+/// number of float ULPs rather than a fixed distance, so the offset scales with the magnitude of the coordinates
+/// (Wächter & Binder, "A Fast and Robust Method for Avoiding Self-Intersection", Ray Tracing Gems 2019).
+#[inline]
+pub fn offset_origin(p: Vec3, n: Vec3) -> Vec3 {
+    // Constants from the chapter: 256 ULPs per unit of normal away from the origin, and a small absolute offset
+    // near it, where ULPs become too fine to escape the intersection error.
+    const ORIGIN: f32 = 1.0 / 32.0;
+    const FLOAT_SCALE: f32 = 1.0 / 65536.0;
+    const INT_SCALE: f32 = 256.0;
+    let offset = |p: f32, n: f32| {
+        if p.abs() < ORIGIN {
+            p + FLOAT_SCALE * n
+        } else {
+            let ulps = (INT_SCALE * n) as i32;
+            let bits = p.to_bits() as i32;
+            f32::from_bits(if p < 0.0 { bits.wrapping_sub(ulps) } else { bits.wrapping_add(ulps) } as u32)
+        }
+    };
+    Vec3::new(offset(p.x, n.x), offset(p.y, n.y), offset(p.z, n.z))
+}
+
+/// Numbers the runs of a batch: `runs[i]` is the key of ray `i`'s run. A run ends at a packet boundary or where
+/// the hit material changes; keys come from `next_run`, which the whole tile shares, so runs of different batches
+/// never share a key.
+pub fn number_runs(packets: &[Packet], shaded: &Shaded<'_>, next_run: &mut u32, runs: &mut BVec<'_, u32>) {
+    runs.clear();
+    runs.resize(shaded.len(), 0);
+    for packet in packets {
+        let mut previous = None;
+        for i in packet.range() {
+            let m = shaded.material[i];
+            if previous != Some(m) {
+                *next_run = next_run.wrapping_add(1);
+                previous = Some(m);
+            }
+            runs[i] = *next_run;
+        }
+    }
+}
+
+/// Where a batch's children go and what limits them.
+pub struct SpawnLimits<'s> {
+    /// The scene's lights, in the order of [`Shaded::light_weight`].
+    pub lights: &'s [PointLight],
+    /// Depth and attenuation limits.
+    pub tree: &'s TreeSettings,
+}
+
+#[inline]
+fn worth_tracing(weight: Vec3, cutoff: f32) -> bool {
+    weight.is_finite() && weight.max_element() >= cutoff && weight.max_element() > 0.0
+}
+
+/// Spawns the children of a shaded batch at `depth`: shadow rays into the shadow queue of `depth` (calling
+/// `flush_shadows` on it whenever it lacks room for another light's rays), reflection and refraction rays into the
+/// queues of `depth + 1`, which the deepest-first schedule guarantees are empty.
+pub fn spawn_children(
+    parents: &RayStream<'_>,
+    runs: &[u32],
+    shaded: &Shaded<'_>,
+    depth: u32,
+    limits: &SpawnLimits<'_>,
+    queues: &mut QueueSet<'_>,
+    mut flush_shadows: impl FnMut(&mut RayQueue<'_>),
+) {
+    let n = parents.len();
+    let lights = limits.lights.len() as u32;
+    let child = |i: usize, kind: RayType, origin: Vec3, direction: Vec3, tfar: f32, weight: Vec3, run: u32| RayRecord {
+        origin,
+        direction,
+        tnear: 0.0,
+        tfar,
+        weight,
+        pixel: parents.pixel[i],
+        sample: parents.sample[i],
+        depth: depth as u16,
+        kind,
+        medium: parents.medium[i],
+        run,
+    };
+    for (l, light) in limits.lights.iter().enumerate() {
+        let weights = &shaded.light_weight[l * n..(l + 1) * n];
+        let count = weights.iter().filter(|w| **w != Vec3::ZERO).count();
+        if count == 0 {
+            continue;
+        }
+        let queue = queues.queue(depth, RayType::Shadow);
+        if queue.remaining() < count {
+            flush_shadows(queue);
+        }
+        for (i, &w) in weights.iter().enumerate().filter(|(_, w)| **w != Vec3::ZERO) {
+            let origin = offset_origin(shaded.position[i], shaded.normal[i]);
+            let run = runs[i].wrapping_mul(lights).wrapping_add(l as u32);
+            queue.push(child(i, RayType::Shadow, origin, light.position - origin, SHADOW_TFAR, w, run));
+        }
+    }
+    if depth >= limits.tree.max_depth {
+        return;
+    }
+    let cutoff = limits.tree.cutoff;
+    let reflections = queues.queue(depth + 1, RayType::Reflection);
+    for i in (0..n).filter(|&i| shaded.material[i] != NO_MATERIAL) {
+        let w = shaded.reflect_weight[i];
+        if worth_tracing(w, cutoff) {
+            let origin = offset_origin(shaded.position[i], shaded.normal[i]);
+            let mut ray = child(i, RayType::Reflection, origin, shaded.reflect_dir[i], f32::INFINITY, w, runs[i]);
+            ray.depth = (depth + 1) as u16;
+            reflections.push(ray);
+        }
+    }
+    let refractions = queues.queue(depth + 1, RayType::Refraction);
+    for i in (0..n).filter(|&i| shaded.material[i] != NO_MATERIAL) {
+        let w = shaded.refract_weight[i];
+        if worth_tracing(w, cutoff) {
+            let origin = offset_origin(shaded.position[i], -shaded.normal[i]);
+            let mut ray = child(i, RayType::Refraction, origin, shaded.refract_dir[i], f32::INFINITY, w, runs[i]);
+            ray.depth = (depth + 1) as u16;
+            ray.medium = shaded.refract_medium[i];
+            refractions.push(ray);
+        }
+    }
+}

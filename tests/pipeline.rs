@@ -1,0 +1,132 @@
+//! The pipeline end to end: images are identical whatever the policy, packet size and thread count; the queue
+//! bound holds; analytic scenes give the radiance the formulas say.
+
+mod common;
+
+use common::*;
+use glam::Vec3;
+use raystream::generate::PacketShape;
+use raystream::policy::Policy;
+use raystream::queue::QueueSet;
+use raystream::render::{RenderOptions, Renderer};
+use raystream::shade::fresnel_dielectric;
+use raystream::stream::RayType;
+
+fn options(packet: u32, threads: usize) -> RenderOptions {
+    RenderOptions { packet: PacketShape::new(packet, packet).unwrap(), threads, ..RenderOptions::default() }
+}
+
+#[test]
+fn image_is_identical_across_policies_packet_sizes_and_threads() {
+    let mut scene = mixed_scene(48, 40);
+    scene.image.spp = 2;
+    let renderer = Renderer::new(&scene).unwrap();
+    let reference = renderer.render(&Policy::Single, &options(1, 1)).unwrap();
+    assert!(reference.stats.max_depth_reached().unwrap() > 3);
+    for policy in Policy::ALL {
+        for packet in [1, 2, 4, 8, 16] {
+            for threads in [1, 2] {
+                let out = renderer.render(&policy, &options(packet, threads)).unwrap();
+                let same = out.image.rgb.iter().zip(&reference.image.rgb).all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "image differs: policy {policy:?}, packet {packet}, threads {threads}");
+                assert_eq!(out.stats.total_rays(), reference.stats.total_rays());
+            }
+        }
+    }
+}
+
+#[test]
+fn no_pixel_is_nan_or_inf() {
+    let scene = mixed_scene(64, 48);
+    let out = Renderer::new(&scene).unwrap().render(&Policy::RayType, &options(8, 2)).unwrap();
+    assert!(out.image.rgb.iter().all(|c| c.is_finite() && *c >= 0.0));
+    assert_eq!(out.stats.rejected_contributions, 0);
+    assert!(out.image.rgb.iter().any(|&c| c > 0.0));
+}
+
+#[test]
+fn rays_in_flight_stay_within_the_queue_bound_on_a_deep_glass_scene() {
+    // Two facing mirrors with a glass slab between them: the ray tree goes as deep as max depth allows.
+    let mut s = empty_scene(Vec3::new(0.3, 0.2, 0.0), Vec3::new(0.0, 0.0, -1.0), 32, 32);
+    let m = add_material(&mut s, "mirror", mirror(0.999));
+    let g = add_material(&mut s, "glass", glass(1.5));
+    let wall =
+        |z: f32| [Vec3::new(-9.0, -9.0, z), Vec3::new(9.0, -9.0, z), Vec3::new(9.0, 9.0, z), Vec3::new(-9.0, 9.0, z)];
+    add_quad(&mut s, wall(-2.0), m);
+    add_quad(&mut s, wall(2.0), m);
+    add_box(&mut s, Vec3::new(-1.0, -1.0, -0.6), Vec3::new(1.0, 1.0, -0.4), g);
+    s.lights.push(raystream::scene::PointLight { position: Vec3::new(0.0, 1.5, 0.0), intensity: Vec3::ONE });
+    s.tree.max_depth = 50;
+    // Every glass interface splits a ray in two; the default cutoff keeps the tree finite, while the transmitted
+    // chain (0.96 per interface) still reaches depth 50.
+    let opts = RenderOptions { queue_capacity: 1024, tile_size: 32, ..options(8, 1) };
+    let out = Renderer::new(&s).unwrap().render(&Policy::RayType, &opts).unwrap();
+    assert_eq!(out.stats.max_depth_reached(), Some(50), "the scene should reach max depth");
+    let bound = QueueSet::bound(50, 1024) as u64;
+    assert!(out.stats.peak_rays_in_flight <= bound, "{} > {bound}", out.stats.peak_rays_in_flight);
+    let refractions: u64 = out.stats.by_type()[RayType::Refraction.index()].rays;
+    assert!(refractions > 0);
+}
+
+#[test]
+fn diffuse_plane_under_a_point_light_has_the_analytic_radiance() {
+    // Camera straight down at the centre of a 3x3 image; the light is 2 units above the plane's centre.
+    let mut s = empty_scene(Vec3::new(0.0, 1.0, 0.0), Vec3::new(0.0, 0.0, 0.0), 3, 3);
+    s.camera.up = Vec3::Z;
+    let m = add_material(&mut s, "plane", diffuse(0.5));
+    add_quad(
+        &mut s,
+        [Vec3::new(-5.0, 0.0, -5.0), Vec3::new(-5.0, 0.0, 5.0), Vec3::new(5.0, 0.0, 5.0), Vec3::new(5.0, 0.0, -5.0)],
+        m,
+    );
+    let intensity = 3.0;
+    s.lights
+        .push(raystream::scene::PointLight { position: Vec3::new(0.0, 2.0, 0.0), intensity: Vec3::splat(intensity) });
+    let out = Renderer::new(&s).unwrap().render(&Policy::RayType, &options(1, 1)).unwrap();
+    let expected = 0.5 / std::f32::consts::PI * intensity / 4.0;
+    let got = out.image.pixel(1, 1);
+    for c in got.to_array() {
+        assert!((c - expected).abs() < 1e-5 * expected, "got {c}, expected {expected}");
+    }
+}
+
+#[test]
+fn fresnel_matches_known_values() {
+    assert!((fresnel_dielectric(1.0, 1.0, 1.5) - 0.04).abs() < 1e-6);
+    assert!((fresnel_dielectric(1.0, 1.5, 1.0) - 0.04).abs() < 1e-6);
+    assert_eq!(fresnel_dielectric(0.1, 1.5, 1.0), 1.0, "total internal reflection");
+    assert!((fresnel_dielectric(0.0, 1.0, 1.5) - 1.0).abs() < 1e-6, "grazing incidence reflects everything");
+}
+
+/// A glass slab in front of a black wall, under a uniform white sky, seen head on: the pixel is the slab's total
+/// reflectance, `2F / (1 + F)` summed over internal reflections; with the wall removed, reflected plus transmitted
+/// energy is 1.
+#[test]
+fn glass_slab_reflects_and_transmits_as_fresnel_says() {
+    for with_wall in [true, false] {
+        let mut s = empty_scene(Vec3::new(0.0, 0.0, 5.0), Vec3::new(0.0, 0.0, 0.0), 3, 3);
+        s.camera.fov_y = 1.0;
+        s.background = Vec3::ONE;
+        s.tree.cutoff = 0.0;
+        let g = add_material(&mut s, "glass", glass(1.5));
+        add_box(&mut s, Vec3::new(-3.0, -3.0, -0.5), Vec3::new(3.0, 3.0, 0.5), g);
+        if with_wall {
+            let black = add_material(&mut s, "black", diffuse(0.0));
+            add_quad(
+                &mut s,
+                [
+                    Vec3::new(-9.0, -9.0, -2.0),
+                    Vec3::new(9.0, -9.0, -2.0),
+                    Vec3::new(9.0, 9.0, -2.0),
+                    Vec3::new(-9.0, 9.0, -2.0),
+                ],
+                black,
+            );
+        }
+        let out = Renderer::new(&s).unwrap().render(&Policy::RayType, &options(1, 1)).unwrap();
+        let f = fresnel_dielectric(1.0, 1.0, 1.5);
+        let expected = if with_wall { 2.0 * f / (1.0 + f) } else { 1.0 };
+        let got = out.image.pixel(1, 1).x;
+        assert!((got - expected).abs() < 1e-4, "wall {with_wall}: got {got}, expected {expected}");
+    }
+}
