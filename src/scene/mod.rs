@@ -193,3 +193,106 @@ pub struct Scene {
     /// Non-fatal findings of the loader (a missing MTL, dropped faces), one line each, for the CLI to print.
     pub warnings: Vec<String>,
 }
+
+mod builtin;
+pub mod file;
+mod frame;
+mod lines;
+mod mtl;
+pub mod obj;
+pub mod shapes;
+
+pub use builtin::{default_scene, DEFAULT_SCENE_TOML};
+pub use frame::frame_bounds;
+
+use std::path::Path;
+
+use crate::{Error, Result};
+
+/// Largest image width or height accepted, in pixels.
+pub const MAX_IMAGE_SIDE: u32 = 16384;
+/// Largest `width * height * spp` accepted (2^28 samples, a 16384x16384 image at one sample per pixel).
+pub const MAX_SAMPLES: u64 = 1 << 28;
+/// Largest samples per pixel accepted.
+pub const MAX_SPP: u32 = 65536;
+/// Largest `max_depth` accepted.
+pub const MAX_DEPTH_LIMIT: u32 = 1000;
+
+impl Default for ImageSettings {
+    /// 640x480 at one sample per pixel.
+    fn default() -> Self {
+        ImageSettings { width: 640, height: 480, spp: 1 }
+    }
+}
+
+impl ImageSettings {
+    /// Checks the limits ([`MAX_IMAGE_SIDE`], [`MAX_SPP`], [`MAX_SAMPLES`]); the error says what is wrong, for the
+    /// caller to wrap with the file or option it came from.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        let side = 1..=MAX_IMAGE_SIDE;
+        if !side.contains(&self.width) || !side.contains(&self.height) {
+            return Err(format!(
+                "image size {}x{} is out of range: width and height must be 1..={MAX_IMAGE_SIDE}",
+                self.width, self.height
+            ));
+        }
+        if !(1..=MAX_SPP).contains(&self.spp) {
+            return Err(format!("spp {} is out of range: it must be 1..={MAX_SPP}", self.spp));
+        }
+        let samples = u64::from(self.width) * u64::from(self.height) * u64::from(self.spp);
+        if samples > MAX_SAMPLES {
+            return Err(format!(
+                "{}x{} pixels at {} spp is {samples} samples, more than the limit of {MAX_SAMPLES}",
+                self.width, self.height, self.spp
+            ));
+        }
+        Ok(())
+    }
+
+    /// Width divided by height.
+    pub fn aspect(&self) -> f32 {
+        self.width as f32 / self.height.max(1) as f32
+    }
+}
+
+impl TreeSettings {
+    /// Checks `max_depth <= MAX_DEPTH_LIMIT` and `cutoff` in `[0, 1]`; the error says what is wrong.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if self.max_depth > MAX_DEPTH_LIMIT {
+            return Err(format!("max_depth {} is more than the limit of {MAX_DEPTH_LIMIT}", self.max_depth));
+        }
+        if !(0.0..=1.0).contains(&self.cutoff) {
+            return Err(format!("cutoff {} is out of range: it must be in [0, 1]", self.cutoff));
+        }
+        Ok(())
+    }
+}
+
+impl Scene {
+    /// Parses a TOML scene file's text. `scene_path` names the file in errors, and its directory is the base of
+    /// relative mesh paths (see `docs/scene-format.md`); the file itself is not read.
+    pub fn from_toml_str(text: &str, scene_path: &Path) -> Result<Scene> {
+        file::parse_scene(text, scene_path)
+    }
+
+    /// Loads a bare OBJ (with its MTL) and frames it: camera, one point light and default settings, as
+    /// `docs/scene-format.md` describes.
+    pub fn from_obj(path: &Path) -> Result<Scene> {
+        let mesh = obj::load_obj(path)?;
+        frame::scene_around(mesh, path)
+    }
+}
+
+/// Loads a scene from a file, by extension: `.toml` is a scene file, `.obj` a bare OBJ framed automatically
+/// (case-insensitive). Anything else is an error naming the file.
+pub fn load_scene(path: &Path) -> Result<Scene> {
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("toml") => {
+            let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+            Scene::from_toml_str(&text, path)
+        }
+        Some("obj") => Scene::from_obj(path),
+        _ => Err(Error::invalid(path, "unknown scene format: expected a .toml scene file or a .obj mesh")),
+    }
+}

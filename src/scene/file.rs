@@ -1,0 +1,590 @@
+//! TOML scene files; `docs/scene-format.md` is the reference for every key.
+//!
+//! The file is deserialised into the `*Spec` structs (unknown keys are errors), then checked and built into a
+//! [`Scene`]. Values that a check may reject are kept [`Spanned`] so that every error names its line; toml itself
+//! attaches spans to type errors and to errors raised by the number types below.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fmt;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use glam::{Mat4, Quat, Vec3};
+use serde::de::{self, Deserializer, SeqAccess, Visitor};
+use serde::Deserialize;
+use toml::Spanned;
+
+use super::obj::{load_obj, DEFAULT_MATERIAL_NAME};
+use super::shapes::{self, MAX_CHECKER_TILES, MAX_SPHERE_LEVEL};
+use super::{
+    frame, lines, Camera, Dielectric, Geometry, ImageSettings, Material, Mirror, NamedMaterial, Phong, PointLight,
+    Scene, TreeSettings, MAX_DEPTH_LIMIT, MAX_IMAGE_SIDE, MAX_SPP,
+};
+use crate::{Error, Result};
+
+/// Vertical field of view when `[camera]` gives none, in degrees.
+pub const DEFAULT_FOV_Y: f32 = 45.0;
+/// Icosphere subdivision level of a `[[sphere]]` without `subdivisions` (20,480 triangles).
+pub const DEFAULT_SPHERE_LEVEL: u32 = 5;
+/// Checkerboard tiles per side without `tiles`.
+pub const DEFAULT_CHECKER_TILES: u32 = 8;
+
+/// Parses and builds a scene file's text; see [`Scene::from_toml_str`].
+pub(crate) fn parse_scene(text: &str, path: &Path) -> Result<Scene> {
+    let spec: SceneSpec = toml::from_str(text).map_err(|e| toml_error(path, text, &e))?;
+    Builder::new(path, text, &spec)?.build(&spec)
+}
+
+fn toml_error(path: &Path, text: &str, e: &toml::de::Error) -> Error {
+    let message = e.message().trim().replace('\n', "; ");
+    match e.span() {
+        Some(span) => Error::at_line(path, lines::line_of_offset(text, span.start), message),
+        None => Error::invalid(path, message),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Value types: they reject non-finite and out-of-domain numbers while deserialising, so toml reports the line.
+
+/// A finite number (TOML integers are accepted too).
+#[derive(Clone, Copy, Debug)]
+struct F(f32);
+
+impl<'de> Deserialize<'de> for F {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let x = f64::deserialize(d)?;
+        finite(x).map(F).map_err(de::Error::custom)
+    }
+}
+
+fn finite(x: f64) -> std::result::Result<f32, String> {
+    let y = x as f32;
+    if y.is_finite() {
+        Ok(y)
+    } else {
+        Err(format!("{x} is not a finite number"))
+    }
+}
+
+/// A point or direction `[x, y, z]`.
+#[derive(Clone, Copy, Debug)]
+struct V3(Vec3);
+
+impl<'de> Deserialize<'de> for V3 {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let [x, y, z] = <[F; 3]>::deserialize(d)?;
+        Ok(V3(Vec3::new(x.0, y.0, z.0)))
+    }
+}
+
+/// A number `s` (meaning `[s, s, s]`) or `[x, y, z]`, all finite.
+#[derive(Clone, Copy, Debug)]
+struct Splat(Vec3);
+
+struct SplatVisitor;
+
+impl<'de> Visitor<'de> for SplatVisitor {
+    type Value = Vec3;
+
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("a number or an array of three numbers")
+    }
+
+    fn visit_f64<E: de::Error>(self, v: f64) -> std::result::Result<Vec3, E> {
+        finite(v).map(Vec3::splat).map_err(E::custom)
+    }
+
+    fn visit_i64<E: de::Error>(self, v: i64) -> std::result::Result<Vec3, E> {
+        self.visit_f64(v as f64)
+    }
+
+    fn visit_u64<E: de::Error>(self, v: u64) -> std::result::Result<Vec3, E> {
+        self.visit_f64(v as f64)
+    }
+
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> std::result::Result<Vec3, A::Error> {
+        let mut c = [0.0; 3];
+        for (k, slot) in c.iter_mut().enumerate() {
+            *slot = seq.next_element::<F>()?.ok_or_else(|| de::Error::invalid_length(k, &self))?.0;
+        }
+        if seq.next_element::<de::IgnoredAny>()?.is_some() {
+            return Err(de::Error::invalid_length(4, &self));
+        }
+        Ok(Vec3::from_array(c))
+    }
+}
+
+impl<'de> Deserialize<'de> for Splat {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        d.deserialize_any(SplatVisitor).map(Splat)
+    }
+}
+
+/// A colour or intensity: a number or `[r, g, b]`, non-negative.
+#[derive(Clone, Copy, Debug)]
+struct Rgb(Vec3);
+
+impl<'de> Deserialize<'de> for Rgb {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let v = d.deserialize_any(SplatVisitor)?;
+        if v.min_element() < 0.0 {
+            return Err(de::Error::custom(format!("colour {v} has a negative component")));
+        }
+        Ok(Rgb(v))
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// The file's structure.
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SceneSpec {
+    root: Option<String>,
+    background: Option<Rgb>,
+    camera: Option<Spanned<CameraSpec>>,
+    image: Option<Spanned<ImageSpec>>,
+    render: Option<RenderSpec>,
+    #[serde(default)]
+    materials: BTreeMap<String, Spanned<MaterialSpec>>,
+    #[serde(default)]
+    light: Vec<LightSpec>,
+    #[serde(default)]
+    mesh: Vec<Spanned<MeshSpec>>,
+    #[serde(default)]
+    sphere: Vec<Spanned<SphereSpec>>,
+    #[serde(default)]
+    checkerboard: Vec<Spanned<CheckerSpec>>,
+    #[serde(default, rename = "box")]
+    boxes: Vec<Spanned<BoxSpec>>,
+    #[serde(default)]
+    quad: Vec<Spanned<QuadSpec>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CameraSpec {
+    eye: V3,
+    look_at: V3,
+    up: Option<V3>,
+    fov_y: Option<Spanned<F>>,
+    aperture: Option<Spanned<F>>,
+    focus_distance: Option<Spanned<F>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ImageSpec {
+    width: Option<Spanned<u32>>,
+    height: Option<Spanned<u32>>,
+    spp: Option<Spanned<u32>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RenderSpec {
+    max_depth: Option<Spanned<u32>>,
+    cutoff: Option<Spanned<F>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MaterialSpec {
+    #[serde(rename = "type")]
+    kind: Spanned<String>,
+    kd: Option<Rgb>,
+    ks: Option<Rgb>,
+    ns: Option<Spanned<F>>,
+    kr: Option<Rgb>,
+    emission: Option<Rgb>,
+    ior: Option<Spanned<F>>,
+    tint: Option<Rgb>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LightSpec {
+    position: V3,
+    intensity: Rgb,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct TransformSpec {
+    translate: Option<V3>,
+    scale: Option<Spanned<Splat>>,
+    rotate: Option<V3>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MeshSpec {
+    path: Spanned<String>,
+    material: Option<Spanned<String>>,
+    transform: Option<TransformSpec>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SphereSpec {
+    center: V3,
+    radius: Spanned<F>,
+    material: Option<Spanned<String>>,
+    subdivisions: Option<Spanned<u32>>,
+    transform: Option<TransformSpec>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CheckerSpec {
+    center: V3,
+    size: Spanned<F>,
+    tiles: Option<Spanned<u32>>,
+    materials: [Spanned<String>; 2],
+    transform: Option<TransformSpec>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BoxSpec {
+    center: V3,
+    size: Spanned<Splat>,
+    material: Option<Spanned<String>>,
+    transform: Option<TransformSpec>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct QuadSpec {
+    origin: V3,
+    u: V3,
+    v: V3,
+    material: Option<Spanned<String>>,
+    transform: Option<TransformSpec>,
+}
+
+/// A geometry-making entry, for building them all in file order.
+enum Item<'a> {
+    Mesh(&'a MeshSpec),
+    Sphere(&'a SphereSpec),
+    Checker(&'a CheckerSpec),
+    Box(&'a BoxSpec),
+    Quad(&'a QuadSpec),
+}
+
+fn in_file_order(spec: &SceneSpec) -> Vec<(Range<usize>, Item<'_>)> {
+    let mut items: Vec<(Range<usize>, Item)> = Vec::new();
+    items.extend(spec.mesh.iter().map(|s| (s.span(), Item::Mesh(s.get_ref()))));
+    items.extend(spec.sphere.iter().map(|s| (s.span(), Item::Sphere(s.get_ref()))));
+    items.extend(spec.checkerboard.iter().map(|s| (s.span(), Item::Checker(s.get_ref()))));
+    items.extend(spec.boxes.iter().map(|s| (s.span(), Item::Box(s.get_ref()))));
+    items.extend(spec.quad.iter().map(|s| (s.span(), Item::Quad(s.get_ref()))));
+    items.sort_by_key(|(span, _)| span.start);
+    items
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Building.
+
+struct Builder<'a> {
+    path: &'a Path,
+    text: &'a str,
+    /// What relative mesh paths are relative to: the scene file's directory joined with `root`.
+    base: PathBuf,
+    materials: Vec<NamedMaterial>,
+    by_name: HashMap<&'a str, u32>,
+    default_material: Option<u32>,
+    geometry: Geometry,
+    warnings: Vec<String>,
+}
+
+impl<'a> Builder<'a> {
+    fn new(path: &'a Path, text: &'a str, spec: &'a SceneSpec) -> Result<Self> {
+        let dir = path.parent().unwrap_or(Path::new(""));
+        let base = dir.join(spec.root.as_deref().unwrap_or(""));
+        let mut b = Builder {
+            path,
+            text,
+            base,
+            materials: Vec::new(),
+            by_name: HashMap::new(),
+            default_material: None,
+            geometry: Geometry::default(),
+            warnings: Vec::new(),
+        };
+        let mut named: Vec<(&String, &Spanned<MaterialSpec>)> = spec.materials.iter().collect();
+        named.sort_by_key(|(_, m)| m.span().start);
+        for (name, m) in named {
+            let material = b.material(m)?;
+            b.by_name.insert(name, b.materials.len() as u32);
+            b.materials.push(NamedMaterial { name: name.clone(), material });
+        }
+        Ok(b)
+    }
+
+    fn line(&self, span: Range<usize>) -> usize {
+        lines::line_of_offset(self.text, span.start)
+    }
+
+    fn at<T>(&self, value: &Spanned<T>, message: impl Into<String>) -> Error {
+        Error::at_line(self.path, self.line(value.span()), message)
+    }
+
+    fn build(mut self, spec: &SceneSpec) -> Result<Scene> {
+        for (span, item) in in_file_order(spec) {
+            match item {
+                Item::Mesh(m) => self.mesh(m)?,
+                Item::Sphere(s) => self.sphere(s)?,
+                Item::Checker(c) => self.checker(c)?,
+                Item::Box(b) => self.cuboid(b)?,
+                Item::Quad(q) => self.quad(q, span)?,
+            }
+        }
+        let Some((lo, hi)) = self.geometry.bounds() else {
+            return Err(Error::invalid(self.path, "the scene has no triangles: add a [[mesh]] or a shape"));
+        };
+        let image = self.image(spec.image.as_ref())?;
+        let tree = self.tree(spec.render.as_ref())?;
+        let (camera, _) = frame::frame_bounds(lo, hi, image.aspect());
+        let camera = match &spec.camera {
+            Some(c) => self.camera(c)?,
+            None => camera,
+        };
+        let lights: Vec<PointLight> =
+            spec.light.iter().map(|l| PointLight { position: l.position.0, intensity: l.intensity.0 }).collect();
+        if lights.is_empty() {
+            self.warnings.push(format!("{}: no [[light]]: only emission lights the scene", self.path.display()));
+        }
+        Ok(Scene {
+            geometry: self.geometry,
+            materials: self.materials,
+            lights,
+            camera,
+            image,
+            tree,
+            background: spec.background.map_or(Vec3::ZERO, |c| c.0),
+            warnings: self.warnings,
+        })
+    }
+
+    fn material(&self, m: &Spanned<MaterialSpec>) -> Result<Material> {
+        let s = m.get_ref();
+        let kind = s.kind.get_ref().as_str();
+        let given = [
+            ("kd", s.kd.is_some()),
+            ("ks", s.ks.is_some()),
+            ("ns", s.ns.is_some()),
+            ("kr", s.kr.is_some()),
+            ("emission", s.emission.is_some()),
+            ("ior", s.ior.is_some()),
+            ("tint", s.tint.is_some()),
+        ];
+        let allowed: &[&str] = match kind {
+            "phong" => &["kd", "ks", "ns", "kr", "emission"],
+            "diffuse" => &["kd", "emission"],
+            "mirror" => &["kr"],
+            "dielectric" => &["ior", "tint"],
+            _ => {
+                let msg = format!("unknown material type `{kind}`: expected phong, diffuse, mirror or dielectric");
+                return Err(self.at(&s.kind, msg));
+            }
+        };
+        if let Some((key, _)) = given.iter().find(|(key, set)| *set && !allowed.contains(key)) {
+            return Err(self.at(m, format!("key `{key}` does not apply to a `{kind}` material")));
+        }
+        let rgb = |c: Option<Rgb>, d: f32| c.map_or(Vec3::splat(d), |c| c.0);
+        if let Some(ns) = s.ns.as_ref().filter(|ns| ns.get_ref().0 < 0.0) {
+            return Err(self.at(ns, "ns must not be negative"));
+        }
+        if let Some(ior) = s.ior.as_ref().filter(|ior| ior.get_ref().0 <= 0.0) {
+            return Err(self.at(ior, "ior must be positive"));
+        }
+        Ok(match kind {
+            "mirror" => Material::Mirror(Mirror { kr: rgb(s.kr, 1.0) }),
+            "dielectric" => Material::Dielectric(Dielectric {
+                ior: s.ior.as_ref().map_or(1.5, |v| v.get_ref().0),
+                tint: rgb(s.tint, 1.0),
+            }),
+            _ => Material::Phong(Phong {
+                kd: rgb(s.kd, 0.7),
+                ks: rgb(s.ks, 0.0),
+                ns: s.ns.as_ref().map_or(32.0, |v| v.get_ref().0),
+                kr: rgb(s.kr, 0.0),
+                emission: rgb(s.emission, 0.0),
+            }),
+        })
+    }
+
+    /// The scene material a shape names, or the default grey one.
+    fn material_id(&mut self, name: Option<&Spanned<String>>) -> Result<u32> {
+        let Some(name) = name else {
+            return Ok(*self.default_material.get_or_insert_with(|| {
+                let m = NamedMaterial { name: DEFAULT_MATERIAL_NAME.into(), material: Material::default_diffuse() };
+                self.materials.push(m);
+                (self.materials.len() - 1) as u32
+            }));
+        };
+        match self.by_name.get(name.get_ref().as_str()) {
+            Some(&id) => Ok(id),
+            None => Err(self.at(name, format!("unknown material `{}`: no [materials.{0}] table", name.get_ref()))),
+        }
+    }
+
+    /// Transforms `piece` and appends it, mapping its local material slots through `slots`.
+    fn add(&mut self, mut piece: Geometry, slots: &[u32], transform: Option<&TransformSpec>) -> Result<()> {
+        if let Some(t) = transform {
+            self.apply(t, &mut piece)?;
+        }
+        let offset = self.geometry.positions.len();
+        if offset + piece.positions.len() > u32::MAX as usize {
+            return Err(Error::invalid(self.path, "the scene has more than 2^32 vertices"));
+        }
+        let offset = offset as u32;
+        self.geometry.positions.extend(piece.positions);
+        self.geometry.indices.extend(piece.indices.iter().map(|t| t.map(|v| v + offset)));
+        // Slots come from the shape or the OBJ loader, which only use slots they declared.
+        self.geometry
+            .material_of
+            .extend(piece.material_of.iter().map(|&m| slots.get(m as usize).copied().unwrap_or(0)));
+        Ok(())
+    }
+
+    fn apply(&self, t: &TransformSpec, piece: &mut Geometry) -> Result<()> {
+        let scale = t.scale.as_ref().map_or(Vec3::ONE, |s| s.get_ref().0);
+        if let Some(s) = t.scale.as_ref().filter(|_| scale.x * scale.y * scale.z == 0.0) {
+            return Err(self.at(s, "scale must not be zero on any axis"));
+        }
+        let r = t.rotate.map_or(Vec3::ZERO, |r| r.0 * std::f32::consts::PI / 180.0);
+        let rotation = Quat::from_rotation_z(r.z) * Quat::from_rotation_y(r.y) * Quat::from_rotation_x(r.x);
+        let matrix = Mat4::from_scale_rotation_translation(scale, rotation, t.translate.map_or(Vec3::ZERO, |v| v.0));
+        for p in &mut piece.positions {
+            *p = matrix.transform_point3(*p);
+        }
+        // A mirroring scale turns counter-clockwise faces clockwise; swapping two corners keeps them facing out.
+        if scale.x * scale.y * scale.z < 0.0 {
+            for tri in &mut piece.indices {
+                tri.swap(1, 2);
+            }
+        }
+        Ok(())
+    }
+
+    fn mesh(&mut self, m: &MeshSpec) -> Result<()> {
+        let path = self.base.join(m.path.get_ref());
+        let obj = load_obj(&path)?;
+        self.warnings.extend(obj.warnings);
+        let slots: Vec<u32> = match &m.material {
+            Some(name) => vec![self.material_id(Some(name))?; obj.materials.len()],
+            None => {
+                let first = self.materials.len() as u32;
+                self.materials.extend(obj.materials);
+                (first..self.materials.len() as u32).collect()
+            }
+        };
+        self.add(obj.geometry, &slots, m.transform.as_ref())
+    }
+
+    fn sphere(&mut self, s: &SphereSpec) -> Result<()> {
+        if s.radius.get_ref().0 <= 0.0 {
+            return Err(self.at(&s.radius, "radius must be positive"));
+        }
+        let level = s.subdivisions.as_ref().map_or(Ok(DEFAULT_SPHERE_LEVEL), |l| {
+            let ok = *l.get_ref() <= MAX_SPHERE_LEVEL;
+            ok.then_some(*l.get_ref()).ok_or_else(|| self.at(l, format!("subdivisions must be 0..={MAX_SPHERE_LEVEL}")))
+        })?;
+        let id = self.material_id(s.material.as_ref())?;
+        self.add(shapes::icosphere(s.center.0, s.radius.get_ref().0, level), &[id], s.transform.as_ref())
+    }
+
+    fn checker(&mut self, c: &CheckerSpec) -> Result<()> {
+        if c.size.get_ref().0 <= 0.0 {
+            return Err(self.at(&c.size, "size must be positive"));
+        }
+        let tiles = c.tiles.as_ref().map_or(Ok(DEFAULT_CHECKER_TILES), |t| {
+            let ok = (1..=MAX_CHECKER_TILES).contains(t.get_ref());
+            ok.then_some(*t.get_ref()).ok_or_else(|| self.at(t, format!("tiles must be 1..={MAX_CHECKER_TILES}")))
+        })?;
+        let slots = [self.material_id(Some(&c.materials[0]))?, self.material_id(Some(&c.materials[1]))?];
+        self.add(shapes::checkerboard(c.center.0, c.size.get_ref().0, tiles), &slots, c.transform.as_ref())
+    }
+
+    fn cuboid(&mut self, b: &BoxSpec) -> Result<()> {
+        let size = b.size.get_ref().0;
+        if size.min_element() <= 0.0 {
+            return Err(self.at(&b.size, "size must be positive on every axis"));
+        }
+        let id = self.material_id(b.material.as_ref())?;
+        self.add(shapes::cuboid(b.center.0, size), &[id], b.transform.as_ref())
+    }
+
+    fn quad(&mut self, q: &QuadSpec, span: Range<usize>) -> Result<()> {
+        if q.u.0.cross(q.v.0).length_squared() == 0.0 {
+            return Err(Error::at_line(self.path, self.line(span), "quad edges u and v are parallel or zero"));
+        }
+        let id = self.material_id(q.material.as_ref())?;
+        self.add(shapes::quad(q.origin.0, q.u.0, q.v.0), &[id], q.transform.as_ref())
+    }
+
+    fn camera(&self, c: &Spanned<CameraSpec>) -> Result<Camera> {
+        let s = c.get_ref();
+        let (eye, look_at, up) = (s.eye.0, s.look_at.0, s.up.map_or(Vec3::Y, |u| u.0));
+        let view = look_at - eye;
+        if view.length_squared() == 0.0 {
+            return Err(self.at(c, "camera eye and look_at are the same point"));
+        }
+        if view.cross(up).length_squared() <= 1e-12 * view.length_squared() * up.length_squared() {
+            return Err(self.at(c, "camera up is zero or parallel to the view direction"));
+        }
+        let fov_y = s.fov_y.as_ref().map_or(DEFAULT_FOV_Y, |f| f.get_ref().0);
+        if let Some(f) = s.fov_y.as_ref().filter(|_| !(fov_y > 0.0 && fov_y < 180.0)) {
+            return Err(self.at(f, format!("fov_y {fov_y} is out of range: it must be in (0, 180) degrees")));
+        }
+        let aperture = s.aperture.as_ref().map_or(0.0, |a| a.get_ref().0);
+        if let Some(a) = s.aperture.as_ref().filter(|_| aperture < 0.0) {
+            return Err(self.at(a, "aperture must not be negative"));
+        }
+        let focus_distance = s.focus_distance.as_ref().map_or(view.length(), |f| f.get_ref().0);
+        if let Some(f) = s.focus_distance.as_ref().filter(|_| focus_distance <= 0.0) {
+            return Err(self.at(f, "focus_distance must be positive"));
+        }
+        Ok(Camera { eye, look_at, up, fov_y, aperture, focus_distance })
+    }
+
+    fn image(&self, spec: Option<&Spanned<ImageSpec>>) -> Result<ImageSettings> {
+        let mut image = ImageSettings::default();
+        let Some(spec) = spec else { return Ok(image) };
+        let s = spec.get_ref();
+        for (value, slot, max, name) in [
+            (&s.width, &mut image.width, MAX_IMAGE_SIDE, "width"),
+            (&s.height, &mut image.height, MAX_IMAGE_SIDE, "height"),
+            (&s.spp, &mut image.spp, MAX_SPP, "spp"),
+        ] {
+            if let Some(v) = value {
+                if !(1..=max).contains(v.get_ref()) {
+                    return Err(self.at(v, format!("{name} {} is out of range: it must be 1..={max}", v.get_ref())));
+                }
+                *slot = *v.get_ref();
+            }
+        }
+        image.validate().map_err(|m| self.at(spec, m))?;
+        Ok(image)
+    }
+
+    fn tree(&self, spec: Option<&RenderSpec>) -> Result<TreeSettings> {
+        let mut tree = TreeSettings::default();
+        let Some(s) = spec else { return Ok(tree) };
+        if let Some(d) = &s.max_depth {
+            if *d.get_ref() > MAX_DEPTH_LIMIT {
+                return Err(self.at(d, format!("max_depth {} is more than the limit {MAX_DEPTH_LIMIT}", d.get_ref())));
+            }
+            tree.max_depth = *d.get_ref();
+        }
+        if let Some(c) = &s.cutoff {
+            if !(0.0..=1.0).contains(&c.get_ref().0) {
+                return Err(self.at(c, format!("cutoff {} is out of range: it must be in [0, 1]", c.get_ref().0)));
+            }
+            tree.cutoff = c.get_ref().0;
+        }
+        Ok(tree)
+    }
+}
