@@ -75,8 +75,8 @@ fn encode_png(width: u32, height: u32, rgb: &[f32]) -> std::result::Result<Vec<u
 
 /// Encodes a linear value with the sRGB transfer curve (IEC 61966-2-1), clamped to [0, 1] (NaN as 0) and rounded.
 pub fn srgb_8bit(linear: f32) -> u8 {
-    // `max` first so that NaN becomes 0.
-    let c = linear.max(0.0).min(1.0);
+    // Written out rather than `clamp` so that NaN (which fails `> 0`) becomes 0.
+    let c = if linear > 0.0 { linear.min(1.0) } else { 0.0 };
     let encoded = if c <= 0.003_130_8 { 12.92 * c } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 };
     (encoded * 255.0).round() as u8
 }

@@ -326,6 +326,15 @@ impl<'a> Builder<'a> {
         lines::line_of_offset(self.text, span.start)
     }
 
+    /// The line within `span` where `key` is set, for keys that are only known to be present; else the span's
+    /// first line.
+    fn key_line(&self, span: Range<usize>, key: &str) -> usize {
+        let first = self.line(span.clone());
+        let text = self.text.get(span).unwrap_or_default();
+        let is_key = |l: &str| l.trim_start().strip_prefix(key).is_some_and(|r| r.trim_start().starts_with('='));
+        text.lines().position(is_key).map_or(first, |k| first + k)
+    }
+
     fn at<T>(&self, value: &Spanned<T>, message: impl Into<String>) -> Error {
         Error::at_line(self.path, self.line(value.span()), message)
     }
@@ -390,7 +399,8 @@ impl<'a> Builder<'a> {
             }
         };
         if let Some((key, _)) = given.iter().find(|(key, set)| *set && !allowed.contains(key)) {
-            return Err(self.at(m, format!("key `{key}` does not apply to a `{kind}` material")));
+            let line = self.key_line(m.span(), key);
+            return Err(Error::at_line(self.path, line, format!("key `{key}` does not apply to a `{kind}` material")));
         }
         let rgb = |c: Option<Rgb>, d: f32| c.map_or(Vec3::splat(d), |c| c.0);
         if let Some(ns) = s.ns.as_ref().filter(|ns| ns.get_ref().0 < 0.0) {

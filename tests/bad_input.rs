@@ -1,0 +1,377 @@
+//! Bad input: every case is an error (never a panic) whose one-line message names the file and, where the problem
+//! sits on a line, `FILE:LINE:`.
+
+use std::path::{Path, PathBuf};
+
+use raystream::output::{write_image, ImageFormat};
+use raystream::scene::{load_scene, obj::load_obj, Scene};
+use raystream::Error;
+
+/// A fresh directory under the system temp dir, unique to this test and process.
+fn temp_dir(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("raystream-bad-input-{test}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Asserts the error is one line, names `file` and, when given, `file:line:`; returns the message.
+fn check(err: Error, file: &Path, line: Option<usize>) -> String {
+    let msg = err.to_string();
+    assert!(!msg.contains('\n'), "not one line: {msg}");
+    let name = file.display().to_string();
+    match line {
+        Some(line) => assert!(msg.starts_with(&format!("{name}:{line}: ")), "expected {name}:{line}: in `{msg}`"),
+        None => assert!(msg.starts_with(&name), "expected {name} in `{msg}`"),
+    }
+    msg
+}
+
+fn obj_error(test: &str, text: &str) -> (Error, PathBuf) {
+    let dir = temp_dir(test);
+    let path = write(&dir, "bad.obj", text);
+    (load_obj(&path).expect_err("loaded a bad OBJ"), path)
+}
+
+fn toml_error(text: &str) -> Error {
+    Scene::from_toml_str(text, Path::new("scenes/bad.toml")).expect_err("parsed a bad scene")
+}
+
+const TRIANGLE: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\n";
+
+/// A valid scene with one sphere, to which a test adds one bad thing.
+const SCENE: &str = "[materials.m]\ntype = \"diffuse\"\n[[sphere]]\ncenter = [0, 0, 0]\nradius = 1\nmaterial = \"m\"\n";
+
+#[test]
+fn missing_obj_file() {
+    let path = temp_dir("missing").join("nowhere.obj");
+    let err = load_scene(&path).unwrap_err();
+    assert!(matches!(err, Error::Io { .. }));
+    check(err, &path, None);
+}
+
+#[test]
+fn missing_scene_file() {
+    let path = temp_dir("missing-toml").join("nowhere.toml");
+    let err = load_scene(&path).unwrap_err();
+    assert!(matches!(err, Error::Io { .. }));
+    check(err, &path, None);
+}
+
+#[test]
+fn missing_mesh_named_by_a_scene() {
+    let dir = temp_dir("missing-mesh");
+    let scene = write(&dir, "s.toml", "[[mesh]]\npath = \"gone.obj\"\n");
+    let err = load_scene(&scene).unwrap_err();
+    check(err, &dir.join("gone.obj"), None);
+}
+
+#[test]
+fn unknown_scene_extension() {
+    let path = temp_dir("ext").join("scene.blend");
+    check(load_scene(&path).unwrap_err(), &path, None);
+}
+
+#[test]
+fn malformed_obj_vertex() {
+    let (err, path) = obj_error("vertex", "# a comment\nv 0 0 0\nv 1 zero 0\nv 0 1 0\nf 1 2 3\n");
+    let msg = check(err, &path, Some(3));
+    assert!(msg.contains("vertex"), "{msg}");
+}
+
+#[test]
+fn malformed_obj_face() {
+    let (err, path) = obj_error("face", &format!("{TRIANGLE}f 1 2 x\n"));
+    check(err, &path, Some(4));
+}
+
+#[test]
+fn out_of_range_face_index() {
+    let (err, path) = obj_error("range", &format!("{TRIANGLE}f 1 2 3\nf 1 2 4\n"));
+    let msg = check(err, &path, Some(5));
+    assert!(msg.contains("out of range"), "{msg}");
+}
+
+#[test]
+fn out_of_range_negative_face_index() {
+    let (err, path) = obj_error("negative", &format!("{TRIANGLE}f -1 -2 -4\n"));
+    check(err, &path, Some(4));
+}
+
+#[test]
+fn zero_face_index() {
+    let (err, path) = obj_error("zero", &format!("{TRIANGLE}f 0 1 2\n"));
+    check(err, &path, Some(4));
+}
+
+#[test]
+fn huge_texture_index_does_not_panic() {
+    let (err, path) = obj_error("huge", &format!("{TRIANGLE}vt 0 0\nf 1/-99999999 2/1 3/1\n"));
+    check(err, &path, Some(5));
+}
+
+#[test]
+fn nan_coordinate() {
+    let (err, path) = obj_error("nan", "v 0 0 0\nv 1 0 0\nv 0 NaN 0\nf 1 2 3\n");
+    let msg = check(err, &path, Some(3));
+    assert!(msg.contains("finite"), "{msg}");
+}
+
+#[test]
+fn inf_coordinate() {
+    let (err, path) = obj_error("inf", "v 0 0 0\nv inf 0 0\nv 0 1 0\nf 1 2 3\n");
+    check(err, &path, Some(2));
+}
+
+#[test]
+fn overflowing_coordinate() {
+    let (err, path) = obj_error("overflow", "v 0 0 0\nv 1e40 0 0\nv 0 1 0\nf 1 2 3\n");
+    check(err, &path, Some(2));
+}
+
+#[test]
+fn empty_mesh() {
+    let (err, path) = obj_error("empty", TRIANGLE);
+    let msg = check(err, &path, None);
+    assert!(msg.contains("no triangles"), "{msg}");
+}
+
+#[test]
+fn empty_file() {
+    let (err, path) = obj_error("emptyfile", "");
+    check(err, &path, None);
+}
+
+#[test]
+fn not_utf8() {
+    let dir = temp_dir("utf8");
+    let path = dir.join("bin.obj");
+    std::fs::write(&path, b"v 0 0 0\nv 1 0 0\nv 0 1 \xff\xfe\nf 1 2 3\n").unwrap();
+    check(load_obj(&path).unwrap_err(), &path, Some(3));
+}
+
+#[test]
+fn malformed_mtl() {
+    let dir = temp_dir("mtl");
+    let mtl = write(&dir, "m.mtl", "newmtl a\nKd 0.5 0.5 0.5\n\nnewmtl b\nKd 0.5\n");
+    let obj = write(&dir, "m.obj", &format!("mtllib m.mtl\n{TRIANGLE}usemtl a\nf 1 2 3\n"));
+    let msg = check(load_obj(&obj).unwrap_err(), &mtl, Some(5));
+    assert!(msg.contains("Kd"), "{msg}");
+}
+
+#[test]
+fn malformed_mtl_number() {
+    let dir = temp_dir("mtl-number");
+    let mtl = write(&dir, "m.mtl", "newmtl a\nNs shiny\n");
+    let obj = write(&dir, "m.obj", &format!("mtllib m.mtl\n{TRIANGLE}f 1 2 3\n"));
+    check(load_obj(&obj).unwrap_err(), &mtl, Some(2));
+}
+
+#[test]
+fn malformed_toml() {
+    let msg = check(toml_error("[camera]\neye = [0, 0\n"), Path::new("scenes/bad.toml"), Some(2));
+    assert!(!msg.contains('|'), "{msg}");
+}
+
+#[test]
+fn unknown_key_with_line() {
+    let text = format!("{SCENE}[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\nfov = 40\n");
+    let msg = check(toml_error(&text), Path::new("scenes/bad.toml"), Some(10));
+    assert!(msg.contains("fov"), "{msg}");
+}
+
+#[test]
+fn unknown_table_with_line() {
+    let msg = check(toml_error(&format!("{SCENE}\n[camra]\n")), Path::new("scenes/bad.toml"), Some(8));
+    assert!(msg.contains("camra"), "{msg}");
+}
+
+#[test]
+fn unknown_key_in_a_shape() {
+    let text = format!("{SCENE}[[sphere]]\ncenter = [0, 0, 0]\nradius = 1\ncolour = \"red\"\n");
+    check(toml_error(&text), Path::new("scenes/bad.toml"), Some(10));
+}
+
+#[test]
+fn key_of_another_material_type() {
+    let text = format!("{SCENE}[materials.x]\ntype = \"mirror\"\nior = 1.5\n");
+    let msg = check(toml_error(&text), Path::new("scenes/bad.toml"), Some(9));
+    assert!(msg.contains("ior"), "{msg}");
+}
+
+#[test]
+fn unknown_material_type() {
+    let text = format!("{SCENE}[materials.x]\ntype = \"metal\"\n");
+    check(toml_error(&text), Path::new("scenes/bad.toml"), Some(8));
+}
+
+#[test]
+fn zero_image_size() {
+    let msg = check(toml_error(&format!("{SCENE}[image]\nwidth = 0\n")), Path::new("scenes/bad.toml"), Some(8));
+    assert!(msg.contains("width"), "{msg}");
+}
+
+#[test]
+fn absurd_image_size() {
+    let text = format!("{SCENE}[image]\nwidth = 100000\nheight = 100\n");
+    check(toml_error(&text), Path::new("scenes/bad.toml"), Some(8));
+}
+
+#[test]
+fn too_many_samples() {
+    let text = format!("{SCENE}[image]\nwidth = 16384\nheight = 16384\nspp = 2\n");
+    let msg = check(toml_error(&text), Path::new("scenes/bad.toml"), Some(7));
+    assert!(msg.contains("samples"), "{msg}");
+}
+
+#[test]
+fn negative_image_size() {
+    check(toml_error(&format!("{SCENE}[image]\nheight = -480\n")), Path::new("scenes/bad.toml"), Some(8));
+}
+
+#[test]
+fn unknown_material_name() {
+    let text = format!("{SCENE}[[sphere]]\ncenter = [0, 0, 0]\nradius = 1\nmaterial = \"chrome\"\n");
+    let msg = check(toml_error(&text), Path::new("scenes/bad.toml"), Some(10));
+    assert!(msg.contains("chrome"), "{msg}");
+}
+
+#[test]
+fn unknown_checkerboard_material() {
+    let text = format!("{SCENE}[[checkerboard]]\ncenter = [0, 0, 0]\nsize = 1\nmaterials = [\"m\",\n \"nope\"]\n");
+    check(toml_error(&text), Path::new("scenes/bad.toml"), Some(11));
+}
+
+#[test]
+fn unknown_mesh_material_override() {
+    let dir = temp_dir("override");
+    write(&dir, "t.obj", &format!("{TRIANGLE}f 1 2 3\n"));
+    let scene = write(&dir, "s.toml", "[[mesh]]\npath = \"t.obj\"\nmaterial = \"nope\"\n");
+    check(load_scene(&scene).unwrap_err(), &scene, Some(3));
+}
+
+#[test]
+fn non_finite_numbers_in_toml() {
+    for (value, line) in [("nan", 8), ("inf", 8), ("-inf", 8), ("1e39", 8)] {
+        let text = format!("{SCENE}[[light]]\nposition = [0, {value}, 0]\nintensity = 1\n");
+        check(toml_error(&text), Path::new("scenes/bad.toml"), Some(line));
+    }
+    let text = format!("{SCENE}[[light]]\nposition = [0, 1, 0]\nintensity = nan\n");
+    check(toml_error(&text), Path::new("scenes/bad.toml"), Some(9));
+}
+
+#[test]
+fn bad_fov() {
+    for fov in ["0", "180", "-5", "400"] {
+        let text = format!("{SCENE}[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\nfov_y = {fov}\n");
+        check(toml_error(&text), Path::new("scenes/bad.toml"), Some(10));
+    }
+}
+
+#[test]
+fn degenerate_camera() {
+    let text = format!("{SCENE}[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 5]\n");
+    check(toml_error(&text), Path::new("scenes/bad.toml"), None);
+    let text = format!("{SCENE}[camera]\neye = [0, 0, 5]\nlook_at = [0, 5, 5]\n");
+    check(toml_error(&text), Path::new("scenes/bad.toml"), None);
+}
+
+#[test]
+fn max_depth_over_the_limit() {
+    let text = format!("{SCENE}[render]\nmax_depth = 100000\n");
+    check(toml_error(&text), Path::new("scenes/bad.toml"), Some(8));
+}
+
+#[test]
+fn bad_cutoff() {
+    check(toml_error(&format!("{SCENE}[render]\ncutoff = 2\n")), Path::new("scenes/bad.toml"), Some(8));
+}
+
+#[test]
+fn bad_shape_parameters() {
+    let cases = [
+        "[[sphere]]\ncenter = [0, 0, 0]\nradius = -1\n",
+        "[[sphere]]\ncenter = [0, 0, 0]\nradius = 1\nsubdivisions = 12\n",
+        "[[checkerboard]]\ncenter = [0, 0, 0]\nsize = 1\ntiles = 0\nmaterials = [\"m\", \"m\"]\n",
+        "[[box]]\ncenter = [0, 0, 0]\nsize = [1, 0, 1]\n",
+        "[[box]]\ncenter = [0, 0, 0]\nsize = 1\ntransform = { scale = 0 }\n",
+        "[[quad]]\norigin = [0, 0, 0]\nu = [1, 0, 0]\nv = [2, 0, 0]\n",
+        "[[checkerboard]]\ncenter = [0, 0, 0]\nsize = 1\nmaterials = [\"m\"]\n",
+        "[[light]]\nposition = [0, 0, 0]\nintensity = -1\n",
+        "[[light]]\nposition = [0, 0, 0]\nintensity = [1, 1]\n",
+        "[materials.n]\ntype = \"dielectric\"\nior = 0\n",
+    ];
+    for case in cases {
+        let err = toml_error(&format!("{SCENE}{case}"));
+        let msg = err.to_string();
+        let line: usize = msg.split(':').nth(1).and_then(|l| l.parse().ok()).unwrap_or(0);
+        assert!(line > 6, "{case}: no line in `{msg}`");
+        check(err, Path::new("scenes/bad.toml"), Some(line));
+    }
+}
+
+#[test]
+fn scene_without_geometry() {
+    let err = Scene::from_toml_str("[[light]]\nposition = [0, 1, 0]\nintensity = 1\n", Path::new("e.toml"));
+    check(err.unwrap_err(), Path::new("e.toml"), None);
+}
+
+#[test]
+fn error_in_a_mesh_names_the_obj_and_its_line() {
+    let dir = temp_dir("nested");
+    let obj = write(&dir, "bad.obj", &format!("{TRIANGLE}f 1 2 9\n"));
+    let scene = write(&dir, "s.toml", "[[mesh]]\npath = \"bad.obj\"\n");
+    check(load_scene(&scene).unwrap_err(), &obj, Some(4));
+}
+
+#[test]
+fn bad_output_extension() {
+    let path = temp_dir("out").join("image.jpg");
+    check(ImageFormat::from_path(&path).unwrap_err(), &path, None);
+    check(write_image(&path, 1, 1, &[0.0; 3]).unwrap_err(), &path, None);
+    assert!(!path.exists());
+}
+
+#[test]
+fn output_into_a_missing_directory() {
+    let path = temp_dir("outdir").join("no").join("image.exr");
+    check(write_image(&path, 1, 1, &[0.0; 3]).unwrap_err(), &path, None);
+}
+
+/// Every prefix of valid files, and a few mangled bytes, must give a result or an error, never a panic.
+#[test]
+fn truncated_and_mangled_inputs_never_panic() {
+    let dir = temp_dir("fuzz");
+    let obj = "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 1\nvt 0 0\nvn 0 0 1\nusemtl a\nf 1/1/1 2/1/1 3/1/1 4\n";
+    let mtl = "newmtl a\nKd 0.5 0.5 0.5\nKs 1 1 1\nNs 20\nd 0.5\nillum 7\nNi 1.4\n";
+    write(&dir, "m.mtl", mtl);
+    for cut in 0..=obj.len() {
+        let path = write(&dir, "t.obj", &obj[..cut]);
+        let _ = load_obj(&path);
+    }
+    for cut in 0..=mtl.len() {
+        write(&dir, "m.mtl", &mtl[..cut]);
+        let _ = load_obj(&write(&dir, "t.obj", obj));
+    }
+    let scene = raystream::scene::DEFAULT_SCENE_TOML;
+    for cut in (0..=scene.len()).step_by(7) {
+        let Some(prefix) = scene.get(..cut) else { continue };
+        let _ = Scene::from_toml_str(prefix, Path::new("cut.toml"));
+    }
+    for (i, b) in obj.bytes().enumerate() {
+        for junk in [b'/', b'-', b' ', b'9', b'\n'] {
+            if b != junk {
+                let mut bytes = obj.as_bytes().to_vec();
+                bytes[i] = junk;
+                std::fs::write(dir.join("t.obj"), &bytes).unwrap();
+                let _ = load_obj(&dir.join("t.obj"));
+            }
+        }
+    }
+}
