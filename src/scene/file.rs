@@ -326,13 +326,14 @@ impl<'a> Builder<'a> {
         lines::line_of_offset(self.text, span.start)
     }
 
-    /// The line within `span` where `key` is set, for keys that are only known to be present; else the span's
-    /// first line.
+    /// The line where `key` is set in the table starting at `span` (toml spans a table by its header only), for
+    /// keys known only to be present; else the table's first line.
     fn key_line(&self, span: Range<usize>, key: &str) -> usize {
         let first = self.line(span.clone());
-        let text = self.text.get(span).unwrap_or_default();
+        let text = self.text.get(span.start..).unwrap_or_default();
         let is_key = |l: &str| l.trim_start().strip_prefix(key).is_some_and(|r| r.trim_start().starts_with('='));
-        text.lines().position(is_key).map_or(first, |k| first + k)
+        let body = text.lines().enumerate().take_while(|(k, l)| *k == 0 || !l.trim_start().starts_with('['));
+        body.filter(|(_, l)| is_key(l)).map(|(k, _)| first + k).next().unwrap_or(first)
     }
 
     fn at<T>(&self, value: &Spanned<T>, message: impl Into<String>) -> Error {
