@@ -417,3 +417,51 @@ fn bunny_loads_if_present() {
     assert_eq!(scene.geometry.len(), 69_451);
     assert_eq!(scene.materials.len(), 1);
 }
+
+/// The nearest triangle hit by the ray `o + t d`, `t > 1e-4`, by brute force.
+fn nearest_hit(scene: &Scene, o: Vec3, d: Vec3) -> Option<(usize, f32)> {
+    let mut best: Option<(usize, f32)> = None;
+    for i in 0..scene.geometry.len() {
+        let [a, b, c] = scene.geometry.triangle(i);
+        let (e1, e2) = (b - a, c - a);
+        let p = d.cross(e2);
+        let det = e1.dot(p);
+        if det.abs() < 1e-12 {
+            continue;
+        }
+        let s = (o - a) / det;
+        let (u, q) = (s.dot(p), s.cross(e1));
+        let v = d.dot(q);
+        let t = e2.dot(q);
+        if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t > 1e-4 && best.map_or(true, |(_, bt)| t < bt) {
+            best = Some((i, t));
+        }
+    }
+    best
+}
+
+#[test]
+fn glass_and_metal_camera_rays_go_past_depth_ten() {
+    let scene = load_scene(&repo().join("scenes/glass_and_metal.toml")).unwrap();
+    let c = &scene.camera;
+    // The camera ray straight at the left mirror (perpendicular to both mirrors) is in view...
+    let d = Vec3::NEG_X;
+    let forward = (c.look_at - c.eye).normalize();
+    let half_x = ((c.fov_y.to_radians() / 2.0).tan() * scene.image.aspect()).atan();
+    assert!(d.angle_between(forward) < half_x);
+    // ...and bounces between the mirrors until max_depth, missing everything else.
+    let (mut o, mut d) = (c.eye, d);
+    let mut depth = 0;
+    while depth <= 12 {
+        let Some((i, t)) = nearest_hit(&scene, o, d) else { break };
+        if !matches!(scene.materials[scene.geometry.material_of[i] as usize].material, Material::Mirror(_)) {
+            break;
+        }
+        let [a, b, c] = scene.geometry.triangle(i);
+        let n = (b - a).cross(c - a).normalize();
+        o += t * d;
+        d -= 2.0 * d.dot(n) * n;
+        depth += 1;
+    }
+    assert!(depth > 10, "only {depth} mirror bounces");
+}
