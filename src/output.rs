@@ -144,8 +144,9 @@ mod file_tests {
     fn exr_round_trips_linear_floats() {
         use exr::prelude::*;
         let path = temp_dir("exr").join("out.exr");
-        let rgb = gradient(5, 3);
-        write_image(&path, 5, 3, &rgb).unwrap();
+        // Several 16-line blocks, and a width that is no power of two.
+        let rgb = gradient(37, 41);
+        write_image(&path, 37, 41, &rgb).unwrap();
         let image = read_first_rgba_layer_from_file(
             &path,
             |size, _| (size, vec![[0f32; 3]; size.width() * size.height()]),

@@ -375,3 +375,16 @@ fn truncated_and_mangled_inputs_never_panic() {
         }
     }
 }
+
+#[test]
+fn geometry_that_overflows_to_infinity() {
+    let text = format!("{SCENE}[[box]]\ncenter = [0, 0, 0]\nsize = 3e38\ntransform = {{ scale = 10 }}\n");
+    check(toml_error(&text), Path::new("scenes/bad.toml"), Some(7));
+}
+
+#[test]
+fn bare_obj_too_large_to_frame() {
+    let dir = temp_dir("huge-frame");
+    let path = write(&dir, "huge.obj", "v -3e38 0 0\nv 3e38 0 0\nv 0 3e38 0\nf 1 2 3\n");
+    check(load_scene(&path).expect_err("framed an overflowing box"), &path, None);
+}

@@ -296,6 +296,8 @@ struct Builder<'a> {
     default_material: Option<u32>,
     geometry: Geometry,
     warnings: Vec<String>,
+    /// First line of the geometry entry being built, for errors about the entry as a whole.
+    entry_line: usize,
 }
 
 impl<'a> Builder<'a> {
@@ -311,6 +313,7 @@ impl<'a> Builder<'a> {
             default_material: None,
             geometry: Geometry::default(),
             warnings: Vec::new(),
+            entry_line: 1,
         };
         let mut named: Vec<(&String, &Spanned<MaterialSpec>)> = spec.materials.iter().collect();
         named.sort_by_key(|(_, m)| m.span().start);
@@ -342,12 +345,13 @@ impl<'a> Builder<'a> {
 
     fn build(mut self, spec: &SceneSpec) -> Result<Scene> {
         for (span, item) in in_file_order(spec) {
+            self.entry_line = self.line(span.clone());
             match item {
                 Item::Mesh(m) => self.mesh(m)?,
                 Item::Sphere(s) => self.sphere(s)?,
                 Item::Checker(c) => self.checker(c)?,
                 Item::Box(b) => self.cuboid(b)?,
-                Item::Quad(q) => self.quad(q, span)?,
+                Item::Quad(q) => self.quad(q)?,
             }
         }
         let Some((lo, hi)) = self.geometry.bounds() else {
@@ -355,10 +359,9 @@ impl<'a> Builder<'a> {
         };
         let image = self.image(spec.image.as_ref())?;
         let tree = self.tree(spec.render.as_ref())?;
-        let (camera, _) = frame::frame_bounds(lo, hi, image.aspect());
         let camera = match &spec.camera {
             Some(c) => self.camera(c)?,
-            None => camera,
+            None => frame::checked_frame(lo, hi, image.aspect(), self.path)?.0,
         };
         let lights: Vec<PointLight> =
             spec.light.iter().map(|l| PointLight { position: l.position.0, intensity: l.intensity.0 }).collect();
@@ -446,6 +449,11 @@ impl<'a> Builder<'a> {
         if let Some(t) = transform {
             self.apply(t, &mut piece)?;
         }
+        // Finite inputs can still overflow (a huge shape, a huge scale): the renderer must never see inf.
+        if piece.positions.iter().any(|p| !p.is_finite()) {
+            let msg = "the entry's vertices overflow to infinity: size, scale or position is too large";
+            return Err(Error::at_line(self.path, self.entry_line, msg));
+        }
         let offset = self.geometry.positions.len();
         if offset + piece.positions.len() > u32::MAX as usize {
             return Err(Error::invalid(self.path, "the scene has more than 2^32 vertices"));
@@ -528,9 +536,9 @@ impl<'a> Builder<'a> {
         self.add(shapes::cuboid(b.center.0, size), &[id], b.transform.as_ref())
     }
 
-    fn quad(&mut self, q: &QuadSpec, span: Range<usize>) -> Result<()> {
+    fn quad(&mut self, q: &QuadSpec) -> Result<()> {
         if q.u.0.cross(q.v.0).length_squared() == 0.0 {
-            return Err(Error::at_line(self.path, self.line(span), "quad edges u and v are parallel or zero"));
+            return Err(Error::at_line(self.path, self.entry_line, "quad edges u and v are parallel or zero"));
         }
         let id = self.material_id(q.material.as_ref())?;
         self.add(shapes::quad(q.origin.0, q.u.0, q.v.0), &[id], q.transform.as_ref())

@@ -18,6 +18,9 @@ pub const FRAMING_FOV_Y: f32 = 45.0;
 /// margin, fits both the vertical and the horizontal field of view at `aspect` (width / height). The light sits
 /// behind the camera and above it, with an intensity that gives the box centre an irradiance of pi, so a white
 /// diffuse surface facing it has radiance about 1.
+///
+/// For boxes beyond about 1e18 units the light's intensity (and beyond about 1e37 the camera) overflows to
+/// infinity; the loaders check and report that.
 pub fn frame_bounds(lo: Vec3, hi: Vec3, aspect: f32) -> (Camera, PointLight) {
     let center = (lo + hi) / 2.0;
     // A flat or point-like box still needs a distance to stand back.
@@ -35,12 +38,22 @@ pub fn frame_bounds(lo: Vec3, hi: Vec3, aspect: f32) -> (Camera, PointLight) {
     (camera, PointLight { position, intensity })
 }
 
+/// [`frame_bounds`], or an error naming `path` when the box is so large that the camera or light overflows.
+pub(crate) fn checked_frame(lo: Vec3, hi: Vec3, aspect: f32, path: &Path) -> Result<(Camera, PointLight)> {
+    let (camera, light) = frame_bounds(lo, hi, aspect);
+    let finite = camera.eye.is_finite() && light.position.is_finite() && light.intensity.is_finite();
+    if !finite || camera.focus_distance <= 0.0 {
+        return Err(Error::invalid(path, format!("cannot frame the bounding box {lo} .. {hi}: it is too large")));
+    }
+    Ok((camera, light))
+}
+
 /// The scene for a bare OBJ: its materials, a framing camera and light, 640x480 at 1 spp, default tree limits and
 /// a black background.
 pub(crate) fn scene_around(mesh: ObjMesh, path: &Path) -> Result<Scene> {
     let image = ImageSettings::default();
     let (lo, hi) = mesh.geometry.bounds().ok_or_else(|| Error::invalid(path, "the mesh has no triangles"))?;
-    let (camera, light) = frame_bounds(lo, hi, image.aspect());
+    let (camera, light) = checked_frame(lo, hi, image.aspect(), path)?;
     Ok(Scene {
         geometry: mesh.geometry,
         materials: mesh.materials,
