@@ -40,6 +40,11 @@ fn default_scene_parses_with_lights_and_materials() {
     assert!(scene.materials.iter().any(|m| matches!(m.material, Material::Mirror(_))));
     assert!(!scene.geometry.is_empty());
     assert!(scene.warnings.is_empty(), "{:?}", scene.warnings);
+    // Whitted's layout: both spheres in view, the glass one nearer the camera, the light above the floor.
+    let (glass, mirror) = (Vec3::new(-0.55, 1.0, -2.6), Vec3::new(0.9, 1.1, -5.0));
+    assert!(in_view(&scene, glass) && in_view(&scene, mirror));
+    assert!((glass - scene.camera.eye).length() < (mirror - scene.camera.eye).length());
+    assert!(scene.lights[0].position.y > 0.0);
     // The embedded copy is the file in scenes/.
     assert_eq!(scene, load_scene(&repo().join("scenes/whitted.toml")).unwrap());
 }
@@ -464,4 +469,15 @@ fn glass_and_metal_camera_rays_go_past_depth_ten() {
         depth += 1;
     }
     assert!(depth > 10, "only {depth} mirror bounces");
+}
+
+#[test]
+fn indented_lines_and_tab_separated_names_are_read_as_the_scan_reads_them() {
+    let dir = temp_dir("whitespace");
+    write(&dir, "m.mtl", "newmtl red\nKd 1 0 0\n");
+    let obj = "mtllib\tm.mtl\n  v 0 0 0\n\tv 1 0 0\nv 0 1 0\n  usemtl   red\n f 1 2 3\n";
+    let mesh = load_obj(&write(&dir, "w.obj", obj)).unwrap();
+    assert!(mesh.warnings.is_empty(), "{:?}", mesh.warnings);
+    assert_eq!(mesh.geometry.len(), 1);
+    assert_eq!(mesh.materials[mesh.geometry.material_of[0] as usize].name, "red");
 }

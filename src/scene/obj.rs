@@ -46,8 +46,7 @@ pub fn load_obj(path: &Path) -> Result<ObjMesh> {
         return Err(Error::invalid(path, "the mesh has no triangles (no face with three or more vertices)"));
     }
     let mut warnings = scan.warnings(path);
-    // `tobj` would read an `l` polyline of three or more points as a polygon face; Embree's reader ignores `l`.
-    let text = if scan.polylines > 0 { without_polylines(&text) } else { text };
+    let text = if scan.rewrite { normalized(&text) } else { text };
     let (models, tobj_materials) = run_tobj(path, &text, &mut warnings)?;
     let mesh = assemble(path, models, &tobj_materials, &mut warnings)?;
     if mesh.geometry.len() != scan.triangles {
@@ -69,6 +68,8 @@ struct Scan {
     polylines: usize,
     /// Each material name used by `usemtl`, with the first line using it, in file order.
     usemtl: Vec<(String, usize)>,
+    /// Whether `tobj` must be given [`normalized`] text.
+    rewrite: bool,
 }
 
 impl Scan {
@@ -122,19 +123,24 @@ fn scan(path: &Path, text: &str) -> Result<Scan> {
                 1 | 2 => scan.short_faces += 1,
                 n => scan.triangles += n - 2,
             },
-            Some("l") => scan.polylines += 1,
+            Some("l") => {
+                scan.polylines += 1;
+                scan.rewrite = true;
+            }
             Some(key @ ("usemtl" | "mtllib")) => {
-                // `tobj` takes the name after the first space, so a tab-separated name would reach it empty.
-                let name = line.trim_start().split_once(' ').map(|(_, n)| n.trim()).unwrap_or_default();
+                let rest = &line.trim_start()[key.len()..];
+                let name = rest.trim();
                 if name.is_empty() {
-                    return Err(at(format!("{key} needs a name, separated by a space")));
+                    return Err(at(format!("{key} needs a name")));
                 }
+                scan.rewrite |= !rest.starts_with(' ') || rest[1..].starts_with(char::is_whitespace);
                 if key == "usemtl" && seen_mtl.insert(name, ()).is_none() {
                     scan.usemtl.push((name.to_string(), i + 1));
                 }
             }
             _ => {}
         }
+        scan.rewrite |= line.starts_with(char::is_whitespace) && !line.trim().is_empty();
     }
     Ok(scan)
 }
@@ -211,11 +217,23 @@ fn check_index(text: &str, defined: usize, what: &str, word: &str) -> std::resul
     }
 }
 
-fn without_polylines(text: &str) -> String {
+/// The text as `tobj` reads it the way the scan did: `l` lines removed (`tobj` would read a polyline of three or
+/// more points as a polygon; Embree's reader ignores them), leading whitespace removed (`tobj` splits names off at
+/// the line's first space), and one space after `usemtl` and `mtllib` (`tobj` would see a tab-separated name as
+/// empty).
+fn normalized(text: &str) -> String {
     let mut out = String::with_capacity(text.len());
     for line in text.lines() {
-        if line.split_whitespace().next() != Some("l") {
-            out.push_str(line);
+        let line = line.trim_start();
+        let key = line.split_whitespace().next().unwrap_or_default();
+        match key {
+            "l" => {}
+            "usemtl" | "mtllib" => {
+                out.push_str(key);
+                out.push(' ');
+                out.push_str(line[key.len()..].trim());
+            }
+            _ => out.push_str(line),
         }
         out.push('\n');
     }
