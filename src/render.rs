@@ -26,13 +26,6 @@ use crate::stats::Stats;
 use crate::stream::{HitStream, Packet, RayStream, RayType};
 use crate::traverse;
 
-/// The deepest ray tree the renderer accepts.
-pub const MAX_TREE_DEPTH: u32 = 1000;
-/// The largest image side the renderer accepts, in pixels.
-pub const MAX_IMAGE_SIDE: u32 = 1 << 15;
-/// The most camera samples (pixels times samples per pixel) one render accepts.
-pub const MAX_CAMERA_SAMPLES: u64 = 1 << 32;
-
 /// How to render: the knobs that change speed but never the image.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderOptions {
@@ -89,23 +82,9 @@ pub struct Renderer {
 impl Renderer {
     /// Builds the BVH and shading tables for `scene`, after checking its settings.
     pub fn new(scene: &Scene) -> Result<Renderer> {
-        let ImageSettings { width, height, spp } = scene.image;
-        if width == 0 || height == 0 || width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE || spp == 0 {
-            return Err(Error::Setting(format!(
-                "image size {width}x{height} at {spp} spp is out of range (1 to {MAX_IMAGE_SIDE} per side, spp at least 1)"
-            )));
-        }
-        if u64::from(width) * u64::from(height) * u64::from(spp) > MAX_CAMERA_SAMPLES {
-            return Err(Error::Setting(format!(
-                "{width}x{height} at {spp} spp is more than {MAX_CAMERA_SAMPLES} samples"
-            )));
-        }
-        if scene.tree.max_depth > MAX_TREE_DEPTH || scene.tree.cutoff.is_nan() || scene.tree.cutoff < 0.0 {
-            return Err(Error::Setting(format!(
-                "max_depth {} (at most {MAX_TREE_DEPTH}) or cutoff {} (at least 0) out of range",
-                scene.tree.max_depth, scene.tree.cutoff
-            )));
-        }
+        scene.image.validate().map_err(Error::Setting)?;
+        scene.tree.validate().map_err(Error::Setting)?;
+        let ImageSettings { width, height, .. } = scene.image;
         let g = &scene.geometry;
         if g.material_of.len() != g.len() || g.material_of.iter().any(|&m| m as usize >= scene.materials.len()) {
             return Err(Error::Setting("a triangle names a material the scene does not have".into()));

@@ -1,0 +1,80 @@
+//! A user-defined assembly policy: sort each batch of secondary rays by direction octant, then cut packets that
+//! never mix octants. Every packet's rays then share their direction signs, which is what the packet kernel's
+//! interval-arithmetic culling test needs to apply.
+//!
+//! Run with `cargo run --release --example octant_policy`. It renders the default scene with this policy and with
+//! the built-in ray-type policy, checks that the images are identical, and prints the packet occupancy of each.
+
+use bumpalo::collections::Vec as BVec;
+use raystream::policy::{AssemblyPolicy, Policy};
+use raystream::render::{RenderOptions, Renderer};
+use raystream::stream::{Packet, RayStream, RayType};
+
+/// Groups rays by the signs of their direction components.
+struct OctantPolicy;
+
+fn octant(rays: &RayStream<'_>, i: usize) -> u8 {
+    u8::from(rays.dx[i].is_sign_negative())
+        | u8::from(rays.dy[i].is_sign_negative()) << 1
+        | u8::from(rays.dz[i].is_sign_negative()) << 2
+}
+
+impl AssemblyPolicy for OctantPolicy {
+    fn name(&self) -> &str {
+        "octant"
+    }
+
+    fn assemble(&self, rays: &mut RayStream<'_>, max_packet: usize, packets: &mut BVec<'_, Packet>) {
+        // A stable counting sort by octant keeps spawn order, and with it coherence, inside each octant.
+        let n = rays.len();
+        let mut starts = [0usize; 9];
+        for i in 0..n {
+            starts[octant(rays, i) as usize + 1] += 1;
+        }
+        for k in 1..9 {
+            starts[k] += starts[k - 1];
+        }
+        let group_ends: [usize; 8] = std::array::from_fn(|k| starts[k + 1]);
+        let mut sorted = RayStream::with_capacity_in(n, rays.ox.bump());
+        let mut slots: Vec<(usize, usize)> = (0..n).map(|i| (0, i)).collect();
+        for (i, slot) in slots.iter_mut().enumerate() {
+            let k = octant(rays, i) as usize;
+            *slot = (starts[k], i);
+            starts[k] += 1;
+        }
+        slots.sort_unstable();
+        for &(_, i) in &slots {
+            sorted.push(rays.get(i));
+        }
+        for i in 0..n {
+            rays.set(i, sorted.get(i));
+        }
+        let mut group_start = 0;
+        for end in group_ends {
+            for start in (group_start..end).step_by(max_packet.max(1)) {
+                packets.push(Packet { start: start as u32, len: (end - start).min(max_packet) as u32 });
+            }
+            group_start = end;
+        }
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    let mut scene = raystream::scene::default_scene();
+    scene.image.width = 320;
+    scene.image.height = 240;
+    let renderer = Renderer::new(&scene)?;
+    let options = RenderOptions::default();
+    let ours = renderer.render(&OctantPolicy, &options)?;
+    let reference = renderer.render(&Policy::RayType, &options)?;
+    assert_eq!(ours.image, reference.image, "a policy changes grouping, never the image");
+    for (name, out) in [(OctantPolicy.name(), &ours), (Policy::RayType.name(), &reference)] {
+        let by_type = out.stats.by_type();
+        let occupancy: Vec<String> = [RayType::Shadow, RayType::Reflection, RayType::Refraction]
+            .iter()
+            .map(|&k| format!("{} {:.1}", k.name(), by_type[k.index()].rays_per_packet()))
+            .collect();
+        println!("{name:>8}: {:.3} s, rays per packet: {}", out.elapsed.as_secs_f64(), occupancy.join(", "));
+    }
+    Ok(())
+}
