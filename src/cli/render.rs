@@ -4,7 +4,6 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use raystream::generate::PacketShape;
 use raystream::output::{write_image, ImageFormat};
@@ -84,8 +83,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
-    write_image(&args.output, output.image.width, output.image.height, &output.image.rgb)
-        .with_context(|| "the image was not written".to_string())?;
+    write_image(&args.output, output.image.width, output.image.height, &output.image.rgb)?;
     if !args.quiet {
         print_summary(&args, &scene, load_time, &renderer, &output);
     }
