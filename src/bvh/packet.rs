@@ -1,0 +1,339 @@
+//! Packet kernels after Wald, Boulos & Shirley, "Ray tracing deformable scenes using dynamic bounding volume
+//! hierarchies" (TOG 26(1), 2007).
+//!
+//! A packet walks the tree as one. At each node it looks for its *first active ray*, the first ray (from the one
+//! the parent passed down) whose box test succeeds:
+//!
+//! 1. *first-hit test*: if the current first active ray hits the box, descend at once;
+//! 2. *interval-arithmetic test*: otherwise, if every ray's direction has the same sign per axis, bound the whole
+//!    packet's entry and exit distances with intervals over its origins and reciprocal directions, and cull the
+//!    node if even those bounds miss;
+//! 3. otherwise test the following rays one by one; the first that hits becomes the new first active ray, and the
+//!    node is culled if none does.
+//!
+//! Rays before the first active one are known to miss the node and so its whole subtree; the stack carries the
+//! index with each node. Leaves test every ray from the first active one on. Children are visited in the order the
+//! first active ray's direction sign on the split axis gives.
+//!
+//! Per-ray data live in fixed arrays on the stack; there is one monomorphisation per capacity (16, 64, 256) so a
+//! small packet does not pay for setting up 256 lanes.
+
+use super::aabb::slab;
+use super::node::Node;
+use super::triangle::{better, RayPre, TriTest};
+use super::{Bvh, TraversalCounters, MAX_DEPTH};
+use crate::ray::{Hit, PacketRays, MAX_PACKET};
+
+/// Relative padding of the interval-arithmetic bounds, far above the few roundings they carry, so the test never
+/// culls a node some ray's own slab test would keep.
+const IA_PAD: f32 = 1.0 / 1_048_576.0;
+
+/// Bounds of a packet for the interval-arithmetic test: per axis the origins (as the slab test sees them) and
+/// reciprocal directions, plus the widest culling interval.
+struct PacketBounds {
+    neg: [bool; 3],
+    near_lo: [f32; 3],
+    near_hi: [f32; 3],
+    far_lo: [f32; 3],
+    far_hi: [f32; 3],
+    rcp_lo: [f32; 3],
+    rcp_hi: [f32; 3],
+    lo: f32,
+    hi: f32,
+}
+
+impl PacketBounds {
+    /// The packet's bounds, or `None` when the test would not be valid: directions of mixed sign on some axis
+    /// (the reciprocal interval would contain infinity), or any infinite or NaN value.
+    fn new(pre: &[RayPre]) -> Option<PacketBounds> {
+        let first = pre.first()?;
+        let mut b = PacketBounds {
+            neg: first.neg,
+            near_lo: first.org_near,
+            near_hi: first.org_near,
+            far_lo: first.org_far,
+            far_hi: first.org_far,
+            rcp_lo: first.rcp,
+            rcp_hi: first.rcp,
+            lo: first.cull_lo,
+            hi: first.cull_hi,
+        };
+        let mut finite = true;
+        for r in pre {
+            for a in 0..3 {
+                if r.neg[a] != b.neg[a] {
+                    return None;
+                }
+                finite &= r.rcp[a].is_finite() && r.org_near[a].is_finite() && r.org_far[a].is_finite();
+                b.near_lo[a] = b.near_lo[a].min(r.org_near[a]);
+                b.near_hi[a] = b.near_hi[a].max(r.org_near[a]);
+                b.far_lo[a] = b.far_lo[a].min(r.org_far[a]);
+                b.far_hi[a] = b.far_hi[a].max(r.org_far[a]);
+                b.rcp_lo[a] = b.rcp_lo[a].min(r.rcp[a]);
+                b.rcp_hi[a] = b.rcp_hi[a].max(r.rcp[a]);
+            }
+            finite &= !r.cull_lo.is_nan() && !r.cull_hi.is_nan();
+            b.lo = b.lo.min(r.cull_lo);
+            b.hi = b.hi.max(r.cull_hi);
+        }
+        finite.then_some(b)
+    }
+
+    /// True when no ray of the packet can hit `n`'s box: the lower bound of every ray's entry exceeds the upper
+    /// bound of every ray's exit.
+    #[inline]
+    fn misses(&self, n: &Node) -> bool {
+        let mut entry = self.lo;
+        let mut exit = self.hi;
+        for a in 0..3 {
+            let (near, far) = if self.neg[a] { (n.max[a], n.min[a]) } else { (n.min[a], n.max[a]) };
+            let (rl, rh) = (self.rcp_lo[a], self.rcp_hi[a]);
+            // Interval products: the extremes of x * r over x in [x0, x1], r in [rl, rh] are at the corners.
+            let (x0, x1) = (near - self.near_hi[a], near - self.near_lo[a]);
+            entry = entry.max((x0 * rl).min(x0 * rh).min(x1 * rl).min(x1 * rh));
+            let (y0, y1) = (far - self.far_hi[a], far - self.far_lo[a]);
+            exit = exit.min((y0 * rl).max(y0 * rh).max(y1 * rl).max(y1 * rh));
+        }
+        entry - entry.abs() * IA_PAD > exit + exit.abs() * IA_PAD
+    }
+}
+
+/// Node stack entries: node index and the first active ray.
+type Stack = [(u32, u32); MAX_DEPTH + 2];
+
+/// Finds the first active ray for node `n` from `fa` on (the three tests of the module docs), skipping rays
+/// `skip` says are finished.
+#[inline(always)]
+fn first_active<const COUNT: bool>(
+    pre: &[RayPre],
+    fa: usize,
+    n: &Node,
+    bounds: Option<&PacketBounds>,
+    skip: impl Fn(usize) -> bool,
+    c: &mut TraversalCounters,
+) -> Option<usize> {
+    if COUNT {
+        c.box_tests += 1;
+    }
+    if slab(&pre[fa], n).0 {
+        return Some(fa);
+    }
+    if let Some(b) = bounds {
+        if b.misses(n) {
+            return None;
+        }
+    }
+    for (i, r) in pre.iter().enumerate().skip(fa + 1) {
+        if skip(i) {
+            continue;
+        }
+        if COUNT {
+            c.box_tests += 1;
+        }
+        if slab(r, n).0 {
+            return Some(i);
+        }
+    }
+    None
+}
+
+pub(crate) fn intersect<T: TriTest, const COUNT: bool>(
+    bvh: &Bvh,
+    rays: PacketRays,
+    t: &mut [f32],
+    prim: &mut [u32],
+    c: &mut TraversalCounters,
+) {
+    let n = rays.len();
+    check_lengths(&rays, &[t.len(), prim.len()]);
+    let mut start = 0;
+    while start < n {
+        let end = (start + MAX_PACKET).min(n);
+        let sub = slice(&rays, start, end);
+        let (ts, ps) = (&mut t[start..end], &mut prim[start..end]);
+        match end - start {
+            1..=16 => intersect_packet::<T, COUNT, 16>(bvh, sub, ts, ps, c),
+            17..=64 => intersect_packet::<T, COUNT, 64>(bvh, sub, ts, ps, c),
+            _ => intersect_packet::<T, COUNT, MAX_PACKET>(bvh, sub, ts, ps, c),
+        }
+        start = end;
+    }
+}
+
+fn intersect_packet<T: TriTest, const COUNT: bool, const CAP: usize>(
+    bvh: &Bvh,
+    rays: PacketRays,
+    t_out: &mut [f32],
+    prim_out: &mut [u32],
+    c: &mut TraversalCounters,
+) {
+    let n = rays.len().min(CAP);
+    let mut best_t = [f32::INFINITY; CAP];
+    let mut best_p = [Hit::MISS; CAP];
+    if !bvh.tris.is_empty() {
+        let mut pre = [RayPre::UNUSED; CAP];
+        for (i, p) in pre.iter_mut().enumerate().take(n) {
+            *p = RayPre::new(&rays.ray(i), bvh.scale);
+        }
+        let pre = &mut pre[..n];
+        let bounds = PacketBounds::new(pre);
+        let mut stack: Stack = [(0, 0); MAX_DEPTH + 2];
+        let mut sp = 1;
+        while sp > 0 {
+            sp -= 1;
+            let (node, fa) = stack[sp];
+            let nd = bvh.node(node);
+            if COUNT {
+                c.packet_nodes += 1;
+            }
+            let Some(fa) = first_active::<COUNT>(pre, fa as usize, nd, bounds.as_ref(), |_| false, c) else {
+                continue;
+            };
+            if nd.is_leaf() {
+                let first = nd.index as usize;
+                let leaf = bvh.tris.get(first..first + nd.count() as usize).unwrap_or(&[]);
+                if COUNT {
+                    c.prim_tests += (leaf.len() * (n - fa)) as u64;
+                }
+                for i in fa..n {
+                    let r = &mut pre[i];
+                    for tri in leaf {
+                        if let Some(t) = T::intersect(r, tri) {
+                            if better(t, tri.id, best_t[i], best_p[i]) {
+                                best_t[i] = t;
+                                best_p[i] = tri.id;
+                                r.cull_hi = r.widen(t);
+                            }
+                        }
+                    }
+                }
+            } else {
+                let first_child = nd.index;
+                let (near, far) = if pre[fa].neg[nd.axis()] {
+                    (first_child + 1, first_child)
+                } else {
+                    (first_child, first_child + 1)
+                };
+                stack[sp] = (far, fa as u32);
+                stack[sp + 1] = (near, fa as u32);
+                sp += 2;
+            }
+        }
+    }
+    t_out.copy_from_slice(&best_t[..n]);
+    prim_out.copy_from_slice(&best_p[..n]);
+}
+
+pub(crate) fn occluded<T: TriTest, const COUNT: bool>(
+    bvh: &Bvh,
+    rays: PacketRays,
+    occluded: &mut [bool],
+    c: &mut TraversalCounters,
+) {
+    let n = rays.len();
+    check_lengths(&rays, &[occluded.len()]);
+    let mut start = 0;
+    while start < n {
+        let end = (start + MAX_PACKET).min(n);
+        let sub = slice(&rays, start, end);
+        let out = &mut occluded[start..end];
+        match end - start {
+            1..=16 => occluded_packet::<T, COUNT, 16>(bvh, sub, out, c),
+            17..=64 => occluded_packet::<T, COUNT, 64>(bvh, sub, out, c),
+            _ => occluded_packet::<T, COUNT, MAX_PACKET>(bvh, sub, out, c),
+        }
+        start = end;
+    }
+}
+
+fn occluded_packet<T: TriTest, const COUNT: bool, const CAP: usize>(
+    bvh: &Bvh,
+    rays: PacketRays,
+    out: &mut [bool],
+    c: &mut TraversalCounters,
+) {
+    let n = rays.len().min(CAP);
+    let mut done = [false; CAP];
+    if !bvh.tris.is_empty() {
+        let mut pre = [RayPre::UNUSED; CAP];
+        for (i, p) in pre.iter_mut().enumerate().take(n) {
+            *p = RayPre::new(&rays.ray(i), bvh.scale);
+        }
+        let pre = &pre[..n];
+        let bounds = PacketBounds::new(pre);
+        let mut remaining = n;
+        let mut stack: Stack = [(0, 0); MAX_DEPTH + 2];
+        let mut sp = 1;
+        'traverse: while sp > 0 {
+            sp -= 1;
+            let (node, fa) = stack[sp];
+            // Occluded rays are finished: skip them before the first-hit test.
+            let Some(fa) = (fa as usize..n).find(|&i| !done[i]) else {
+                continue;
+            };
+            let nd = bvh.node(node);
+            if COUNT {
+                c.packet_nodes += 1;
+            }
+            let Some(fa) = first_active::<COUNT>(pre, fa, nd, bounds.as_ref(), |i| done[i], c) else {
+                continue;
+            };
+            if nd.is_leaf() {
+                let first = nd.index as usize;
+                let leaf = bvh.tris.get(first..first + nd.count() as usize).unwrap_or(&[]);
+                for i in fa..n {
+                    if done[i] {
+                        continue;
+                    }
+                    for tri in leaf {
+                        if COUNT {
+                            c.prim_tests += 1;
+                        }
+                        if T::intersect(&pre[i], tri).is_some() {
+                            done[i] = true;
+                            remaining -= 1;
+                            if remaining == 0 {
+                                break 'traverse;
+                            }
+                            break;
+                        }
+                    }
+                }
+            } else {
+                let first_child = nd.index;
+                let (near, far) = if pre[fa].neg[nd.axis()] {
+                    (first_child + 1, first_child)
+                } else {
+                    (first_child, first_child + 1)
+                };
+                stack[sp] = (far, fa as u32);
+                stack[sp + 1] = (near, fa as u32);
+                sp += 2;
+            }
+        }
+    }
+    out.copy_from_slice(&done[..n]);
+}
+
+/// The packet's contract: every slice has one length.
+fn check_lengths(rays: &PacketRays, outputs: &[usize]) {
+    let n = rays.len();
+    let ins = [rays.oy.len(), rays.oz.len(), rays.dx.len(), rays.dy.len(), rays.dz.len(), rays.tnear.len()];
+    assert!(
+        ins.iter().chain(std::iter::once(&rays.tfar.len())).chain(outputs).all(|&l| l == n),
+        "packet slices differ in length"
+    );
+}
+
+fn slice<'a>(r: &PacketRays<'a>, s: usize, e: usize) -> PacketRays<'a> {
+    PacketRays {
+        ox: &r.ox[s..e],
+        oy: &r.oy[s..e],
+        oz: &r.oz[s..e],
+        dx: &r.dx[s..e],
+        dy: &r.dy[s..e],
+        dz: &r.dz[s..e],
+        tnear: &r.tnear[s..e],
+        tfar: &r.tfar[s..e],
+    }
+}

@@ -1,0 +1,280 @@
+//! Ray/triangle tests and the per-ray data they (and the slab test) precompute.
+//!
+//! Every kernel (single ray, packet, brute force in the tests) calls the same pure function of the ray's
+//! precomputed data and one triangle, so a given (ray, triangle) pair gives the same answer bit for bit whichever
+//! kernel asks. The only traversal state a test sees is nothing at all: candidates are accepted against the ray's
+//! own fixed `[tnear, tfar]`, and the closest one is then chosen by [`better`], a total order.
+
+use crate::ray::Ray;
+
+/// A triangle as the BVH stores it, in leaf order, with its index in the caller's triangle list.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Tri {
+    /// Corners.
+    pub(crate) v: [[f32; 3]; 3],
+    /// Index in the caller's list: what hits report.
+    pub(crate) id: u32,
+}
+
+impl Tri {
+    #[inline(always)]
+    pub(crate) fn new(t: &[glam::Vec3; 3], id: u32) -> Tri {
+        Tri { v: [t[0].to_array(), t[1].to_array(), t[2].to_array()], id }
+    }
+}
+
+/// Relative widening of the culling interval (see [`RayPre::new`]).
+const CULL_REL: f32 = 1.0 / 65536.0;
+/// Spatial widening of boxes and of the culling interval, as a fraction of the largest coordinate magnitude of the
+/// scene and the ray's origin: about 64 ulps, four times the triangle test's worst-case error (see
+/// [`RayPre::new`]).
+const SLACK_REL: f32 = 1.0 / 262144.0;
+
+/// Per-ray data precomputed once per traversal: reciprocal direction and slab origins for the box test, the
+/// watertight test's axis permutation and shear, and the culling interval.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct RayPre {
+    pub(crate) org: [f32; 3],
+    pub(crate) dir: [f32; 3],
+    /// `1 / dir`, `±inf` for a `±0.0` component (the sign of the zero picks the sign of the infinity).
+    pub(crate) rcp: [f32; 3],
+    /// Origins the slab test measures entry and exit planes from: the origin moved by the spatial slack so that
+    /// every box is seen enlarged by it (see [`RayPre::new`]).
+    pub(crate) org_near: [f32; 3],
+    pub(crate) org_far: [f32; 3],
+    /// Per axis: the direction's sign bit is set, so the ray enters a slab through its `max` plane.
+    pub(crate) neg: [bool; 3],
+    /// The ray's interval: what triangle hits are accepted against. Fixed for the whole traversal.
+    pub(crate) tnear: f32,
+    pub(crate) tfar: f32,
+    /// Lower end of the interval boxes are tested against: `tnear` widened.
+    pub(crate) cull_lo: f32,
+    /// Upper end of the interval boxes are tested against: the current best `t` (or `tfar`) widened.
+    pub(crate) cull_hi: f32,
+    /// Absolute widening in `t` units.
+    pub(crate) slack: f32,
+    /// Watertight test: the axis of the largest `|dir|` component and the two others, swapped when
+    /// `dir[kz] < 0` so the winding is preserved.
+    pub(crate) kx: usize,
+    pub(crate) ky: usize,
+    pub(crate) kz: usize,
+    /// Watertight test: the shear taking the direction to `(0, 0, 1)`.
+    pub(crate) sx: f32,
+    pub(crate) sy: f32,
+    pub(crate) sz: f32,
+}
+
+impl RayPre {
+    /// Placeholder for unused packet lanes.
+    pub(crate) const UNUSED: RayPre = RayPre {
+        org: [0.0; 3],
+        dir: [0.0; 3],
+        rcp: [0.0; 3],
+        org_near: [0.0; 3],
+        org_far: [0.0; 3],
+        neg: [false; 3],
+        tnear: 0.0,
+        tfar: 0.0,
+        cull_lo: 0.0,
+        cull_hi: 0.0,
+        slack: 0.0,
+        kx: 0,
+        ky: 1,
+        kz: 2,
+        sx: 0.0,
+        sy: 0.0,
+        sz: 0.0,
+    };
+
+    /// Precomputes `ray` for a BVH whose coordinates are at most `scale` in magnitude.
+    ///
+    /// Why the widening: the triangle test accepts a hit when the ray passes inside the triangle *as rounded*,
+    /// i.e. within a few ulps of `D = scale + |origin|` of the true triangle (the ray-space coordinates are
+    /// differences of numbers of magnitude `D`), and its `t` is off by as much divided by `|dir[kz]|`. A slab test,
+    /// however conservative, decides on the true ray. So a ray grazing a box face, or hitting a triangle on the
+    /// face at a near-tie, could have its box culled in one traversal order and kept in another, and the kernels
+    /// would disagree with each other and with brute force. Seeing every box enlarged by `SLACK_REL * D` and the
+    /// interval `[tnear, best]` widened by the matching `t` slack (plus a relative bit for the slab test's own
+    /// rounding) makes culling conservative with respect to the rounded triangle test. It costs nothing per box:
+    /// the enlargement is folded into the two slab origins.
+    #[inline(always)]
+    pub(crate) fn new(ray: &Ray, scale: f32) -> RayPre {
+        let org = ray.origin.to_array();
+        let dir = ray.direction.to_array();
+        let rcp = [1.0 / dir[0], 1.0 / dir[1], 1.0 / dir[2]];
+        let neg = [dir[0].is_sign_negative(), dir[1].is_sign_negative(), dir[2].is_sign_negative()];
+        let ad = [dir[0].abs(), dir[1].abs(), dir[2].abs()];
+        // A NaN component never wins a comparison, so kz is always in range whatever the direction holds.
+        let kz = if ad[0] >= ad[1] && ad[0] >= ad[2] {
+            0
+        } else if ad[1] >= ad[2] {
+            1
+        } else {
+            2
+        };
+        let mut kx = if kz == 2 { 0 } else { kz + 1 };
+        let mut ky = if kx == 2 { 0 } else { kx + 1 };
+        if dir[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        let sz = 1.0 / dir[kz];
+        let omax = org[0].abs().max(org[1].abs()).max(org[2].abs());
+        let spatial = (scale + omax) * SLACK_REL;
+        let slack = spatial * sz.abs();
+        // Entering a slab through a plane moved outward by `spatial` is measuring from an origin moved inward.
+        let shift = |a: usize| if neg[a] { -spatial } else { spatial };
+        let org_near = [org[0] + shift(0), org[1] + shift(1), org[2] + shift(2)];
+        let org_far = [org[0] - shift(0), org[1] - shift(1), org[2] - shift(2)];
+        let mut pre = RayPre {
+            org,
+            dir,
+            rcp,
+            org_near,
+            org_far,
+            neg,
+            tnear: ray.tnear,
+            tfar: ray.tfar,
+            cull_lo: ray.tnear - ray.tnear.abs() * CULL_REL - slack,
+            cull_hi: 0.0,
+            slack,
+            kx,
+            ky,
+            kz,
+            sx: dir[kx] * sz,
+            sy: dir[ky] * sz,
+            sz,
+        };
+        pre.cull_hi = pre.widen(ray.tfar);
+        pre
+    }
+
+    /// The culling bound for a best distance `t`: boxes entered later than this cannot hold a better hit.
+    #[inline(always)]
+    pub(crate) fn widen(&self, t: f32) -> f32 {
+        t + t.abs() * CULL_REL + self.slack
+    }
+}
+
+/// A ray/triangle test: a pure function of the precomputed ray and the triangle, so every kernel agrees.
+pub(crate) trait TriTest {
+    /// The hit distance, if the ray hits the triangle within its fixed `[tnear, tfar]`. Never `-0.0`.
+    fn intersect(ray: &RayPre, tri: &Tri) -> Option<f32>;
+}
+
+/// True when candidate `(t, prim)` beats the current best `(best_t, best_prim)`: the tie rule every kernel uses.
+#[inline(always)]
+pub(crate) fn better(t: f32, prim: u32, best_t: f32, best_prim: u32) -> bool {
+    t < best_t || (t == best_t && prim < best_prim)
+}
+
+/// Woop, Benthin & Wald, "Watertight Ray/Triangle Intersection" (JCGT 2(1), 2013).
+pub(crate) struct Watertight;
+
+impl TriTest for Watertight {
+    #[inline(always)]
+    fn intersect(r: &RayPre, tri: &Tri) -> Option<f32> {
+        let (kx, ky, kz) = (r.kx, r.ky, r.kz);
+        let o = r.org;
+        let a = [tri.v[0][0] - o[0], tri.v[0][1] - o[1], tri.v[0][2] - o[2]];
+        let b = [tri.v[1][0] - o[0], tri.v[1][1] - o[1], tri.v[1][2] - o[2]];
+        let c = [tri.v[2][0] - o[0], tri.v[2][1] - o[1], tri.v[2][2] - o[2]];
+        // Shear and scale into ray space, where the ray is the +z axis from the origin.
+        let ax = a[kx] - r.sx * a[kz];
+        let ay = a[ky] - r.sy * a[kz];
+        let bx = b[kx] - r.sx * b[kz];
+        let by = b[ky] - r.sy * b[kz];
+        let cx = c[kx] - r.sx * c[kz];
+        let cy = c[ky] - r.sy * c[kz];
+        let mut u = cx * by - cy * bx;
+        let mut v = ax * cy - ay * cx;
+        let mut w = bx * ay - by * ax;
+        // An edge function of exactly zero may be a rounding artefact on an edge shared by two triangles; the
+        // double-precision products of these floats are exact, so the sign decided there is the true one and
+        // neither neighbour lets the ray through the crack.
+        if u == 0.0 || v == 0.0 || w == 0.0 {
+            let (ax, ay, bx, by, cx, cy) = (ax as f64, ay as f64, bx as f64, by as f64, cx as f64, cy as f64);
+            u = (cx * by - cy * bx) as f32;
+            v = (ax * cy - ay * cx) as f32;
+            w = (bx * ay - by * ax) as f32;
+        }
+        // Both windings are hits; only mixed signs mean the ray passes outside. A NaN passes this check but then
+        // fails the final interval test, so NaN rays never hit.
+        if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+            return None;
+        }
+        let det = u + v + w;
+        if det == 0.0 {
+            return None;
+        }
+        let az = r.sz * a[kz];
+        let bz = r.sz * b[kz];
+        let cz = r.sz * c[kz];
+        let t_scaled = u * az + v * bz + w * cz;
+        // Compare the scaled distance against the scaled interval before paying for the division; the sign of det
+        // is folded in so one comparison pair serves both windings.
+        let sign = det.to_bits() & 0x8000_0000;
+        let ts = f32::from_bits(t_scaled.to_bits() ^ sign);
+        let adet = det.abs();
+        if ts < r.tnear * adet || ts > r.tfar * adet {
+            return None;
+        }
+        // Adding +0.0 turns a -0.0 into +0.0, so equal distances are equal bits.
+        let t = t_scaled / det + 0.0;
+        if t >= r.tnear && t <= r.tfar {
+            Some(t)
+        } else {
+            None
+        }
+    }
+}
+
+/// Möller & Trumbore, "Fast, Minimum Storage Ray/Triangle Intersection" (JGT 1997). Not watertight: rays through
+/// shared edges can slip between neighbours. Kept as the classic baseline to compare cost and accuracy against.
+pub(crate) struct MollerTrumbore;
+
+#[inline(always)]
+fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+#[inline(always)]
+fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
+#[inline(always)]
+fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+impl TriTest for MollerTrumbore {
+    #[inline(always)]
+    fn intersect(r: &RayPre, tri: &Tri) -> Option<f32> {
+        let e1 = sub(tri.v[1], tri.v[0]);
+        let e2 = sub(tri.v[2], tri.v[0]);
+        let p = cross(r.dir, e2);
+        let det = dot(e1, p);
+        if det == 0.0 {
+            return None;
+        }
+        let inv = 1.0 / det;
+        let s = sub(r.org, tri.v[0]);
+        let u = dot(s, p) * inv;
+        // Written as negated acceptance so a NaN rejects.
+        if !(0.0..=1.0).contains(&u) {
+            return None;
+        }
+        let q = cross(s, e1);
+        let v = dot(r.dir, q) * inv;
+        if !(v >= 0.0 && u + v <= 1.0) {
+            return None;
+        }
+        let t = dot(e2, q) * inv + 0.0;
+        if t >= r.tnear && t <= r.tfar {
+            Some(t)
+        } else {
+            None
+        }
+    }
+}
