@@ -7,5 +7,6 @@ pub mod error;
 pub mod output;
 pub mod ray;
 pub mod scene;
+pub mod trace;
 
 pub use error::{Error, Result};

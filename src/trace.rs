@@ -1,0 +1,195 @@
+//! Tracing a caller's ray stream: read rays from a file, trace them through a [`Bvh`] with either kernel on a
+//! pool of threads, write the answers.
+//!
+//! File formats (all little-endian, no header):
+//!
+//! - rays: 8 `f32` per ray, `ox oy oz dx dy dz tnear tfar` (32 bytes);
+//! - hits: per ray an `f32` distance (`+inf` on a miss) then a `u32` triangle index (`0xFFFFFFFF` on a miss);
+//! - occlusion: one byte per ray, 1 when occluded.
+
+use crate::bvh::Bvh;
+use crate::ray::{Hit, PacketRays, Ray, MAX_PACKET};
+use crate::{Error, Result};
+use glam::Vec3;
+use rayon::prelude::*;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Which traversal kernel traces the stream.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Kernel {
+    /// One ray at a time ([`Bvh::intersect`], [`Bvh::occluded`]).
+    #[default]
+    Single,
+    /// Consecutive rays in packets ([`Bvh::intersect_packet`], [`Bvh::occluded_packet`]).
+    Packet,
+}
+
+/// The packet size used when none is given: 4x4 pixels.
+pub const DEFAULT_PACKET: usize = 16;
+
+/// Bytes per ray in a ray file.
+const RAY_BYTES: usize = 32;
+
+/// Rays handed to one task: large enough to amortise scheduling, small enough to balance two threads.
+const CHUNK: usize = 4096;
+
+/// Reads a ray file. Values are taken as they are (NaN included: the kernels answer a miss for NaN rays).
+pub fn read_rays(path: impl AsRef<Path>) -> Result<Vec<Ray>> {
+    let path = path.as_ref();
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    if bytes.len() % RAY_BYTES != 0 {
+        return Err(Error::invalid(
+            path,
+            format!("{} bytes is not a whole number of rays ({RAY_BYTES} bytes each)", bytes.len()),
+        ));
+    }
+    let f = |b: &[u8], i: usize| f32::from_le_bytes([b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3]]);
+    Ok(bytes
+        .chunks_exact(RAY_BYTES)
+        .map(|b| Ray {
+            origin: Vec3::new(f(b, 0), f(b, 1), f(b, 2)),
+            direction: Vec3::new(f(b, 3), f(b, 4), f(b, 5)),
+            tnear: f(b, 6),
+            tfar: f(b, 7),
+        })
+        .collect())
+}
+
+/// Writes hits in the hits format, through a temporary file renamed into place, so a failed write never leaves a
+/// partial file under `path`.
+pub fn write_hits(path: impl AsRef<Path>, hits: &[Hit]) -> Result<()> {
+    let mut bytes = Vec::with_capacity(hits.len() * 8);
+    for h in hits {
+        bytes.extend_from_slice(&h.t.to_le_bytes());
+        bytes.extend_from_slice(&h.prim.to_le_bytes());
+    }
+    write_atomically(path.as_ref(), &bytes)
+}
+
+/// Writes occlusion answers, one byte per ray, through a temporary file as [`write_hits`] does.
+pub fn write_occluded(path: impl AsRef<Path>, occluded: &[bool]) -> Result<()> {
+    let bytes: Vec<u8> = occluded.iter().map(|&o| o as u8).collect();
+    write_atomically(path.as_ref(), &bytes)
+}
+
+fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    let name = path.file_name().ok_or_else(|| Error::invalid(path, "not a file name"))?;
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(name);
+    tmp_name.push(format!(".{}.tmp", std::process::id()));
+    let tmp: PathBuf = path.with_file_name(tmp_name);
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    written.map_err(|e| {
+        // Best effort: the temporary file may not even exist.
+        let _ = std::fs::remove_file(&tmp);
+        Error::io(path, e)
+    })
+}
+
+fn pool(threads: usize) -> Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::Setting(format!("cannot start {threads} threads: {e}")))
+}
+
+fn check_packet(packet: usize) -> Result<()> {
+    if (1..=MAX_PACKET).contains(&packet) {
+        Ok(())
+    } else {
+        Err(Error::Setting(format!("packet size {packet} is outside 1..={MAX_PACKET}")))
+    }
+}
+
+/// A chunk's rays as structure of arrays, in stack buffers sized for the largest packet.
+struct PacketBuf {
+    v: [[f32; MAX_PACKET]; 8],
+    n: usize,
+}
+
+impl PacketBuf {
+    fn new(rays: &[Ray]) -> PacketBuf {
+        let mut b = PacketBuf { v: [[0.0; MAX_PACKET]; 8], n: rays.len().min(MAX_PACKET) };
+        for (i, r) in rays.iter().take(b.n).enumerate() {
+            let vals = [r.origin.x, r.origin.y, r.origin.z, r.direction.x, r.direction.y, r.direction.z, r.tnear, r.tfar];
+            for (k, x) in vals.into_iter().enumerate() {
+                b.v[k][i] = x;
+            }
+        }
+        b
+    }
+
+    fn rays(&self) -> PacketRays<'_> {
+        let n = self.n;
+        let v = &self.v;
+        PacketRays {
+            ox: &v[0][..n],
+            oy: &v[1][..n],
+            oz: &v[2][..n],
+            dx: &v[3][..n],
+            dy: &v[4][..n],
+            dz: &v[5][..n],
+            tnear: &v[6][..n],
+            tfar: &v[7][..n],
+        }
+    }
+}
+
+/// Closest hits of `rays`, in order, traced with `kernel` on `threads` threads (0: one per core). The packet
+/// kernel takes consecutive rays in packets of `packet` (1 to [`MAX_PACKET`]). The answers are the same bit for
+/// bit whatever the kernel, packet size and thread count.
+pub fn trace_closest(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, threads: usize) -> Result<Vec<Hit>> {
+    check_packet(packet)?;
+    let mut hits = vec![Hit::NONE; rays.len()];
+    // A multiple of the packet size, so no packet straddles two chunks.
+    let chunk = CHUNK.div_ceil(packet) * packet;
+    pool(threads)?.install(|| {
+        hits.par_chunks_mut(chunk).zip(rays.par_chunks(chunk)).for_each(|(out, rays)| match kernel {
+            Kernel::Single => {
+                for (h, r) in out.iter_mut().zip(rays) {
+                    *h = bvh.intersect(r);
+                }
+            }
+            Kernel::Packet => {
+                let (mut t, mut p) = ([0.0f32; MAX_PACKET], [0u32; MAX_PACKET]);
+                for (out, rays) in out.chunks_mut(packet).zip(rays.chunks(packet)) {
+                    let n = rays.len();
+                    let buf = PacketBuf::new(rays);
+                    bvh.intersect_packet(buf.rays(), &mut t[..n], &mut p[..n]);
+                    for (i, h) in out.iter_mut().enumerate() {
+                        *h = Hit { t: t[i], prim: p[i] };
+                    }
+                }
+            }
+        })
+    });
+    Ok(hits)
+}
+
+/// Occlusion of `rays` within their intervals, in order; kernels, packets and threads as for [`trace_closest`].
+pub fn trace_occluded(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, threads: usize) -> Result<Vec<bool>> {
+    check_packet(packet)?;
+    let mut occluded = vec![false; rays.len()];
+    let chunk = CHUNK.div_ceil(packet) * packet;
+    pool(threads)?.install(|| {
+        occluded.par_chunks_mut(chunk).zip(rays.par_chunks(chunk)).for_each(|(out, rays)| match kernel {
+            Kernel::Single => {
+                for (o, r) in out.iter_mut().zip(rays) {
+                    *o = bvh.occluded(r);
+                }
+            }
+            Kernel::Packet => {
+                for (out, rays) in out.chunks_mut(packet).zip(rays.chunks(packet)) {
+                    bvh.occluded_packet(PacketBuf::new(rays).rays(), out);
+                }
+            }
+        })
+    });
+    Ok(occluded)
+}
