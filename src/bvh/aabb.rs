@@ -2,7 +2,7 @@
 
 use super::node::Node;
 use super::triangle::RayPre;
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 
 /// A box during the build. Empty boxes have `min = +inf`, `max = -inf`, so growing them needs no special case.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -54,6 +54,7 @@ const fn gamma(n: f32) -> f32 {
 const EXIT_PAD: f32 = 1.0 + 2.0 * gamma(3.0);
 
 /// `max(acc, x)` that ignores a NaN `x`. Compiles to one `maxss`.
+#[cfg(test)]
 #[inline(always)]
 fn max_ignoring_nan(acc: f32, x: f32) -> f32 {
     if x > acc {
@@ -64,6 +65,7 @@ fn max_ignoring_nan(acc: f32, x: f32) -> f32 {
 }
 
 /// `min(acc, x)` that ignores a NaN `x`. Compiles to one `minss`.
+#[cfg(test)]
 #[inline(always)]
 fn min_ignoring_nan(acc: f32, x: f32) -> f32 {
     if x < acc {
@@ -87,6 +89,22 @@ fn min_ignoring_nan(acc: f32, x: f32) -> f32 {
 /// in the ray's own interval, on the other hand, makes the entry NaN and the box is missed: NaN rays hit nothing.
 #[inline(always)]
 pub(crate) fn slab(r: &RayPre, n: &Node) -> (bool, f32) {
+    let (min, max) = (Vec3A::from_array(n.min), Vec3A::from_array(n.max));
+    let near = Vec3A::select(r.neg_v, max, min);
+    let far = Vec3A::select(r.neg_v, min, max);
+    // `max(x, lo)` and `min(x, inf)` per lane return the second operand for a NaN `x` (SSE `maxps`/`minps`; the
+    // scalar fallback's `f32::max`/`min` ignore NaN too), which is exactly "this slab constrains nothing". A NaN
+    // `lo` stays NaN and the box is missed.
+    let tn = ((near - r.org_near_v) * r.rcp_v).max(Vec3A::splat(r.cull_lo));
+    let tf = ((far - r.org_far_v) * r.rcp_v).min(Vec3A::splat(f32::INFINITY));
+    let entry = tn.max_element();
+    let exit = tf.min_element() * EXIT_PAD;
+    (entry <= exit && entry <= r.cull_hi, entry)
+}
+
+/// The scalar slab test, lane for lane what [`slab`] computes: the reference its SIMD form is checked against.
+#[cfg(test)]
+fn slab_scalar(r: &RayPre, n: &Node) -> (bool, f32) {
     let (nx, fx) = if r.neg[0] { (n.max[0], n.min[0]) } else { (n.min[0], n.max[0]) };
     let (ny, fy) = if r.neg[1] { (n.max[1], n.min[1]) } else { (n.min[1], n.max[1]) };
     let (nz, fz) = if r.neg[2] { (n.max[2], n.min[2]) } else { (n.min[2], n.max[2]) };
@@ -99,4 +117,38 @@ pub(crate) fn slab(r: &RayPre, n: &Node) -> (bool, f32) {
     let entry = max_ignoring_nan(max_ignoring_nan(max_ignoring_nan(r.cull_lo, tnx), tny), tnz);
     let exit = min_ignoring_nan(min_ignoring_nan(min_ignoring_nan(f32::INFINITY, tfx), tfy), tfz) * EXIT_PAD;
     (entry <= exit && entry <= r.cull_hi, entry)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ray::Ray;
+
+    #[test]
+    fn simd_slab_matches_scalar() {
+        let node = Node { min: [-1.0, 0.0, 2.0], max: [1.0, 0.5, 3.0], index: 0, meta: 4 };
+        let vals = [-2.0f32, -1.0, -0.0, 0.0, 0.5, 1.0, 2.5, f32::NAN, f32::INFINITY];
+        let mut n = 0;
+        for &a in &vals {
+            for &b in &vals {
+                for &d in &[-1.0f32, -0.0, 0.0, 0.3, f32::NAN] {
+                    let ray = Ray {
+                        origin: Vec3::new(a, b, 0.0),
+                        direction: Vec3::new(d, -d, 1.0),
+                        tnear: 0.0,
+                        tfar: if a > 2.0 { 1.0 } else { f32::INFINITY },
+                    };
+                    for scale in [0.0, 4.0] {
+                        let r = RayPre::new(&ray, scale);
+                        let (h0, e0) = slab(&r, &node);
+                        let (h1, e1) = slab_scalar(&r, &node);
+                        assert_eq!(h0, h1, "{ray:?}");
+                        assert!(!h0 || e0.to_bits() == e1.to_bits(), "{ray:?}: {e0} {e1}");
+                        n += h0 as usize;
+                    }
+                }
+            }
+        }
+        assert!(n > 0);
+    }
 }

@@ -121,21 +121,25 @@ impl Builder<'_> {
     }
 
     fn bins(&self, idx: &[u32], cmin: Vec3, scale: Vec3) -> Bins {
-        let one = |mut bins: Bins, &i: &u32| {
-            let i = i as usize;
-            let c = self.prims.centroids[i];
-            let b = self.prims.bounds[i];
-            for a in 0..3 {
-                let k = bin_of(c[a], cmin[a], scale[a]);
-                bins[a][k].bounds = bins[a][k].bounds.union(b);
-                bins[a][k].count += 1;
+        // Bins are 2.7 kB: filled in place, never passed by value per primitive.
+        let fill = |idx: &[u32]| {
+            let mut bins = EMPTY_BINS;
+            for &i in idx {
+                let i = i as usize;
+                let c = self.prims.centroids[i];
+                let b = self.prims.bounds[i];
+                for (a, bins) in bins.iter_mut().enumerate() {
+                    let bin = &mut bins[bin_of(c[a], cmin[a], scale[a])];
+                    bin.bounds = bin.bounds.union(b);
+                    bin.count += 1;
+                }
             }
             bins
         };
         if idx.len() >= PARALLEL_REDUCE {
-            idx.par_chunks(REDUCE_CHUNK).map(|ch| ch.iter().fold(EMPTY_BINS, one)).reduce(|| EMPTY_BINS, merge_bins)
+            idx.par_chunks(REDUCE_CHUNK).map(fill).reduce(|| EMPTY_BINS, merge_bins)
         } else {
-            idx.iter().fold(EMPTY_BINS, one)
+            fill(idx)
         }
     }
 

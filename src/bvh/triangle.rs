@@ -6,6 +6,7 @@
 //! own fixed `[tnear, tfar]`, and the closest one is then chosen by [`better`], a total order.
 
 use crate::ray::Ray;
+use glam::{BVec3A, Vec3A};
 
 /// A triangle as the BVH stores it, in leaf order, with its index in the caller's triangle list.
 #[repr(C)]
@@ -45,6 +46,11 @@ pub(crate) struct RayPre {
     pub(crate) org_far: [f32; 3],
     /// Per axis: the direction's sign bit is set, so the ray enters a slab through its `max` plane.
     pub(crate) neg: [bool; 3],
+    /// The slab test's data as SIMD vectors: `neg` as a lane mask, `rcp`, `org_near` and `org_far`.
+    pub(crate) neg_v: BVec3A,
+    pub(crate) rcp_v: Vec3A,
+    pub(crate) org_near_v: Vec3A,
+    pub(crate) org_far_v: Vec3A,
     /// The ray's interval: what triangle hits are accepted against. Fixed for the whole traversal.
     pub(crate) tnear: f32,
     pub(crate) tfar: f32,
@@ -74,6 +80,10 @@ impl RayPre {
         org_near: [0.0; 3],
         org_far: [0.0; 3],
         neg: [false; 3],
+        neg_v: BVec3A::FALSE,
+        rcp_v: Vec3A::ZERO,
+        org_near_v: Vec3A::ZERO,
+        org_far_v: Vec3A::ZERO,
         tnear: 0.0,
         tfar: 0.0,
         cull_lo: 0.0,
@@ -133,6 +143,10 @@ impl RayPre {
             org_near,
             org_far,
             neg,
+            neg_v: BVec3A::new(neg[0], neg[1], neg[2]),
+            rcp_v: Vec3A::from_array(rcp),
+            org_near_v: Vec3A::from_array(org_near),
+            org_far_v: Vec3A::from_array(org_far),
             tnear: ray.tnear,
             tfar: ray.tfar,
             cull_lo: ray.tnear - ray.tnear.abs() * CULL_REL - slack,

@@ -4,7 +4,8 @@
 use anyhow::Context;
 use clap::ValueEnum;
 use glam::Vec3;
-use raystream::bvh::Bvh;
+use raystream::bvh::{Bvh, TraversalCounters};
+use raystream::ray::{PacketRays, Ray, MAX_PACKET};
 use raystream::trace::{self, Kernel};
 use raystream::Error;
 use std::path::{Path, PathBuf};
@@ -33,6 +34,12 @@ pub struct TraceArgs {
     /// Worker threads; 0 uses one per core.
     #[arg(long, default_value_t = 0)]
     threads: usize,
+    /// Trace the rays this many times and report the fastest run (the answers are the same every time).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    repeat: u32,
+    /// After the timed run, trace again with the counted kernels and print box and triangle tests per ray.
+    #[arg(long)]
+    counters: bool,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -101,30 +108,94 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     );
 
     let rays = trace::read_rays(&args.rays)?;
-    let t1 = Instant::now();
-    let (answered, what) = if args.occluded {
-        let occ = trace::trace_occluded(&bvh, &rays, kernel, args.packet, threads)?;
-        let n = occ.iter().filter(|&&o| o).count();
-        let elapsed = t1.elapsed();
+    let mut answered = std::time::Duration::MAX;
+    let what = if args.occluded {
+        let mut occ = Vec::new();
+        for _ in 0..args.repeat {
+            let t1 = Instant::now();
+            occ = trace::trace_occluded(&bvh, &rays, kernel, args.packet, threads)?;
+            answered = answered.min(t1.elapsed());
+        }
         trace::write_occluded(&args.hits, &occ)?;
-        (elapsed, format!("{n} occluded"))
+        format!("{} occluded", occ.iter().filter(|&&o| o).count())
     } else {
-        let hits = trace::trace_closest(&bvh, &rays, kernel, args.packet, threads)?;
-        let n = hits.iter().filter(|h| h.is_hit()).count();
-        let elapsed = t1.elapsed();
+        let mut hits = Vec::new();
+        for _ in 0..args.repeat {
+            let t1 = Instant::now();
+            hits = trace::trace_closest(&bvh, &rays, kernel, args.packet, threads)?;
+            answered = answered.min(t1.elapsed());
+        }
         trace::write_hits(&args.hits, &hits)?;
-        (elapsed, format!("{n} hits"))
+        format!("{} hits", hits.iter().filter(|h| h.is_hit()).count())
     };
     let kernel_name = match kernel {
         Kernel::Single => "single".to_string(),
         Kernel::Packet => format!("packet {}", args.packet),
     };
     println!(
-        "trace {:>9.3} s  {} rays, {what}, {kernel_name}, {threads} threads: {:.2} Mrays/s",
+        "trace {:>9.3} s  {} rays, {what}, {kernel_name}, {threads} threads{}: {:.2} Mrays/s",
         answered.as_secs_f64(),
         rays.len(),
+        if args.repeat > 1 { format!(", fastest of {}", args.repeat) } else { String::new() },
         rays.len() as f64 / answered.as_secs_f64() / 1e6
     );
     println!("wrote {}", args.hits.display());
+    if args.counters {
+        let c = count(&bvh, &rays, kernel, args.packet, args.occluded);
+        let n = rays.len().max(1) as f64;
+        println!(
+            "work  {:.1} box tests, {:.1} triangle tests per ray; {:.1} packet node visits per packet",
+            c.box_tests as f64 / n,
+            c.prim_tests as f64 / n,
+            c.packet_nodes as f64 / (n / args.packet as f64)
+        );
+    }
     Ok(())
+}
+
+/// Traces `rays` again, on this thread, with the counted kernels.
+fn count(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, occluded: bool) -> TraversalCounters {
+    let mut c = TraversalCounters::default();
+    match kernel {
+        Kernel::Single => {
+            for r in rays {
+                if occluded {
+                    bvh.occluded_counted(r, &mut c);
+                } else {
+                    bvh.intersect_counted(r, &mut c);
+                }
+            }
+        }
+        Kernel::Packet => {
+            for p in rays.chunks(packet.clamp(1, MAX_PACKET)) {
+                let col = |f: fn(&Ray) -> f32| p.iter().map(f).collect::<Vec<f32>>();
+                let v = [
+                    col(|r| r.origin.x),
+                    col(|r| r.origin.y),
+                    col(|r| r.origin.z),
+                    col(|r| r.direction.x),
+                    col(|r| r.direction.y),
+                    col(|r| r.direction.z),
+                    col(|r| r.tnear),
+                    col(|r| r.tfar),
+                ];
+                let pr = PacketRays {
+                    ox: &v[0],
+                    oy: &v[1],
+                    oz: &v[2],
+                    dx: &v[3],
+                    dy: &v[4],
+                    dz: &v[5],
+                    tnear: &v[6],
+                    tfar: &v[7],
+                };
+                if occluded {
+                    bvh.occluded_packet_counted(pr, &mut vec![false; p.len()], &mut c);
+                } else {
+                    bvh.intersect_packet_counted(pr, &mut vec![0.0; p.len()], &mut vec![0; p.len()], &mut c);
+                }
+            }
+        }
+    }
+    c
 }
