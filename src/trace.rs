@@ -117,7 +117,8 @@ impl PacketBuf {
     fn new(rays: &[Ray]) -> PacketBuf {
         let mut b = PacketBuf { v: [[0.0; MAX_PACKET]; 8], n: rays.len().min(MAX_PACKET) };
         for (i, r) in rays.iter().take(b.n).enumerate() {
-            let vals = [r.origin.x, r.origin.y, r.origin.z, r.direction.x, r.direction.y, r.direction.z, r.tnear, r.tfar];
+            let vals =
+                [r.origin.x, r.origin.y, r.origin.z, r.direction.x, r.direction.y, r.direction.z, r.tnear, r.tfar];
             for (k, x) in vals.into_iter().enumerate() {
                 b.v[k][i] = x;
             }

@@ -1,7 +1,9 @@
 //! BVH kernels against brute force, and against each other, on random soups and the bunny.
 
 use glam::Vec3;
-use raystream::bvh::{brute_force_intersect, brute_force_occluded, is_degenerate, Bvh, TraversalCounters, TriangleTest};
+use raystream::bvh::{
+    brute_force_intersect, brute_force_occluded, is_degenerate, Bvh, TraversalCounters, TriangleTest,
+};
 use raystream::ray::{Hit, PacketRays, Ray, MAX_PACKET};
 use std::path::Path;
 
@@ -70,8 +72,12 @@ fn grid_boxes() -> Vec<[Vec3; 3]> {
     for i in 0..4 {
         for j in 0..4 {
             let (x, z) = (i as f32 * 0.5 - 1.0, j as f32 * 0.5 - 1.0);
-            let (a, b, c, d) =
-                (Vec3::new(x, 0.0, z), Vec3::new(x + 0.5, 0.0, z), Vec3::new(x + 0.5, 0.0, z + 0.5), Vec3::new(x, 0.0, z + 0.5));
+            let (a, b, c, d) = (
+                Vec3::new(x, 0.0, z),
+                Vec3::new(x + 0.5, 0.0, z),
+                Vec3::new(x + 0.5, 0.0, z + 0.5),
+                Vec3::new(x, 0.0, z + 0.5),
+            );
             tris.push([a, b, c]);
             tris.push([a, c, d]);
             // Walls standing on the floor: planes x = const.
@@ -193,7 +199,12 @@ fn check_packets(bvh: &Bvh, rays: &[Ray], test: TriangleTest) {
             bvh.occluded_packet_with(soa.packet(s, e), &mut occ, test, None);
             for i in s..e {
                 let got = Hit { t: t[i - s], prim: p[i - s] };
-                assert!(same(got, single[i]), "size {size} ray {i} {:?}: packet {got:?}, single {:?}", rays[i], single[i]);
+                assert!(
+                    same(got, single[i]),
+                    "size {size} ray {i} {:?}: packet {got:?}, single {:?}",
+                    rays[i],
+                    single[i]
+                );
                 assert_eq!(occ[i - s], single_occ[i], "size {size} ray {i} {:?}: packet occlusion", rays[i]);
             }
             s = e;
@@ -398,9 +409,8 @@ fn build_is_deterministic_across_thread_counts() {
     let mut rng = Pcg::new(6);
     // Large enough for the parallel paths (subtrees and top-level reductions).
     let tris = soup(&mut rng, 150_000, true);
-    let build = |threads| {
-        rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| Bvh::build(&tris))
-    };
+    let build =
+        |threads| rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| Bvh::build(&tris));
     let (a, b) = (build(1), build(3));
     let (sa, sb) = (a.stats(), b.stats());
     assert_eq!((sa.nodes, sa.leaves, sa.max_depth, sa.degenerate), (sb.nodes, sb.leaves, sb.max_depth, sb.degenerate));
@@ -492,7 +502,12 @@ fn bunny_agrees_with_brute_force() {
         let up = right.cross(fwd);
         for i in 0..256 {
             let (x, y) = ((i % 16) as f32 / 16.0 - 0.5, (i / 16) as f32 / 16.0 - 0.5);
-            rays.push(Ray { origin: eye, direction: fwd + (right * x + up * y) * 0.6, tnear: 0.0, tfar: f32::INFINITY });
+            rays.push(Ray {
+                origin: eye,
+                direction: fwd + (right * x + up * y) * 0.6,
+                tnear: 0.0,
+                tfar: f32::INFINITY,
+            });
         }
     }
     for _ in 0..1024 {

@@ -265,7 +265,9 @@ impl Bvh {
             (TriangleTest::MollerTrumbore, None) => {
                 packet::occluded::<MollerTrumbore, false>(self, rays, occluded, &mut none)
             }
-            (TriangleTest::MollerTrumbore, Some(c)) => packet::occluded::<MollerTrumbore, true>(self, rays, occluded, c),
+            (TriangleTest::MollerTrumbore, Some(c)) => {
+                packet::occluded::<MollerTrumbore, true>(self, rays, occluded, c)
+            }
         }
     }
 }

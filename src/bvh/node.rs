@@ -28,12 +28,11 @@ const _: () = assert!(size_of::<Node>() == 32);
 
 impl Node {
     /// A node whose box contains nothing: what the unused slot beside the root holds.
-    pub(crate) const EMPTY: Node =
-        Node { min: [f32::INFINITY; 3], max: [f32::NEG_INFINITY; 3], index: 0, meta: 0 };
+    pub(crate) const EMPTY: Node = Node { min: [f32::INFINITY; 3], max: [f32::NEG_INFINITY; 3], index: 0, meta: 0 };
 
     /// A leaf over triangles `first..first + count` in leaf order (`count >= 1`).
     pub(crate) fn leaf(min: [f32; 3], max: [f32; 3], first: u32, count: u32) -> Node {
-        debug_assert!(count >= 1 && count < (1 << 30));
+        debug_assert!((1..(1 << 30)).contains(&count));
         Node { min, max, index: first, meta: count << 2 }
     }
 

@@ -50,7 +50,8 @@ pub(crate) fn intersect<T: TriTest, const COUNT: bool>(bvh: &Bvh, ray: &Ray, c: 
             match (h0, h1) {
                 (true, true) => {
                     // Nearer child first; the farther waits with its entry distance so it can be culled on pop.
-                    let (near, far, e_far) = if e0 <= e1 { (n.index, n.index + 1, e1) } else { (n.index + 1, n.index, e0) };
+                    let (near, far, e_far) =
+                        if e0 <= e1 { (n.index, n.index + 1, e1) } else { (n.index + 1, n.index, e0) };
                     stack[sp] = (far, e_far);
                     sp += 1;
                     cur = near;

@@ -85,7 +85,8 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
         KernelArg::Single => Kernel::Single,
         KernelArg::Packet => Kernel::Packet,
     };
-    let threads = if args.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { args.threads };
+    let threads =
+        if args.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { args.threads };
 
     let t0 = Instant::now();
     let tris = load_triangles(&args.scene)?;
