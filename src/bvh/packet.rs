@@ -20,7 +20,7 @@
 
 use super::aabb::slab;
 use super::node::Node;
-use super::triangle::{better, RayPre, TriTest};
+use super::triangle::{better, Lanes4, RayPre, TriTest};
 use super::{Bvh, TraversalCounters, MAX_DEPTH};
 use crate::ray::{Hit, PacketRays, MAX_PACKET};
 
@@ -152,15 +152,16 @@ pub(crate) fn intersect<T: TriTest, const COUNT: bool>(
         let sub = slice(&rays, start, end);
         let (ts, ps) = (&mut t[start..end], &mut prim[start..end]);
         match end - start {
-            1..=16 => intersect_packet::<T, COUNT, 16>(bvh, sub, ts, ps, c),
-            17..=64 => intersect_packet::<T, COUNT, 64>(bvh, sub, ts, ps, c),
-            _ => intersect_packet::<T, COUNT, MAX_PACKET>(bvh, sub, ts, ps, c),
+            1..=16 => intersect_packet::<T, COUNT, 16, 4>(bvh, sub, ts, ps, c),
+            17..=64 => intersect_packet::<T, COUNT, 64, 16>(bvh, sub, ts, ps, c),
+            _ => intersect_packet::<T, COUNT, MAX_PACKET, { MAX_PACKET / 4 }>(bvh, sub, ts, ps, c),
         }
         start = end;
     }
 }
 
-fn intersect_packet<T: TriTest, const COUNT: bool, const CAP: usize>(
+/// One packet of up to `CAP` rays; `GROUPS = CAP / 4` lanes of four.
+fn intersect_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUPS: usize>(
     bvh: &Bvh,
     rays: PacketRays,
     t_out: &mut [f32],
@@ -177,6 +178,10 @@ fn intersect_packet<T: TriTest, const COUNT: bool, const CAP: usize>(
         }
         let pre = &mut pre[..n];
         let bounds = PacketBounds::new(pre);
+        let mut lanes = [Lanes4::UNUSED; GROUPS];
+        for (l, rays) in lanes.iter_mut().zip(pre.chunks(4)) {
+            *l = Lanes4::new(rays);
+        }
         let mut stack: Stack = [(0, 0); MAX_DEPTH + 2];
         let mut sp = 1;
         while sp > 0 {
@@ -193,16 +198,23 @@ fn intersect_packet<T: TriTest, const COUNT: bool, const CAP: usize>(
                 let first = nd.index as usize;
                 let leaf = bvh.tris.get(first..first + nd.count() as usize).unwrap_or(&[]);
                 if COUNT {
-                    c.prim_tests += (leaf.len() * (n - fa)) as u64;
+                    c.prim_tests += (leaf.len() * (n - fa / 4 * 4)) as u64;
                 }
-                for i in fa..n {
-                    let r = &mut pre[i];
+                // Four rays per triangle test, from the group holding the first active ray (the rays before it in
+                // that group are tested too: a needless test cannot change an answer, a missed one could).
+                for g in fa / 4..n.div_ceil(4) {
+                    let (s, e) = (4 * g, (4 * g + 4).min(n));
                     for tri in leaf {
-                        if let Some(t) = T::intersect(r, tri) {
-                            if better(t, tri.id, best_t[i], best_p[i]) {
-                                best_t[i] = t;
+                        let (mut mask, t) = T::intersect4(&lanes[g], &pre[s..e], tri);
+                        mask &= (1 << (e - s)) - 1;
+                        while mask != 0 {
+                            let l = mask.trailing_zeros() as usize;
+                            mask &= mask - 1;
+                            let i = s + l;
+                            if better(t[l], tri.id, best_t[i], best_p[i]) {
+                                best_t[i] = t[l];
                                 best_p[i] = tri.id;
-                                r.cull_hi = r.widen(t);
+                                pre[i].cull_hi = pre[i].widen(t[l]);
                             }
                         }
                     }
@@ -238,15 +250,16 @@ pub(crate) fn occluded<T: TriTest, const COUNT: bool>(
         let sub = slice(&rays, start, end);
         let out = &mut occluded[start..end];
         match end - start {
-            1..=16 => occluded_packet::<T, COUNT, 16>(bvh, sub, out, c),
-            17..=64 => occluded_packet::<T, COUNT, 64>(bvh, sub, out, c),
-            _ => occluded_packet::<T, COUNT, MAX_PACKET>(bvh, sub, out, c),
+            1..=16 => occluded_packet::<T, COUNT, 16, 4>(bvh, sub, out, c),
+            17..=64 => occluded_packet::<T, COUNT, 64, 16>(bvh, sub, out, c),
+            _ => occluded_packet::<T, COUNT, MAX_PACKET, { MAX_PACKET / 4 }>(bvh, sub, out, c),
         }
         start = end;
     }
 }
 
-fn occluded_packet<T: TriTest, const COUNT: bool, const CAP: usize>(
+/// One packet of up to `CAP` rays; `GROUPS = CAP / 4` lanes of four.
+fn occluded_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUPS: usize>(
     bvh: &Bvh,
     rays: PacketRays,
     out: &mut [bool],
@@ -261,6 +274,10 @@ fn occluded_packet<T: TriTest, const COUNT: bool, const CAP: usize>(
         }
         let pre = &pre[..n];
         let bounds = PacketBounds::new(pre);
+        let mut lanes = [Lanes4::UNUSED; GROUPS];
+        for (l, rays) in lanes.iter_mut().zip(pre.chunks(4)) {
+            *l = Lanes4::new(rays);
+        }
         let mut remaining = n;
         let mut stack: Stack = [(0, 0); MAX_DEPTH + 2];
         let mut sp = 1;
@@ -281,21 +298,27 @@ fn occluded_packet<T: TriTest, const COUNT: bool, const CAP: usize>(
             if nd.is_leaf() {
                 let first = nd.index as usize;
                 let leaf = bvh.tris.get(first..first + nd.count() as usize).unwrap_or(&[]);
-                for i in fa..n {
-                    if done[i] {
-                        continue;
-                    }
+                for g in fa / 4..n.div_ceil(4) {
+                    let (s, e) = (4 * g, (4 * g + 4).min(n));
+                    let mut open = (s..e).filter(|&i| !done[i]).fold(0u32, |m, i| m | 1 << (i - s));
                     for tri in leaf {
-                        if COUNT {
-                            c.prim_tests += 1;
-                        }
-                        if T::intersect(&pre[i], tri).is_some() {
-                            done[i] = true;
-                            remaining -= 1;
-                            if remaining == 0 {
-                                break 'traverse;
-                            }
+                        if open == 0 {
                             break;
+                        }
+                        if COUNT {
+                            c.prim_tests += open.count_ones() as u64;
+                        }
+                        let (hit, _) = T::intersect4(&lanes[g], &pre[s..e], tri);
+                        let mut newly = hit & open;
+                        open &= !newly;
+                        while newly != 0 {
+                            let l = newly.trailing_zeros() as usize;
+                            newly &= newly - 1;
+                            done[s + l] = true;
+                            remaining -= 1;
+                        }
+                        if remaining == 0 {
+                            break 'traverse;
                         }
                     }
                 }

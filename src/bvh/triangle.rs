@@ -6,7 +6,7 @@
 //! own fixed `[tnear, tfar]`, and the closest one is then chosen by [`better`], a total order.
 
 use crate::ray::Ray;
-use glam::{BVec3A, Vec3A};
+use glam::{BVec3A, BVec4A, Vec3A, Vec4};
 
 /// A triangle as the BVH stores it, in leaf order, with its index in the caller's triangle list.
 #[repr(C)]
@@ -170,10 +170,99 @@ impl RayPre {
     }
 }
 
+/// Four consecutive rays of a packet in SIMD lanes, for testing one triangle against all four at once. Lanes past
+/// the end of the packet repeat its last ray and are masked out by the caller.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Lanes4 {
+    /// Origin components in the rays' watertight axis order (x -> kx, y -> ky, z -> kz).
+    okx: Vec4,
+    oky: Vec4,
+    okz: Vec4,
+    sx: Vec4,
+    sy: Vec4,
+    sz: Vec4,
+    tnear: Vec4,
+    tfar: Vec4,
+    kx: usize,
+    ky: usize,
+    kz: usize,
+    /// All four rays share one axis permutation, so the SIMD form applies; otherwise each lane runs alone.
+    uniform: bool,
+}
+
+impl Lanes4 {
+    pub(crate) const UNUSED: Lanes4 = Lanes4 {
+        okx: Vec4::ZERO,
+        oky: Vec4::ZERO,
+        okz: Vec4::ZERO,
+        sx: Vec4::ZERO,
+        sy: Vec4::ZERO,
+        sz: Vec4::ZERO,
+        tnear: Vec4::ZERO,
+        tfar: Vec4::ZERO,
+        kx: 0,
+        ky: 1,
+        kz: 2,
+        uniform: false,
+    };
+
+    /// The lanes of `rays` (1 to 4 rays).
+    pub(crate) fn new(rays: &[RayPre]) -> Lanes4 {
+        let Some(last) = rays.last() else {
+            return Lanes4::UNUSED;
+        };
+        let r = |i: usize| rays.get(i).unwrap_or(last);
+        let (kx, ky, kz) = (r(0).kx, r(0).ky, r(0).kz);
+        let mut v = [[0.0f32; 4]; 8];
+        for i in 0..4 {
+            let p = r(i);
+            for (k, x) in [p.org[kx], p.org[ky], p.org[kz], p.sx, p.sy, p.sz, p.tnear, p.tfar].into_iter().enumerate() {
+                v[k][i] = x;
+            }
+        }
+        let f = Vec4::from_array;
+        Lanes4 {
+            okx: f(v[0]),
+            oky: f(v[1]),
+            okz: f(v[2]),
+            sx: f(v[3]),
+            sy: f(v[4]),
+            sz: f(v[5]),
+            tnear: f(v[6]),
+            tfar: f(v[7]),
+            kx,
+            ky,
+            kz,
+            uniform: (0..4).all(|i| (r(i).kx, r(i).ky, r(i).kz) == (kx, ky, kz)),
+        }
+    }
+}
+
 /// A ray/triangle test: a pure function of the precomputed ray and the triangle, so every kernel agrees.
 pub(crate) trait TriTest {
     /// The hit distance, if the ray hits the triangle within its fixed `[tnear, tfar]`. Never `-0.0`.
     fn intersect(ray: &RayPre, tri: &Tri) -> Option<f32>;
+
+    /// [`TriTest::intersect`] for the four rays `rays` (whose lanes are `lanes`): a bit mask of the lanes that
+    /// hit and their distances. Must give, lane for lane, exactly the scalar answer.
+    #[inline(always)]
+    fn intersect4(_lanes: &Lanes4, rays: &[RayPre], tri: &Tri) -> (u32, [f32; 4]) {
+        Self::intersect4_scalar(rays, tri)
+    }
+
+    /// Four lanes, one scalar test each.
+    #[inline(always)]
+    fn intersect4_scalar(rays: &[RayPre], tri: &Tri) -> (u32, [f32; 4]) {
+        let mut mask = 0;
+        let mut t = [0.0; 4];
+        for (i, r) in rays.iter().enumerate().take(4) {
+            if let Some(ti) = Self::intersect(r, tri) {
+                mask |= 1 << i;
+                t[i] = ti;
+            }
+        }
+        (mask, t)
+    }
 }
 
 /// True when candidate `(t, prim)` beats the current best `(best_t, best_prim)`: the tie rule every kernel uses.
@@ -186,6 +275,11 @@ pub(crate) fn better(t: f32, prim: u32, best_t: f32, best_prim: u32) -> bool {
 pub(crate) struct Watertight;
 
 impl TriTest for Watertight {
+    #[inline(always)]
+    fn intersect4(lanes: &Lanes4, rays: &[RayPre], tri: &Tri) -> (u32, [f32; 4]) {
+        Watertight::lanes(lanes, rays, tri)
+    }
+
     #[inline(always)]
     fn intersect(r: &RayPre, tri: &Tri) -> Option<f32> {
         let (kx, ky, kz) = (r.kx, r.ky, r.kz);
@@ -240,6 +334,59 @@ impl TriTest for Watertight {
         } else {
             None
         }
+    }
+}
+
+impl Watertight {
+    /// The watertight test on four lanes: the scalar operations in the same order (no fused multiply-add), so
+    /// every lane's answer is bit for bit the scalar one. Lanes that need the double-precision fallback, and groups
+    /// whose rays permute the axes differently, run the scalar test.
+    #[inline(always)]
+    fn lanes(l: &Lanes4, rays: &[RayPre], tri: &Tri) -> (u32, [f32; 4]) {
+        if !l.uniform {
+            return <Watertight as TriTest>::intersect4_scalar(rays, tri);
+        }
+        let (kx, ky, kz) = (l.kx, l.ky, l.kz);
+        let v = &tri.v;
+        let sp = Vec4::splat;
+        let (ak, bk, ck) = (sp(v[0][kz]) - l.okz, sp(v[1][kz]) - l.okz, sp(v[2][kz]) - l.okz);
+        let ax = (sp(v[0][kx]) - l.okx) - l.sx * ak;
+        let ay = (sp(v[0][ky]) - l.oky) - l.sy * ak;
+        let bx = (sp(v[1][kx]) - l.okx) - l.sx * bk;
+        let by = (sp(v[1][ky]) - l.oky) - l.sy * bk;
+        let cx = (sp(v[2][kx]) - l.okx) - l.sx * ck;
+        let cy = (sp(v[2][ky]) - l.oky) - l.sy * ck;
+        let u = cx * by - cy * bx;
+        let vv = ax * cy - ay * cx;
+        let w = bx * ay - by * ax;
+        let zero = Vec4::ZERO;
+        let redo = (u.cmpeq(zero) | vv.cmpeq(zero) | w.cmpeq(zero)).bitmask();
+        let neg = u.cmplt(zero) | vv.cmplt(zero) | w.cmplt(zero);
+        let pos = u.cmpgt(zero) | vv.cmpgt(zero) | w.cmpgt(zero);
+        let det = u + vv + w;
+        let t_scaled = u * (l.sz * ak) + vv * (l.sz * bk) + w * (l.sz * ck);
+        // Multiplying by +-1 is exact: the scalar test's sign-bit flip, lane by lane.
+        let ts = t_scaled * Vec4::ONE.copysign(det);
+        let adet = det.abs();
+        let t = t_scaled / det + zero;
+        let accept: BVec4A = !(neg & pos)
+            & det.cmpne(zero)
+            & !(ts.cmplt(l.tnear * adet) | ts.cmpgt(l.tfar * adet))
+            & t.cmpge(l.tnear)
+            & t.cmple(l.tfar);
+        let mut mask = accept.bitmask() & !redo;
+        let mut t = t.to_array();
+        if redo != 0 {
+            for (i, r) in rays.iter().enumerate().take(4) {
+                if redo & (1 << i) != 0 {
+                    if let Some(ti) = <Watertight as TriTest>::intersect(r, tri) {
+                        mask |= 1 << i;
+                        t[i] = ti;
+                    }
+                }
+            }
+        }
+        (mask, t)
     }
 }
 
