@@ -137,6 +137,20 @@ fn first_active<const COUNT: bool>(
     None
 }
 
+/// True when any of `rays` hits `n`'s box.
+#[inline(always)]
+fn any_hits<const COUNT: bool>(rays: &[RayPre], n: &Node, c: &mut TraversalCounters) -> bool {
+    for r in rays {
+        if COUNT {
+            c.box_tests += 1;
+        }
+        if slab(r, n).0 {
+            return true;
+        }
+    }
+    false
+}
+
 pub(crate) fn intersect<T: TriTest, const COUNT: bool>(
     bvh: &Bvh,
     rays: PacketRays,
@@ -178,6 +192,10 @@ fn intersect_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUP
         }
         let pre = &mut pre[..n];
         let bounds = PacketBounds::new(pre);
+        // An incoherent packet (directions of mixed signs) has many rays past the first active one that miss a
+        // leaf; a box test per group of four then saves the group's triangle tests. A coherent packet's groups
+        // nearly all hit, so there the box test would be pure cost.
+        let cull_groups = bounds.is_none();
         let mut lanes = [Lanes4::UNUSED; GROUPS];
         for (l, rays) in lanes.iter_mut().zip(pre.chunks(4)) {
             *l = Lanes4::new(rays);
@@ -204,6 +222,9 @@ fn intersect_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUP
                 // that group are tested too: a needless test cannot change an answer, a missed one could).
                 for g in fa / 4..n.div_ceil(4) {
                     let (s, e) = (4 * g, (4 * g + 4).min(n));
+                    if cull_groups && g != fa / 4 && !any_hits::<COUNT>(&pre[s..e], nd, c) {
+                        continue;
+                    }
                     for tri in leaf {
                         let (mut mask, t) = T::intersect4(&lanes[g], &pre[s..e], tri);
                         mask &= (1 << (e - s)) - 1;
@@ -274,6 +295,10 @@ fn occluded_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUPS
         }
         let pre = &pre[..n];
         let bounds = PacketBounds::new(pre);
+        // An incoherent packet (directions of mixed signs) has many rays past the first active one that miss a
+        // leaf; a box test per group of four then saves the group's triangle tests. A coherent packet's groups
+        // nearly all hit, so there the box test would be pure cost.
+        let cull_groups = bounds.is_none();
         let mut lanes = [Lanes4::UNUSED; GROUPS];
         for (l, rays) in lanes.iter_mut().zip(pre.chunks(4)) {
             *l = Lanes4::new(rays);
@@ -301,6 +326,9 @@ fn occluded_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUPS
                 for g in fa / 4..n.div_ceil(4) {
                     let (s, e) = (4 * g, (4 * g + 4).min(n));
                     let mut open = (s..e).filter(|&i| !done[i]).fold(0u32, |m, i| m | 1 << (i - s));
+                    if cull_groups && g != fa / 4 && open != 0 && !any_hits::<COUNT>(&pre[s..e], nd, c) {
+                        continue;
+                    }
                     for tri in leaf {
                         if open == 0 {
                             break;
