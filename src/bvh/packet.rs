@@ -220,13 +220,13 @@ fn intersect_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUP
                 }
                 // Four rays per triangle test, from the group holding the first active ray (the rays before it in
                 // that group are tested too: a needless test cannot change an answer, a missed one could).
-                for g in fa / 4..n.div_ceil(4) {
+                for (g, lanes) in lanes.iter().enumerate().take(n.div_ceil(4)).skip(fa / 4) {
                     let (s, e) = (4 * g, (4 * g + 4).min(n));
                     if cull_groups && g != fa / 4 && !any_hits::<COUNT>(&pre[s..e], nd, c) {
                         continue;
                     }
                     for tri in leaf {
-                        let (mut mask, t) = T::intersect4(&lanes[g], &pre[s..e], tri);
+                        let (mut mask, t) = T::intersect4(lanes, &pre[s..e], tri);
                         mask &= (1 << (e - s)) - 1;
                         while mask != 0 {
                             let l = mask.trailing_zeros() as usize;
@@ -323,7 +323,7 @@ fn occluded_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUPS
             if nd.is_leaf() {
                 let first = nd.index as usize;
                 let leaf = bvh.tris.get(first..first + nd.count() as usize).unwrap_or(&[]);
-                for g in fa / 4..n.div_ceil(4) {
+                for (g, lanes) in lanes.iter().enumerate().take(n.div_ceil(4)).skip(fa / 4) {
                     let (s, e) = (4 * g, (4 * g + 4).min(n));
                     let mut open = (s..e).filter(|&i| !done[i]).fold(0u32, |m, i| m | 1 << (i - s));
                     if cull_groups && g != fa / 4 && open != 0 && !any_hits::<COUNT>(&pre[s..e], nd, c) {
@@ -336,7 +336,7 @@ fn occluded_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUPS
                         if COUNT {
                             c.prim_tests += open.count_ones() as u64;
                         }
-                        let (hit, _) = T::intersect4(&lanes[g], &pre[s..e], tri);
+                        let (hit, _) = T::intersect4(lanes, &pre[s..e], tri);
                         let mut newly = hit & open;
                         open &= !newly;
                         while newly != 0 {
