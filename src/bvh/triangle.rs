@@ -213,23 +213,20 @@ impl Lanes4 {
         };
         let r = |i: usize| rays.get(i).unwrap_or(last);
         let (kx, ky, kz) = (r(0).kx, r(0).ky, r(0).kz);
-        let mut v = [[0.0f32; 4]; 8];
-        for i in 0..4 {
+        let rows = [0, 1, 2, 3].map(|i| {
             let p = r(i);
-            for (k, x) in [p.org[kx], p.org[ky], p.org[kz], p.sx, p.sy, p.sz, p.tnear, p.tfar].into_iter().enumerate() {
-                v[k][i] = x;
-            }
-        }
-        let f = Vec4::from_array;
+            [p.org[kx], p.org[ky], p.org[kz], p.sx, p.sy, p.sz, p.tnear, p.tfar]
+        });
+        let f = |k: usize| Vec4::new(rows[0][k], rows[1][k], rows[2][k], rows[3][k]);
         Lanes4 {
-            okx: f(v[0]),
-            oky: f(v[1]),
-            okz: f(v[2]),
-            sx: f(v[3]),
-            sy: f(v[4]),
-            sz: f(v[5]),
-            tnear: f(v[6]),
-            tfar: f(v[7]),
+            okx: f(0),
+            oky: f(1),
+            okz: f(2),
+            sx: f(3),
+            sy: f(4),
+            sz: f(5),
+            tnear: f(6),
+            tfar: f(7),
             kx,
             ky,
             kz,
