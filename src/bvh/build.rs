@@ -12,7 +12,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use std::time::Instant;
 
-/// Number of SAH bins per axis.
+/// Most SAH bins per axis (large nodes); small nodes use fewer, see [`bin_count`].
 const BINS: usize = 32;
 /// Largest leaf; larger sets are always split.
 const MAX_LEAF: usize = 8;
@@ -90,8 +90,20 @@ fn merge_bins(mut a: Bins, b: Bins) -> Bins {
 /// Maps a centroid coordinate to its bin. The partition calls the same function, so the sides it makes are
 /// exactly the ones the SAH costed.
 #[inline]
-fn bin_of(c: f32, min: f32, scale: f32) -> usize {
-    (((c - min) * scale) as usize).min(BINS - 1)
+fn bin_of(c: f32, min: f32, scale: f32, bins: usize) -> usize {
+    (((c - min) * scale) as usize).min(bins - 1)
+}
+
+/// Bins for a node of `n` primitives: the sweep over bins costs as much as binning a few dozen primitives, and
+/// near the leaves finer bins barely change the split.
+fn bin_count(n: usize) -> usize {
+    if n <= 64 {
+        8
+    } else if n <= 1024 {
+        16
+    } else {
+        BINS
+    }
 }
 
 /// `floor(log2(n)) + 1`: the number of levels halving takes to reach one primitive.
@@ -120,7 +132,7 @@ impl Builder<'_> {
         }
     }
 
-    fn bins(&self, idx: &[u32], cmin: Vec3, scale: Vec3) -> Bins {
+    fn bins(&self, idx: &[u32], cmin: Vec3, scale: Vec3, nb: usize) -> Bins {
         // Bins are 2.7 kB: filled in place, never passed by value per primitive.
         let fill = |idx: &[u32]| {
             let mut bins = EMPTY_BINS;
@@ -129,7 +141,7 @@ impl Builder<'_> {
                 let c = self.prims.centroids[i];
                 let b = self.prims.bounds[i];
                 for (a, bins) in bins.iter_mut().enumerate() {
-                    let bin = &mut bins[bin_of(c[a], cmin[a], scale[a])];
+                    let bin = &mut bins[bin_of(c[a], cmin[a], scale[a], nb)];
                     bin.bounds = bin.bounds.union(b);
                     bin.count += 1;
                 }
@@ -160,8 +172,10 @@ impl Builder<'_> {
                     return leaf;
                 }
                 let cmin = ext.centroids.min[axis];
-                let scale = bin_scale(&ext, axis);
-                let mid = partition(idx, |i| bin_of(self.prims.centroids[i as usize][axis], cmin, scale) < split_bin);
+                let nb = bin_count(n);
+                let scale = bin_scale(&ext, axis, nb);
+                let mid =
+                    partition(idx, |i| bin_of(self.prims.centroids[i as usize][axis], cmin, scale, nb) < split_bin);
                 (axis, mid)
             }
             None => {
@@ -200,8 +214,9 @@ impl Builder<'_> {
         if !(d.x > 0.0 || d.y > 0.0 || d.z > 0.0) {
             return None;
         }
-        let scale = Vec3::new(bin_scale(ext, 0), bin_scale(ext, 1), bin_scale(ext, 2));
-        let bins = self.bins(idx, ext.centroids.min, scale);
+        let nb = bin_count(idx.len());
+        let scale = Vec3::new(bin_scale(ext, 0, nb), bin_scale(ext, 1, nb), bin_scale(ext, 2, nb));
+        let bins = self.bins(idx, ext.centroids.min, scale, nb);
         let parent_area = ext.bounds.half_area();
         let mut best: Option<(usize, usize, f32)> = None;
         for (axis, bins) in bins.iter().enumerate() {
@@ -213,7 +228,7 @@ impl Builder<'_> {
             let mut right_count = [0u32; BINS];
             let mut acc = Aabb::EMPTY;
             let mut cnt = 0;
-            for k in (1..BINS).rev() {
+            for k in (1..nb).rev() {
                 acc = acc.union(bins[k].bounds);
                 cnt += bins[k].count;
                 right_area[k] = acc.half_area();
@@ -221,7 +236,7 @@ impl Builder<'_> {
             }
             let mut acc = Aabb::EMPTY;
             let mut cnt = 0;
-            for k in 1..BINS {
+            for k in 1..nb {
                 acc = acc.union(bins[k - 1].bounds);
                 cnt += bins[k - 1].count;
                 if cnt == 0 || right_count[k] == 0 {
@@ -242,11 +257,11 @@ impl Builder<'_> {
 }
 
 /// Bins per unit of centroid extent along `axis` (0 when the extent is empty).
-fn bin_scale(ext: &Extent, axis: usize) -> f32 {
+fn bin_scale(ext: &Extent, axis: usize, bins: usize) -> f32 {
     let d = ext.centroids.max[axis] - ext.centroids.min[axis];
     if d > 0.0 {
-        // Slightly under BINS so the largest centroid lands in the last bin, not past it.
-        BINS as f32 * (1.0 - 1e-6) / d
+        // Slightly under `bins` so the largest centroid lands in the last bin, not past it.
+        bins as f32 * (1.0 - 1e-6) / d
     } else {
         0.0
     }
