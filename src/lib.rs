@@ -62,6 +62,7 @@ pub mod shade;
 pub mod spawn;
 pub mod stats;
 pub mod stream;
+pub mod trace;
 pub mod traverse;
 
 pub use error::{Error, Result};

@@ -1,10 +1,202 @@
-//! `raystream trace`. (Being written.)
+//! `raystream trace`: trace an externally given ray set through raystream's BVH and write the answers, for
+//! comparison with another engine (the Embree harness in `../shared/anchors`) on identical rays.
+
+use anyhow::Context;
+use clap::ValueEnum;
+use glam::Vec3;
+use raystream::bvh::{Bvh, TraversalCounters};
+use raystream::ray::{PacketRays, Ray, MAX_PACKET};
+use raystream::trace::{self, Kernel};
+use raystream::Error;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 /// Arguments of `raystream trace`.
 #[derive(clap::Args)]
-pub struct TraceArgs {}
+pub struct TraceArgs {
+    /// The scene: a Wavefront OBJ (triangles numbered in face order after fan triangulation).
+    scene: PathBuf,
+    /// Ray file: 8 little-endian f32 per ray, `ox oy oz dx dy dz tnear tfar`.
+    #[arg(long)]
+    rays: PathBuf,
+    /// Output: per ray f32 t (+inf on a miss) and u32 triangle index; with --occluded one byte per ray.
+    #[arg(long)]
+    hits: PathBuf,
+    /// Answer occlusion (any hit within [tnear, tfar]) instead of the closest hit.
+    #[arg(long)]
+    occluded: bool,
+    /// Traversal kernel.
+    #[arg(long, value_enum, default_value_t = KernelArg::Single)]
+    kernel: KernelArg,
+    /// Rays per packet for the packet kernel (consecutive rays of the file), 1 to 256.
+    #[arg(long, default_value_t = trace::DEFAULT_PACKET)]
+    packet: usize,
+    /// Worker threads; 0 uses one per core.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Trace the rays this many times and report the fastest run (the answers are the same every time).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    repeat: u32,
+    /// After the timed run, trace again with the counted kernels and print box and triangle tests per ray.
+    #[arg(long)]
+    counters: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum KernelArg {
+    /// One ray at a time.
+    Single,
+    /// Packets of consecutive rays.
+    Packet,
+}
+
+/// Loads the scene's triangles in the caller's numbering.
+// TODO(scene): use scene::load_scene once it exists, taking its Geometry's triangles.
+fn load_triangles(path: &Path) -> Result<Vec<[Vec3; 3]>, Error> {
+    let opts = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
+    // tobj starts a new model at every `o`/`g` and at every `usemtl` change, in file order, so concatenating the
+    // models keeps OBJ face order. Materials are not needed to trace; a missing MTL is not an error here.
+    let (models, _materials) = tobj::load_obj(path, &opts).map_err(|e| match e {
+        tobj::LoadError::OpenFileFailed => Error::io(path, std::io::Error::from(std::io::ErrorKind::NotFound)),
+        e => Error::invalid(path, e.to_string()),
+    })?;
+    let mut tris = Vec::new();
+    for m in &models {
+        let p = &m.mesh.positions;
+        let vertex = |i: u32| -> Result<Vec3, Error> {
+            let i = i as usize;
+            p.get(3 * i..3 * i + 3)
+                .map(|v| Vec3::new(v[0], v[1], v[2]))
+                .ok_or_else(|| Error::invalid(path, format!("model {}: vertex index {i} out of range", m.name)))
+        };
+        if m.mesh.indices.len() % 3 != 0 {
+            return Err(Error::invalid(path, format!("model {}: faces that are not polygons", m.name)));
+        }
+        for f in m.mesh.indices.chunks_exact(3) {
+            tris.push([vertex(f[0])?, vertex(f[1])?, vertex(f[2])?]);
+        }
+    }
+    Ok(tris)
+}
 
 /// Runs `raystream trace`.
-pub fn run(_args: TraceArgs) -> anyhow::Result<()> {
-    anyhow::bail!("trace is not written yet")
+pub fn run(args: TraceArgs) -> anyhow::Result<()> {
+    let kernel = match args.kernel {
+        KernelArg::Single => Kernel::Single,
+        KernelArg::Packet => Kernel::Packet,
+    };
+    let threads =
+        if args.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { args.threads };
+
+    let t0 = Instant::now();
+    let tris = load_triangles(&args.scene)?;
+    let load = t0.elapsed();
+    println!("load  {:>9.3} s  {} triangles from {}", load.as_secs_f64(), tris.len(), args.scene.display());
+
+    let bvh = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("starting the thread pool")?
+        .install(|| Bvh::build(&tris));
+    let s = bvh.stats();
+    println!(
+        "build {:>9.3} s  {} nodes, {} leaves, depth {}, {} degenerate triangles left out ({threads} threads)",
+        s.build_time.as_secs_f64(),
+        s.nodes,
+        s.leaves,
+        s.max_depth,
+        s.degenerate
+    );
+
+    let rays = trace::read_rays(&args.rays)?;
+    let mut answered = std::time::Duration::MAX;
+    let what = if args.occluded {
+        let mut occ = Vec::new();
+        for _ in 0..args.repeat {
+            let t1 = Instant::now();
+            occ = trace::trace_occluded(&bvh, &rays, kernel, args.packet, threads)?;
+            answered = answered.min(t1.elapsed());
+        }
+        trace::write_occluded(&args.hits, &occ)?;
+        format!("{} occluded", occ.iter().filter(|&&o| o).count())
+    } else {
+        let mut hits = Vec::new();
+        for _ in 0..args.repeat {
+            let t1 = Instant::now();
+            hits = trace::trace_closest(&bvh, &rays, kernel, args.packet, threads)?;
+            answered = answered.min(t1.elapsed());
+        }
+        trace::write_hits(&args.hits, &hits)?;
+        format!("{} hits", hits.iter().filter(|h| h.is_hit()).count())
+    };
+    let kernel_name = match kernel {
+        Kernel::Single => "single".to_string(),
+        Kernel::Packet => format!("packet {}", args.packet),
+    };
+    println!(
+        "trace {:>9.3} s  {} rays, {what}, {kernel_name}, {threads} threads{}: {:.2} Mrays/s",
+        answered.as_secs_f64(),
+        rays.len(),
+        if args.repeat > 1 { format!(", fastest of {}", args.repeat) } else { String::new() },
+        rays.len() as f64 / answered.as_secs_f64() / 1e6
+    );
+    println!("wrote {}", args.hits.display());
+    if args.counters {
+        let c = count(&bvh, &rays, kernel, args.packet, args.occluded);
+        let n = rays.len().max(1) as f64;
+        println!(
+            "work  {:.1} box tests, {:.1} triangle tests per ray; {:.1} packet node visits per packet",
+            c.box_tests as f64 / n,
+            c.prim_tests as f64 / n,
+            c.packet_nodes as f64 / (n / args.packet as f64)
+        );
+    }
+    Ok(())
+}
+
+/// Traces `rays` again, on this thread, with the counted kernels.
+fn count(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, occluded: bool) -> TraversalCounters {
+    let mut c = TraversalCounters::default();
+    match kernel {
+        Kernel::Single => {
+            for r in rays {
+                if occluded {
+                    bvh.occluded_counted(r, &mut c);
+                } else {
+                    bvh.intersect_counted(r, &mut c);
+                }
+            }
+        }
+        Kernel::Packet => {
+            for p in rays.chunks(packet.clamp(1, MAX_PACKET)) {
+                let col = |f: fn(&Ray) -> f32| p.iter().map(f).collect::<Vec<f32>>();
+                let v = [
+                    col(|r| r.origin.x),
+                    col(|r| r.origin.y),
+                    col(|r| r.origin.z),
+                    col(|r| r.direction.x),
+                    col(|r| r.direction.y),
+                    col(|r| r.direction.z),
+                    col(|r| r.tnear),
+                    col(|r| r.tfar),
+                ];
+                let pr = PacketRays {
+                    ox: &v[0],
+                    oy: &v[1],
+                    oz: &v[2],
+                    dx: &v[3],
+                    dy: &v[4],
+                    dz: &v[5],
+                    tnear: &v[6],
+                    tfar: &v[7],
+                };
+                if occluded {
+                    bvh.occluded_packet_counted(pr, &mut vec![false; p.len()], &mut c);
+                } else {
+                    bvh.intersect_packet_counted(pr, &mut vec![0.0; p.len()], &mut vec![0; p.len()], &mut c);
+                }
+            }
+        }
+    }
+    c
 }
