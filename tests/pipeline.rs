@@ -130,3 +130,46 @@ fn glass_slab_reflects_and_transmits_as_fresnel_says() {
         assert!((got - expected).abs() < 1e-4, "wall {with_wall}: got {got}, expected {expected}");
     }
 }
+
+#[test]
+fn shipped_scenes_are_identical_across_policies_packet_sizes_and_threads() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    for mut scene in
+        [raystream::scene::default_scene(), raystream::scene::load_scene(&dir.join("glass_and_metal.toml")).unwrap()]
+    {
+        scene.image.width = 80;
+        scene.image.height = 60;
+        let renderer = Renderer::new(&scene).unwrap();
+        let reference = renderer.render(&Policy::RayType, &options(8, 1)).unwrap();
+        for policy in Policy::ALL {
+            for packet in [1, 2, 4, 8, 16] {
+                for threads in [1, 2] {
+                    let out = renderer.render(&policy, &options(packet, threads)).unwrap();
+                    assert!(
+                        out.image.rgb.iter().zip(&reference.image.rgb).all(|(a, b)| a.to_bits() == b.to_bits()),
+                        "image differs: policy {policy:?}, packet {packet}, threads {threads}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn default_render_has_no_nan_or_inf_pixels() {
+    let scene = raystream::scene::default_scene();
+    let out = Renderer::new(&scene).unwrap().render(&Policy::RayType, &RenderOptions::default()).unwrap();
+    assert_eq!((out.image.width, out.image.height), (640, 480));
+    assert!(out.image.rgb.iter().all(|c| c.is_finite() && *c >= 0.0), "a pixel is NaN, inf or negative");
+    assert_eq!(out.stats.rejected_contributions, 0);
+}
+
+#[test]
+fn glass_and_metal_drives_ray_depth_past_ten() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/glass_and_metal.toml");
+    let mut scene = raystream::scene::load_scene(&path).unwrap();
+    scene.image.width = 160;
+    scene.image.height = 120;
+    let out = Renderer::new(&scene).unwrap().render(&Policy::RayType, &RenderOptions::default()).unwrap();
+    assert!(out.stats.max_depth_reached().unwrap() > 10, "deepest bounce {:?}", out.stats.max_depth_reached());
+}
