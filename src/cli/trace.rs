@@ -1,7 +1,6 @@
 //! `raystream trace`: trace an externally given ray set through raystream's BVH and write the answers, for
 //! comparison with another engine (the Embree harness in `../shared/anchors`) on identical rays.
 
-use anyhow::Context;
 use clap::ValueEnum;
 use glam::Vec3;
 use raystream::bvh::{Bvh, TraversalCounters};
@@ -53,6 +52,8 @@ enum KernelArg {
 /// Loads the scene's triangles in the caller's numbering.
 // TODO(scene): use scene::load_scene once it exists, taking its Geometry's triangles.
 fn load_triangles(path: &Path) -> Result<Vec<[Vec3; 3]>, Error> {
+    // Opened here first so that a missing or unreadable file is reported with the operating system's reason.
+    std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let opts = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
     // tobj starts a new model at every `o`/`g` and at every `usemtl` change, in file order, so concatenating the
     // models keeps OBJ face order. Materials are not needed to trace; a missing MTL is not an error here.
@@ -81,6 +82,11 @@ fn load_triangles(path: &Path) -> Result<Vec<[Vec3; 3]>, Error> {
 
 /// Runs `raystream trace`.
 pub fn run(args: TraceArgs) -> anyhow::Result<()> {
+    // `Error`'s message already ends with its cause; passing it on as a chain would print the cause twice.
+    run_inner(args).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+fn run_inner(args: TraceArgs) -> Result<(), Error> {
     let kernel = match args.kernel {
         KernelArg::Single => Kernel::Single,
         KernelArg::Packet => Kernel::Packet,
@@ -88,6 +94,8 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     let threads =
         if args.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { args.threads };
 
+    // Rays first: a bad ray file should not cost a scene load and build to discover.
+    let rays = trace::read_rays(&args.rays)?;
     let t0 = Instant::now();
     let tris = load_triangles(&args.scene)?;
     let load = t0.elapsed();
@@ -96,7 +104,7 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     let bvh = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
-        .context("starting the thread pool")?
+        .map_err(|e| Error::Setting(format!("cannot start {threads} threads: {e}")))?
         .install(|| Bvh::build(&tris));
     let s = bvh.stats();
     println!(
@@ -108,7 +116,6 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
         s.degenerate
     );
 
-    let rays = trace::read_rays(&args.rays)?;
     let mut answered = std::time::Duration::MAX;
     let what = if args.occluded {
         let mut occ = Vec::new();
