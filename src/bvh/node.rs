@@ -9,7 +9,8 @@
 /// | 24..28 | `index` | interior: index of the first child (its sibling follows it); leaf: first triangle |
 /// | 28..32 | `meta` | bits 0..2: split axis (interior); bits 2..32: triangle count, 0 for an interior node |
 ///
-/// Siblings are adjacent and start at an even index, so a pair fills one 64-byte cache line (see [`NodePair`]).
+/// Siblings are adjacent and start at an even index, and pairs are 64-byte aligned: testing both children of a
+/// node touches one cache line. The root is node 0; node 1 is an unused slot.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Node {
