@@ -27,7 +27,7 @@ fn main() {
         Command::Trace(args) => cli::trace::run(args),
     };
     if let Err(err) = result {
-        eprintln!("error: {err:#}");
+        eprintln!("error: {err}");
         std::process::exit(1);
     }
 }

@@ -20,6 +20,8 @@ use crate::stream::{HitStream, MediumStack, RayStream};
 pub struct ShadingScene {
     /// Unit geometric normal per triangle (zero for degenerate triangles, which are never hit).
     pub normals: Vec<Vec3>,
+    /// The corners of each triangle.
+    pub corners: Vec<[Vec3; 3]>,
     /// Material index per triangle.
     pub material_of: Vec<u32>,
     /// Materials.
@@ -34,14 +36,15 @@ impl ShadingScene {
     /// Precomputes normals and flattens materials.
     pub fn new(scene: &Scene) -> Self {
         let g = &scene.geometry;
-        let normals = (0..g.len())
+        let (normals, corners) = (0..g.len())
             .map(|i| {
                 let [a, b, c] = g.triangle(i);
-                (b - a).cross(c - a).normalize_or_zero()
+                ((b - a).cross(c - a).normalize_or_zero(), [a, b, c])
             })
-            .collect();
+            .unzip();
         ShadingScene {
             normals,
+            corners,
             material_of: g.material_of.clone(),
             materials: scene.materials.iter().map(|m| m.material.clone()).collect(),
             lights: scene.lights.clone(),
@@ -194,7 +197,8 @@ pub fn shade(
         let d = Vec3::new(rays.dx[i], rays.dy[i], rays.dz[i]);
         let n_geo = scene.normals[prim as usize];
         out.material[i] = scene.material_of[prim as usize];
-        out.position[i] = Vec3::new(rays.ox[i], rays.oy[i], rays.oz[i]) + hits.t[i] * d;
+        let p = Vec3::new(rays.ox[i], rays.oy[i], rays.oz[i]) + hits.t[i] * d;
+        out.position[i] = on_triangle(p, &scene.corners[prim as usize]);
         out.normal[i] = if n_geo.dot(d) > 0.0 { -n_geo } else { n_geo };
     }
     groups.sort(scene.materials.len(), &out.material);
@@ -209,6 +213,25 @@ pub fn shade(
             Material::Dielectric(p) => shade_dielectric(scene, m as u32, p, group, rays, out),
         }
     }
+}
+
+/// The point of the triangle nearest `p`, rebuilt from barycentric coordinates.
+///
+/// `o + t d` carries an error proportional to the ray's origin and length, which on a large scene exceeds the
+/// spawn offset and causes shadow acne. A point rebuilt as a weighted sum of the corners has an error proportional
+/// to the corners' own coordinates, which is what the ULP-based offset of [`crate::spawn::offset_origin`] assumes.
+#[inline]
+fn on_triangle(p: Vec3, [a, b, c]: &[Vec3; 3]) -> Vec3 {
+    let (e0, e1, ep) = (*b - *a, *c - *a, p - *a);
+    let (d00, d01, d11) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
+    let (d20, d21) = (ep.dot(e0), ep.dot(e1));
+    let denom = d00 * d11 - d01 * d01;
+    if denom.is_nan() || denom == 0.0 {
+        return p;
+    }
+    let v = ((d11 * d20 - d01 * d21) / denom).clamp(0.0, 1.0);
+    let w = ((d00 * d21 - d01 * d20) / denom).clamp(0.0, 1.0 - v);
+    (1.0 - v - w) * *a + v * *b + w * *c
 }
 
 #[inline]

@@ -43,7 +43,7 @@ impl Aabb {
 
 /// `gamma(n) = n * eps / (1 - n * eps)` with `eps = 2^-24`, the bound on the relative error of `n` roundings
 /// (pbrt's notation).
-const fn gamma(n: f32) -> f32 {
+pub(crate) const fn gamma(n: f32) -> f32 {
     let eps = 1.0 / 16_777_216.0;
     n * eps / (1.0 - n * eps)
 }

@@ -5,6 +5,7 @@
 //! kernel asks. The only traversal state a test sees is nothing at all: candidates are accepted against the ray's
 //! own fixed `[tnear, tfar]`, and the closest one is then chosen by [`better`], a total order.
 
+use super::aabb::gamma;
 use crate::ray::Ray;
 use glam::{BVec3A, BVec4A, Vec3A, Vec4};
 
@@ -326,12 +327,73 @@ impl TriTest for Watertight {
         }
         // Adding +0.0 turns a -0.0 into +0.0, so equal distances are equal bits.
         let t = t_scaled / det + 0.0;
+        let max_x = ax.abs().max(bx.abs()).max(cx.abs());
+        let max_y = ay.abs().max(by.abs()).max(cy.abs());
+        let max_z = az.abs().max(bz.abs()).max(cz.abs());
+        let max_e = u.abs().max(v.abs()).max(w.abs());
+        // Written so that a NaN `t` is rejected here, as the four-lane version's `cmpgt` rejects it.
+        let bound = t_error_bound(max_x, max_y, max_z, max_e, det);
+        if t.is_nan() || t <= bound {
+            return None;
+        }
+        let t = refine_t(r, tri, t);
         if t >= r.tnear && t <= r.tfar {
             Some(t)
         } else {
             None
         }
     }
+}
+
+/// A conservative bound on the rounding error of the watertight test's `t`, after pbrt-v4's triangle test
+/// (Pharr, Jakob & Humphreys, *Physically Based Rendering*, 4th ed., section 6.8.7), from the largest magnitudes
+/// of the ray-space corners and of the edge functions.
+///
+/// A hit whose `t` is not above the bound may really lie behind the origin. Secondary rays start a few ULPs off
+/// the surface they leave, and on a large triangle `T / det` has an absolute error far bigger than that offset, so
+/// without this rejection the ray can hit its own triangle (shadow acne on the conference room's floor).
+#[inline(always)]
+fn t_error_bound(max_x: f32, max_y: f32, max_z: f32, max_e: f32, det: f32) -> f32 {
+    let delta_z = gamma(3.0) * max_z;
+    let delta_x = gamma(5.0) * (max_x + max_z);
+    let delta_y = gamma(5.0) * (max_y + max_z);
+    let delta_e = 2.0 * (gamma(2.0) * max_x * max_y + delta_y * max_x + delta_x * max_y);
+    3.0 * (gamma(3.0) * max_e * max_z + delta_e * max_z + delta_z * max_e) / det.abs()
+}
+
+/// The hit distance recomputed in double precision as the ray's distance to the triangle's plane, for a ray the
+/// watertight test has already found inside the triangle; `t` (the single-precision answer) if the plane is
+/// parallel to the ray in double precision too.
+///
+/// `T / det` in single precision loses digits on large triangles seen at grazing angles (relative errors near 1e-4
+/// on the conference room's 2.6 m floor); this runs only for accepted candidates, so it costs little, and every
+/// kernel calls it on the same inputs, so answers stay identical across kernels.
+#[inline(always)]
+fn refine_t(r: &RayPre, tri: &Tri, t: f32) -> f32 {
+    let v = |k: usize| tri.v[k].map(f64::from);
+    let (a, b, c) = (v(0), v(1), v(2));
+    let (o, d) = (r.org.map(f64::from), r.dir.map(f64::from));
+    let e1 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let e2 = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+    let n = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
+    let denom = d[0] * n[0] + d[1] * n[1] + d[2] * n[2];
+    if denom == 0.0 {
+        return t;
+    }
+    let num = (a[0] - o[0]) * n[0] + (a[1] - o[1]) * n[1] + (a[2] - o[2]) * n[2];
+    // Adding +0.0 turns a -0.0 into +0.0, so equal distances are equal bits.
+    (num / denom) as f32 + 0.0
+}
+
+/// [`t_error_bound`] on four lanes, operation for operation, so each lane gives the scalar bound's bits.
+#[inline(always)]
+fn t_error_bound4(max_x: Vec4, max_y: Vec4, max_z: Vec4, max_e: Vec4, det: Vec4) -> Vec4 {
+    let g = |n: f32| Vec4::splat(gamma(n));
+    let delta_z = g(3.0) * max_z;
+    let delta_x = g(5.0) * (max_x + max_z);
+    let delta_y = g(5.0) * (max_y + max_z);
+    let delta_e = Vec4::splat(2.0) * (g(2.0) * max_x * max_y + delta_y * max_x + delta_x * max_y);
+    Vec4::splat(3.0) * (g(3.0) * max_e * max_z + delta_e * max_z + delta_z * max_e) / det.abs()
 }
 
 impl Watertight {
@@ -366,13 +428,24 @@ impl Watertight {
         let ts = t_scaled * Vec4::ONE.copysign(det);
         let adet = det.abs();
         let t = t_scaled / det + zero;
-        let accept: BVec4A = !(neg & pos)
-            & det.cmpne(zero)
-            & !(ts.cmplt(l.tnear * adet) | ts.cmpgt(l.tfar * adet))
-            & t.cmpge(l.tnear)
-            & t.cmple(l.tfar);
+        let max_x = ax.abs().max(bx.abs()).max(cx.abs());
+        let max_y = ay.abs().max(by.abs()).max(cy.abs());
+        let (az, bz, cz) = (l.sz * ak, l.sz * bk, l.sz * ck);
+        let max_z = az.abs().max(bz.abs()).max(cz.abs());
+        let max_e = u.abs().max(vv.abs()).max(w.abs());
+        let bound = t_error_bound4(max_x, max_y, max_z, max_e, det);
+        let accept: BVec4A =
+            !(neg & pos) & t.cmpgt(bound) & det.cmpne(zero) & !(ts.cmplt(l.tnear * adet) | ts.cmpgt(l.tfar * adet));
         let mut mask = accept.bitmask() & !redo;
         let mut t = t.to_array();
+        for (i, r) in rays.iter().enumerate().take(4) {
+            if mask & (1 << i) != 0 {
+                t[i] = refine_t(r, tri, t[i]);
+                if !(t[i] >= r.tnear && t[i] <= r.tfar) {
+                    mask &= !(1 << i);
+                }
+            }
+        }
         if redo != 0 {
             for (i, r) in rays.iter().enumerate().take(4) {
                 if redo & (1 << i) != 0 {

@@ -49,35 +49,10 @@ enum KernelArg {
     Packet,
 }
 
-/// Loads the scene's triangles in the caller's numbering.
-// TODO(scene): use scene::load_scene once it exists, taking its Geometry's triangles.
+/// Loads the scene's triangles in the caller's numbering: for a bare OBJ, OBJ face order after fan
+/// triangulation; for a scene file, its meshes and shapes in file order.
 fn load_triangles(path: &Path) -> Result<Vec<[Vec3; 3]>, Error> {
-    // Opened here first so that a missing or unreadable file is reported with the operating system's reason.
-    std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let opts = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
-    // tobj starts a new model at every `o`/`g` and at every `usemtl` change, in file order, so concatenating the
-    // models keeps OBJ face order. Materials are not needed to trace; a missing MTL is not an error here.
-    let (models, _materials) = tobj::load_obj(path, &opts).map_err(|e| match e {
-        tobj::LoadError::OpenFileFailed => Error::io(path, std::io::Error::from(std::io::ErrorKind::NotFound)),
-        e => Error::invalid(path, e.to_string()),
-    })?;
-    let mut tris = Vec::new();
-    for m in &models {
-        let p = &m.mesh.positions;
-        let vertex = |i: u32| -> Result<Vec3, Error> {
-            let i = i as usize;
-            p.get(3 * i..3 * i + 3)
-                .map(|v| Vec3::new(v[0], v[1], v[2]))
-                .ok_or_else(|| Error::invalid(path, format!("model {}: vertex index {i} out of range", m.name)))
-        };
-        if m.mesh.indices.len() % 3 != 0 {
-            return Err(Error::invalid(path, format!("model {}: faces that are not polygons", m.name)));
-        }
-        for f in m.mesh.indices.chunks_exact(3) {
-            tris.push([vertex(f[0])?, vertex(f[1])?, vertex(f[2])?]);
-        }
-    }
-    Ok(tris)
+    Ok(raystream::scene::load_scene(path)?.geometry.triangles())
 }
 
 /// Runs `raystream trace`.
