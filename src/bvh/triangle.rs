@@ -331,9 +331,9 @@ impl TriTest for Watertight {
         let max_y = ay.abs().max(by.abs()).max(cy.abs());
         let max_z = az.abs().max(bz.abs()).max(cz.abs());
         let max_e = u.abs().max(v.abs()).max(w.abs());
-        // Written so that a NaN `t` is rejected here, as the four-lane version's `cmpgt` rejects it.
+        // Exactly the four-lane version's `t > bound`, which is false when either side is NaN.
         let bound = t_error_bound(max_x, max_y, max_z, max_e, det);
-        if t.is_nan() || t <= bound {
+        if t.partial_cmp(&bound) != Some(std::cmp::Ordering::Greater) {
             return None;
         }
         let t = refine_t(r, tri, t);
