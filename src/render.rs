@@ -13,7 +13,7 @@ use bumpalo::collections::Vec as BVec;
 use bumpalo::Bump;
 use rayon::prelude::*;
 
-use crate::bvh::Bvh;
+use crate::bvh::{Bvh, TriangleTest};
 use crate::error::{Error, Result};
 use crate::film::{Image, Tile, TileFilm};
 use crate::generate::{camera_rays, CameraFrame, PacketShape};
@@ -37,11 +37,20 @@ pub struct RenderOptions {
     pub tile_size: u32,
     /// Rays each queue holds, and the largest batch taken from one. Must hold a whole tile.
     pub queue_capacity: usize,
+    /// The ray/triangle test of every kernel (watertight by default). Unlike the other options this one can
+    /// change the image, which is why it is here: to measure what accuracy costs.
+    pub triangle_test: TriangleTest,
 }
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        RenderOptions { packet: PacketShape { width: 8, height: 8 }, threads: 0, tile_size: 32, queue_capacity: 1024 }
+        RenderOptions {
+            packet: PacketShape { width: 8, height: 8 },
+            threads: 0,
+            tile_size: 32,
+            queue_capacity: 1024,
+            triangle_test: TriangleTest::Watertight,
+        }
     }
 }
 
@@ -195,7 +204,14 @@ impl Renderer {
     ) {
         work.queues.note_in_flight(work.batch.len());
         let sink = &mut work.shadow;
-        traverse::closest(&self.bvh, &work.batch, &work.packets, &mut work.hits, sink.stats.bounce_mut(depth, kind));
+        traverse::closest(
+            &self.bvh,
+            options.triangle_test,
+            &work.batch,
+            &work.packets,
+            &mut work.hits,
+            sink.stats.bounce_mut(depth, kind),
+        );
         shade(&self.shading, &work.batch, &work.hits, &mut sink.film, &mut work.groups, &mut work.shaded);
         number_runs(&work.packets, &work.shaded, &mut work.next_run, &mut work.runs);
         let limits = SpawnLimits { lights: &self.shading.lights, tree: &self.tree };
@@ -225,7 +241,7 @@ fn trace_shadows<P: AssemblyPolicy>(
     sink.packets.clear();
     policy.assemble(&mut queue.rays, options.packet.rays(), &mut sink.packets);
     let stats = sink.stats.bounce_mut(depth, RayType::Shadow);
-    traverse::occluded(&renderer.bvh, &queue.rays, &sink.packets, &mut sink.occluded, stats);
+    traverse::occluded(&renderer.bvh, options.triangle_test, &queue.rays, &sink.packets, &mut sink.occluded, stats);
     let rays = &queue.rays;
     for i in (0..rays.len()).filter(|&i| !sink.occluded[i]) {
         sink.film.add(rays.pixel[i], glam::Vec3::new(rays.wr[i], rays.wg[i], rays.wb[i]));

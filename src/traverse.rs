@@ -5,22 +5,35 @@
 
 use bumpalo::collections::Vec as BVec;
 
-use crate::bvh::Bvh;
+use crate::bvh::{Bvh, TriangleTest};
 use crate::ray::Hit;
 use crate::stats::BounceStats;
 use crate::stream::{HitStream, Packet, RayStream};
 
 /// Closest hits of every ray in `rays`, packet by packet, into `hits` (resized to the batch).
-pub fn closest(bvh: &Bvh, rays: &RayStream<'_>, packets: &[Packet], hits: &mut HitStream<'_>, stats: &mut BounceStats) {
+pub fn closest(
+    bvh: &Bvh,
+    test: TriangleTest,
+    rays: &RayStream<'_>,
+    packets: &[Packet],
+    hits: &mut HitStream<'_>,
+    stats: &mut BounceStats,
+) {
     hits.reset(rays.len());
     for &packet in packets {
         let range = packet.range();
         if packet.len == 1 {
-            let hit = bvh.intersect(&rays.packet(range.clone()).ray(0));
+            let hit = bvh.intersect_with(&rays.packet(range.clone()).ray(0), test, None);
             hits.t[range.start] = hit.t;
             hits.prim[range.start] = hit.prim;
         } else {
-            bvh.intersect_packet(rays.packet(range.clone()), &mut hits.t[range.clone()], &mut hits.prim[range]);
+            bvh.intersect_packet_with(
+                rays.packet(range.clone()),
+                &mut hits.t[range.clone()],
+                &mut hits.prim[range],
+                test,
+                None,
+            );
         }
     }
     stats.rays += rays.len() as u64;
@@ -31,6 +44,7 @@ pub fn closest(bvh: &Bvh, rays: &RayStream<'_>, packets: &[Packet], hits: &mut H
 /// Whether each ray in `rays` is occluded, packet by packet, into `occluded` (resized to the batch).
 pub fn occluded(
     bvh: &Bvh,
+    test: TriangleTest,
     rays: &RayStream<'_>,
     packets: &[Packet],
     occluded: &mut BVec<'_, bool>,
@@ -41,9 +55,9 @@ pub fn occluded(
     for &packet in packets {
         let range = packet.range();
         if packet.len == 1 {
-            occluded[range.start] = bvh.occluded(&rays.packet(range.clone()).ray(0));
+            occluded[range.start] = bvh.occluded_with(&rays.packet(range.clone()).ray(0), test, None);
         } else {
-            bvh.occluded_packet(rays.packet(range.clone()), &mut occluded[range]);
+            bvh.occluded_packet_with(rays.packet(range.clone()), &mut occluded[range], test, None);
         }
     }
     stats.rays += rays.len() as u64;
