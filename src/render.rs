@@ -13,7 +13,7 @@ use bumpalo::collections::Vec as BVec;
 use bumpalo::Bump;
 use rayon::prelude::*;
 
-use crate::bvh::{Bvh, TriangleTest};
+use crate::bvh::{BoxTest, Bvh, TriangleTest};
 use crate::error::{Error, Result};
 use crate::film::{Image, Tile, TileFilm};
 use crate::generate::{camera_rays, CameraFrame, PacketShape};
@@ -40,6 +40,8 @@ pub struct RenderOptions {
     /// The ray/triangle test of every kernel (watertight by default). Unlike the other options this one can
     /// change the image, which is why it is here: to measure what accuracy costs.
     pub triangle_test: TriangleTest,
+    /// The ray/box test (conservative by default); like `triangle_test`, here to measure what accuracy costs.
+    pub box_test: BoxTest,
 }
 
 impl Default for RenderOptions {
@@ -50,6 +52,7 @@ impl Default for RenderOptions {
             tile_size: 32,
             queue_capacity: 1024,
             triangle_test: TriangleTest::Watertight,
+            box_test: BoxTest::Conservative,
         }
     }
 }
@@ -86,6 +89,8 @@ pub struct Renderer {
     image: ImageSettings,
     tree: TreeSettings,
     build_time: Duration,
+    /// The same tree with plain box tests, made on the first render that asks for them.
+    bvh_plain: std::sync::OnceLock<Bvh>,
 }
 
 impl Renderer {
@@ -111,12 +116,21 @@ impl Renderer {
             image: scene.image.clone(),
             tree: scene.tree.clone(),
             build_time,
+            bvh_plain: std::sync::OnceLock::new(),
         })
     }
 
     /// The scene's BVH.
     pub fn bvh(&self) -> &Bvh {
         &self.bvh
+    }
+
+    /// The tree traversals with `boxes` run on.
+    fn bvh_for(&self, boxes: BoxTest) -> &Bvh {
+        match boxes {
+            BoxTest::Conservative => &self.bvh,
+            BoxTest::Plain => self.bvh_plain.get_or_init(|| self.bvh.clone().with_box_test(BoxTest::Plain)),
+        }
     }
 
     /// How long building the BVH took.
@@ -143,6 +157,7 @@ impl Renderer {
             .map_err(|e| Error::Setting(format!("cannot start {} worker threads: {e}", options.threads)))?;
         let tiles = Tile::grid(self.image.width, self.image.height, options.tile_size);
         let done = AtomicUsize::new(0);
+        self.bvh_for(options.box_test);
         let start = Instant::now();
         let results: Vec<(Tile, Vec<[f32; 3]>, Stats)> = pool.install(|| {
             tiles
@@ -205,7 +220,7 @@ impl Renderer {
         work.queues.note_in_flight(work.batch.len());
         let sink = &mut work.shadow;
         traverse::closest(
-            &self.bvh,
+            self.bvh_for(options.box_test),
             options.triangle_test,
             &work.batch,
             &work.packets,
@@ -241,7 +256,14 @@ fn trace_shadows<P: AssemblyPolicy>(
     sink.packets.clear();
     policy.assemble(&mut queue.rays, options.packet.rays(), &mut sink.packets);
     let stats = sink.stats.bounce_mut(depth, RayType::Shadow);
-    traverse::occluded(&renderer.bvh, options.triangle_test, &queue.rays, &sink.packets, &mut sink.occluded, stats);
+    traverse::occluded(
+        renderer.bvh_for(options.box_test),
+        options.triangle_test,
+        &queue.rays,
+        &sink.packets,
+        &mut sink.occluded,
+        stats,
+    );
     let rays = &queue.rays;
     for i in (0..rays.len()).filter(|&i| !sink.occluded[i]) {
         sink.film.add(rays.pixel[i], glam::Vec3::new(rays.wr[i], rays.wg[i], rays.wb[i]));

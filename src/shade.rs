@@ -72,6 +72,9 @@ pub struct Shaded<'a> {
     pub position: BVec<'a, Vec3>,
     /// Unit geometric normal, turned to face the incoming ray.
     pub normal: BVec<'a, Vec3>,
+    /// Largest coordinate magnitude of the hit triangle's corners: the scale of the hit position's rounding
+    /// error, which [`crate::spawn::offset_origin_scaled`] offsets by.
+    pub extent: BVec<'a, f32>,
     /// Direction of the mirror reflection.
     pub reflect_dir: BVec<'a, Vec3>,
     /// Throughput of the reflection ray.
@@ -135,6 +138,7 @@ impl<'a> Shaded<'a> {
             material: BVec::with_capacity_in(capacity, arena),
             position: BVec::with_capacity_in(capacity, arena),
             normal: BVec::with_capacity_in(capacity, arena),
+            extent: BVec::with_capacity_in(capacity, arena),
             reflect_dir: BVec::with_capacity_in(capacity, arena),
             reflect_weight: BVec::with_capacity_in(capacity, arena),
             refract_dir: BVec::with_capacity_in(capacity, arena),
@@ -152,6 +156,7 @@ impl<'a> Shaded<'a> {
             material = NO_MATERIAL,
             position = Vec3::ZERO,
             normal = Vec3::ZERO,
+            extent = 0.0,
             reflect_dir = Vec3::ZERO,
             reflect_weight = Vec3::ZERO,
             refract_dir = Vec3::ZERO,
@@ -198,7 +203,9 @@ pub fn shade(
         let n_geo = scene.normals[prim as usize];
         out.material[i] = scene.material_of[prim as usize];
         let p = Vec3::new(rays.ox[i], rays.oy[i], rays.oz[i]) + hits.t[i] * d;
-        out.position[i] = on_triangle(p, &scene.corners[prim as usize]);
+        let corners = &scene.corners[prim as usize];
+        out.position[i] = on_triangle(p, corners);
+        out.extent[i] = corners[0].abs().max(corners[1].abs()).max(corners[2].abs()).max_element();
         out.normal[i] = if n_geo.dot(d) > 0.0 { -n_geo } else { n_geo };
     }
     groups.sort(scene.materials.len(), &out.material);

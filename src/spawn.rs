@@ -19,16 +19,34 @@ pub const SHADOW_TFAR: f32 = 1.0 - 4.0 * f32::EPSILON;
 /// Moves a hit point off its surface along the normal `n` (pointing to the side the new ray leaves on), by a
 /// number of float ULPs rather than a fixed distance, so the offset scales with the magnitude of the coordinates
 /// (Wächter & Binder, "A Fast and Robust Method for Avoiding Self-Intersection", Ray Tracing Gems 2019).
+///
+/// This is the chapter's form, whose near-origin constants assume a hit triangle of unit size or larger; the
+/// renderer calls [`offset_origin_scaled`].
 #[inline]
 pub fn offset_origin(p: Vec3, n: Vec3) -> Vec3 {
-    // Constants from the chapter: 256 ULPs per unit of normal away from the origin, and a small absolute offset
-    // near it, where ULPs become too fine to escape the intersection error.
+    offset_origin_scaled(p, n, 1.0)
+}
+
+/// [`offset_origin`] for a hit on a triangle whose largest corner coordinate magnitude is `extent`.
+///
+/// The chapter switches to a fixed offset (`2^-16` along the normal) within `1/32` of the origin, where ULPs of
+/// the hit point become finer than its error. Those two constants are in scene units: on a triangle `1e-4` across
+/// the fixed offset is 15% of the whole object, so contact shadows leak and thin glass loses its back face. The
+/// hit point's error is proportional to its corners' magnitude (it is rebuilt from barycentrics), so for
+/// triangles smaller than 1 both constants are scaled by `extent`; from 1 up the chapter's constants are kept
+/// as they are, and its ULP branch is scale-free anyway.
+#[inline]
+pub fn offset_origin_scaled(p: Vec3, n: Vec3, extent: f32) -> Vec3 {
     const ORIGIN: f32 = 1.0 / 32.0;
     const FLOAT_SCALE: f32 = 1.0 / 65536.0;
     const INT_SCALE: f32 = 256.0;
+    // A NaN extent falls back to the chapter's constants; a zero one (a triangle at the origin has no area) to the
+    // smallest normal float, so the offset never vanishes.
+    let s = if extent < 1.0 { extent.max(f32::MIN_POSITIVE) } else { 1.0 };
+    let (origin, float_scale) = (ORIGIN * s, FLOAT_SCALE * s);
     let offset = |p: f32, n: f32| {
-        if p.abs() < ORIGIN {
-            p + FLOAT_SCALE * n
+        if p.abs() < origin {
+            p + float_scale * n
         } else {
             let ulps = (INT_SCALE * n) as i32;
             let bits = p.to_bits() as i32;
@@ -108,7 +126,7 @@ pub fn spawn_children(
             flush_shadows(queue);
         }
         for (i, &w) in weights.iter().enumerate().filter(|(_, w)| **w != Vec3::ZERO) {
-            let origin = offset_origin(shaded.position[i], shaded.normal[i]);
+            let origin = offset_origin_scaled(shaded.position[i], shaded.normal[i], shaded.extent[i]);
             let run = runs[i].wrapping_mul(lights).wrapping_add(l as u32);
             queue.push(child(i, RayType::Shadow, origin, light.position - origin, SHADOW_TFAR, w, run));
         }
@@ -121,7 +139,7 @@ pub fn spawn_children(
     for i in (0..n).filter(|&i| shaded.material[i] != NO_MATERIAL) {
         let w = shaded.reflect_weight[i];
         if worth_tracing(w, cutoff) {
-            let origin = offset_origin(shaded.position[i], shaded.normal[i]);
+            let origin = offset_origin_scaled(shaded.position[i], shaded.normal[i], shaded.extent[i]);
             let mut ray = child(i, RayType::Reflection, origin, shaded.reflect_dir[i], f32::INFINITY, w, runs[i]);
             ray.depth = (depth + 1) as u16;
             reflections.push(ray);
@@ -131,7 +149,7 @@ pub fn spawn_children(
     for i in (0..n).filter(|&i| shaded.material[i] != NO_MATERIAL) {
         let w = shaded.refract_weight[i];
         if worth_tracing(w, cutoff) {
-            let origin = offset_origin(shaded.position[i], -shaded.normal[i]);
+            let origin = offset_origin_scaled(shaded.position[i], -shaded.normal[i], shaded.extent[i]);
             let mut ray = child(i, RayType::Refraction, origin, shaded.refract_dir[i], f32::INFINITY, w, runs[i]);
             ray.depth = (depth + 1) as u16;
             ray.medium = shaded.refract_medium[i];

@@ -51,7 +51,7 @@ pub(crate) const fn gamma(n: f32) -> f32 {
 /// Ize, "Robust BVH Ray Traversal" (JCGT 2(2), 2013): the far distance of a slab is computed with at most three
 /// roundings (subtraction, reciprocal, product), so enlarging it by `2 * gamma(3)` keeps every ray that truly
 /// touches the box.
-const EXIT_PAD: f32 = 1.0 + 2.0 * gamma(3.0);
+pub(crate) const EXIT_PAD: f32 = 1.0 + 2.0 * gamma(3.0);
 
 /// `max(acc, x)` that ignores a NaN `x`. Compiles to one `maxss`.
 #[cfg(test)]
@@ -98,7 +98,7 @@ pub(crate) fn slab(r: &RayPre, n: &Node) -> (bool, f32) {
     let tn = ((near - r.org_near_v) * r.rcp_v).max(Vec3A::splat(r.cull_lo));
     let tf = ((far - r.org_far_v) * r.rcp_v).min(Vec3A::splat(f32::INFINITY));
     let entry = tn.max_element();
-    let exit = tf.min_element() * EXIT_PAD;
+    let exit = tf.min_element() * r.exit_pad;
     (entry <= exit && entry <= r.cull_hi, entry)
 }
 
@@ -115,7 +115,7 @@ fn slab_scalar(r: &RayPre, n: &Node) -> (bool, f32) {
     let tfy = (fy - r.org_far[1]) * r.rcp[1];
     let tfz = (fz - r.org_far[2]) * r.rcp[2];
     let entry = max_ignoring_nan(max_ignoring_nan(max_ignoring_nan(r.cull_lo, tnx), tny), tnz);
-    let exit = min_ignoring_nan(min_ignoring_nan(min_ignoring_nan(f32::INFINITY, tfx), tfy), tfz) * EXIT_PAD;
+    let exit = min_ignoring_nan(min_ignoring_nan(min_ignoring_nan(f32::INFINITY, tfx), tfy), tfz) * r.exit_pad;
     (entry <= exit && entry <= r.cull_hi, entry)
 }
 

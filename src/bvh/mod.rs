@@ -54,6 +54,20 @@ pub enum TriangleTest {
     MollerTrumbore,
 }
 
+/// Which ray/box test traversal uses. Stored with the tree ([`Bvh::with_box_test`]) and read once per traversal
+/// call, when the per-ray data are set up; the per-box code is the same either way.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum BoxTest {
+    /// Ize, "Robust BVH Ray Traversal" (JCGT 2013): the exit distance padded by `2 gamma(3)`, plus boxes seen
+    /// enlarged by the triangle test's own error, so no box that holds a hit is ever culled and every kernel gives
+    /// every ray the same answer. The default.
+    #[default]
+    Conservative,
+    /// The textbook slab test with no padding at all. Rays grazing a box face or edge can lose hits, and kernels can
+    /// then disagree with each other; it exists to measure what conservativeness costs.
+    Plain,
+}
+
 /// Work counters for profiling. Only the `*_counted` and `*_with` kernels given `Some(counters)` fill them; the
 /// plain kernels are separate monomorphisations with the counting compiled out.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -112,6 +126,8 @@ pub struct Bvh {
     tris: Vec<Tri>,
     /// Largest coordinate magnitude in the tree, for the culling slack (see `RayPre::new`).
     scale: f32,
+    /// The box test of every traversal of this tree.
+    boxes: BoxTest,
     stats: BuildStats,
 }
 
@@ -121,7 +137,24 @@ impl Bvh {
     /// nothing.
     pub fn build(triangles: &[[Vec3; 3]]) -> Bvh {
         let b = build::build(triangles);
-        Bvh { pairs: b.pairs, tris: b.tris, scale: b.scale, stats: b.stats }
+        Bvh { pairs: b.pairs, tris: b.tris, scale: b.scale, boxes: BoxTest::Conservative, stats: b.stats }
+    }
+
+    /// This tree with every traversal using `boxes` (the tree itself is unchanged).
+    pub fn with_box_test(mut self, boxes: BoxTest) -> Bvh {
+        self.boxes = boxes;
+        self
+    }
+
+    /// The box test traversals of this tree use.
+    pub fn box_test(&self) -> BoxTest {
+        self.boxes
+    }
+
+    /// Per-ray traversal data for this tree.
+    #[inline(always)]
+    pub(crate) fn pre(&self, ray: &Ray) -> triangle::RayPre {
+        triangle::RayPre::with_boxes(ray, self.scale, self.boxes)
     }
 
     /// Statistics of the build.

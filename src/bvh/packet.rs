@@ -188,7 +188,7 @@ fn intersect_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUP
     if !bvh.tris.is_empty() {
         let mut pre = [RayPre::UNUSED; CAP];
         for (i, p) in pre.iter_mut().enumerate().take(n) {
-            *p = RayPre::new(&rays.ray(i), bvh.scale);
+            *p = bvh.pre(&rays.ray(i));
         }
         let pre = &mut pre[..n];
         let bounds = PacketBounds::new(pre);
@@ -291,7 +291,7 @@ fn occluded_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUPS
     if !bvh.tris.is_empty() {
         let mut pre = [RayPre::UNUSED; CAP];
         for (i, p) in pre.iter_mut().enumerate().take(n) {
-            *p = RayPre::new(&rays.ray(i), bvh.scale);
+            *p = bvh.pre(&rays.ray(i));
         }
         let pre = &pre[..n];
         let bounds = PacketBounds::new(pre);

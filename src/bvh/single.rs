@@ -14,7 +14,7 @@ pub(crate) fn intersect<T: TriTest, const COUNT: bool>(bvh: &Bvh, ray: &Ray, c: 
     if bvh.tris.is_empty() {
         return best;
     }
-    let mut r = RayPre::new(ray, bvh.scale);
+    let mut r = bvh.pre(ray);
     if COUNT {
         c.box_tests += 1;
     }
@@ -88,7 +88,7 @@ pub(crate) fn occluded<T: TriTest, const COUNT: bool>(bvh: &Bvh, ray: &Ray, c: &
     if bvh.tris.is_empty() {
         return false;
     }
-    let r = RayPre::new(ray, bvh.scale);
+    let r = bvh.pre(ray);
     if COUNT {
         c.box_tests += 1;
     }

@@ -5,7 +5,8 @@
 //! kernel asks. The only traversal state a test sees is nothing at all: candidates are accepted against the ray's
 //! own fixed `[tnear, tfar]`, and the closest one is then chosen by [`better`], a total order.
 
-use super::aabb::gamma;
+use super::aabb::{gamma, EXIT_PAD};
+use super::BoxTest;
 use crate::ray::Ray;
 use glam::{BVec3A, BVec4A, Vec3A, Vec4};
 
@@ -61,6 +62,10 @@ pub(crate) struct RayPre {
     pub(crate) cull_hi: f32,
     /// Absolute widening in `t` units.
     pub(crate) slack: f32,
+    /// Relative widening of the culling interval: `CULL_REL`, or 0 for plain box tests.
+    pub(crate) cull_rel: f32,
+    /// Factor on a slab's exit distance: Ize's `1 + 2 gamma(3)` for conservative box tests, 1 for plain ones.
+    pub(crate) exit_pad: f32,
     /// Watertight test: the axis of the largest `|dir|` component and the two others, swapped when
     /// `dir[kz] < 0` so the winding is preserved.
     pub(crate) kx: usize,
@@ -90,6 +95,8 @@ impl RayPre {
         cull_lo: 0.0,
         cull_hi: 0.0,
         slack: 0.0,
+        cull_rel: 0.0,
+        exit_pad: 1.0,
         kx: 0,
         ky: 1,
         kz: 2,
@@ -111,6 +118,14 @@ impl RayPre {
     /// the enlargement is folded into the two slab origins.
     #[inline(always)]
     pub(crate) fn new(ray: &Ray, scale: f32) -> RayPre {
+        RayPre::with_boxes(ray, scale, BoxTest::Conservative)
+    }
+
+    /// [`RayPre::new`] with the given box test: [`BoxTest::Plain`] drops every widening (no spatial slack, no
+    /// culling slack, no exit padding), which is the textbook slab test the conservative one is measured against.
+    #[inline(always)]
+    pub(crate) fn with_boxes(ray: &Ray, scale: f32, boxes: BoxTest) -> RayPre {
+        let plain = boxes == BoxTest::Plain;
         let org = ray.origin.to_array();
         let dir = ray.direction.to_array();
         let rcp = [1.0 / dir[0], 1.0 / dir[1], 1.0 / dir[2]];
@@ -131,7 +146,8 @@ impl RayPre {
         }
         let sz = 1.0 / dir[kz];
         let omax = org[0].abs().max(org[1].abs()).max(org[2].abs());
-        let spatial = (scale + omax) * SLACK_REL;
+        let spatial = if plain { 0.0 } else { (scale + omax) * SLACK_REL };
+        let cull_rel = if plain { 0.0 } else { CULL_REL };
         let slack = spatial * sz.abs();
         // Entering a slab through a plane moved outward by `spatial` is measuring from an origin moved inward.
         let shift = |a: usize| if neg[a] { -spatial } else { spatial };
@@ -150,9 +166,11 @@ impl RayPre {
             org_far_v: Vec3A::from_array(org_far),
             tnear: ray.tnear,
             tfar: ray.tfar,
-            cull_lo: ray.tnear - ray.tnear.abs() * CULL_REL - slack,
+            cull_lo: ray.tnear - ray.tnear.abs() * cull_rel - slack,
             cull_hi: 0.0,
             slack,
+            cull_rel,
+            exit_pad: if plain { 1.0 } else { EXIT_PAD },
             kx,
             ky,
             kz,
@@ -167,7 +185,7 @@ impl RayPre {
     /// The culling bound for a best distance `t`: boxes entered later than this cannot hold a better hit.
     #[inline(always)]
     pub(crate) fn widen(&self, t: f32) -> f32 {
-        t + t.abs() * CULL_REL + self.slack
+        t + t.abs() * self.cull_rel + self.slack
     }
 }
 

@@ -118,6 +118,7 @@ fn print_summary(
         renderer.build_time().as_secs_f64(),
         seconds
     );
+    println!("degenerate triangles dropped at load: {}", renderer.bvh().stats().degenerate);
     println!("{:<12} {:>12} {:>12} {:>10}", "rays", "traced", "hit", "per packet");
     for kind in RayType::ALL {
         let b = stats.by_type()[kind.index()];
