@@ -47,6 +47,7 @@
 
 #![warn(missing_docs)]
 
+pub mod accuracy;
 pub mod bvh;
 pub mod error;
 pub mod film;

@@ -18,6 +18,8 @@ enum Command {
     Render(cli::render::RenderArgs),
     /// Trace an externally given ray set through raystream's BVH and write the answers.
     Trace(cli::trace::TraceArgs),
+    /// Measure what each accuracy knob costs in time against the error it removes (CSV and SVG plots).
+    Accuracy(cli::accuracy::AccuracyArgs),
 }
 
 fn main() {
@@ -25,6 +27,7 @@ fn main() {
     let result = match cli.command {
         Command::Render(args) => cli::render::run(args),
         Command::Trace(args) => cli::trace::run(args),
+        Command::Accuracy(args) => cli::accuracy::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err}");

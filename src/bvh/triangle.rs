@@ -185,7 +185,12 @@ impl RayPre {
     /// The culling bound for a best distance `t`: boxes entered later than this cannot hold a better hit.
     #[inline(always)]
     pub(crate) fn widen(&self, t: f32) -> f32 {
-        t + t.abs() * self.cull_rel + self.slack
+        // `inf * 0` would be NaN: plain box tests (no relative widening) take `t` as it is.
+        if self.cull_rel == 0.0 {
+            t + self.slack
+        } else {
+            t + t.abs() * self.cull_rel + self.slack
+        }
     }
 }
 

@@ -1,4 +1,5 @@
 //! Subcommands, one module each.
 
+pub mod accuracy;
 pub mod render;
 pub mod trace;
