@@ -139,36 +139,33 @@ pub fn sweep(quick: bool) -> Vec<Setting> {
     out
 }
 
-/// Renders `scene` with `setting` at `width` x `height`: the image, the median time of `repeats` renders, and the
-/// rays traced.
-fn render(scene: &Scene, plan: &Plan, setting: &Setting, repeats: usize) -> Result<(Image, f64, u64)> {
+/// `scene` with `setting`'s scene-side knobs at the plan's image size, and the render options of the rest.
+fn prepare(scene: &Scene, plan: &Plan, setting: &Setting) -> (Scene, RenderOptions) {
     let mut s = scene.clone();
     s.image.width = plan.width;
     s.image.height = plan.height;
     s.image.spp = setting.spp;
     s.tree.cutoff = setting.cutoff;
     s.tree.max_depth = setting.max_depth;
-    let renderer = Renderer::new(&s)?;
     let options = RenderOptions {
         threads: plan.threads,
         triangle_test: setting.triangle,
         box_test: setting.boxes,
         ..RenderOptions::default()
     };
-    if repeats > 1 {
-        // A warm-up render: the first touches the tree and the arenas' pages cold, which is not the knob's cost.
-        renderer.render(&Policy::RayType, &options)?;
-    }
-    let mut times = Vec::with_capacity(repeats.max(1));
-    let mut last = None;
-    for _ in 0..repeats.max(1) {
-        let out = renderer.render(&Policy::RayType, &options)?;
-        times.push(out.elapsed.as_secs_f64());
-        last = Some(out);
-    }
-    times.sort_by(f64::total_cmp);
-    let out = last.expect("at least one render");
-    Ok((out.image, times[times.len() / 2], out.stats.total_rays()))
+    (s, options)
+}
+
+/// One render of `scene` with `setting`: the image, its render time (BVH build excluded) and the rays traced.
+fn render(scene: &Scene, plan: &Plan, setting: &Setting) -> Result<(Image, f64, u64)> {
+    let (s, options) = prepare(scene, plan, setting);
+    let out = Renderer::new(&s)?.render(&Policy::RayType, &options)?;
+    Ok((out.image, out.elapsed.as_secs_f64(), out.stats.total_rays()))
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }
 
 /// RMSE and relative MSE of `image` against `reference` over every channel.
@@ -197,38 +194,56 @@ pub fn measure(
     if plan.width == 0 || plan.height == 0 || plan.reference_spp == 0 {
         return Err(Error::Setting("accuracy: image size and reference spp must be positive".into()));
     }
-    let (reference, ref_seconds, ref_rays) = render(scene, plan, &accurate(plan.reference_spp), 1)?;
-    let mut isolating = std::collections::BTreeMap::new();
+    let (reference, ref_seconds, ref_rays) = render(scene, plan, &accurate(plan.reference_spp))?;
     let mut out = Vec::new();
-    let (rmse, rel_mse) = (0.0, 0.0);
     let reference_row = Measurement {
         scene: label.into(),
         setting: accurate(plan.reference_spp),
         seconds: ref_seconds,
         rays: ref_rays,
-        rmse,
-        rel_mse,
-        rmse_knob: rmse,
-        rel_mse_knob: rel_mse,
+        rmse: 0.0,
+        rel_mse: 0.0,
+        rmse_knob: 0.0,
+        rel_mse_knob: 0.0,
     };
     progress(&reference_row);
     out.push(reference_row);
+    // Images and errors from one render each (renders are deterministic).
+    let mut isolating = std::collections::BTreeMap::new();
+    let mut first = Vec::new();
     for setting in &plan.settings {
-        let (image, seconds, rays) = render(scene, plan, setting, plan.repeats)?;
-        if !isolating.contains_key(&setting.spp) {
+        let (image, seconds, rays) = render(scene, plan, setting)?;
+        if let std::collections::btree_map::Entry::Vacant(e) = isolating.entry(setting.spp) {
             let iso = if setting.spp == plan.reference_spp {
                 reference.clone()
             } else {
-                render(scene, plan, &accurate(setting.spp), 1)?.0
+                render(scene, plan, &accurate(setting.spp))?.0
             };
-            isolating.insert(setting.spp, iso);
+            e.insert(iso);
         }
         let (rmse, rel_mse) = errors(&image, &reference);
         let (rmse_knob, rel_mse_knob) = errors(&image, &isolating[&setting.spp]);
+        first.push((seconds, rays, rmse, rel_mse, rmse_knob, rel_mse_knob));
+    }
+    // Times from `repeats` further rounds over all settings, interleaved so that a change in the machine's load
+    // spreads over every setting instead of biasing the ones measured while it lasted. The first round above is
+    // the warm-up when there are repeats.
+    let mut times: Vec<Vec<f64>> =
+        first.iter().map(|f| if plan.repeats <= 1 { vec![f.0] } else { Vec::new() }).collect();
+    let rounds = if plan.repeats > 1 { plan.repeats } else { 0 };
+    for _ in 0..rounds {
+        for (k, setting) in plan.settings.iter().enumerate() {
+            let (s, options) = prepare(scene, plan, setting);
+            let renderer = Renderer::new(&s)?;
+            times[k].push(renderer.render(&Policy::RayType, &options)?.elapsed.as_secs_f64());
+        }
+    }
+    for ((setting, f), t) in plan.settings.iter().zip(first).zip(times) {
+        let (_, rays, rmse, rel_mse, rmse_knob, rel_mse_knob) = f;
         let m = Measurement {
             scene: label.into(),
             setting: setting.clone(),
-            seconds,
+            seconds: median(t),
             rays,
             rmse,
             rel_mse,
