@@ -511,3 +511,41 @@ fn deep_stacked_glass() -> Result<(), String> {
     }
     Ok(())
 }
+
+/// Plain (unpadded) slab tests are measurably worse on exactly this input: rays aimed at the corners of boxes in a
+/// grid meet node boxes on their boundary, where rounding decides. Conservative tests agree with brute force on every
+/// ray (checked above); this counts how often plain tests do not, to back the claim in docs/accuracy.md.
+#[test]
+fn plain_box_tests_lose_grazing_hits_that_conservative_ones_keep() {
+    let mut tris = Vec::new();
+    for i in 0..8 {
+        for j in 0..8 {
+            let g = shapes::cuboid(Vec3::new(i as f32 * 1.37, j as f32 * 0.91, 0.0), Vec3::new(0.7, 0.3, 0.45));
+            tris.extend(g.triangles());
+        }
+    }
+    let conservative = Bvh::build(&tris);
+    let plain = Bvh::build(&tris).with_box_test(raystream::bvh::BoxTest::Plain);
+    let mut rays = Vec::new();
+    let mut seed = 12345u32;
+    let mut rnd = move || {
+        seed = seed.wrapping_mul(1664525).wrapping_add(1013904223);
+        (seed >> 8) as f32 / (1u32 << 24) as f32
+    };
+    for t in &tris {
+        for v in t {
+            let o = Vec3::new(rnd() * 40.0 - 20.0, rnd() * 40.0 - 20.0, rnd() * 40.0 - 20.0);
+            rays.push(ray(o, *v - o));
+        }
+    }
+    let mut lost = 0;
+    for r in &rays {
+        let reference = brute_force_intersect(&tris, r, TriangleTest::Watertight);
+        let c = conservative.intersect(r);
+        assert_eq!((c.t.to_bits(), c.prim), (reference.t.to_bits(), reference.prim), "conservative, {r:?}");
+        let p = plain.intersect(r);
+        lost += ((p.t.to_bits(), p.prim) != (reference.t.to_bits(), reference.prim)) as usize;
+    }
+    // 244 of 2304 rays on this input when written; any loss at all is the point.
+    assert!(lost > 0, "plain box tests agreed with brute force on all {} corner-aimed rays", rays.len());
+}
