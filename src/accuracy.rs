@@ -293,10 +293,20 @@ pub fn write_csv(path: &Path, rows: &[Measurement]) -> Result<()> {
     std::fs::write(path, text).map_err(|e| Error::io(path, e))
 }
 
-/// The error–time plane of one scene as a hand-written SVG: log time against log RMSE (against the reference),
-/// one colour and polyline per knob in sweep order, and the non-dominated settings (the frontier: nothing both
-/// faster and more accurate) ringed. A zero RMSE is drawn at the bottom edge.
+/// The error–time plane of one scene as a hand-written SVG: log time against log RMSE against the reference, one
+/// colour and polyline per knob in sweep order, and the non-dominated settings (the frontier: nothing both faster
+/// and more accurate) ringed. A zero RMSE is drawn at the bottom edge.
 pub fn svg(scene: &str, rows: &[Measurement]) -> String {
+    plot(&format!("{scene}: RMSE against the reference, against time"), "RMSE against the reference", rows, |m| m.rmse)
+}
+
+/// [`svg`] with each knob's own error: RMSE against the isolating reference (same spp, every other knob accurate).
+/// At 1 spp anti-aliasing error hides every other knob in [`svg`]; this plot shows them.
+pub fn svg_knob(scene: &str, rows: &[Measurement]) -> String {
+    plot(&format!("{scene}: each knob's own RMSE, against time"), "RMSE of the knob alone", rows, |m| m.rmse_knob)
+}
+
+fn plot(title: &str, y_label: &str, rows: &[Measurement], error: fn(&Measurement) -> f64) -> String {
     const W: f64 = 720.0;
     const H: f64 = 480.0;
     const L: f64 = 80.0;
@@ -306,7 +316,7 @@ pub fn svg(scene: &str, rows: &[Measurement]) -> String {
     let rows: Vec<&Measurement> = rows.iter().filter(|m| m.setting.knob != "reference").collect();
     let positive = |v: f64| v.is_finite() && v > 0.0;
     let xs: Vec<f64> = rows.iter().map(|m| m.seconds).filter(|&v| positive(v)).collect();
-    let ys: Vec<f64> = rows.iter().map(|m| m.rmse).filter(|&v| positive(v)).collect();
+    let ys: Vec<f64> = rows.iter().map(|m| error(m)).filter(|&v| positive(v)).collect();
     let range = |v: &[f64]| {
         let lo = v.iter().cloned().fold(f64::INFINITY, f64::min);
         let hi = v.iter().cloned().fold(0.0, f64::max);
@@ -333,9 +343,9 @@ pub fn svg(scene: &str, rows: &[Measurement]) -> String {
     let _ = writeln!(s, r#"<rect width="{W}" height="{H}" fill="white"/>"#);
     let _ = writeln!(
         s,
-        r#"<text x="{}" y="22" font-size="15" text-anchor="middle">{}: RMSE against time (log-log)</text>"#,
+        r#"<text x="{}" y="22" font-size="15" text-anchor="middle">{} (log-log)</text>"#,
         (L + W - R) / 2.0,
-        escape(scene)
+        escape(title)
     );
     // Grid and axes, one line per decade.
     for d in (x0 as i32)..=(x1 as i32) {
@@ -371,9 +381,10 @@ pub fn svg(scene: &str, rows: &[Measurement]) -> String {
     );
     let _ = writeln!(
         s,
-        r#"<text x="18" y="{}" text-anchor="middle" transform="rotate(-90 18 {})">RMSE against the reference</text>"#,
+        r#"<text x="18" y="{}" text-anchor="middle" transform="rotate(-90 18 {})">{}</text>"#,
         (T + H - B) / 2.0,
-        (T + H - B) / 2.0
+        (T + H - B) / 2.0,
+        escape(y_label)
     );
     let colours = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"];
     let mut knobs: Vec<&str> = Vec::new();
@@ -385,18 +396,18 @@ pub fn svg(scene: &str, rows: &[Measurement]) -> String {
     for (k, knob) in knobs.iter().enumerate() {
         let colour = colours[k % colours.len()];
         let pts: Vec<&&Measurement> = rows.iter().filter(|m| m.setting.knob == *knob).collect();
-        let line: Vec<String> = pts.iter().map(|m| format!("{:.1},{:.1}", px(m.seconds), py(m.rmse))).collect();
+        let line: Vec<String> = pts.iter().map(|m| format!("{:.1},{:.1}", px(m.seconds), py(error(m)))).collect();
         let _ =
             writeln!(s, r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="1.5"/>"#, line.join(" "));
         for m in &pts {
-            let (x, y) = (px(m.seconds), py(m.rmse));
+            let (x, y) = (px(m.seconds), py(error(m)));
             let _ = writeln!(
                 s,
                 r#"<circle cx="{x:.1}" cy="{y:.1}" r="3.5" fill="{colour}"><title>{} = {}: {:.4} s, RMSE {:.3e}</title></circle>"#,
                 knob,
                 escape(&m.setting.value),
                 m.seconds,
-                m.rmse
+                error(m)
             );
             let _ = writeln!(
                 s,
@@ -420,13 +431,13 @@ pub fn svg(scene: &str, rows: &[Measurement]) -> String {
     for m in &rows {
         let dominated = rows
             .iter()
-            .any(|o| o.seconds <= m.seconds && o.rmse <= m.rmse && (o.seconds < m.seconds || o.rmse < m.rmse));
+            .any(|o| o.seconds <= m.seconds && error(o) <= error(m) && (o.seconds < m.seconds || error(o) < error(m)));
         if !dominated {
             let _ = writeln!(
                 s,
                 r#"<circle cx="{:.1}" cy="{:.1}" r="7" fill="none" stroke="black"/>"#,
                 px(m.seconds),
-                py(m.rmse)
+                py(error(m))
             );
         }
     }

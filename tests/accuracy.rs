@@ -35,6 +35,8 @@ fn quick_sweep_writes_csv_and_svg() {
     assert!(rmse_knob("cutoff", "1e-6") == 0.0, "cutoff 1e-6 at 1 spp is the isolating reference");
     let svg = std::fs::read_to_string(dir.join("accuracy-default.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>") && svg.contains("polyline"));
+    let knob = std::fs::read_to_string(dir.join("accuracy-default-knob.svg")).unwrap();
+    assert!(knob.starts_with("<svg") && knob.contains("knob alone"));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

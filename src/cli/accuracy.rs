@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use raystream::accuracy::{csv_row, measure, svg, write_csv, Plan};
+use raystream::accuracy::{csv_row, measure, svg, svg_knob, write_csv, Plan};
 use raystream::scene::{default_scene, load_scene};
 
 /// Arguments of `raystream accuracy`.
@@ -10,7 +10,8 @@ use raystream::scene::{default_scene, load_scene};
 pub struct AccuracyArgs {
     /// Scenes to measure: scene files, or `default` for the embedded scene. Default: the embedded scene.
     scenes: Vec<String>,
-    /// Directory for `accuracy.csv` and one `accuracy-SCENE.svg` per scene (created if missing).
+    /// Directory for `accuracy.csv` and per scene `accuracy-SCENE.svg` (error against the reference) and
+    /// `accuracy-SCENE-knob.svg` (each knob's own error), created if missing.
     #[arg(long, default_value = "accuracy")]
     out: PathBuf,
     /// A sweep of seconds for CI: a 48x36 image, an 8-spp reference, one repeat, fewer settings.
@@ -60,6 +61,9 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
         let rows = measure(label, scene, &plan, &mut |m| println!("{}", csv_row(m)))?;
         let path = args.out.join(format!("accuracy-{label}.svg"));
         std::fs::write(&path, svg(label, &rows))
+            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+        let path = args.out.join(format!("accuracy-{label}-knob.svg"));
+        std::fs::write(&path, svg_knob(label, &rows))
             .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
         all.extend(rows);
     }
