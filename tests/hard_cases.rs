@@ -53,6 +53,13 @@ const CASES: &[Case] = &[
         run: scale_invariance,
     },
     Case {
+        name: "shadow acne on a floor lit at grazing angles",
+        hard: "a shadow ray leaving a surface at a few degrees re-meets it within the hit point's rounding error",
+        guards: "self-shadowed speckles (acne) when the spawn offset is too small for the scale or the distance from \
+                 the origin",
+        run: no_acne_at_grazing_light,
+    },
+    Case {
         name: "grazing incidence on a glass slab",
         hard: "Fresnel reflectance tends to 1 and the refracted ray runs nearly along the surface; cos_i near 0",
         guards: "R + T != 1 (energy created or lost), NaN from sqrt of a negative, self-hits of the grazing child",
@@ -337,6 +344,37 @@ fn scale_invariance() -> Result<(), String> {
                 bad * 100.0,
                 max_bad * 100.0
             ));
+        }
+    }
+    Ok(())
+}
+
+fn no_acne_at_grazing_light() -> Result<(), String> {
+    for (scale, offset) in [
+        (1e-4f32, Vec3::ZERO),
+        (1.0, Vec3::ZERO),
+        (1e6, Vec3::ZERO),
+        (1.0, Vec3::splat(1e3)),
+        (1e6, Vec3::new(1e9, -1e9, 1e9)),
+    ] {
+        let at = |p: Vec3| p * scale + offset;
+        let mut s = empty_scene(at(Vec3::new(0.0, 3.0, 6.0)), at(Vec3::new(0.0, 0.0, -2.0)), 32, 24);
+        let floor = add_material(&mut s, "floor", diffuse(0.8));
+        // A tessellated floor, so shadow rays also pass over shared edges of neighbouring triangles.
+        add_geometry(&mut s, &shapes::checkerboard(at(Vec3::ZERO), 20.0 * scale, 16), floor);
+        s.geometry.material_of.iter_mut().for_each(|m| *m = floor);
+        // The light just above the far edge: shadow rays leave the floor at 1 to 10 degrees.
+        s.lights.push(PointLight {
+            position: at(Vec3::new(0.0, 0.6, -12.0)),
+            intensity: Vec3::splat(50.0 * scale * scale),
+        });
+        // Sky pixels get a little background, so a pixel that is exactly black is a floor point whose only light
+        // was shadowed: by the floor itself.
+        s.background = Vec3::splat(0.01);
+        let out = render_everywhere(&s)?;
+        let dark = out.image.rgb.chunks(3).filter(|p| p[0] <= 0.0).count();
+        if dark > 0 {
+            return Err(format!("scale {scale} at {offset}: {dark} floor pixels self-shadowed"));
         }
     }
     Ok(())
