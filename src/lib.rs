@@ -47,6 +47,7 @@
 
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod bvh;
 pub mod error;
 pub mod film;

@@ -18,6 +18,8 @@ enum Command {
     Render(cli::render::RenderArgs),
     /// Trace an externally given ray set through raystream's BVH and write the answers.
     Trace(cli::trace::TraceArgs),
+    /// Benchmark the assembly policies over packet sizes, scenes and modes; write a report folder.
+    Bench(cli::bench::BenchArgs),
 }
 
 fn main() {
@@ -25,6 +27,7 @@ fn main() {
     let result = match cli.command {
         Command::Render(args) => cli::render::run(args),
         Command::Trace(args) => cli::trace::run(args),
+        Command::Bench(args) => cli::bench::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err}");

@@ -40,6 +40,10 @@ pub struct RenderOptions {
     /// The ray/triangle test of every kernel (watertight by default). Unlike the other options this one can
     /// change the image, which is why it is here: to measure what accuracy costs.
     pub triangle_test: TriangleTest,
+    /// Collect the work counters (box and primitive tests, packet node visits, active lanes) and the per-stage
+    /// timings into [`Stats`]. Off by default: the counted render is its own monomorphisation of the loop and the
+    /// kernels, so leaving this off costs nothing.
+    pub count_work: bool,
 }
 
 impl Default for RenderOptions {
@@ -50,6 +54,7 @@ impl Default for RenderOptions {
             tile_size: 32,
             queue_capacity: 1024,
             triangle_test: TriangleTest::Watertight,
+            count_work: false,
         }
     }
 }
@@ -136,6 +141,19 @@ impl Renderer {
         options: &RenderOptions,
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<RenderOutput> {
+        if options.count_work {
+            self.render_impl::<P, true>(policy, options, progress)
+        } else {
+            self.render_impl::<P, false>(policy, options, progress)
+        }
+    }
+
+    fn render_impl<P: AssemblyPolicy, const COUNT: bool>(
+        &self,
+        policy: &P,
+        options: &RenderOptions,
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<RenderOutput> {
         options.validate()?;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(options.threads)
@@ -149,7 +167,7 @@ impl Renderer {
                 .par_iter()
                 .map_init(Bump::new, |arena, &tile| {
                     arena.reset();
-                    let (pixels, stats) = self.render_tile(policy, options, tile, arena);
+                    let (pixels, stats) = self.render_tile::<P, COUNT>(policy, options, tile, arena);
                     progress(done.fetch_add(1, Ordering::Relaxed) + 1, tiles.len());
                     (tile, pixels, stats)
                 })
@@ -157,7 +175,7 @@ impl Renderer {
         });
         let elapsed = start.elapsed();
         let mut image = Image::new(self.image.width, self.image.height);
-        let mut stats = Stats::default();
+        let mut stats = Stats { work_counted: COUNT, ..Stats::default() };
         for (tile, pixels, tile_stats) in &results {
             image.put_tile(*tile, pixels);
             stats.merge(tile_stats);
@@ -165,7 +183,7 @@ impl Renderer {
         Ok(RenderOutput { image, stats, elapsed })
     }
 
-    fn render_tile<P: AssemblyPolicy>(
+    fn render_tile<P: AssemblyPolicy, const COUNT: bool>(
         &self,
         policy: &P,
         options: &RenderOptions,
@@ -175,16 +193,16 @@ impl Renderer {
         let mut work = TileWork::new_in(self, options, tile, arena);
         for sample in 0..self.image.spp {
             camera_rays(&self.frame, tile, sample, self.image.spp, options.packet, &mut work.batch, &mut work.packets);
-            self.process_batch(policy, options, 0, RayType::Primary, &mut work);
+            self.process_batch::<P, COUNT>(policy, options, 0, RayType::Primary, &mut work);
             while let Some((depth, kind)) = work.queues.deepest() {
                 if kind == RayType::Shadow {
                     let queue = work.queues.queue(depth, kind);
-                    trace_shadows(self, policy, options, depth, queue, &mut work.shadow);
+                    trace_shadows::<P, COUNT>(self, policy, options, depth, queue, &mut work.shadow);
                 } else {
                     work.queues.queue(depth, kind).rays.pop_batch_into(options.queue_capacity, &mut work.batch);
                     work.packets.clear();
                     policy.assemble(&mut work.batch, options.packet.rays(), &mut work.packets);
-                    self.process_batch(policy, options, depth, kind, &mut work);
+                    self.process_batch::<P, COUNT>(policy, options, depth, kind, &mut work);
                 }
             }
         }
@@ -194,7 +212,7 @@ impl Renderer {
     }
 
     /// Traverse, shade and spawn one batch, whose packets are already in `work.packets`.
-    fn process_batch<P: AssemblyPolicy>(
+    fn process_batch<P: AssemblyPolicy, const COUNT: bool>(
         &self,
         policy: &P,
         options: &RenderOptions,
@@ -204,7 +222,8 @@ impl Renderer {
     ) {
         work.queues.note_in_flight(work.batch.len());
         let sink = &mut work.shadow;
-        traverse::closest(
+        let clock = Clock::<COUNT>::start();
+        traverse::closest_with::<COUNT>(
             &self.bvh,
             options.triangle_test,
             &work.batch,
@@ -212,11 +231,18 @@ impl Renderer {
             &mut work.hits,
             sink.stats.bounce_mut(depth, kind),
         );
+        let traverse_ns = clock.lap();
         shade(&self.shading, &work.batch, &work.hits, &mut sink.film, &mut work.groups, &mut work.shaded);
         number_runs(&work.packets, &work.shaded, &mut work.next_run, &mut work.runs);
+        if COUNT {
+            // Spawning is left out of the shading time: it may trace a full shadow queue, timed as shadow work.
+            let b = sink.stats.bounce_mut(depth, kind);
+            b.traverse_ns += traverse_ns;
+            b.shade_ns += clock.lap() - traverse_ns;
+        }
         let limits = SpawnLimits { lights: &self.shading.lights, tree: &self.tree };
         spawn_children(&work.batch, &work.runs, &work.shaded, depth, &limits, &mut work.queues, |queue| {
-            trace_shadows(self, policy, options, depth, queue, sink)
+            trace_shadows::<P, COUNT>(self, policy, options, depth, queue, sink)
         });
     }
 }
@@ -230,7 +256,7 @@ struct ShadowSink<'a> {
 }
 
 /// Traces every ray in a shadow queue, adds the unoccluded ones' contributions, and empties the queue.
-fn trace_shadows<P: AssemblyPolicy>(
+fn trace_shadows<P: AssemblyPolicy, const COUNT: bool>(
     renderer: &Renderer,
     policy: &P,
     options: &RenderOptions,
@@ -240,13 +266,37 @@ fn trace_shadows<P: AssemblyPolicy>(
 ) {
     sink.packets.clear();
     policy.assemble(&mut queue.rays, options.packet.rays(), &mut sink.packets);
+    let clock = Clock::<COUNT>::start();
     let stats = sink.stats.bounce_mut(depth, RayType::Shadow);
-    traverse::occluded(&renderer.bvh, options.triangle_test, &queue.rays, &sink.packets, &mut sink.occluded, stats);
+    let test = options.triangle_test;
+    traverse::occluded_with::<COUNT>(&renderer.bvh, test, &queue.rays, &sink.packets, &mut sink.occluded, stats);
+    let traverse_ns = clock.lap();
     let rays = &queue.rays;
     for i in (0..rays.len()).filter(|&i| !sink.occluded[i]) {
         sink.film.add(rays.pixel[i], glam::Vec3::new(rays.wr[i], rays.wg[i], rays.wb[i]));
     }
+    if COUNT {
+        let b = sink.stats.bounce_mut(depth, RayType::Shadow);
+        b.traverse_ns += traverse_ns;
+        b.shade_ns += clock.lap() - traverse_ns;
+    }
     queue.rays.clear();
+}
+
+/// A stage clock read once per batch, never per ray; with `COUNT` false it reads nothing and is compiled out.
+struct Clock<const COUNT: bool>(Option<Instant>);
+
+impl<const COUNT: bool> Clock<COUNT> {
+    #[inline(always)]
+    fn start() -> Self {
+        Clock(if COUNT { Some(Instant::now()) } else { None })
+    }
+
+    /// Nanoseconds since `start`.
+    #[inline(always)]
+    fn lap(&self) -> u64 {
+        self.0.map_or(0, |t| t.elapsed().as_nanos() as u64)
+    }
 }
 
 /// One tile's streams and queues, all in the worker's arena.

@@ -1,9 +1,23 @@
 //! What a render did, per bounce depth and ray type.
+//!
+//! Rays, hits and packets are always counted (once per batch, so they cost nothing measurable). The work counters
+//! (box and primitive tests, packet node visits, active lanes) and the stage timings are filled only when
+//! [`RenderOptions::count_work`](crate::render::RenderOptions::count_work) is set: the render loop is then a
+//! separate monomorphisation (a `const COUNT: bool` through the loop into the counted kernels), so the uncounted
+//! render carries no counting code at all.
+//!
+//! All counters are integers, so tiles merge to the same totals in any order and the counters are identical
+//! whatever the thread count. The timings (`traverse_ns`, `shade_ns`) are wall-clock and differ run to run;
+//! [`Stats::counters`] drops them for comparisons.
+
+use std::fmt::Write as _;
+
+use serde::{Deserialize, Serialize};
 
 use crate::stream::RayType;
 
 /// Counters for the rays of one depth and one type.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct BounceStats {
     /// Rays traced.
     pub rays: u64,
@@ -11,34 +25,115 @@ pub struct BounceStats {
     pub hits: u64,
     /// Packets the rays travelled in (a ray traced alone is a packet of one).
     pub packets: u64,
+    /// Ray/box tests, one per ray per box (work counter).
+    #[serde(default)]
+    pub box_tests: u64,
+    /// Ray/triangle tests, one per ray per triangle (work counter).
+    #[serde(default)]
+    pub prim_tests: u64,
+    /// BVH node visits by packets of more than one ray (work counter).
+    #[serde(default)]
+    pub packet_nodes: u64,
+    /// Summed over those visits: the rays the packet still carried into the node (work counter).
+    #[serde(default)]
+    pub active_lanes: u64,
+    /// Summed over those visits: the packet's size, so `active_lanes / lane_slots` is the occupancy (work counter).
+    #[serde(default)]
+    pub lane_slots: u64,
+    /// Wall-clock nanoseconds in traversal (timed per batch; not deterministic).
+    #[serde(default)]
+    pub traverse_ns: u64,
+    /// Wall-clock nanoseconds in shading, spawning and, for shadow rays, film accumulation (timed per batch; not
+    /// deterministic).
+    #[serde(default)]
+    pub shade_ns: u64,
+}
+
+fn ratio(a: u64, b: u64) -> f64 {
+    if b == 0 {
+        0.0
+    } else {
+        a as f64 / b as f64
+    }
 }
 
 impl BounceStats {
-    fn add(&mut self, other: &BounceStats) {
-        self.rays += other.rays;
-        self.hits += other.hits;
-        self.packets += other.packets;
+    /// Adds another set of counters and timings.
+    pub fn add(&mut self, o: &BounceStats) {
+        self.rays += o.rays;
+        self.hits += o.hits;
+        self.packets += o.packets;
+        self.box_tests += o.box_tests;
+        self.prim_tests += o.prim_tests;
+        self.packet_nodes += o.packet_nodes;
+        self.active_lanes += o.active_lanes;
+        self.lane_slots += o.lane_slots;
+        self.traverse_ns += o.traverse_ns;
+        self.shade_ns += o.shade_ns;
     }
 
     /// Mean rays per packet: the paper's packet occupancy before any ray drops out.
     pub fn rays_per_packet(&self) -> f64 {
-        if self.packets == 0 {
-            0.0
+        ratio(self.rays, self.packets)
+    }
+
+    /// Ray/box tests per ray.
+    pub fn box_tests_per_ray(&self) -> f64 {
+        ratio(self.box_tests, self.rays)
+    }
+
+    /// Ray/triangle tests per ray.
+    pub fn prim_tests_per_ray(&self) -> f64 {
+        ratio(self.prim_tests, self.rays)
+    }
+
+    /// Mean rays a packet carries into a node it visits (the rays "along for the ride" included); 1 for rays
+    /// traced alone.
+    pub fn mean_active_lanes(&self) -> f64 {
+        if self.packet_nodes == 0 {
+            if self.rays > 0 {
+                1.0
+            } else {
+                0.0
+            }
         } else {
-            self.rays as f64 / self.packets as f64
+            ratio(self.active_lanes, self.packet_nodes)
         }
+    }
+
+    /// Occupancy: over packet node visits, the fraction of the packet's rays still carried; 1 for rays traced
+    /// alone. Low occupancy means most of a packet's lanes do work for rays that no longer need the node.
+    pub fn occupancy(&self) -> f64 {
+        if self.lane_slots == 0 {
+            if self.rays > 0 {
+                1.0
+            } else {
+                0.0
+            }
+        } else {
+            ratio(self.active_lanes, self.lane_slots)
+        }
+    }
+
+    /// The same counters with the timings zeroed.
+    pub fn counters(&self) -> BounceStats {
+        BounceStats { traverse_ns: 0, shade_ns: 0, ..*self }
     }
 }
 
-/// Statistics of a render. Integer counters only, so tiles merge to the same totals in any order.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
+/// Statistics of a render. Integer counters, so tiles merge to the same totals in any order.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Stats {
-    /// `bounces[depth][ray_type.index()]`.
+    /// `bounces[depth][ray_type.index()]`, types in [`RayType::ALL`] order (primary, shadow, reflection,
+    /// refraction).
     pub bounces: Vec<[BounceStats; RayType::COUNT]>,
     /// The most rays in flight (waiting in queues plus the batch in hand) in any one tile.
     pub peak_rays_in_flight: u64,
     /// Film contributions that were not finite and were dropped (a correct render has none).
     pub rejected_contributions: u64,
+    /// Whether the work counters and timings were collected (`RenderOptions::count_work`).
+    #[serde(default)]
+    pub work_counted: bool,
 }
 
 impl Stats {
@@ -60,6 +155,7 @@ impl Stats {
         }
         self.peak_rays_in_flight = self.peak_rays_in_flight.max(other.peak_rays_in_flight);
         self.rejected_contributions += other.rejected_contributions;
+        self.work_counted |= other.work_counted;
     }
 
     /// Totals per ray type over all depths.
@@ -73,6 +169,25 @@ impl Stats {
         total
     }
 
+    /// Totals per depth over all ray types.
+    pub fn by_depth(&self) -> Vec<BounceStats> {
+        self.bounces
+            .iter()
+            .map(|level| {
+                let mut t = BounceStats::default();
+                level.iter().for_each(|b| t.add(b));
+                t
+            })
+            .collect()
+    }
+
+    /// Totals over everything.
+    pub fn total(&self) -> BounceStats {
+        let mut t = BounceStats::default();
+        self.by_type().iter().for_each(|b| t.add(b));
+        t
+    }
+
     /// All rays traced.
     pub fn total_rays(&self) -> u64 {
         self.by_type().iter().map(|b| b.rays).sum()
@@ -81,5 +196,103 @@ impl Stats {
     /// The deepest depth at which any ray was traced.
     pub fn max_depth_reached(&self) -> Option<u32> {
         self.bounces.iter().rposition(|level| level.iter().any(|b| b.rays > 0)).map(|d| d as u32)
+    }
+
+    /// Every (depth, type) cell with rays in it, depth first then type.
+    pub fn rows(&self) -> impl Iterator<Item = (u32, RayType, &BounceStats)> + '_ {
+        self.bounces
+            .iter()
+            .enumerate()
+            .flat_map(|(depth, level)| {
+                RayType::ALL.into_iter().map(move |kind| (depth as u32, kind, &level[kind.index()]))
+            })
+            .filter(|(_, _, b)| b.rays > 0)
+    }
+
+    /// The same statistics with the timings zeroed: what must be identical whatever the thread count.
+    pub fn counters(&self) -> Stats {
+        Stats { bounces: self.bounces.iter().map(|level| level.map(|b| b.counters())).collect(), ..self.clone() }
+    }
+
+    /// A plain-text table, one line per depth and type with rays, then a total line. The work columns read `-`
+    /// when the work was not counted.
+    pub fn table(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "{:>5} {:<10} {:>11} {:>11} {:>8} {:>9} {:>9} {:>8} {:>9} {:>10} {:>10}",
+            "depth",
+            "type",
+            "rays",
+            "hits",
+            "packets",
+            "box/ray",
+            "prim/ray",
+            "lanes",
+            "occupancy",
+            "trav ms",
+            "shade ms"
+        );
+        let mut line = |depth: &str, kind: &str, b: &BounceStats| {
+            let _ = write!(s, "{depth:>5} {kind:<10} {:>11} {:>11} {:>8}", b.rays, b.hits, b.packets);
+            if self.work_counted {
+                let _ = writeln!(
+                    s,
+                    " {:>9.2} {:>9.2} {:>8.2} {:>9.3} {:>10.3} {:>10.3}",
+                    b.box_tests_per_ray(),
+                    b.prim_tests_per_ray(),
+                    b.mean_active_lanes(),
+                    b.occupancy(),
+                    b.traverse_ns as f64 / 1e6,
+                    b.shade_ns as f64 / 1e6
+                );
+            } else {
+                let _ = writeln!(s, " {:>9} {:>9} {:>8} {:>9} {:>10} {:>10}", "-", "-", "-", "-", "-", "-");
+            }
+        };
+        for (depth, kind, b) in self.rows() {
+            line(&depth.to_string(), kind.name(), b);
+        }
+        line("all", "total", &self.total());
+        s
+    }
+}
+
+/// What `raystream render --stats FILE.json` writes: the render's settings and its [`Stats`], unchanged.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StatsFile {
+    /// The scene file, or `default` for the embedded scene.
+    pub scene: String,
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Samples per pixel.
+    pub spp: u32,
+    /// Assembly policy name.
+    pub policy: String,
+    /// Packet shape, `WxH`.
+    pub packet: String,
+    /// Worker threads asked for (0: one per core).
+    pub threads: usize,
+    /// Wall-clock seconds of the render itself.
+    pub render_seconds: f64,
+    /// The ray type of each column of `stats.bounces`, in order.
+    pub ray_types: Vec<String>,
+    /// The statistics, as [`RenderOutput::stats`](crate::render::RenderOutput::stats) returns them.
+    pub stats: Stats,
+}
+
+impl StatsFile {
+    /// Writes the file as pretty-printed JSON, through a temporary file renamed into place.
+    pub fn write(&self, path: &std::path::Path) -> crate::Result<()> {
+        let json = serde_json::to_string_pretty(self).map_err(|e| crate::Error::invalid(path, e.to_string()))?;
+        crate::bench::write_atomic(path, json.as_bytes())
+    }
+
+    /// Reads a file [`StatsFile::write`] wrote.
+    pub fn read(path: &std::path::Path) -> crate::Result<StatsFile> {
+        let text = std::fs::read_to_string(path).map_err(|e| crate::Error::io(path, e))?;
+        serde_json::from_str(&text).map_err(|e| crate::Error::invalid(path, e.to_string()))
     }
 }

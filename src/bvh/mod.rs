@@ -65,6 +65,10 @@ pub struct TraversalCounters {
     /// Node visits by a packet (one per node a packet kernel pops, whatever the packet's size); 0 for the
     /// single-ray kernels.
     pub packet_nodes: u64,
+    /// Summed over packet node visits: the rays the packet still carries into the node (from its first active
+    /// ray on), so `active_lanes / packet_nodes` is the mean number of rays along per visit; 0 for the single-ray
+    /// kernels.
+    pub active_lanes: u64,
 }
 
 impl std::ops::AddAssign for TraversalCounters {
@@ -72,6 +76,7 @@ impl std::ops::AddAssign for TraversalCounters {
         self.box_tests += o.box_tests;
         self.prim_tests += o.prim_tests;
         self.packet_nodes += o.packet_nodes;
+        self.active_lanes += o.active_lanes;
     }
 }
 

@@ -208,6 +208,7 @@ fn intersect_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUP
             let nd = bvh.node(node);
             if COUNT {
                 c.packet_nodes += 1;
+                c.active_lanes += (n - fa as usize) as u64;
             }
             let Some(fa) = first_active::<COUNT>(pre, fa as usize, nd, bounds.as_ref(), |_| false, c) else {
                 continue;
@@ -316,6 +317,7 @@ fn occluded_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUPS
             let nd = bvh.node(node);
             if COUNT {
                 c.packet_nodes += 1;
+                c.active_lanes += (fa..n).filter(|&i| !done[i]).count() as u64;
             }
             let Some(fa) = first_active::<COUNT>(pre, fa, nd, bounds.as_ref(), |i| done[i], c) else {
                 continue;

@@ -38,6 +38,14 @@ pub struct RenderArgs {
     /// Worker threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
+    /// Count the work (box and primitive tests, packet occupancy, stage times) and write every statistic to FILE
+    /// as JSON. Implies --count.
+    #[arg(long, value_name = "FILE")]
+    stats: Option<PathBuf>,
+    /// Count the work and show it in the summary's per-depth table (a separate build of the render loop; without
+    /// it the counting code is not run at all).
+    #[arg(long)]
+    count: bool,
     /// Print nothing but errors.
     #[arg(short, long)]
     quiet: bool,
@@ -62,7 +70,12 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     scene.image.spp = args.spp.unwrap_or(scene.image.spp);
     let load_time = load_start.elapsed();
     let renderer = Renderer::new(&scene)?;
-    let options = RenderOptions { packet: args.packet, threads: args.threads, ..RenderOptions::default() };
+    let options = RenderOptions {
+        packet: args.packet,
+        threads: args.threads,
+        count_work: args.count || args.stats.is_some(),
+        ..RenderOptions::default()
+    };
 
     let bar = (!args.quiet && std::io::stderr().is_terminal()).then(|| {
         let bar = ProgressBar::new(0);
@@ -84,6 +97,21 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         bar.finish_and_clear();
     }
     write_image(&args.output, output.image.width, output.image.height, &output.image.rgb)?;
+    if let Some(path) = &args.stats {
+        let report = raystream::stats::StatsFile {
+            scene: args.scene.as_ref().map_or("default".to_string(), |p| p.display().to_string()),
+            width: scene.image.width,
+            height: scene.image.height,
+            spp: scene.image.spp,
+            policy: args.policy.name().to_string(),
+            packet: args.packet.to_string(),
+            threads: options.threads,
+            render_seconds: output.elapsed.as_secs_f64(),
+            ray_types: RayType::ALL.map(|k| k.name().to_string()).to_vec(),
+            stats: output.stats.clone(),
+        };
+        report.write(path)?;
+    }
     if !args.quiet {
         print_summary(&args, &scene, load_time, &renderer, &output);
     }
@@ -125,6 +153,7 @@ fn print_summary(
             println!("{:<12} {:>12} {:>12} {:>10.1}", kind.name(), b.rays, b.hits, b.rays_per_packet());
         }
     }
+    print!("{}", stats.table());
     println!(
         "{:<12} {:>12}   {:.2} Mrays/s, deepest bounce {}",
         "total",
