@@ -87,10 +87,8 @@ fn library_json_and_table_agree() {
 #[test]
 fn bench_quick_writes_the_report() {
     let dir = std::env::temp_dir().join(format!("raystream-bench-{}", std::process::id()));
-    let out = Command::new(env!("CARGO_BIN_EXE_raystream"))
-        .args(["bench", "--quick", "--out".as_ref(), dir.as_os_str()])
-        .output()
-        .unwrap();
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_raystream")).args(["bench", "--quick", "--out"]).arg(&dir).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     for name in raystream::bench::REPORT_FILES {
         let len = std::fs::metadata(dir.join(name)).map(|m| m.len()).unwrap_or(0);
