@@ -160,14 +160,24 @@ pub struct Measurement {
     pub rays: u64,
     /// Median Mrays/s.
     pub mrays_per_s: f64,
-    /// Seconds of the counted render (for the counting overhead).
+    /// Median seconds of the counted renders (one after each timed render), for the counting overhead.
     pub counted_seconds: f64,
-    /// Statistics of the counted render.
+    /// Statistics of the first counted render (every counted render gives the same counters).
     pub stats: Stats,
 }
 
 fn packet_names<S: serde::Serializer>(p: &[PacketShape], s: S) -> std::result::Result<S::Ok, S::Error> {
     s.collect_seq(p.iter().map(|p| p.to_string()))
+}
+
+fn spread(v: &[f64]) -> f64 {
+    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = v.iter().copied().fold(0.0, f64::max);
+    if lo > 0.0 {
+        hi / lo
+    } else {
+        1.0
+    }
 }
 
 fn median(v: &[f64]) -> f64 {
@@ -210,17 +220,20 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
             let renderer = Renderer::new(&scene)?;
             let configs = configs(settings);
             let base = |packet| RenderOptions { packet, threads: settings.threads, ..RenderOptions::default() };
-            // One counted run per configuration: its statistics, and (timed) the counting overhead.
+            // Repetitions interleave the configurations, and each uncounted render is followed by a counted one, so
+            // slow drift of the machine (or a neighbour's load) hits them all alike; the counted renders give the
+            // statistics (identical every time) and the counting overhead.
             let mut counted = Vec::new();
-            for &(policy, packet) in &configs {
-                let o = renderer.render(&policy, &RenderOptions { count_work: true, ..base(packet) })?;
-                counted.push(o);
-            }
-            // Repetitions interleave the configurations, so slow drift of the machine hits them all alike.
             let mut seconds = vec![Vec::new(); configs.len()];
-            for _ in 0..settings.reps {
+            let mut counted_seconds = vec![Vec::new(); configs.len()];
+            for rep in 0..settings.reps {
                 for (k, &(policy, packet)) in configs.iter().enumerate() {
                     seconds[k].push(renderer.render(&policy, &base(packet))?.elapsed.as_secs_f64());
+                    let o = renderer.render(&policy, &RenderOptions { count_work: true, ..base(packet) })?;
+                    counted_seconds[k].push(o.elapsed.as_secs_f64());
+                    if rep == 0 {
+                        counted.push(o);
+                    }
                 }
             }
             for (k, &(policy, packet)) in configs.iter().enumerate() {
@@ -239,7 +252,7 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
                     median_seconds: med,
                     rays,
                     mrays_per_s: rays as f64 / med.max(1e-12) / 1e6,
-                    counted_seconds: c.elapsed.as_secs_f64(),
+                    counted_seconds: median(&counted_seconds[k]),
                     stats: c.stats.clone(),
                 };
                 log(&format!(
@@ -405,23 +418,25 @@ pub fn write_report(
         md,
         "Box and primitive tests are per-ray tests (a packet's first-hit test counts once); *lanes* is the mean number \
          of rays a packet carries into a node it visits, *occupancy* that over the packet's size (1 for single rays). \
-         *count overhead* = counted render time / median uncounted time.\n"
+         *spread* = slowest / fastest timed repetition (noise). *count overhead* = median counted render time / \
+         median uncounted time, pairs interleaved.\n"
     );
     let _ = writeln!(
         md,
-        "| scene | mode | policy | packet | Mrays/s | box/ray | prim/ray | rays/packet | lanes | occupancy | count overhead |"
+        "| scene | mode | policy | packet | Mrays/s | spread | box/ray | prim/ray | rays/packet | lanes | occupancy | count overhead |"
     );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     for m in ms {
         let t = m.stats.total();
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {:.3} | {:.2} | {:.2} | {:.1} | {:.2} | {:.3} | {:.3} |",
+            "| {} | {} | {} | {} | {:.3} | {:.2} | {:.2} | {:.2} | {:.1} | {:.2} | {:.3} | {:.3} |",
             m.scene,
             m.mode.name(),
             m.policy,
             m.packet,
             m.mrays_per_s,
+            spread(&m.seconds),
             t.box_tests_per_ray(),
             t.prim_tests_per_ray(),
             t.rays_per_packet(),
