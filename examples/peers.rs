@@ -196,7 +196,9 @@ mod obvhs_peer {
                     .map(|r| {
                         let ray = obvhs::ray::Ray::new(r.origin.into(), r.direction.into(), r.tnear, r.tfar);
                         let mut hit = RayHit::none();
-                        if bvh.ray_traverse(ray, &mut hit, |ray, id| ot[bvh.primitive_indices[id] as usize].intersect(ray)) {
+                        if bvh.ray_traverse(ray, &mut hit, |ray, id| {
+                            ot[bvh.primitive_indices[id] as usize].intersect(ray)
+                        }) {
                             Hit { t: hit.t, prim: bvh.primitive_indices[hit.primitive_id as usize] }
                         } else {
                             Hit::NONE
