@@ -19,7 +19,7 @@ use crate::render::{RenderOptions, Renderer};
 use crate::scene::Scene;
 use crate::stats::{BounceStats, Stats};
 use crate::stream::RayType;
-use svg::{line_chart, Series, PALETTE};
+use svg::{line_chart, Scale, Series, PALETTE};
 
 /// Writes `bytes` to `path` through a temporary file in the same folder, renamed into place, so a failed run never
 /// leaves a partial file.
@@ -520,9 +520,10 @@ fn fig6(ms: &[Measurement], scene: &str, packets: &[String]) -> String {
     line_chart(
         &format!("Fig. 6: tests per ray vs packet size ({scene}, WRT, ray type)"),
         "packet size",
-        "tests per ray (solid: box, dashed: primitive)",
+        "tests per ray, log scale (solid: box, dashed: primitive)",
         &xs,
         &series,
+        Scale::Log,
     )
 }
 
@@ -563,9 +564,10 @@ fn fig8(ms: &[Measurement], scene: &str, packet: &str) -> String {
     line_chart(
         &format!("Fig. 8: tests per ray vs depth ({scene}, WRT, {packet})"),
         "bounce depth",
-        "tests per ray (solid: box, dashed: primitive)",
+        "tests per ray, log scale (solid: box, dashed: primitive)",
         &xs,
         &series,
+        Scale::Log,
     )
 }
 
@@ -598,5 +600,6 @@ fn coherence(ms: &[Measurement], scene: &str, packet: &str) -> String {
         "mean active lanes per node visit",
         &xs,
         &series,
+        Scale::Linear,
     )
 }

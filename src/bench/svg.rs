@@ -38,17 +38,60 @@ fn escape(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
 }
 
-/// An SVG line chart with categorical x ticks, a linear y axis from 0, and a legend on the right.
-pub fn line_chart(title: &str, x_label: &str, y_label: &str, x_ticks: &[String], series: &[Series]) -> String {
+/// The y axis of a chart.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scale {
+    /// Linear from 0.
+    Linear,
+    /// Logarithmic over whole decades (for quantities spanning orders of magnitude; values <= 0 are left out).
+    Log,
+}
+
+/// An SVG line chart with categorical x ticks, a y axis in `scale`, and a legend on the right.
+pub fn line_chart(
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    x_ticks: &[String],
+    series: &[Series],
+    scale: Scale,
+) -> String {
     let (w, h) = (760.0, 420.0);
     let (left, right, top, bottom) = (70.0, 210.0, 40.0, 60.0);
     let (pw, ph) = (w - left - right, h - top - bottom);
-    let max = series.iter().flat_map(|s| s.values.iter().flatten()).fold(0.0f64, |a, &b| a.max(b));
-    let step = nice_step(if max > 0.0 { max } else { 1.0 });
-    let ymax = (max / step).ceil().max(1.0) * step;
+    let values = || series.iter().flat_map(|s| s.values.iter().flatten().copied());
+    let max = values().fold(0.0f64, f64::max);
+    let min_pos = values().filter(|&v| v > 0.0).fold(f64::INFINITY, f64::min);
+    // `(a, b)`: the axis runs from `a` to `b` in the scale's own units (values, or their log10).
+    let (ticks, step, a, b): (Vec<f64>, f64, f64, f64) = match scale {
+        Scale::Linear => {
+            let step = nice_step(if max > 0.0 { max } else { 1.0 });
+            let ymax = (max / step).ceil().max(1.0) * step;
+            let ticks = (0..=(ymax / step).round() as usize).map(|k| k as f64 * step).collect();
+            (ticks, step, 0.0, ymax)
+        }
+        Scale::Log => {
+            let lo = if min_pos.is_finite() { min_pos.log10().floor() } else { 0.0 };
+            let hi = if max > 0.0 { max.log10().ceil().max(lo + 1.0) } else { lo + 1.0 };
+            let mut ticks = Vec::new();
+            for d in lo as i32..=hi as i32 {
+                for m in [1.0, 2.0, 5.0] {
+                    let t = m * 10f64.powi(d);
+                    if t <= 10f64.powf(hi) * 1.0001 {
+                        ticks.push(t);
+                    }
+                }
+            }
+            (ticks, 10f64.powf(lo), lo, hi)
+        }
+    };
     let n = x_ticks.len().max(1);
     let x = |i: usize| left + if n == 1 { pw / 2.0 } else { pw * i as f64 / (n - 1) as f64 };
-    let y = |v: f64| top + ph - ph * v / ymax;
+    let y = |v: f64| {
+        let u = if scale == Scale::Log { v.log10() } else { v };
+        top + ph - ph * (u - a) / (b - a)
+    };
+    let shown = |v: f64| scale == Scale::Linear || v > 0.0;
 
     let mut s = String::new();
     let _ = writeln!(
@@ -57,8 +100,7 @@ pub fn line_chart(title: &str, x_label: &str, y_label: &str, x_ticks: &[String],
     );
     let _ = writeln!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
     let _ = writeln!(s, r#"<text x="{}" y="22" font-size="15" text-anchor="middle">{}</text>"#, w / 2.0, escape(title));
-    let mut v = 0.0;
-    while v <= ymax + step * 1e-6 {
+    for &v in &ticks {
         let yy = y(v);
         let _ = writeln!(
             s,
@@ -68,7 +110,6 @@ pub fn line_chart(title: &str, x_label: &str, y_label: &str, x_ticks: &[String],
             yy + 4.0,
             format_tick(v, step)
         );
-        v += step;
     }
     for (i, t) in x_ticks.iter().enumerate() {
         let _ = writeln!(
@@ -105,8 +146,8 @@ pub fn line_chart(title: &str, x_label: &str, y_label: &str, x_ticks: &[String],
         // Consecutive present values form one polyline; a gap starts a new one.
         let mut runs: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
         for (i, v) in se.values.iter().enumerate() {
-            match v {
-                Some(v) => runs.last_mut().expect("never empty").push((x(i), y(*v))),
+            match v.filter(|&v| shown(v)) {
+                Some(v) => runs.last_mut().expect("never empty").push((x(i), y(v))),
                 None => runs.push(Vec::new()),
             }
         }
@@ -139,7 +180,7 @@ pub fn line_chart(title: &str, x_label: &str, y_label: &str, x_ticks: &[String],
 }
 
 fn format_tick(v: f64, step: f64) -> String {
-    if step >= 1.0 {
+    if step >= 1.0 || v >= 10.0 {
         format!("{v:.0}")
     } else if step >= 0.1 {
         format!("{v:.1}")
