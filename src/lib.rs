@@ -48,6 +48,7 @@
 #![warn(missing_docs)]
 
 pub mod accuracy;
+pub mod bench;
 pub mod bvh;
 pub mod error;
 pub mod film;

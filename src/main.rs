@@ -20,6 +20,8 @@ enum Command {
     Trace(cli::trace::TraceArgs),
     /// Measure what each accuracy knob costs in time against the error it removes (CSV and SVG plots).
     Accuracy(cli::accuracy::AccuracyArgs),
+    /// Benchmark the assembly policies over packet sizes, scenes and modes; write a report folder.
+    Bench(cli::bench::BenchArgs),
 }
 
 fn main() {
@@ -28,6 +30,7 @@ fn main() {
         Command::Render(args) => cli::render::run(args),
         Command::Trace(args) => cli::trace::run(args),
         Command::Accuracy(args) => cli::accuracy::run(args),
+        Command::Bench(args) => cli::bench::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err}");
