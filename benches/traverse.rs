@@ -4,7 +4,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use glam::Vec3;
 use raystream::bvh::Bvh;
-use raystream::ray::{PacketRays, Ray};
+use raystream::ray::{Ray, RaySoa};
 use std::hint::black_box;
 use std::path::Path;
 
@@ -80,20 +80,6 @@ fn random_rays(n: usize, centre: Vec3, extent: f32) -> Vec<Ray> {
         .collect()
 }
 
-fn soa(rays: &[Ray]) -> [Vec<f32>; 8] {
-    let c = |f: fn(&Ray) -> f32| rays.iter().map(f).collect::<Vec<_>>();
-    [
-        c(|r| r.origin.x),
-        c(|r| r.origin.y),
-        c(|r| r.origin.z),
-        c(|r| r.direction.x),
-        c(|r| r.direction.y),
-        c(|r| r.direction.z),
-        c(|r| r.tnear),
-        c(|r| r.tfar),
-    ]
-}
-
 fn bench_set(c: &mut Criterion, group: &str, bvh: &Bvh, sets: &[(&str, Vec<Ray>)]) {
     let mut g = c.benchmark_group(group);
     g.sample_size(10);
@@ -105,25 +91,15 @@ fn bench_set(c: &mut Criterion, group: &str, bvh: &Bvh, sets: &[(&str, Vec<Ray>)
         g.bench_with_input(BenchmarkId::new("occluded", name), rays, |b, rays| {
             b.iter(|| rays.iter().filter(|r| bvh.occluded(r)).count())
         });
-        let cols = soa(rays);
+        let cols = RaySoa::new(rays);
         for size in [16, 64] {
             g.bench_with_input(BenchmarkId::new(format!("packet{size}"), name), &cols, |b, v| {
                 let (mut t, mut p) = (vec![0.0; size], vec![0; size]);
                 b.iter(|| {
                     let mut s = 0;
-                    while s + size <= v[0].len() {
+                    while s + size <= v.len() {
                         let e = s + size;
-                        let pr = PacketRays {
-                            ox: &v[0][s..e],
-                            oy: &v[1][s..e],
-                            oz: &v[2][s..e],
-                            dx: &v[3][s..e],
-                            dy: &v[4][s..e],
-                            dz: &v[5][s..e],
-                            tnear: &v[6][s..e],
-                            tfar: &v[7][s..e],
-                        };
-                        bvh.intersect_packet(pr, &mut t, &mut p);
+                        bvh.intersect_packet(v.packet(s..e), &mut t, &mut p);
                         black_box(&p);
                         s = e;
                     }

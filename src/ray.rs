@@ -83,3 +83,45 @@ impl PacketRays<'_> {
         }
     }
 }
+
+/// Rays as owned structure-of-arrays columns: for callers that hold `&[Ray]` and want [`PacketRays`] views of any
+/// range of them (tests, benchmarks, tools). The render pipeline keeps its rays in arena streams instead.
+#[derive(Clone, Debug, Default)]
+pub struct RaySoa {
+    cols: [Vec<f32>; 8],
+}
+
+impl RaySoa {
+    /// Copies `rays` into columns.
+    pub fn new(rays: &[Ray]) -> RaySoa {
+        let col = |f: fn(&Ray) -> f32| rays.iter().map(f).collect::<Vec<f32>>();
+        RaySoa {
+            cols: [
+                col(|r| r.origin.x),
+                col(|r| r.origin.y),
+                col(|r| r.origin.z),
+                col(|r| r.direction.x),
+                col(|r| r.direction.y),
+                col(|r| r.direction.z),
+                col(|r| r.tnear),
+                col(|r| r.tfar),
+            ],
+        }
+    }
+
+    /// Number of rays.
+    pub fn len(&self) -> usize {
+        self.cols[0].len()
+    }
+
+    /// True when there are no rays.
+    pub fn is_empty(&self) -> bool {
+        self.cols[0].is_empty()
+    }
+
+    /// Rays `range` as a packet view.
+    pub fn packet(&self, range: std::ops::Range<usize>) -> PacketRays<'_> {
+        let c = |k: usize| &self.cols[k][range.clone()];
+        PacketRays { ox: c(0), oy: c(1), oz: c(2), dx: c(3), dy: c(4), dz: c(5), tnear: c(6), tfar: c(7) }
+    }
+}

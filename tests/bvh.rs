@@ -4,7 +4,7 @@ use glam::Vec3;
 use raystream::bvh::{
     brute_force_intersect, brute_force_occluded, is_degenerate, Bvh, TraversalCounters, TriangleTest,
 };
-use raystream::ray::{Hit, PacketRays, Ray, MAX_PACKET};
+use raystream::ray::{Hit, Ray, RaySoa, MAX_PACKET};
 use std::path::Path;
 
 /// PCG32 (O'Neill), so the tests need no rand crate and are the same on every run.
@@ -148,44 +148,9 @@ fn check_brute_force(tris: &[[Vec3; 3]], bvh: &Bvh, rays: &[Ray], test: Triangle
     hits
 }
 
-struct Soa {
-    v: [Vec<f32>; 8],
-}
-
-impl Soa {
-    fn new(rays: &[Ray]) -> Soa {
-        let c = |f: fn(&Ray) -> f32| rays.iter().map(f).collect::<Vec<_>>();
-        Soa {
-            v: [
-                c(|r| r.origin.x),
-                c(|r| r.origin.y),
-                c(|r| r.origin.z),
-                c(|r| r.direction.x),
-                c(|r| r.direction.y),
-                c(|r| r.direction.z),
-                c(|r| r.tnear),
-                c(|r| r.tfar),
-            ],
-        }
-    }
-    fn packet(&self, s: usize, e: usize) -> PacketRays<'_> {
-        let v = &self.v;
-        PacketRays {
-            ox: &v[0][s..e],
-            oy: &v[1][s..e],
-            oz: &v[2][s..e],
-            dx: &v[3][s..e],
-            dy: &v[4][s..e],
-            dz: &v[5][s..e],
-            tnear: &v[6][s..e],
-            tfar: &v[7][s..e],
-        }
-    }
-}
-
 /// Packet kernels against the single-ray ones, ray for ray, at every packet size.
 fn check_packets(bvh: &Bvh, rays: &[Ray], test: TriangleTest) {
-    let soa = Soa::new(rays);
+    let soa = RaySoa::new(rays);
     let single: Vec<Hit> = rays.iter().map(|r| bvh.intersect_with(r, test, None)).collect();
     let single_occ: Vec<bool> = rays.iter().map(|r| bvh.occluded_with(r, test, None)).collect();
     for size in [1, 3, 4, 16, 64, 256] {
@@ -194,9 +159,9 @@ fn check_packets(bvh: &Bvh, rays: &[Ray], test: TriangleTest) {
             let e = (s + size).min(rays.len());
             let mut t = vec![0.0; e - s];
             let mut p = vec![0; e - s];
-            bvh.intersect_packet_with(soa.packet(s, e), &mut t, &mut p, test, None);
+            bvh.intersect_packet_with(soa.packet(s..e), &mut t, &mut p, test, None);
             let mut occ = vec![false; e - s];
-            bvh.occluded_packet_with(soa.packet(s, e), &mut occ, test, None);
+            bvh.occluded_packet_with(soa.packet(s..e), &mut occ, test, None);
             for i in s..e {
                 let got = Hit { t: t[i - s], prim: p[i - s] };
                 assert!(
@@ -380,10 +345,10 @@ fn empty_and_all_degenerate_scenes_hit_nothing() {
         assert!(bvh.is_empty());
         assert_eq!(bvh.intersect(&ray), Hit::NONE);
         assert!(!bvh.occluded(&ray));
-        let soa = Soa::new(&[ray; 5]);
+        let soa = RaySoa::new(&[ray; 5]);
         let (mut t, mut p, mut o) = ([0.0; 5], [0; 5], [true; 5]);
-        bvh.intersect_packet(soa.packet(0, 5), &mut t, &mut p);
-        bvh.occluded_packet(soa.packet(0, 5), &mut o);
+        bvh.intersect_packet(soa.packet(0..5), &mut t, &mut p);
+        bvh.occluded_packet(soa.packet(0..5), &mut o);
         assert!(t.iter().all(|t| *t == f32::INFINITY) && p.iter().all(|p| *p == Hit::MISS) && o.iter().all(|o| !o));
         assert_eq!(bvh.stats().nodes, 0);
     }
@@ -395,10 +360,10 @@ fn packets_longer_than_max_are_split() {
     let tris = soup(&mut rng, 1000, false);
     let bvh = Bvh::build(&tris);
     let rays = random_rays(&mut rng, MAX_PACKET * 2 + 17, 1.0);
-    let soa = Soa::new(&rays);
+    let soa = RaySoa::new(&rays);
     let n = rays.len();
     let (mut t, mut p) = (vec![0.0; n], vec![0; n]);
-    bvh.intersect_packet(soa.packet(0, n), &mut t, &mut p);
+    bvh.intersect_packet(soa.packet(0..n), &mut t, &mut p);
     for (i, r) in rays.iter().enumerate() {
         assert!(same(Hit { t: t[i], prim: p[i] }, bvh.intersect(r)));
     }
@@ -454,11 +419,11 @@ fn counted_kernels_give_the_same_answers() {
         assert_eq!(bvh.occluded_counted(r, &mut c), bvh.occluded(r));
     }
     assert!(c.box_tests > 0 && c.prim_tests > 0 && c.packet_nodes == 0);
-    let soa = Soa::new(&rays);
+    let soa = RaySoa::new(&rays);
     let mut pc = TraversalCounters::default();
     let (mut t, mut p, mut o) = ([0.0; 64], [0; 64], [false; 64]);
-    bvh.intersect_packet_counted(soa.packet(0, 64), &mut t, &mut p, &mut pc);
-    bvh.occluded_packet_counted(soa.packet(0, 64), &mut o, &mut pc);
+    bvh.intersect_packet_counted(soa.packet(0..64), &mut t, &mut p, &mut pc);
+    bvh.occluded_packet_counted(soa.packet(0..64), &mut o, &mut pc);
     assert!(pc.box_tests > 0 && pc.prim_tests > 0 && pc.packet_nodes > 0);
     for i in 0..64 {
         assert!(same(Hit { t: t[i], prim: p[i] }, bvh.intersect(&rays[i])));

@@ -4,7 +4,7 @@
 use clap::ValueEnum;
 use glam::Vec3;
 use raystream::bvh::{Bvh, TraversalCounters};
-use raystream::ray::{PacketRays, Ray, MAX_PACKET};
+use raystream::ray::{Ray, RaySoa, MAX_PACKET};
 use raystream::trace::{self, Kernel};
 use raystream::Error;
 use std::path::{Path, PathBuf};
@@ -151,27 +151,8 @@ fn count(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, occluded: bool)
         }
         Kernel::Packet => {
             for p in rays.chunks(packet.clamp(1, MAX_PACKET)) {
-                let col = |f: fn(&Ray) -> f32| p.iter().map(f).collect::<Vec<f32>>();
-                let v = [
-                    col(|r| r.origin.x),
-                    col(|r| r.origin.y),
-                    col(|r| r.origin.z),
-                    col(|r| r.direction.x),
-                    col(|r| r.direction.y),
-                    col(|r| r.direction.z),
-                    col(|r| r.tnear),
-                    col(|r| r.tfar),
-                ];
-                let pr = PacketRays {
-                    ox: &v[0],
-                    oy: &v[1],
-                    oz: &v[2],
-                    dx: &v[3],
-                    dy: &v[4],
-                    dz: &v[5],
-                    tnear: &v[6],
-                    tfar: &v[7],
-                };
+                let soa = RaySoa::new(p);
+                let pr = soa.packet(0..p.len());
                 if occluded {
                     bvh.occluded_packet_counted(pr, &mut vec![false; p.len()], &mut c);
                 } else {
