@@ -46,7 +46,7 @@ impl<'a> RayQueue<'a> {
 pub struct QueueSet<'a> {
     arena: &'a Bump,
     capacity: usize,
-    levels: Vec<[Option<RayQueue<'a>>; 3]>,
+    levels: bumpalo::collections::Vec<'a, [Option<RayQueue<'a>>; 3]>,
     peak: usize,
 }
 
@@ -62,7 +62,7 @@ fn slot(kind: RayType) -> usize {
 impl<'a> QueueSet<'a> {
     /// Queues for depths `0..=max_depth`, each holding at most `capacity` rays.
     pub fn new_in(max_depth: u32, capacity: usize, arena: &'a Bump) -> Self {
-        let levels = (0..=max_depth).map(|_| [None, None, None]).collect();
+        let levels = bumpalo::collections::Vec::from_iter_in((0..=max_depth).map(|_| [None, None, None]), arena);
         QueueSet { arena, capacity, levels, peak: 0 }
     }
 
