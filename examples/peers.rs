@@ -30,19 +30,16 @@ impl Rng {
     }
 }
 
+/// Camera rays through pixel centres in 4x4 pixel tiles, as the Embree harness orders them; the renderer's own
+/// camera model, so these are the rays `raystream render` would trace.
 fn camera_rays(cam: &raystream::scene::Camera, w: usize, h: usize) -> Vec<Ray> {
-    let fwd = (cam.look_at - cam.eye).normalize();
-    let right = fwd.cross(cam.up).normalize();
-    let up = right.cross(fwd);
-    let s = (cam.fov_y.to_radians() * 0.5).tan();
+    let frame = raystream::generate::CameraFrame::new(cam, w as u32, h as u32);
     let mut rays = Vec::with_capacity(w * h);
     for ty in (0..h).step_by(4) {
         for tx in (0..w).step_by(4) {
-            for y in ty..ty + 4 {
-                for x in tx..tx + 4 {
-                    let px = ((x as f32 + 0.5) / w as f32 * 2.0 - 1.0) * s * w as f32 / h as f32;
-                    let py = (1.0 - (y as f32 + 0.5) / h as f32 * 2.0) * s;
-                    let d = (fwd + px * right + py * up).normalize();
+            for y in ty..(ty + 4).min(h) {
+                for x in tx..(tx + 4).min(w) {
+                    let d = frame.direction(x as f32 + 0.5, y as f32 + 0.5);
                     rays.push(Ray { origin: cam.eye, direction: d, tnear: 0.0, tfar: f32::INFINITY });
                 }
             }
