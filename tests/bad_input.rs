@@ -1,24 +1,19 @@
 //! Bad input: every case is an error (never a panic) whose one-line message names the file and, where the problem
 //! sits on a line, `FILE:LINE:`.
 
+mod common;
+
 use std::path::{Path, PathBuf};
+
+use common::write;
 
 use raystream::output::{write_image, ImageFormat};
 use raystream::scene::{load_scene, obj::load_obj, Scene};
 use raystream::Error;
 
-/// A fresh directory under the system temp dir, unique to this test and process.
+/// A fresh directory for `test`.
 fn temp_dir(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("raystream-bad-input-{test}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let path = dir.join(name);
-    std::fs::write(&path, text).unwrap();
-    path
+    common::temp_dir("bad-input", test)
 }
 
 /// Asserts the error is one line, names `file` and, when given, `file:line:`; returns the message.

@@ -1,5 +1,7 @@
 //! The `raystream` binary: what a user sees on good and bad input.
 
+mod common;
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
@@ -8,9 +10,7 @@ fn raystream(args: &[&str]) -> Output {
 }
 
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("raystream-cli-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::temp_dir("cli", name)
 }
 
 /// Asserts a clean failure: non-zero exit, a one-line error naming `needle`, no panic, no output file.

@@ -1,23 +1,18 @@
 //! Scene loading: shipped scenes, OBJ triangulation and materials, MTL mapping, transforms, shapes and framing.
 
+mod common;
+
 use std::path::{Path, PathBuf};
+
+use common::write;
 
 use glam::Vec3;
 use raystream::scene::obj::load_obj;
 use raystream::scene::{default_scene, load_scene, Material, Scene};
 
-/// A fresh directory under the system temp dir, unique to this test and process.
+/// A fresh directory for `test`.
 fn temp_dir(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("raystream-scene-loading-{test}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let path = dir.join(name);
-    std::fs::write(&path, text).unwrap();
-    path
+    common::temp_dir("scene-loading", test)
 }
 
 fn repo() -> PathBuf {

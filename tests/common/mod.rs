@@ -129,3 +129,18 @@ pub fn mixed_scene(width: u32, height: u32) -> Scene {
     s.background = Vec3::new(0.1, 0.15, 0.2);
     s
 }
+
+/// A fresh, empty directory under the system temp dir, unique to `group`, `test` and this process.
+pub fn temp_dir(group: &str, test: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("raystream-{group}-{test}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Writes `text` to `dir/name` and returns the path.
+pub fn write(dir: &std::path::Path, name: &str, text: &str) -> std::path::PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
