@@ -43,7 +43,7 @@ pub fn write_image(path: &Path, width: u32, height: u32, rgb: &[f32]) -> Result<
         ImageFormat::Png => encode_png(width, height, rgb),
     }
     .map_err(|msg| Error::invalid(path, msg))?;
-    write_atomically(path, &bytes)
+    write_atomic(path, &bytes)
 }
 
 fn encode_exr(width: usize, height: usize, rgb: &[f32]) -> std::result::Result<Vec<u8>, String> {
@@ -81,8 +81,11 @@ pub fn srgb_8bit(linear: f32) -> u8 {
     (encoded * 255.0).round() as u8
 }
 
-fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    let temp = temp_path(path);
+/// Writes `bytes` to `path` through a hidden temporary file in the same folder (`.NAME.PID.tmp`), synced and then
+/// renamed into place, so a failed or interrupted run never leaves a partial file under the final name. Errors name
+/// `path`, never the temporary. This is the one writer of every file raystream produces.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let temp = temp_path(path)?;
     let written = std::fs::File::create(&temp).and_then(|mut f| {
         f.write_all(bytes)?;
         f.sync_all()
@@ -95,10 +98,32 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     })
 }
 
+/// Checks, before any work, that [`write_atomic`] can later write `path`: it names a file (not a folder) in an
+/// existing folder where a file can be created. The check creates and removes the temporary file itself, so it
+/// answers for permissions and read-only file systems too. An existing file at `path` is fine: it is replaced.
+pub fn check_output_path(path: &Path) -> Result<()> {
+    if path.is_dir() {
+        return Err(Error::invalid(path, "is a folder; give a file name"));
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        return Err(Error::invalid(path, format!("the folder {} does not exist", dir.display())));
+    }
+    let temp = temp_path(path)?;
+    std::fs::OpenOptions::new().write(true).create_new(true).open(&temp).map_err(|e| Error::io(path, e))?;
+    std::fs::remove_file(&temp).map_err(|e| Error::io(path, e))
+}
+
 /// `DIR/.NAME.PID.tmp`: hidden, in the target's own directory so the rename stays on one file system.
-fn temp_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+fn temp_path(path: &Path) -> Result<PathBuf> {
+    let name = path.file_name().ok_or_else(|| Error::invalid(path, "not a file name"))?;
+    let mut temp = std::ffi::OsString::from(".");
+    temp.push(name);
+    temp.push(format!(".{}.tmp", std::process::id()));
+    Ok(path.with_file_name(temp))
 }
 
 #[cfg(test)]

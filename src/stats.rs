@@ -287,7 +287,7 @@ impl StatsFile {
     /// Writes the file as pretty-printed JSON, through a temporary file renamed into place.
     pub fn write(&self, path: &std::path::Path) -> crate::Result<()> {
         let json = serde_json::to_string_pretty(self).map_err(|e| crate::Error::invalid(path, e.to_string()))?;
-        crate::bench::write_atomic(path, json.as_bytes())
+        crate::output::write_atomic(path, json.as_bytes())
     }
 
     /// Reads a file [`StatsFile::write`] wrote.

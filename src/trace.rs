@@ -12,8 +12,7 @@ use crate::ray::{Hit, PacketRays, Ray, MAX_PACKET};
 use crate::{Error, Result};
 use glam::Vec3;
 use rayon::prelude::*;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Which traversal kernel traces the stream.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -64,32 +63,13 @@ pub fn write_hits(path: impl AsRef<Path>, hits: &[Hit]) -> Result<()> {
         bytes.extend_from_slice(&h.t.to_le_bytes());
         bytes.extend_from_slice(&h.prim.to_le_bytes());
     }
-    write_atomically(path.as_ref(), &bytes)
+    crate::output::write_atomic(path.as_ref(), &bytes)
 }
 
 /// Writes occlusion answers, one byte per ray, through a temporary file as [`write_hits`] does.
 pub fn write_occluded(path: impl AsRef<Path>, occluded: &[bool]) -> Result<()> {
     let bytes: Vec<u8> = occluded.iter().map(|&o| o as u8).collect();
-    write_atomically(path.as_ref(), &bytes)
-}
-
-fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    let name = path.file_name().ok_or_else(|| Error::invalid(path, "not a file name"))?;
-    let mut tmp_name = std::ffi::OsString::from(".");
-    tmp_name.push(name);
-    tmp_name.push(format!(".{}.tmp", std::process::id()));
-    let tmp: PathBuf = path.with_file_name(tmp_name);
-    let written = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    written.map_err(|e| {
-        // Best effort: the temporary file may not even exist.
-        let _ = std::fs::remove_file(&tmp);
-        Error::io(path, e)
-    })
+    crate::output::write_atomic(path.as_ref(), &bytes)
 }
 
 fn pool(threads: usize) -> Result<rayon::ThreadPool> {

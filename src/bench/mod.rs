@@ -21,14 +21,6 @@ use crate::stats::{BounceStats, Stats};
 use crate::stream::RayType;
 use svg::{line_chart, Scale, Series, PALETTE};
 
-/// Writes `bytes` to `path` through a temporary file in the same folder, renamed into place, so a failed run never
-/// leaves a partial file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
-    std::fs::write(&tmp, bytes).map_err(|e| Error::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
-}
-
 /// The machine and build a report was made on.
 #[derive(Clone, Debug, Serialize)]
 pub struct Machine {
@@ -463,7 +455,7 @@ pub fn write_report(
     let mut written = Vec::new();
     let mut put = |name: &str, bytes: &[u8]| -> Result<()> {
         let p = dir.join(name);
-        write_atomic(&p, bytes)?;
+        crate::output::write_atomic(&p, bytes)?;
         written.push(p);
         Ok(())
     };
