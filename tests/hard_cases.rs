@@ -47,6 +47,20 @@ const CASES: &[Case] = &[
         run: rays_in_triangle_plane,
     },
     Case {
+        name: "small triangles far away",
+        hard: "the corners' distance along the ray dwarfs the triangle: an error bound on t that grows with distance \
+               over size (pbrt's) exceeds t itself, and culling slack sized by the ray origin swamps the boxes",
+        guards: "hits on small, distant triangles lost (a telephoto view of a small object rendering empty), or \
+                 returned at a wrong t",
+        run: small_distant_triangles,
+    },
+    Case {
+        name: "a small mesh framed from 5 to 5000 units",
+        hard: "the same rays, in exact arithmetic, start ever further away: every rounding grows with the distance",
+        guards: "hits thinning out with distance; a closed mesh leaking at a distance",
+        run: small_mesh_from_afar,
+    },
+    Case {
         name: "scale 1e-4, 1, 1e6 and far from the origin",
         hard: "fixed epsilons in scene units are too large for tiny scenes and too small for huge or far-off ones",
         guards: "shadow acne, light leaks at contacts, glass losing its back face, images changing with units",
@@ -242,6 +256,206 @@ fn rays_in_triangle_plane() -> Result<(), String> {
         return Err(format!("in-plane hit with t {}", h.t));
     }
     Ok(())
+}
+
+/// Distances and triangle sizes of the far-triangle table.
+const FAR_DISTANCES: [f32; 6] = [10.0, 1e2, 1e3, 1e4, 1e5, 1e6];
+const FAR_SIZES: [f32; 5] = [0.01, 0.1, 1.0, 10.0, 100.0];
+/// Relative error allowed on a far hit's t: a few ULPs (the kernels refine t in double precision).
+const FAR_T_REL: f64 = 1e-6;
+/// Beyond this distance-to-size ratio an oblique ray is not tested: its ray-space coordinates are rounded to ULPs
+/// of the distance (2^-24 * 1e6 of the size at the limit, a few percent of the margin left inside the triangle),
+/// so no single-precision test, Embree's included, can resolve the triangle any more. Axis-parallel rays have no
+/// such limit (the shear is zero) and are tested at every ratio.
+const FAR_OBLIQUE_MAX_RATIO: f32 = 1e6;
+
+/// The far-triangle table: a triangle of size `s` in the plane z = 0, distance `d` away along axis-parallel and
+/// oblique rays, from both sides; two neighbours beside it so the tree has boxes to cull. Every ray must hit the
+/// triangle (index 0) at the exact t of its line, within [`FAR_T_REL`], in every kernel.
+fn small_distant_triangles() -> Result<(), String> {
+    let mut tested = 0;
+    for &d in &FAR_DISTANCES {
+        for &s in &FAR_SIZES {
+            // The origin of the plane lies a quarter of the size inside two edges, 0.35 of it inside the third.
+            let tri = |dx: f32, dy: f32| {
+                [
+                    Vec3::new(dx - 0.25 * s, dy - 0.25 * s, 0.0),
+                    Vec3::new(dx + 0.75 * s, dy - 0.25 * s, 0.0),
+                    Vec3::new(dx - 0.25 * s, dy + 0.75 * s, 0.0),
+                ]
+            };
+            let tris = vec![tri(0.0, 0.0), tri(1.5 * s, 0.0), tri(0.0, -1.5 * s)];
+            // (ray, exact t of its line on the plane z = 0, computed in double precision from the f32 ray).
+            let mut rays = Vec::new();
+            let mut add = |origin: Vec3, direction: Vec3| {
+                let t = -f64::from(origin.z) / f64::from(direction.z);
+                rays.push((ray(origin, direction), t));
+            };
+            for side in [1.0f32, -1.0] {
+                // Axis-parallel, at the inner point and off it.
+                add(Vec3::new(0.0, 0.0, side * d), Vec3::new(0.0, 0.0, -side));
+                add(Vec3::new(0.1 * s, 0.2 * s, side * d), Vec3::new(0.0, 0.0, -side));
+                if d / s <= FAR_OBLIQUE_MAX_RATIO {
+                    // Oblique with binary-fraction directions: origins are exact, lines pass exactly through the
+                    // inner point and t = d. One has z dominant, the other x (another axis permutation in the
+                    // watertight test).
+                    for dir in [Vec3::new(-0.5, -0.25, -1.0), Vec3::new(-1.0, -0.5, -0.75)] {
+                        let dir = Vec3::new(dir.x, dir.y, dir.z * side);
+                        add(-d * dir, dir);
+                    }
+                    // Oblique with a direction that is not a binary fraction, aimed at a point inside.
+                    let dir = Vec3::new(-0.3, 0.7, -side).normalize();
+                    add(Vec3::new(0.05 * s, 0.05 * s, 0.0) - d * dir, dir);
+                }
+            }
+            for (r, t) in &rays {
+                // The test's own premise: the line of the f32 ray crosses the plane well inside triangle 0.
+                let p = r.origin.as_dvec3() + *t * r.direction.as_dvec3();
+                let (x, y) = (p.x / f64::from(s), p.y / f64::from(s));
+                if !(x > -0.2 && y > -0.2 && x + y < 0.45) {
+                    return Err(format!("test set-up: {r:?} crosses the plane at {p}, not well inside"));
+                }
+            }
+            let only: Vec<Ray> = rays.iter().map(|(r, _)| *r).collect();
+            let hits = all_kernels(&tris, &only)?;
+            for ((r, t), h) in rays.iter().zip(&hits) {
+                let err = (f64::from(h.t) - t).abs() / t;
+                if h.prim != 0 || err > FAR_T_REL {
+                    return Err(format!(
+                        "size {s} at distance {d}: {h:?} for {r:?}, expected triangle 0 at t = {t} (relative error \
+                         {err:.1e}, allowed {FAR_T_REL:.0e})"
+                    ));
+                }
+            }
+            tested += rays.len();
+        }
+    }
+    // 6 distances x 5 sizes x 2 sides x 2 axis-parallel rays, plus 3 oblique rays per side where resolvable.
+    let oblique = FAR_DISTANCES.iter().flat_map(|&d| FAR_SIZES.map(|s| d / s)).filter(|&q| q <= FAR_OBLIQUE_MAX_RATIO);
+    let expected = 6 * 5 * 2 * 2 + oblique.count() * 2 * 3;
+    if tested != expected {
+        return Err(format!("tested {tested} rays, expected {expected}"));
+    }
+    Ok(())
+}
+
+/// A closed icosphere of radius 0.1 (1,280 triangles about 0.01 across) under a grid of parallel rays that start
+/// 5, 50, 500 and 5,000 units away: in exact arithmetic the same lines at every distance. The expectation comes from
+/// double precision: a line hits iff it crosses the convex hull of the projected vertices. Rays further inside it
+/// than the single-precision rounding at that distance (`4 * 2^-24 * distance`) must hit, rays as far outside
+/// must miss; near the silhouette either is right. Hits well inside must have the double-precision t.
+fn small_mesh_from_afar() -> Result<(), String> {
+    const R: f32 = 0.1;
+    let g = shapes::icosphere(Vec3::ZERO, R, 3);
+    let tris = triangles(&g);
+    // Grid points on z = 0, 2^-8 apart: exact, and exact after adding the origins' offsets up to 5,000.
+    let h = 1.0 / 256.0;
+    let grid: Vec<Vec3> =
+        (-28..=28).flat_map(|i| (-28..=28).map(move |j| Vec3::new(i as f32 * h, j as f32 * h, 0.0))).collect();
+    for dir in [Vec3::new(0.0, 0.0, -1.0), Vec3::new(-0.5, -0.25, -1.0)] {
+        let d64 = dir.as_dvec3();
+        let hull = convex_hull(g.positions.iter().map(|v| {
+            let v = v.as_dvec3();
+            let p = v - (v.z / d64.z) * d64;
+            (p.x, p.y)
+        }));
+        for distance in [5.0f32, 50.0, 500.0, 5000.0] {
+            let rays: Vec<Ray> = grid.iter().map(|&q| ray(q - distance * dir, dir)).collect();
+            let hits = all_kernels(&tris, &rays)?;
+            let eps = 4.0 * f64::from(distance) / 16_777_216.0;
+            let (mut must_hit, mut unsure) = (0, 0);
+            for ((r, q), h) in rays.iter().zip(&grid).zip(&hits) {
+                let inside = hull_margin(&hull, (f64::from(q.x), f64::from(q.y)));
+                if inside.abs() <= eps {
+                    unsure += 1;
+                    continue;
+                }
+                if (inside > 0.0) != h.is_hit() {
+                    return Err(format!(
+                        "direction {dir} from {distance}: {r:?} is {inside:.2e} inside the silhouette but got {h:?}"
+                    ));
+                }
+                must_hit += (inside > 0.0) as usize;
+                if inside > 0.3 * f64::from(R) {
+                    let want = closest_f64(&tris, r);
+                    let err = (f64::from(h.t) - want).abs() / want;
+                    if err > FAR_T_REL {
+                        return Err(format!(
+                            "direction {dir} from {distance}: {r:?} hit at t = {} , double precision says {want} \
+                             (relative error {err:.1e})",
+                            h.t
+                        ));
+                    }
+                }
+            }
+            // The band near the silhouette stays thin, so the checks above cover nearly every ray.
+            if unsure * 20 > rays.len() || must_hit < rays.len() / 3 {
+                return Err(format!("from {distance}: {unsure} rays near the silhouette, {must_hit} inside"));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Convex hull of 2-D points, counter-clockwise (Andrew's monotone chain).
+fn convex_hull(points: impl Iterator<Item = (f64, f64)>) -> Vec<(f64, f64)> {
+    let mut p: Vec<(f64, f64)> = points.collect();
+    p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0);
+    let mut hull: Vec<(f64, f64)> = Vec::new();
+    // The lower chain left to right, then the upper one right to left.
+    for chain in [p.clone(), p.iter().rev().copied().collect()] {
+        let start = hull.len();
+        for q in chain {
+            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
+                hull.pop();
+            }
+            hull.push(q);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// How far `q` lies inside the convex polygon `hull` (counter-clockwise): the least distance to an edge's line when
+/// inside, minus the largest such distance when outside (at most the true distance, so "clearly outside" holds).
+fn hull_margin(hull: &[(f64, f64)], q: (f64, f64)) -> f64 {
+    let mut margin = f64::INFINITY;
+    for (k, &a) in hull.iter().enumerate() {
+        let b = hull[(k + 1) % hull.len()];
+        let (ex, ey) = (b.0 - a.0, b.1 - a.1);
+        let dist = (ex * (q.1 - a.1) - ey * (q.0 - a.0)) / ex.hypot(ey);
+        margin = margin.min(dist);
+    }
+    margin
+}
+
+/// The closest hit distance of `r` over `tris` in double precision (Möller–Trumbore with a tiny tolerance, so a
+/// line through a shared edge hits one side); `inf` if none.
+fn closest_f64(tris: &[[Vec3; 3]], r: &Ray) -> f64 {
+    let (o, d) = (r.origin.as_dvec3(), r.direction.as_dvec3());
+    let mut best = f64::INFINITY;
+    for t in tris {
+        let (a, b, c) = (t[0].as_dvec3(), t[1].as_dvec3(), t[2].as_dvec3());
+        let (e1, e2) = (b - a, c - a);
+        let p = d.cross(e2);
+        let det = e1.dot(p);
+        if det == 0.0 {
+            continue;
+        }
+        let s = o - a;
+        let u = s.dot(p) / det;
+        let q = s.cross(e1);
+        let v = d.dot(q) / det;
+        let tol = 1e-9;
+        if u >= -tol && v >= -tol && u + v <= 1.0 + tol {
+            let t = e2.dot(q) / det;
+            if t > 0.0 {
+                best = best.min(t);
+            }
+        }
+    }
+    best
 }
 
 // ---- rendering cases ---------------------------------------------------------------------------------------------

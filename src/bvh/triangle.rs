@@ -354,12 +354,14 @@ impl TriTest for Watertight {
         let max_y = ay.abs().max(by.abs()).max(cy.abs());
         let max_z = az.abs().max(bz.abs()).max(cz.abs());
         let max_e = u.abs().max(v.abs()).max(w.abs());
-        // Exactly the four-lane version's `t > bound`, which is false when either side is NaN.
+        // Exactly the four-lane version's `t > bound || in_front`, which is false when a side is NaN.
         let bound = t_error_bound(max_x, max_y, max_z, max_e, det);
-        if t.partial_cmp(&bound) != Some(std::cmp::Ordering::Greater) {
+        let dz = z_error_bound(max_z);
+        let in_front = az > dz && bz > dz && cz > dz;
+        if !(t > bound || in_front) {
             return None;
         }
-        let t = refine_t(r, tri, t);
+        let t = refine_t(r, tri, t, az.min(bz).min(cz) - dz, az.max(bz).max(cz) + dz);
         if t >= r.tnear && t <= r.tfar {
             Some(t)
         } else {
@@ -375,6 +377,11 @@ impl TriTest for Watertight {
 /// A hit whose `t` is not above the bound may really lie behind the origin. Secondary rays start a few ULPs off
 /// the surface they leave, and on a large triangle `T / det` has an absolute error far bigger than that offset, so
 /// without this rejection the ray can hit its own triangle (shadow acne on the conference room's floor).
+///
+/// The bound grows with the corners' distance along the ray (`max_z`) times their *relative* error across it,
+/// which is about `gamma(5) * max_z / triangle size`: it exceeds `t` itself once a triangle is some 10^5 times
+/// smaller than its distance (a unit triangle 10^6 away, a 0.01 one 10^4 away). It is therefore not the only way
+/// in: see [`z_error_bound`].
 #[inline(always)]
 fn t_error_bound(max_x: f32, max_y: f32, max_z: f32, max_e: f32, det: f32) -> f32 {
     let delta_z = gamma(3.0) * max_z;
@@ -384,6 +391,20 @@ fn t_error_bound(max_x: f32, max_y: f32, max_z: f32, max_e: f32, det: f32) -> f3
     3.0 * (gamma(3.0) * max_e * max_z + delta_e * max_z + delta_z * max_e) / det.abs()
 }
 
+/// Bound on the rounding error of a ray-space corner distance `z = sz * (v[kz] - o[kz])` (three roundings), for
+/// corners whose largest such magnitude is `max_z`.
+///
+/// When every corner lies further along the ray than this (`z > bound` for all three), the whole triangle is in
+/// front of the origin, so a hit on it cannot lie behind: the hit is accepted whatever [`t_error_bound`] says.
+/// That is what lets a small, distant triangle be hit. Its `t` is sound too: for an accepted hit the edge
+/// functions share one sign, so `T / det` is a weighted mean of the three corner distances, accurate to a few
+/// ULPs of `max_z` however inaccurate the weights are. A triangle the origin's plane cuts (the one a secondary ray
+/// leaves, above all) still needs `t > t_error_bound`.
+#[inline(always)]
+fn z_error_bound(max_z: f32) -> f32 {
+    gamma(3.0) * max_z
+}
+
 /// The hit distance recomputed in double precision as the ray's distance to the triangle's plane, for a ray the
 /// watertight test has already found inside the triangle; `t` (the single-precision answer) if the plane is
 /// parallel to the ray in double precision too.
@@ -391,8 +412,13 @@ fn t_error_bound(max_x: f32, max_y: f32, max_z: f32, max_e: f32, det: f32) -> f3
 /// `T / det` in single precision loses digits on large triangles seen at grazing angles (relative errors near 1e-4
 /// on the conference room's 2.6 m floor); this runs only for accepted candidates, so it costs little, and every
 /// kernel calls it on the same inputs, so answers stay identical across kernels.
+///
+/// The plane distance is kept only within `[lo, hi]`, the corners' distances along the ray widened by their
+/// error. A ray accepted by a rounding decision although it passes just outside an edge, nearly parallel to the
+/// plane, meets the plane far from the triangle; there the single-precision `t`, a weighted mean of the corners'
+/// distances, is the better answer.
 #[inline(always)]
-fn refine_t(r: &RayPre, tri: &Tri, t: f32) -> f32 {
+fn refine_t(r: &RayPre, tri: &Tri, t: f32, lo: f32, hi: f32) -> f32 {
     let v = |k: usize| tri.v[k].map(f64::from);
     let (a, b, c) = (v(0), v(1), v(2));
     let (o, d) = (r.org.map(f64::from), r.dir.map(f64::from));
@@ -405,7 +431,12 @@ fn refine_t(r: &RayPre, tri: &Tri, t: f32) -> f32 {
     }
     let num = (a[0] - o[0]) * n[0] + (a[1] - o[1]) * n[1] + (a[2] - o[2]) * n[2];
     // Adding +0.0 turns a -0.0 into +0.0, so equal distances are equal bits.
-    (num / denom) as f32 + 0.0
+    let refined = (num / denom) as f32 + 0.0;
+    if refined >= lo && refined <= hi {
+        refined
+    } else {
+        t
+    }
 }
 
 /// [`t_error_bound`] on four lanes, operation for operation, so each lane gives the scalar bound's bits.
@@ -457,13 +488,18 @@ impl Watertight {
         let max_z = az.abs().max(bz.abs()).max(cz.abs());
         let max_e = u.abs().max(vv.abs()).max(w.abs());
         let bound = t_error_bound4(max_x, max_y, max_z, max_e, det);
-        let accept: BVec4A =
-            !(neg & pos) & t.cmpgt(bound) & det.cmpne(zero) & !(ts.cmplt(l.tnear * adet) | ts.cmpgt(l.tfar * adet));
+        let dz = Vec4::splat(gamma(3.0)) * max_z;
+        let in_front = az.cmpgt(dz) & bz.cmpgt(dz) & cz.cmpgt(dz);
+        let accept: BVec4A = !(neg & pos)
+            & (t.cmpgt(bound) | in_front)
+            & det.cmpne(zero)
+            & !(ts.cmplt(l.tnear * adet) | ts.cmpgt(l.tfar * adet));
         let mut mask = accept.bitmask() & !redo;
         let mut t = t.to_array();
+        let (lo, hi) = ((az.min(bz).min(cz) - dz).to_array(), (az.max(bz).max(cz) + dz).to_array());
         for (i, r) in rays.iter().enumerate().take(4) {
             if mask & (1 << i) != 0 {
-                t[i] = refine_t(r, tri, t[i]);
+                t[i] = refine_t(r, tri, t[i], lo[i], hi[i]);
                 if !(t[i] >= r.tnear && t[i] <= r.tfar) {
                     mask &= !(1 << i);
                 }
