@@ -27,11 +27,13 @@ impl Tri {
     }
 }
 
-/// Relative widening of the culling interval (see [`RayPre::new`]).
-const CULL_REL: f32 = 1.0 / 65536.0;
-/// Spatial widening of boxes and of the culling interval, as a fraction of the largest coordinate magnitude of the
-/// scene and the ray's origin: about 64 ulps, four times the triangle test's worst-case error (see
-/// [`RayPre::new`]).
+/// Relative widening of the culling interval (see [`RayPre::new`]): 16 ulps of the distance, four times the few
+/// roundings a slab entry and a hit distance carry. (It was 256 ulps; at 5,000 units that kept every box within
+/// 0.08 units behind a hit, the whole depth of a small object.)
+const CULL_REL: f32 = 1.0 / 1_048_576.0;
+/// Spatial widening of boxes and of the culling interval, as a fraction of the magnitudes the triangle test's
+/// ray-space coordinates are rounded at (see [`RayPre::new`]): 64 ulps, about four times the test's worst-case
+/// error.
 const SLACK_REL: f32 = 1.0 / 262144.0;
 
 /// Per-ray data precomputed once per traversal: reciprocal direction and slab origins for the box test, the
@@ -108,14 +110,18 @@ impl RayPre {
     /// Precomputes `ray` for a BVH whose coordinates are at most `scale` in magnitude.
     ///
     /// Why the widening: the triangle test accepts a hit when the ray passes inside the triangle *as rounded*,
-    /// i.e. within a few ulps of `D = scale + |origin|` of the true triangle (the ray-space coordinates are
-    /// differences of numbers of magnitude `D`), and its `t` is off by as much divided by `|dir[kz]|`. A slab test,
-    /// however conservative, decides on the true ray. So a ray grazing a box face, or hitting a triangle on the
-    /// face at a near-tie, could have its box culled in one traversal order and kept in another, and the kernels
-    /// would disagree with each other and with brute force. Seeing every box enlarged by `SLACK_REL * D` and the
-    /// interval `[tnear, best]` widened by the matching `t` slack (plus a relative bit for the slab test's own
-    /// rounding) makes culling conservative with respect to the rounded triangle test. It costs nothing per box:
-    /// the enlargement is folded into the two slab origins.
+    /// i.e. within a few ulps of `D` of the true triangle, and its `t` is off by as much divided by `|dir[kz]|`. A
+    /// slab test, however conservative, decides on the true ray. So a ray grazing a box face, or hitting a triangle
+    /// on the face at a near-tie, could have its box culled in one traversal order and kept in another, and the
+    /// kernels would disagree with each other and with brute force. Seeing every box enlarged by `SLACK_REL * D`
+    /// and the interval `[tnear, best]` widened by the matching `t` slack (plus a relative bit for the slab test's
+    /// own rounding) makes culling conservative with respect to the rounded triangle test. It costs nothing per
+    /// box: the enlargement is folded into the two slab origins.
+    ///
+    /// `D` is what the ray-space coordinates `x = (v - o)[kx] - sx (v - o)[kz]` (and `y`) are rounded at:
+    /// `scale + max(|o[kx]|, |o[ky]|)` for the first term, `max(|sx|, |sy|) (scale + |o[kz]|)` for the sheared
+    /// one. Along an axis the shear is zero and a telephoto camera's is tiny, so a camera far from a small object
+    /// does not see every box swollen by ULPs of its own distance (the sheared term is what grows with it).
     #[inline(always)]
     pub(crate) fn new(ray: &Ray, scale: f32) -> RayPre {
         RayPre::with_boxes(ray, scale, BoxTest::Conservative)
@@ -145,8 +151,10 @@ impl RayPre {
             std::mem::swap(&mut kx, &mut ky);
         }
         let sz = 1.0 / dir[kz];
-        let omax = org[0].abs().max(org[1].abs()).max(org[2].abs());
-        let spatial = if plain { 0.0 } else { (scale + omax) * SLACK_REL };
+        let (sx, sy) = (dir[kx] * sz, dir[ky] * sz);
+        let across = scale + org[kx].abs().max(org[ky].abs());
+        let along = (scale + org[kz].abs()) * sx.abs().max(sy.abs());
+        let spatial = if plain { 0.0 } else { (across + along) * SLACK_REL };
         let cull_rel = if plain { 0.0 } else { CULL_REL };
         let slack = spatial * sz.abs();
         // Entering a slab through a plane moved outward by `spatial` is measuring from an origin moved inward.
@@ -174,8 +182,8 @@ impl RayPre {
             kx,
             ky,
             kz,
-            sx: dir[kx] * sz,
-            sy: dir[ky] * sz,
+            sx,
+            sy,
             sz,
         };
         pre.cull_hi = pre.widen(ray.tfar);
