@@ -95,9 +95,9 @@ fn bench_scene(c: &mut Criterion, name: &str, scene: &raystream::scene::Scene) {
                     packets.clear();
                     policy.assemble(&mut rays, size, &mut packets);
                     let mut stats = BounceStats::default();
-                    raystream::traverse::closest(
+                    raystream::traverse::closest::<false>(
                         &bvh,
-                        TriangleTest::Watertight,
+                        TriangleTest::Watertight.into(),
                         &rays,
                         &packets,
                         &mut hits,

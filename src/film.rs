@@ -8,6 +8,8 @@ use bumpalo::collections::Vec as BVec;
 use bumpalo::Bump;
 use glam::Vec3;
 
+use crate::stream::RayStream;
+
 /// Fixed-point scale of the film: contributions are rounded to multiples of `1 / FIXED_SCALE`.
 ///
 /// 2^28 keeps 3.7e-9 absolute resolution and sums up to 6.8e10 per channel before saturating.
@@ -76,6 +78,15 @@ impl<'a> TileFilm<'a> {
         for (s, c) in sum.iter_mut().zip(arr) {
             *s = s.saturating_add((f64::from(c) * FIXED_SCALE).round() as u64);
         }
+    }
+
+    /// Adds what ray `i` of `rays` brings back to its pixel: the `radiance` arriving along it, weighted by the
+    /// ray's throughput. The one place a ray's contribution is formed: the background a ray escapes to, the
+    /// emission it meets, the light an unoccluded shadow ray carries (`Vec3::ONE`: its weight is the whole
+    /// contribution).
+    #[inline]
+    pub fn add_ray(&mut self, rays: &RayStream<'_>, i: usize, radiance: Vec3) {
+        self.add(rays.pixel[i], rays.weight(i) * radiance);
     }
 
     /// The tile's pixels as linear RGB averages over `spp` samples, row-major.

@@ -10,6 +10,7 @@
 
 use bumpalo::collections::Vec as BVec;
 
+use crate::error::{Error, Result};
 use crate::stream::{Packet, RayStream};
 
 /// Cuts batches of secondary rays into packets.
@@ -23,8 +24,68 @@ pub trait AssemblyPolicy: Sync {
 
     /// Cuts `rays` into packets of at most `max_packet` rays, pushed onto `packets` (empty on entry) in any order.
     /// Every ray must fall in exactly one packet. The policy may reorder `rays` first (for instance to sort them),
-    /// but must not change them.
+    /// but must not change them. The render loop checks the packets ([`assemble_checked`]) and stops with an
+    /// error when they break this.
     fn assemble(&self, rays: &mut RayStream<'_>, max_packet: usize, packets: &mut BVec<'_, Packet>);
+}
+
+/// Runs `policy` on a batch and checks that it kept the [`AssemblyPolicy`] contract: every ray of `rays` in
+/// exactly one packet, no packet empty or longer than `max_packet`, the batch's length unchanged. `seen` is
+/// scratch (one flag per ray, in the caller's arena). The render loop calls this for every batch, so a broken
+/// policy stops the render with an error instead of silently dropping or doubling rays' light.
+///
+/// # Errors
+/// [`Error::Setting`] naming the policy and the first breach found.
+pub fn assemble_checked<P: AssemblyPolicy + ?Sized>(
+    policy: &P,
+    rays: &mut RayStream<'_>,
+    max_packet: usize,
+    packets: &mut BVec<'_, Packet>,
+    seen: &mut BVec<'_, bool>,
+) -> Result<()> {
+    let n = rays.len();
+    packets.clear();
+    policy.assemble(rays, max_packet, packets);
+    check_packets(n, rays.len(), max_packet, packets, seen)
+        .map_err(|breach| Error::Setting(format!("assembly policy '{}' broke its contract: {breach}", policy.name())))
+}
+
+/// The first breach of the assembly contract, if any (see [`assemble_checked`]).
+fn check_packets(
+    before: usize,
+    n: usize,
+    max_packet: usize,
+    packets: &[Packet],
+    seen: &mut BVec<'_, bool>,
+) -> std::result::Result<(), String> {
+    if n != before {
+        return Err(format!("the batch had {before} rays and has {n} after assembly (rays may move, not come or go)"));
+    }
+    seen.clear();
+    seen.resize(n, false);
+    let mut covered = 0;
+    for (k, p) in packets.iter().enumerate() {
+        let (start, len) = (p.start as usize, p.len as usize);
+        if len == 0 || len > max_packet.max(1) {
+            return Err(format!("packet {k} holds {len} rays, outside 1..={}", max_packet.max(1)));
+        }
+        let Some(end) = start.checked_add(len).filter(|&e| e <= n) else {
+            let end = u64::from(p.start) + u64::from(p.len);
+            return Err(format!("packet {k} (rays {start}..{end}) runs past the batch of {n} rays"));
+        };
+        for i in start..end {
+            if std::mem::replace(&mut seen[i], true) {
+                return Err(format!("ray {i} of {n} is in two packets (the second is packet {k})"));
+            }
+        }
+        covered += len;
+    }
+    if covered != n {
+        // Every ray marked was marked once, so some are unmarked: name the first.
+        let i = seen.iter().position(|&s| !s).unwrap_or(0);
+        return Err(format!("ray {i} of {n} is in no packet ({} of {n} rays left out)", n - covered));
+    }
+    Ok(())
 }
 
 /// Cuts a batch into consecutive packets of `max_packet` rays; the last may be shorter.

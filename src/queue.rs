@@ -66,11 +66,6 @@ impl<'a> QueueSet<'a> {
         QueueSet { arena, capacity, levels, peak: 0 }
     }
 
-    /// Capacity of every queue.
-    pub fn capacity(&self) -> usize {
-        self.capacity
-    }
-
     /// The queue for `kind` rays at `depth`.
     pub fn queue(&mut self, depth: u32, kind: RayType) -> &mut RayQueue<'a> {
         let (arena, capacity) = (self.arena, self.capacity);

@@ -62,7 +62,33 @@ pub struct PacketRays<'a> {
     pub tfar: &'a [f32],
 }
 
-impl PacketRays<'_> {
+impl<'a> PacketRays<'a> {
+    /// Rays `range` of the columns `[ox, oy, oz, dx, dy, dz, tnear, tfar]`: the one place a packet view is made,
+    /// whoever holds the columns ([`RaySoa`], the pipeline's [`crate::stream::RayStream`], another packet).
+    ///
+    /// # Panics
+    /// If `range` reaches past the end of a column.
+    #[inline]
+    pub fn from_columns(columns: [&'a [f32]; 8], range: std::ops::Range<usize>) -> PacketRays<'a> {
+        let [ox, oy, oz, dx, dy, dz, tnear, tfar] = columns.map(|c| &c[range.clone()]);
+        PacketRays { ox, oy, oz, dx, dy, dz, tnear, tfar }
+    }
+
+    /// The columns, in [`PacketRays::from_columns`] order.
+    #[inline]
+    pub fn columns(&self) -> [&'a [f32]; 8] {
+        [self.ox, self.oy, self.oz, self.dx, self.dy, self.dz, self.tnear, self.tfar]
+    }
+
+    /// Rays `range` of this packet.
+    ///
+    /// # Panics
+    /// If `range` reaches past the end of the packet.
+    #[inline]
+    pub fn range(&self, range: std::ops::Range<usize>) -> PacketRays<'a> {
+        PacketRays::from_columns(self.columns(), range)
+    }
+
     /// Number of rays.
     pub fn len(&self) -> usize {
         self.ox.len()
@@ -120,8 +146,10 @@ impl RaySoa {
     }
 
     /// Rays `range` as a packet view.
+    ///
+    /// # Panics
+    /// If `range` reaches past the last ray.
     pub fn packet(&self, range: std::ops::Range<usize>) -> PacketRays<'_> {
-        let c = |k: usize| &self.cols[k][range.clone()];
-        PacketRays { ox: c(0), oy: c(1), oz: c(2), dx: c(3), dy: c(4), dz: c(5), tnear: c(6), tfar: c(7) }
+        PacketRays::from_columns(self.cols.each_ref().map(Vec::as_slice), range)
     }
 }

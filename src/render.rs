@@ -3,8 +3,11 @@
 //! For every tile and sample index the loop generates a batch of camera rays and sends it through the stages;
 //! then, until every queue is empty, it takes the deepest non-empty queue, lets the assembly policy cut it into
 //! packets, and sends that batch through the same stages. Draining deepest first bounds the rays in flight by
-//! `(max_depth + 1) * 3 * capacity` (see [`crate::queue`]). Each worker thread renders whole tiles in its own
-//! arena, reset per tile.
+//! `(max_depth + 1) * 3 * capacity` (see [`crate::queue`]).
+//!
+//! Tiles are rendered in parallel, each from start to finish by one worker. Every tile's streams and queues live
+//! in a bumpalo arena that rayon's `map_init` provides: one per piece rayon splits the tile list into (so at
+//! least one per worker thread, more when work is stolen), reused, reset, for every tile of that piece.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
@@ -13,11 +16,11 @@ use bumpalo::collections::Vec as BVec;
 use bumpalo::Bump;
 use rayon::prelude::*;
 
-use crate::bvh::{BoxTest, Bvh, TriangleTest};
+use crate::bvh::{BoxTest, Bvh, IntersectionTests, TriangleTest};
 use crate::error::{Error, Result};
 use crate::film::{Image, Tile, TileFilm};
 use crate::generate::{camera_rays, CameraFrame, PacketShape};
-use crate::policy::{AssemblyPolicy, Policy};
+use crate::policy::{assemble_checked, AssemblyPolicy};
 use crate::queue::{QueueSet, RayQueue};
 use crate::scene::{ImageSettings, Scene, TreeSettings};
 use crate::shade::{shade, MaterialGroups, Shaded, ShadingScene};
@@ -73,6 +76,11 @@ impl RenderOptions {
         }
         Ok(())
     }
+
+    /// The tests every traversal of the render runs.
+    fn tests(&self) -> IntersectionTests {
+        IntersectionTests { triangle: self.triangle_test, boxes: self.box_test }
+    }
 }
 
 /// A finished render.
@@ -94,8 +102,6 @@ pub struct Renderer {
     image: ImageSettings,
     tree: TreeSettings,
     build_time: Duration,
-    /// The same tree with plain box tests, made on the first render that asks for them.
-    bvh_plain: std::sync::OnceLock<Bvh>,
 }
 
 impl Renderer {
@@ -121,7 +127,6 @@ impl Renderer {
             image: scene.image.clone(),
             tree: scene.tree.clone(),
             build_time,
-            bvh_plain: std::sync::OnceLock::new(),
         })
     }
 
@@ -130,20 +135,17 @@ impl Renderer {
         &self.bvh
     }
 
-    /// The tree traversals with `boxes` run on.
-    fn bvh_for(&self, boxes: BoxTest) -> &Bvh {
-        match boxes {
-            BoxTest::Conservative => &self.bvh,
-            BoxTest::Plain => self.bvh_plain.get_or_init(|| self.bvh.clone().with_box_test(BoxTest::Plain)),
-        }
-    }
-
     /// How long building the BVH took.
     pub fn build_time(&self) -> Duration {
         self.build_time
     }
 
     /// Renders with `policy` grouping the secondary rays.
+    ///
+    /// # Errors
+    /// [`Error::Setting`] when `options` are inconsistent, the worker threads cannot start, or `policy` breaks the
+    /// [`AssemblyPolicy`] contract (a ray in no packet or in two, a packet too large or out of the batch): the
+    /// render stops rather than return an image missing or doubling those rays.
     pub fn render<P: AssemblyPolicy>(&self, policy: &P, options: &RenderOptions) -> Result<RenderOutput> {
         self.render_with_progress(policy, options, &|_, _| {})
     }
@@ -175,19 +177,18 @@ impl Renderer {
             .map_err(|e| Error::Setting(format!("cannot start {} worker threads: {e}", options.threads)))?;
         let tiles = Tile::grid(self.image.width, self.image.height, options.tile_size);
         let done = AtomicUsize::new(0);
-        self.bvh_for(options.box_test);
         let start = Instant::now();
         let results: Vec<(Tile, Vec<[f32; 3]>, Stats)> = pool.install(|| {
             tiles
                 .par_iter()
                 .map_init(Bump::new, |arena, &tile| {
                     arena.reset();
-                    let (pixels, stats) = self.render_tile::<P, COUNT>(policy, options, tile, arena);
+                    let (pixels, stats) = self.render_tile::<P, COUNT>(policy, options, tile, arena)?;
                     progress(done.fetch_add(1, Ordering::Relaxed) + 1, tiles.len());
-                    (tile, pixels, stats)
+                    Ok((tile, pixels, stats))
                 })
-                .collect()
-        });
+                .collect::<Result<_>>()
+        })?;
         let elapsed = start.elapsed();
         let mut image = Image::new(self.image.width, self.image.height);
         let mut stats = Stats { work_counted: COUNT, ..Stats::default() };
@@ -204,26 +205,27 @@ impl Renderer {
         options: &RenderOptions,
         tile: Tile,
         arena: &Bump,
-    ) -> (Vec<[f32; 3]>, Stats) {
+    ) -> Result<(Vec<[f32; 3]>, Stats)> {
         let mut work = TileWork::new_in(self, options, tile, arena);
         for sample in 0..self.image.spp {
             camera_rays(&self.frame, tile, sample, self.image.spp, options.packet, &mut work.batch, &mut work.packets);
-            self.process_batch::<P, COUNT>(policy, options, 0, RayType::Primary, &mut work);
+            self.process_batch::<P, COUNT>(policy, options, 0, RayType::Primary, &mut work)?;
             while let Some((depth, kind)) = work.queues.deepest() {
                 if kind == RayType::Shadow {
                     let queue = work.queues.queue(depth, kind);
-                    trace_shadows::<P, COUNT>(self, policy, options, depth, queue, &mut work.shadow);
+                    trace_shadows::<P, COUNT>(self, policy, options, depth, queue, &mut work.out, &mut work.shadows)?;
                 } else {
                     work.queues.queue(depth, kind).rays.pop_batch_into(options.queue_capacity, &mut work.batch);
-                    work.packets.clear();
-                    policy.assemble(&mut work.batch, options.packet.rays(), &mut work.packets);
-                    self.process_batch::<P, COUNT>(policy, options, depth, kind, &mut work);
+                    let (max, seen) = (options.packet.rays(), &mut work.seen);
+                    assemble_checked(policy, &mut work.batch, max, &mut work.packets, seen)
+                        .map_err(|e| batch_error(e, depth, kind))?;
+                    self.process_batch::<P, COUNT>(policy, options, depth, kind, &mut work)?;
                 }
             }
         }
-        work.shadow.stats.peak_rays_in_flight = work.queues.peak_in_flight() as u64;
-        work.shadow.stats.rejected_contributions = work.shadow.film.rejected;
-        (work.shadow.film.resolve(self.image.spp), work.shadow.stats)
+        work.out.stats.peak_rays_in_flight = work.queues.peak_in_flight() as u64;
+        work.out.stats.rejected_contributions = work.out.film.rejected;
+        Ok((work.out.film.resolve(self.image.spp), work.out.stats))
     }
 
     /// Traverse, shade and spawn one batch, whose packets are already in `work.packets`.
@@ -234,40 +236,40 @@ impl Renderer {
         depth: u32,
         kind: RayType,
         work: &mut TileWork<'_>,
-    ) {
+    ) -> Result<()> {
         work.queues.note_in_flight(work.batch.len());
-        let sink = &mut work.shadow;
+        let out = &mut work.out;
         let clock = Clock::<COUNT>::start();
-        traverse::closest_with::<COUNT>(
-            self.bvh_for(options.box_test),
-            options.triangle_test,
-            &work.batch,
-            &work.packets,
-            &mut work.hits,
-            sink.stats.bounce_mut(depth, kind),
-        );
+        let stats = out.stats.bounce_mut(depth, kind);
+        traverse::closest::<COUNT>(&self.bvh, options.tests(), &work.batch, &work.packets, &mut work.hits, stats);
         let traverse_ns = clock.lap();
-        shade(&self.shading, &work.batch, &work.hits, &mut sink.film, &mut work.groups, &mut work.shaded);
+        shade(&self.shading, &work.batch, &work.hits, &mut out.film, &mut work.groups, &mut work.shaded);
         number_runs(&work.packets, &work.shaded, &mut work.next_run, &mut work.runs);
         if COUNT {
             // Spawning is left out of the shading time: it may trace a full shadow queue, timed as shadow work.
-            let b = sink.stats.bounce_mut(depth, kind);
+            let b = out.stats.bounce_mut(depth, kind);
             b.traverse_ns += traverse_ns;
             b.shade_ns += clock.lap() - traverse_ns;
         }
         let limits = SpawnLimits { lights: &self.shading.lights, tree: &self.tree };
+        let shadows = &mut work.shadows;
         spawn_children(&work.batch, &work.runs, &work.shaded, depth, &limits, &mut work.queues, |queue| {
-            trace_shadows::<P, COUNT>(self, policy, options, depth, queue, sink)
-        });
+            trace_shadows::<P, COUNT>(self, policy, options, depth, queue, out, shadows)
+        })
     }
 }
 
-/// Where shadow rays end up: the film they light and the statistics they count in, plus their scratch.
-struct ShadowSink<'a> {
+/// What a tile's render produces: its film and every statistic of its rays.
+struct TileOutput<'a> {
     film: TileFilm<'a>,
     stats: Stats,
+}
+
+/// Scratch of the shadow stage: the packets of a shadow queue, their answers, the policy check's marks.
+struct ShadowScratch<'a> {
     packets: BVec<'a, Packet>,
     occluded: BVec<'a, bool>,
+    seen: BVec<'a, bool>,
 }
 
 /// Traces every ray in a shadow queue, adds the unoccluded ones' contributions, and empties the queue.
@@ -277,26 +279,33 @@ fn trace_shadows<P: AssemblyPolicy, const COUNT: bool>(
     options: &RenderOptions,
     depth: u32,
     queue: &mut RayQueue<'_>,
-    sink: &mut ShadowSink<'_>,
-) {
-    sink.packets.clear();
-    policy.assemble(&mut queue.rays, options.packet.rays(), &mut sink.packets);
+    out: &mut TileOutput<'_>,
+    scratch: &mut ShadowScratch<'_>,
+) -> Result<()> {
+    assemble_checked(policy, &mut queue.rays, options.packet.rays(), &mut scratch.packets, &mut scratch.seen)
+        .map_err(|e| batch_error(e, depth, RayType::Shadow))?;
     let clock = Clock::<COUNT>::start();
-    let stats = sink.stats.bounce_mut(depth, RayType::Shadow);
-    let test = options.triangle_test;
-    let bvh = renderer.bvh_for(options.box_test);
-    traverse::occluded_with::<COUNT>(bvh, test, &queue.rays, &sink.packets, &mut sink.occluded, stats);
+    let stats = out.stats.bounce_mut(depth, RayType::Shadow);
+    let (bvh, tests) = (&renderer.bvh, options.tests());
+    traverse::occluded::<COUNT>(bvh, tests, &queue.rays, &scratch.packets, &mut scratch.occluded, stats);
     let traverse_ns = clock.lap();
     let rays = &queue.rays;
-    for i in (0..rays.len()).filter(|&i| !sink.occluded[i]) {
-        sink.film.add(rays.pixel[i], glam::Vec3::new(rays.wr[i], rays.wg[i], rays.wb[i]));
+    for i in (0..rays.len()).filter(|&i| !scratch.occluded[i]) {
+        // An unoccluded shadow ray's weight is the light's whole contribution.
+        out.film.add_ray(rays, i, glam::Vec3::ONE);
     }
     if COUNT {
-        let b = sink.stats.bounce_mut(depth, RayType::Shadow);
+        let b = out.stats.bounce_mut(depth, RayType::Shadow);
         b.traverse_ns += traverse_ns;
         b.shade_ns += clock.lap() - traverse_ns;
     }
     queue.rays.clear();
+    Ok(())
+}
+
+/// A policy's breach of contract, with the batch it happened on.
+fn batch_error(e: Error, depth: u32, kind: RayType) -> Error {
+    Error::Setting(format!("{e} (a batch of {} rays at depth {depth})", kind.name()))
 }
 
 /// A stage clock read once per batch, never per ray; with `COUNT` false it reads nothing and is compiled out.
@@ -325,7 +334,10 @@ struct TileWork<'a> {
     groups: MaterialGroups<'a>,
     runs: BVec<'a, u32>,
     next_run: u32,
-    shadow: ShadowSink<'a>,
+    /// The policy check's marks for reflection and refraction batches.
+    seen: BVec<'a, bool>,
+    out: TileOutput<'a>,
+    shadows: ShadowScratch<'a>,
 }
 
 impl<'a> TileWork<'a> {
@@ -341,17 +353,13 @@ impl<'a> TileWork<'a> {
             groups: MaterialGroups::with_capacity_in(capacity, renderer.shading.materials.len(), arena),
             runs: BVec::with_capacity_in(capacity, arena),
             next_run: 0,
-            shadow: ShadowSink {
-                film: TileFilm::new_in(tile, renderer.image.width, arena),
-                stats: Stats::default(),
+            seen: BVec::with_capacity_in(capacity, arena),
+            out: TileOutput { film: TileFilm::new_in(tile, renderer.image.width, arena), stats: Stats::default() },
+            shadows: ShadowScratch {
                 packets: BVec::with_capacity_in(capacity, arena),
                 occluded: BVec::with_capacity_in(capacity, arena),
+                seen: BVec::with_capacity_in(capacity, arena),
             },
         }
     }
-}
-
-/// Loads nothing and builds everything: renders `scene` with one of the built-in policies.
-pub fn render(scene: &Scene, policy: Policy, options: &RenderOptions) -> Result<RenderOutput> {
-    Renderer::new(scene)?.render(&policy, options)
 }

@@ -1,8 +1,8 @@
 //! Random numbers keyed by what they are for, never by the order in which work happens to run.
 //!
-//! Every sample value is a hash of (pixel, sample, dimension). The dimension names the use (sub-pixel x, lens u,
-//! light sample, time, ...) and the bounce it belongs to, so the same scene gives the same image whatever the policy,
-//! packet size or thread count.
+//! Every sample value is a hash of (pixel, sample, dimension, depth). The dimension names the use (sub-pixel
+//! jitter, lens, light sample, time, ...) and the depth the bounce it belongs to, so the same scene gives the same
+//! image whatever the policy, packet size or thread count.
 
 /// A named use of random numbers; combined with a bounce depth it becomes a sample dimension.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -20,7 +20,8 @@ pub enum Dimension {
     Bounce = 4,
 }
 
-/// One well-mixed 32-bit hash of a 64-bit key (the "lowbias32"-style finaliser of SplitMix64, truncated).
+/// A 64-bit to 64-bit mixing function: SplitMix64's output finaliser (Stafford's "Mix13" constants), a
+/// bijection in which every input bit affects every output bit.
 #[inline]
 fn mix64(mut x: u64) -> u64 {
     x ^= x >> 30;
@@ -31,6 +32,9 @@ fn mix64(mut x: u64) -> u64 {
 }
 
 /// Two uniform values in `[0, 1)` for `dimension` at `depth`, keyed by pixel and sample.
+///
+/// The key `pixel << 32 | sample` is mixed, XORed with `(dimension << 8 | depth mod 256)` times the 64-bit golden
+/// ratio, and mixed again; the two values are bits 40..64 and 8..32 of the result.
 #[inline]
 pub fn sample_2d(pixel: u32, sample: u32, dimension: Dimension, depth: u32) -> (f32, f32) {
     let key = (u64::from(pixel) << 32) | u64::from(sample);

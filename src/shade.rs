@@ -191,11 +191,10 @@ pub fn shade(
     let n = rays.len();
     out.reset(n, scene.lights.len());
     for i in 0..n {
-        let weight = Vec3::new(rays.wr[i], rays.wg[i], rays.wb[i]);
         let prim = hits.prim[i];
         if prim == Hit::MISS {
             if scene.background != Vec3::ZERO {
-                film.add(rays.pixel[i], weight * scene.background);
+                film.add_ray(rays, i, scene.background);
             }
             continue;
         }
@@ -226,7 +225,8 @@ pub fn shade(
 ///
 /// `o + t d` carries an error proportional to the ray's origin and length, which on a large scene exceeds the
 /// spawn offset and causes shadow acne. A point rebuilt as a weighted sum of the corners has an error proportional
-/// to the corners' own coordinates, which is what the ULP-based offset of [`crate::spawn::offset_origin`] assumes.
+/// to the corners' own coordinates, which is what the ULP-based offset of [`crate::spawn::offset_origin_scaled`]
+/// assumes.
 #[inline]
 fn on_triangle(p: Vec3, [a, b, c]: &[Vec3; 3]) -> Vec3 {
     let (e0, e1, ep) = (*b - *a, *c - *a, p - *a);
@@ -243,7 +243,7 @@ fn on_triangle(p: Vec3, [a, b, c]: &[Vec3; 3]) -> Vec3 {
 
 #[inline]
 fn weight_of(rays: &RayStream<'_>, i: usize) -> Vec3 {
-    Vec3::new(rays.wr[i], rays.wg[i], rays.wb[i])
+    rays.weight(i)
 }
 
 #[inline]
@@ -276,7 +276,7 @@ fn shade_phong(
         let (w, d, p, n) = (weight_of(rays, i), direction_of(rays, i), out.position[i], out.normal[i]);
         let mirror = reflect(d, n);
         if m.emission != Vec3::ZERO {
-            film.add(rays.pixel[i], w * m.emission);
+            film.add_ray(rays, i, m.emission);
         }
         for (l, light) in scene.lights.iter().enumerate() {
             let to_light = light.position - p;

@@ -18,23 +18,15 @@ pub const SHADOW_TFAR: f32 = 1.0 - 4.0 * f32::EPSILON;
 
 /// Moves a hit point off its surface along the normal `n` (pointing to the side the new ray leaves on), by a
 /// number of float ULPs rather than a fixed distance, so the offset scales with the magnitude of the coordinates
-/// (Wächter & Binder, "A Fast and Robust Method for Avoiding Self-Intersection", Ray Tracing Gems 2019).
-///
-/// This is the chapter's form, whose near-origin constants assume a hit triangle of unit size or larger; the
-/// renderer calls [`offset_origin_scaled`].
-#[inline]
-pub fn offset_origin(p: Vec3, n: Vec3) -> Vec3 {
-    offset_origin_scaled(p, n, 1.0)
-}
-
-/// [`offset_origin`] for a hit on a triangle whose largest corner coordinate magnitude is `extent`.
+/// (Wächter & Binder, "A Fast and Robust Method for Avoiding Self-Intersection", Ray Tracing Gems 2019), for a hit
+/// on a triangle whose largest corner coordinate magnitude is `extent`.
 ///
 /// The chapter switches to a fixed offset (`2^-16` along the normal) within `1/32` of the origin, where ULPs of
 /// the hit point become finer than its error. Those two constants are in scene units: on a triangle `1e-4` across
 /// the fixed offset is 15% of the whole object, so contact shadows leak and thin glass loses its back face. The
 /// hit point's error is proportional to its corners' magnitude (it is rebuilt from barycentrics), so for
 /// triangles smaller than 1 both constants are scaled by `extent`; from 1 up the chapter's constants are kept
-/// as they are, and its ULP branch is scale-free anyway.
+/// as they are (the chapter's own form is `extent = 1`), and its ULP branch is scale-free anyway.
 #[inline]
 pub fn offset_origin_scaled(p: Vec3, n: Vec3, extent: f32) -> Vec3 {
     const ORIGIN: f32 = 1.0 / 32.0;
@@ -91,6 +83,9 @@ fn worth_tracing(weight: Vec3, cutoff: f32) -> bool {
 /// Spawns the children of a shaded batch at `depth`: shadow rays into the shadow queue of `depth` (calling
 /// `flush_shadows` on it whenever it lacks room for another light's rays), reflection and refraction rays into the
 /// queues of `depth + 1`, which the deepest-first schedule guarantees are empty.
+///
+/// # Errors
+/// The first error `flush_shadows` returns; the batch's remaining children are then not spawned.
 pub fn spawn_children(
     parents: &RayStream<'_>,
     runs: &[u32],
@@ -98,8 +93,8 @@ pub fn spawn_children(
     depth: u32,
     limits: &SpawnLimits<'_>,
     queues: &mut QueueSet<'_>,
-    mut flush_shadows: impl FnMut(&mut RayQueue<'_>),
-) {
+    mut flush_shadows: impl FnMut(&mut RayQueue<'_>) -> crate::Result<()>,
+) -> crate::Result<()> {
     let n = parents.len();
     let lights = limits.lights.len() as u32;
     let child = |i: usize, kind: RayType, origin: Vec3, direction: Vec3, tfar: f32, weight: Vec3, run: u32| RayRecord {
@@ -123,7 +118,7 @@ pub fn spawn_children(
         }
         let queue = queues.queue(depth, RayType::Shadow);
         if queue.remaining() < count {
-            flush_shadows(queue);
+            flush_shadows(queue)?;
         }
         for (i, &w) in weights.iter().enumerate().filter(|(_, w)| **w != Vec3::ZERO) {
             let origin = offset_origin_scaled(shaded.position[i], shaded.normal[i], shaded.extent[i]);
@@ -132,7 +127,7 @@ pub fn spawn_children(
         }
     }
     if depth >= limits.tree.max_depth {
-        return;
+        return Ok(());
     }
     let cutoff = limits.tree.cutoff;
     let reflections = queues.queue(depth + 1, RayType::Reflection);
@@ -156,4 +151,5 @@ pub fn spawn_children(
             refractions.push(ray);
         }
     }
+    Ok(())
 }

@@ -250,7 +250,7 @@ impl<'a> RayStream<'a> {
             direction: Vec3::new(self.dx[i], self.dy[i], self.dz[i]),
             tnear: self.tnear[i],
             tfar: self.tfar[i],
-            weight: Vec3::new(self.wr[i], self.wg[i], self.wb[i]),
+            weight: self.weight(i),
             pixel: self.pixel[i],
             sample: self.sample[i],
             depth: self.depth[i],
@@ -258,6 +258,12 @@ impl<'a> RayStream<'a> {
             medium: self.medium[i],
             run: self.run[i],
         }
+    }
+
+    /// Ray `i`'s throughput: the weight of its radiance in its pixel.
+    #[inline]
+    pub fn weight(&self, i: usize) -> Vec3 {
+        Vec3::new(self.wr[i], self.wg[i], self.wb[i])
     }
 
     /// Overwrites ray `i`.
@@ -282,13 +288,6 @@ impl<'a> RayStream<'a> {
         self.run[i] = r.run;
     }
 
-    /// Exchanges rays `i` and `j`, for policies that reorder a batch.
-    pub fn swap(&mut self, i: usize, j: usize) {
-        let (a, b) = (self.get(i), self.get(j));
-        self.set(i, b);
-        self.set(j, a);
-    }
-
     /// Moves the last `count` rays (or all, if fewer) into `out`, which is cleared first, keeping their order.
     pub fn pop_batch_into(&mut self, count: usize, out: &mut RayStream<'_>) {
         out.clear();
@@ -302,16 +301,8 @@ impl<'a> RayStream<'a> {
     /// The geometric part of rays `range` as a packet view for the traversal kernels.
     #[inline]
     pub fn packet(&self, range: std::ops::Range<usize>) -> PacketRays<'_> {
-        PacketRays {
-            ox: &self.ox[range.clone()],
-            oy: &self.oy[range.clone()],
-            oz: &self.oz[range.clone()],
-            dx: &self.dx[range.clone()],
-            dy: &self.dy[range.clone()],
-            dz: &self.dz[range.clone()],
-            tnear: &self.tnear[range.clone()],
-            tfar: &self.tfar[range],
-        }
+        let columns = [&self.ox, &self.oy, &self.oz, &self.dx, &self.dy, &self.dz, &self.tnear, &self.tfar];
+        PacketRays::from_columns(columns.map(|c| c.as_slice()), range)
     }
 }
 

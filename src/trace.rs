@@ -8,7 +8,7 @@
 //! - occlusion: one byte per ray, 1 when occluded.
 
 use crate::bvh::Bvh;
-use crate::ray::{Hit, PacketRays, Ray, MAX_PACKET};
+use crate::ray::{Hit, PacketRays, Ray, RaySoa, MAX_PACKET};
 use crate::{Error, Result};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -87,90 +87,56 @@ fn check_packet(packet: usize) -> Result<()> {
     }
 }
 
-/// A chunk's rays as structure of arrays, in stack buffers sized for the largest packet.
-struct PacketBuf {
-    v: [[f32; MAX_PACKET]; 8],
-    n: usize,
-}
-
-impl PacketBuf {
-    fn new(rays: &[Ray]) -> PacketBuf {
-        let mut b = PacketBuf { v: [[0.0; MAX_PACKET]; 8], n: rays.len().min(MAX_PACKET) };
-        for (i, r) in rays.iter().take(b.n).enumerate() {
-            let vals =
-                [r.origin.x, r.origin.y, r.origin.z, r.direction.x, r.direction.y, r.direction.z, r.tnear, r.tfar];
-            for (k, x) in vals.into_iter().enumerate() {
-                b.v[k][i] = x;
-            }
-        }
-        b
-    }
-
-    fn rays(&self) -> PacketRays<'_> {
-        let n = self.n;
-        let v = &self.v;
-        PacketRays {
-            ox: &v[0][..n],
-            oy: &v[1][..n],
-            oz: &v[2][..n],
-            dx: &v[3][..n],
-            dy: &v[4][..n],
-            dz: &v[5][..n],
-            tnear: &v[6][..n],
-            tfar: &v[7][..n],
-        }
-    }
-}
-
 /// Closest hits of `rays`, in order, traced with `kernel` on `threads` threads (0: one per core). The packet
 /// kernel takes consecutive rays in packets of `packet` (1 to [`MAX_PACKET`]). The answers are the same bit for
 /// bit whatever the kernel, packet size and thread count.
 pub fn trace_closest(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, threads: usize) -> Result<Vec<Hit>> {
-    check_packet(packet)?;
     let mut hits = vec![Hit::NONE; rays.len()];
-    // A multiple of the packet size, so no packet straddles two chunks.
-    let chunk = CHUNK.div_ceil(packet) * packet;
-    pool(threads)?.install(|| {
-        hits.par_chunks_mut(chunk).zip(rays.par_chunks(chunk)).for_each(|(out, rays)| match kernel {
-            Kernel::Single => {
-                for (h, r) in out.iter_mut().zip(rays) {
-                    *h = bvh.intersect(r);
-                }
-            }
-            Kernel::Packet => {
-                let (mut t, mut p) = ([0.0f32; MAX_PACKET], [0u32; MAX_PACKET]);
-                for (out, rays) in out.chunks_mut(packet).zip(rays.chunks(packet)) {
-                    let n = rays.len();
-                    let buf = PacketBuf::new(rays);
-                    bvh.intersect_packet(buf.rays(), &mut t[..n], &mut p[..n]);
-                    for (i, h) in out.iter_mut().enumerate() {
-                        *h = Hit { t: t[i], prim: p[i] };
-                    }
-                }
-            }
-        })
-    });
+    let packet_hits = |p: PacketRays, out: &mut [Hit]| {
+        let (mut t, mut prim) = ([0.0f32; MAX_PACKET], [0u32; MAX_PACKET]);
+        let n = out.len();
+        bvh.intersect_packet(p, &mut t[..n], &mut prim[..n]);
+        for (i, h) in out.iter_mut().enumerate() {
+            *h = Hit { t: t[i], prim: prim[i] };
+        }
+    };
+    trace_into(rays, &mut hits, kernel, packet, threads, |r| bvh.intersect(r), packet_hits)?;
     Ok(hits)
 }
 
 /// Occlusion of `rays` within their intervals, in order; kernels, packets and threads as for [`trace_closest`].
 pub fn trace_occluded(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, threads: usize) -> Result<Vec<bool>> {
-    check_packet(packet)?;
     let mut occluded = vec![false; rays.len()];
+    let packet_occluded = |p: PacketRays, out: &mut [bool]| bvh.occluded_packet(p, out);
+    trace_into(rays, &mut occluded, kernel, packet, threads, |r| bvh.occluded(r), packet_occluded)?;
+    Ok(occluded)
+}
+
+/// Answers every ray of `rays` into `answers`, chunk by chunk on a pool of `threads`: one at a time with `single`,
+/// or in packets of `packet` consecutive rays with `packets` (each chunk copied once into structure of arrays).
+fn trace_into<A: Send>(
+    rays: &[Ray],
+    answers: &mut [A],
+    kernel: Kernel,
+    packet: usize,
+    threads: usize,
+    single: impl Fn(&Ray) -> A + Sync,
+    packets: impl Fn(PacketRays, &mut [A]) + Sync,
+) -> Result<()> {
+    check_packet(packet)?;
+    // A multiple of the packet size, so no packet straddles two chunks.
     let chunk = CHUNK.div_ceil(packet) * packet;
     pool(threads)?.install(|| {
-        occluded.par_chunks_mut(chunk).zip(rays.par_chunks(chunk)).for_each(|(out, rays)| match kernel {
-            Kernel::Single => {
-                for (o, r) in out.iter_mut().zip(rays) {
-                    *o = bvh.occluded(r);
-                }
-            }
+        answers.par_chunks_mut(chunk).zip(rays.par_chunks(chunk)).for_each(|(out, rays)| match kernel {
+            Kernel::Single => out.iter_mut().zip(rays).for_each(|(a, r)| *a = single(r)),
             Kernel::Packet => {
-                for (out, rays) in out.chunks_mut(packet).zip(rays.chunks(packet)) {
-                    bvh.occluded_packet(PacketBuf::new(rays).rays(), out);
+                let soa = RaySoa::new(rays);
+                for (k, out) in out.chunks_mut(packet).enumerate() {
+                    let start = k * packet;
+                    packets(soa.packet(start..start + out.len()), out);
                 }
             }
         })
     });
-    Ok(occluded)
+    Ok(())
 }

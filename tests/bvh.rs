@@ -138,10 +138,10 @@ fn check_brute_force(tris: &[[Vec3; 3]], bvh: &Bvh, rays: &[Ray], test: Triangle
     let mut hits = 0;
     for (i, r) in rays.iter().enumerate() {
         let want = brute_force_intersect(tris, r, test);
-        let got = bvh.intersect_with(r, test, None);
+        let got = bvh.intersect_with(r, test.into(), None);
         assert!(same(got, want), "ray {i} {r:?}: bvh {got:?}, brute force {want:?}");
         let occ = brute_force_occluded(tris, r, test);
-        assert_eq!(bvh.occluded_with(r, test, None), occ, "ray {i} {r:?}: occlusion");
+        assert_eq!(bvh.occluded_with(r, test.into(), None), occ, "ray {i} {r:?}: occlusion");
         assert_eq!(occ, want.is_hit(), "ray {i}: any-hit and closest-hit disagree");
         hits += want.is_hit() as usize;
     }
@@ -151,17 +151,17 @@ fn check_brute_force(tris: &[[Vec3; 3]], bvh: &Bvh, rays: &[Ray], test: Triangle
 /// Packet kernels against the single-ray ones, ray for ray, at every packet size.
 fn check_packets(bvh: &Bvh, rays: &[Ray], test: TriangleTest) {
     let soa = RaySoa::new(rays);
-    let single: Vec<Hit> = rays.iter().map(|r| bvh.intersect_with(r, test, None)).collect();
-    let single_occ: Vec<bool> = rays.iter().map(|r| bvh.occluded_with(r, test, None)).collect();
+    let single: Vec<Hit> = rays.iter().map(|r| bvh.intersect_with(r, test.into(), None)).collect();
+    let single_occ: Vec<bool> = rays.iter().map(|r| bvh.occluded_with(r, test.into(), None)).collect();
     for size in [1, 3, 4, 16, 64, 256] {
         let mut s = 0;
         while s < rays.len() {
             let e = (s + size).min(rays.len());
             let mut t = vec![0.0; e - s];
             let mut p = vec![0; e - s];
-            bvh.intersect_packet_with(soa.packet(s..e), &mut t, &mut p, test, None);
+            bvh.intersect_packet_with(soa.packet(s..e), &mut t, &mut p, test.into(), None);
             let mut occ = vec![false; e - s];
-            bvh.occluded_packet_with(soa.packet(s..e), &mut occ, test, None);
+            bvh.occluded_packet_with(soa.packet(s..e), &mut occ, test.into(), None);
             for i in s..e {
                 let got = Hit { t: t[i - s], prim: p[i - s] };
                 assert!(

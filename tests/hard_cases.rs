@@ -6,7 +6,7 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use raystream::bvh::{brute_force_intersect, brute_force_occluded, Bvh, TriangleTest};
+use raystream::bvh::{brute_force_intersect, brute_force_occluded, BoxTest, Bvh, IntersectionTests, TriangleTest};
 use raystream::generate::PacketShape;
 use raystream::policy::Policy;
 use raystream::queue::QueueSet;
@@ -776,8 +776,8 @@ fn plain_box_tests_lose_grazing_hits_that_conservative_ones_keep() {
             tris.extend(g.triangles());
         }
     }
-    let conservative = Bvh::build(&tris);
-    let plain = Bvh::build(&tris).with_box_test(raystream::bvh::BoxTest::Plain);
+    let bvh = Bvh::build(&tris);
+    let plain = IntersectionTests { triangle: TriangleTest::Watertight, boxes: BoxTest::Plain };
     let mut rays = Vec::new();
     let mut seed = 12345u32;
     let mut rnd = move || {
@@ -793,9 +793,9 @@ fn plain_box_tests_lose_grazing_hits_that_conservative_ones_keep() {
     let mut lost = 0;
     for r in &rays {
         let reference = brute_force_intersect(&tris, r, TriangleTest::Watertight);
-        let c = conservative.intersect(r);
+        let c = bvh.intersect(r);
         assert_eq!((c.t.to_bits(), c.prim), (reference.t.to_bits(), reference.prim), "conservative, {r:?}");
-        let p = plain.intersect(r);
+        let p = bvh.intersect_with(r, plain, None);
         lost += ((p.t.to_bits(), p.prim) != (reference.t.to_bits(), reference.prim)) as usize;
     }
     // 244 of 2304 rays on this input when written; any loss at all is the point.

@@ -51,7 +51,32 @@ pub(crate) const fn gamma(n: f32) -> f32 {
 /// Ize, "Robust BVH Ray Traversal" (JCGT 2(2), 2013): the far distance of a slab is computed with at most three
 /// roundings (subtraction, reciprocal, product), so enlarging it by `2 * gamma(3)` keeps every ray that truly
 /// touches the box.
-pub(crate) const EXIT_PAD: f32 = 1.0 + 2.0 * gamma(3.0);
+const EXIT_PAD: f32 = 1.0 + 2.0 * gamma(3.0);
+
+/// A ray/box test as a type, so that each [`crate::bvh::BoxTest`] gets its own monomorphised traversal kernel:
+/// the choice is made once per traversal call, never per box.
+pub(crate) trait BoxRule {
+    /// No widening at all: the textbook slab test.
+    const PLAIN: bool;
+    /// Factor on a slab's exit distance.
+    const EXIT_PAD: f32;
+}
+
+/// [`crate::bvh::BoxTest::Conservative`].
+pub(crate) struct Conservative;
+
+impl BoxRule for Conservative {
+    const PLAIN: bool = false;
+    const EXIT_PAD: f32 = EXIT_PAD;
+}
+
+/// [`crate::bvh::BoxTest::Plain`].
+pub(crate) struct Plain;
+
+impl BoxRule for Plain {
+    const PLAIN: bool = true;
+    const EXIT_PAD: f32 = 1.0;
+}
 
 /// `max(acc, x)` that ignores a NaN `x`. Compiles to one `maxss`.
 #[cfg(test)]
@@ -77,7 +102,8 @@ fn min_ignoring_nan(acc: f32, x: f32) -> f32 {
 
 /// The slab test of `ray` against `node`'s box over the ray's culling interval: whether it hits, and the entry
 /// distance (used to order children and to cull stacked nodes once a closer hit is known). The box is seen
-/// enlarged by the ray's spatial slack (the two slab origins of [`RayPre`]).
+/// enlarged by the ray's spatial slack (the two slab origins of [`RayPre`]) and its exit distance padded by
+/// `B::EXIT_PAD`.
 ///
 /// The entry plane of each slab is chosen by the direction's sign bit, so a `-0.0` component (reciprocal `-inf`)
 /// enters through `max` exactly like a small negative one. A zero component makes the slab's distances `±inf`
@@ -88,7 +114,7 @@ fn min_ignoring_nan(acc: f32, x: f32) -> f32 {
 /// than allowed to poison it (a NaN compared with anything is false, which would cull or admit at random). A NaN
 /// in the ray's own interval, on the other hand, makes the entry NaN and the box is missed: NaN rays hit nothing.
 #[inline(always)]
-pub(crate) fn slab(r: &RayPre, n: &Node) -> (bool, f32) {
+pub(crate) fn slab<B: BoxRule>(r: &RayPre, n: &Node) -> (bool, f32) {
     let (min, max) = (Vec3A::from_array(n.min), Vec3A::from_array(n.max));
     let near = Vec3A::select(r.neg_v, max, min);
     let far = Vec3A::select(r.neg_v, min, max);
@@ -98,13 +124,13 @@ pub(crate) fn slab(r: &RayPre, n: &Node) -> (bool, f32) {
     let tn = ((near - r.org_near_v) * r.rcp_v).max(Vec3A::splat(r.cull_lo));
     let tf = ((far - r.org_far_v) * r.rcp_v).min(Vec3A::splat(f32::INFINITY));
     let entry = tn.max_element();
-    let exit = tf.min_element() * r.exit_pad;
+    let exit = tf.min_element() * B::EXIT_PAD;
     (entry <= exit && entry <= r.cull_hi, entry)
 }
 
 /// The scalar slab test, lane for lane what [`slab`] computes: the reference its SIMD form is checked against.
 #[cfg(test)]
-fn slab_scalar(r: &RayPre, n: &Node) -> (bool, f32) {
+fn slab_scalar<B: BoxRule>(r: &RayPre, n: &Node) -> (bool, f32) {
     let (nx, fx) = if r.neg[0] { (n.max[0], n.min[0]) } else { (n.min[0], n.max[0]) };
     let (ny, fy) = if r.neg[1] { (n.max[1], n.min[1]) } else { (n.min[1], n.max[1]) };
     let (nz, fz) = if r.neg[2] { (n.max[2], n.min[2]) } else { (n.min[2], n.max[2]) };
@@ -115,7 +141,7 @@ fn slab_scalar(r: &RayPre, n: &Node) -> (bool, f32) {
     let tfy = (fy - r.org_far[1]) * r.rcp[1];
     let tfz = (fz - r.org_far[2]) * r.rcp[2];
     let entry = max_ignoring_nan(max_ignoring_nan(max_ignoring_nan(r.cull_lo, tnx), tny), tnz);
-    let exit = min_ignoring_nan(min_ignoring_nan(min_ignoring_nan(f32::INFINITY, tfx), tfy), tfz) * r.exit_pad;
+    let exit = min_ignoring_nan(min_ignoring_nan(min_ignoring_nan(f32::INFINITY, tfx), tfy), tfz) * B::EXIT_PAD;
     (entry <= exit && entry <= r.cull_hi, entry)
 }
 
@@ -139,12 +165,17 @@ mod tests {
                         tfar: if a > 2.0 { 1.0 } else { f32::INFINITY },
                     };
                     for scale in [0.0, 4.0] {
-                        let r = RayPre::new(&ray, scale);
-                        let (h0, e0) = slab(&r, &node);
-                        let (h1, e1) = slab_scalar(&r, &node);
+                        let r = RayPre::new::<Conservative>(&ray, scale);
+                        let (h0, e0) = slab::<Conservative>(&r, &node);
+                        let (h1, e1) = slab_scalar::<Conservative>(&r, &node);
                         assert_eq!(h0, h1, "{ray:?}");
                         assert!(!h0 || e0.to_bits() == e1.to_bits(), "{ray:?}: {e0} {e1}");
                         n += h0 as usize;
+                        let r = RayPre::new::<Plain>(&ray, scale);
+                        let (h0, e0) = slab::<Plain>(&r, &node);
+                        let (h1, e1) = slab_scalar::<Plain>(&r, &node);
+                        assert_eq!(h0, h1, "{ray:?}");
+                        assert!(!h0 || e0.to_bits() == e1.to_bits(), "{ray:?}: {e0} {e1}");
                     }
                 }
             }

@@ -34,10 +34,11 @@ mod triangle;
 pub use node::Node;
 
 use crate::ray::{Hit, PacketRays, Ray};
+use aabb::{BoxRule, Conservative, Plain};
 use glam::Vec3;
 use node::NodePair;
 use std::time::Duration;
-use triangle::{MollerTrumbore, Tri, Watertight};
+use triangle::{MollerTrumbore, Tri, TriTest, Watertight};
 
 /// Deepest leaf the build makes; the traversal stacks are sized from it.
 pub(crate) const MAX_DEPTH: usize = 64;
@@ -54,8 +55,8 @@ pub enum TriangleTest {
     MollerTrumbore,
 }
 
-/// Which ray/box test traversal uses. Stored with the tree ([`Bvh::with_box_test`]) and read once per traversal
-/// call, when the per-ray data are set up; the per-box code is the same either way.
+/// Which ray/box test a traversal call uses. Like [`TriangleTest`], chosen once per call: each choice is its own
+/// monomorphised kernel, so there is no per-box branch.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum BoxTest {
     /// Ize, "Robust BVH Ray Traversal" (JCGT 2013): the exit distance padded by `2 gamma(3)`, plus boxes seen
@@ -66,6 +67,23 @@ pub enum BoxTest {
     /// The textbook slab test with no padding at all. Rays grazing a box face or edge can lose hits, and kernels can
     /// then disagree with each other; it exists to measure what conservativeness costs.
     Plain,
+}
+
+/// The ray/triangle and ray/box tests of one traversal call: what the `*_with` kernels take. The default is what
+/// the plain kernels ([`Bvh::intersect`], ...) run: watertight triangles, conservative boxes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct IntersectionTests {
+    /// The ray/triangle test.
+    pub triangle: TriangleTest,
+    /// The ray/box test.
+    pub boxes: BoxTest,
+}
+
+impl From<TriangleTest> for IntersectionTests {
+    /// `triangle` with conservative box tests.
+    fn from(triangle: TriangleTest) -> Self {
+        IntersectionTests { triangle, boxes: BoxTest::Conservative }
+    }
 }
 
 /// Work counters for profiling. Only the `*_counted` and `*_with` kernels given `Some(counters)` fill them; the
@@ -131,8 +149,6 @@ pub struct Bvh {
     tris: Vec<Tri>,
     /// Largest coordinate magnitude in the tree, for the culling slack (see `RayPre::new`).
     scale: f32,
-    /// The box test of every traversal of this tree.
-    boxes: BoxTest,
     stats: BuildStats,
 }
 
@@ -142,24 +158,13 @@ impl Bvh {
     /// nothing.
     pub fn build(triangles: &[[Vec3; 3]]) -> Bvh {
         let b = build::build(triangles);
-        Bvh { pairs: b.pairs, tris: b.tris, scale: b.scale, boxes: BoxTest::Conservative, stats: b.stats }
+        Bvh { pairs: b.pairs, tris: b.tris, scale: b.scale, stats: b.stats }
     }
 
-    /// This tree with every traversal using `boxes` (the tree itself is unchanged).
-    pub fn with_box_test(mut self, boxes: BoxTest) -> Bvh {
-        self.boxes = boxes;
-        self
-    }
-
-    /// The box test traversals of this tree use.
-    pub fn box_test(&self) -> BoxTest {
-        self.boxes
-    }
-
-    /// Per-ray traversal data for this tree.
+    /// Per-ray traversal data for this tree and box tests `B`.
     #[inline(always)]
-    pub(crate) fn pre(&self, ray: &Ray) -> triangle::RayPre {
-        triangle::RayPre::with_boxes(ray, self.scale, self.boxes)
+    pub(crate) fn pre<B: BoxRule>(&self, ray: &Ray) -> triangle::RayPre {
+        triangle::RayPre::new::<B>(ray, self.scale)
     }
 
     /// Statistics of the build.
@@ -189,46 +194,32 @@ impl Bvh {
 
     /// The closest hit of `ray` (watertight test), or [`Hit::NONE`].
     pub fn intersect(&self, ray: &Ray) -> Hit {
-        single::intersect::<Watertight, false>(self, ray, &mut TraversalCounters::default())
+        single::traverse::<Watertight, Conservative, false, false>(self, ray, &mut TraversalCounters::default())
     }
 
     /// [`Bvh::intersect`], adding the work done to `counters`.
     pub fn intersect_counted(&self, ray: &Ray, counters: &mut TraversalCounters) -> Hit {
-        single::intersect::<Watertight, true>(self, ray, counters)
+        single::traverse::<Watertight, Conservative, true, false>(self, ray, counters)
     }
 
-    /// The closest hit of `ray` with the given triangle test, counting the work when `counters` is given.
-    pub fn intersect_with(&self, ray: &Ray, test: TriangleTest, counters: Option<&mut TraversalCounters>) -> Hit {
-        match (test, counters) {
-            (TriangleTest::Watertight, None) => self.intersect(ray),
-            (TriangleTest::Watertight, Some(c)) => single::intersect::<Watertight, true>(self, ray, c),
-            (TriangleTest::MollerTrumbore, None) => {
-                single::intersect::<MollerTrumbore, false>(self, ray, &mut TraversalCounters::default())
-            }
-            (TriangleTest::MollerTrumbore, Some(c)) => single::intersect::<MollerTrumbore, true>(self, ray, c),
-        }
+    /// The closest hit of `ray` with the given tests, counting the work when `counters` is given.
+    pub fn intersect_with(&self, ray: &Ray, tests: IntersectionTests, counters: Option<&mut TraversalCounters>) -> Hit {
+        dispatch(SingleRay::<false>(self, ray), tests, counters)
     }
 
     /// True when anything lies on `ray` within `[tnear, tfar]` (watertight test). Stops at the first hit found.
     pub fn occluded(&self, ray: &Ray) -> bool {
-        single::occluded::<Watertight, false>(self, ray, &mut TraversalCounters::default())
+        single::traverse::<Watertight, Conservative, false, true>(self, ray, &mut TraversalCounters::default()).is_hit()
     }
 
     /// [`Bvh::occluded`], adding the work done to `counters`.
     pub fn occluded_counted(&self, ray: &Ray, counters: &mut TraversalCounters) -> bool {
-        single::occluded::<Watertight, true>(self, ray, counters)
+        single::traverse::<Watertight, Conservative, true, true>(self, ray, counters).is_hit()
     }
 
-    /// [`Bvh::occluded`] with the given triangle test, counting the work when `counters` is given.
-    pub fn occluded_with(&self, ray: &Ray, test: TriangleTest, counters: Option<&mut TraversalCounters>) -> bool {
-        match (test, counters) {
-            (TriangleTest::Watertight, None) => self.occluded(ray),
-            (TriangleTest::Watertight, Some(c)) => single::occluded::<Watertight, true>(self, ray, c),
-            (TriangleTest::MollerTrumbore, None) => {
-                single::occluded::<MollerTrumbore, false>(self, ray, &mut TraversalCounters::default())
-            }
-            (TriangleTest::MollerTrumbore, Some(c)) => single::occluded::<MollerTrumbore, true>(self, ray, c),
-        }
+    /// [`Bvh::occluded`] with the given tests, counting the work when `counters` is given.
+    pub fn occluded_with(&self, ray: &Ray, tests: IntersectionTests, counters: Option<&mut TraversalCounters>) -> bool {
+        dispatch(SingleRay::<true>(self, ray), tests, counters).is_hit()
     }
 
     /// Closest hits of a packet (watertight test): ray `i`'s hit distance goes to `t[i]` (`+inf` on a miss) and
@@ -238,7 +229,7 @@ impl Bvh {
     /// # Panics
     /// If the slices of `rays`, `t` and `prim` differ in length.
     pub fn intersect_packet(&self, rays: PacketRays, t: &mut [f32], prim: &mut [u32]) {
-        packet::intersect::<Watertight, false>(self, rays, t, prim, &mut TraversalCounters::default())
+        packet::closest::<Watertight, Conservative, false>(self, rays, t, prim, &mut TraversalCounters::default())
     }
 
     /// [`Bvh::intersect_packet`], adding the work done to `counters`.
@@ -249,29 +240,19 @@ impl Bvh {
         prim: &mut [u32],
         counters: &mut TraversalCounters,
     ) {
-        packet::intersect::<Watertight, true>(self, rays, t, prim, counters)
+        packet::closest::<Watertight, Conservative, true>(self, rays, t, prim, counters)
     }
 
-    /// [`Bvh::intersect_packet`] with the given triangle test, counting the work when `counters` is given.
+    /// [`Bvh::intersect_packet`] with the given tests, counting the work when `counters` is given.
     pub fn intersect_packet_with(
         &self,
         rays: PacketRays,
         t: &mut [f32],
         prim: &mut [u32],
-        test: TriangleTest,
+        tests: IntersectionTests,
         counters: Option<&mut TraversalCounters>,
     ) {
-        let mut none = TraversalCounters::default();
-        match (test, counters) {
-            (TriangleTest::Watertight, None) => packet::intersect::<Watertight, false>(self, rays, t, prim, &mut none),
-            (TriangleTest::Watertight, Some(c)) => packet::intersect::<Watertight, true>(self, rays, t, prim, c),
-            (TriangleTest::MollerTrumbore, None) => {
-                packet::intersect::<MollerTrumbore, false>(self, rays, t, prim, &mut none)
-            }
-            (TriangleTest::MollerTrumbore, Some(c)) => {
-                packet::intersect::<MollerTrumbore, true>(self, rays, t, prim, c)
-            }
-        }
+        dispatch(ClosestPacket(self, rays, t, prim), tests, counters)
     }
 
     /// Occlusion of a packet (watertight test): `occluded[i]` is true when anything lies on ray `i` within its
@@ -280,44 +261,92 @@ impl Bvh {
     /// # Panics
     /// If the slices of `rays` and `occluded` differ in length.
     pub fn occluded_packet(&self, rays: PacketRays, occluded: &mut [bool]) {
-        packet::occluded::<Watertight, false>(self, rays, occluded, &mut TraversalCounters::default())
+        packet::occluded::<Watertight, Conservative, false>(self, rays, occluded, &mut TraversalCounters::default())
     }
 
     /// [`Bvh::occluded_packet`], adding the work done to `counters`.
     pub fn occluded_packet_counted(&self, rays: PacketRays, occluded: &mut [bool], counters: &mut TraversalCounters) {
-        packet::occluded::<Watertight, true>(self, rays, occluded, counters)
+        packet::occluded::<Watertight, Conservative, true>(self, rays, occluded, counters)
     }
 
-    /// [`Bvh::occluded_packet`] with the given triangle test, counting the work when `counters` is given.
+    /// [`Bvh::occluded_packet`] with the given tests, counting the work when `counters` is given.
     pub fn occluded_packet_with(
         &self,
         rays: PacketRays,
         occluded: &mut [bool],
-        test: TriangleTest,
+        tests: IntersectionTests,
         counters: Option<&mut TraversalCounters>,
     ) {
-        let mut none = TraversalCounters::default();
-        match (test, counters) {
-            (TriangleTest::Watertight, None) => packet::occluded::<Watertight, false>(self, rays, occluded, &mut none),
-            (TriangleTest::Watertight, Some(c)) => packet::occluded::<Watertight, true>(self, rays, occluded, c),
-            (TriangleTest::MollerTrumbore, None) => {
-                packet::occluded::<MollerTrumbore, false>(self, rays, occluded, &mut none)
-            }
-            (TriangleTest::MollerTrumbore, Some(c)) => {
-                packet::occluded::<MollerTrumbore, true>(self, rays, occluded, c)
-            }
+        dispatch(OccludedPacket(self, rays, occluded), tests, counters)
+    }
+}
+
+/// A traversal call whose triangle test, box test and counting are type parameters: [`dispatch`] turns their
+/// run-time choice into one of eight monomorphised kernels.
+trait Kernel {
+    type Out;
+    fn run<T: TriTest, B: BoxRule, const COUNT: bool>(self, counters: &mut TraversalCounters) -> Self::Out;
+}
+
+/// Runs `kernel` with `tests` and `counters` as chosen at run time; decided once per call.
+#[inline(always)]
+fn dispatch<K: Kernel>(kernel: K, tests: IntersectionTests, counters: Option<&mut TraversalCounters>) -> K::Out {
+    fn counting<K: Kernel, T: TriTest, B: BoxRule>(k: K, counters: Option<&mut TraversalCounters>) -> K::Out {
+        match counters {
+            Some(c) => k.run::<T, B, true>(c),
+            None => k.run::<T, B, false>(&mut TraversalCounters::default()),
         }
+    }
+    fn boxes<K: Kernel, T: TriTest>(k: K, boxes: BoxTest, counters: Option<&mut TraversalCounters>) -> K::Out {
+        match boxes {
+            BoxTest::Conservative => counting::<K, T, Conservative>(k, counters),
+            BoxTest::Plain => counting::<K, T, Plain>(k, counters),
+        }
+    }
+    match tests.triangle {
+        TriangleTest::Watertight => boxes::<K, Watertight>(kernel, tests.boxes, counters),
+        TriangleTest::MollerTrumbore => boxes::<K, MollerTrumbore>(kernel, tests.boxes, counters),
+    }
+}
+
+/// [`single::traverse`] of one ray; `ANY` for occlusion.
+struct SingleRay<'a, const ANY: bool>(&'a Bvh, &'a Ray);
+
+impl<const ANY: bool> Kernel for SingleRay<'_, ANY> {
+    type Out = Hit;
+    fn run<T: TriTest, B: BoxRule, const COUNT: bool>(self, c: &mut TraversalCounters) -> Hit {
+        single::traverse::<T, B, COUNT, ANY>(self.0, self.1, c)
+    }
+}
+
+/// [`packet::closest`].
+struct ClosestPacket<'a, 'r>(&'a Bvh, PacketRays<'r>, &'a mut [f32], &'a mut [u32]);
+
+impl Kernel for ClosestPacket<'_, '_> {
+    type Out = ();
+    fn run<T: TriTest, B: BoxRule, const COUNT: bool>(self, c: &mut TraversalCounters) {
+        packet::closest::<T, B, COUNT>(self.0, self.1, self.2, self.3, c)
+    }
+}
+
+/// [`packet::occluded`].
+struct OccludedPacket<'a, 'r>(&'a Bvh, PacketRays<'r>, &'a mut [bool]);
+
+impl Kernel for OccludedPacket<'_, '_> {
+    type Out = ();
+    fn run<T: TriTest, B: BoxRule, const COUNT: bool>(self, c: &mut TraversalCounters) {
+        packet::occluded::<T, B, COUNT>(self.0, self.1, self.2, c)
     }
 }
 
 /// One ray/triangle test, exactly as the kernels run it: the hit distance if `ray` hits `triangle` within
 /// `[tnear, tfar]`. Degenerate triangles are tested like any other here (the BVH leaves them out).
 pub fn intersect_triangle(ray: &Ray, triangle: &[Vec3; 3], test: TriangleTest) -> Option<f32> {
-    let pre = triangle::RayPre::new(ray, 0.0);
+    let pre = triangle::RayPre::new::<Conservative>(ray, 0.0);
     let tri = Tri::new(triangle, 0);
     match test {
-        TriangleTest::Watertight => <Watertight as triangle::TriTest>::intersect(&pre, &tri),
-        TriangleTest::MollerTrumbore => <MollerTrumbore as triangle::TriTest>::intersect(&pre, &tri),
+        TriangleTest::Watertight => Watertight::intersect(&pre, &tri),
+        TriangleTest::MollerTrumbore => MollerTrumbore::intersect(&pre, &tri),
     }
 }
 
@@ -325,15 +354,15 @@ pub fn intersect_triangle(ray: &Ray, triangle: &[Vec3; 3], test: TriangleTest) -
 /// rule. The reference the kernels are tested against; linear in the triangle count.
 pub fn brute_force_intersect(triangles: &[[Vec3; 3]], ray: &Ray, test: TriangleTest) -> Hit {
     match test {
-        TriangleTest::Watertight => single::brute_force::<Watertight>(triangles, ray),
-        TriangleTest::MollerTrumbore => single::brute_force::<MollerTrumbore>(triangles, ray),
+        TriangleTest::Watertight => single::brute_force::<Watertight, false>(triangles, ray),
+        TriangleTest::MollerTrumbore => single::brute_force::<MollerTrumbore, false>(triangles, ray),
     }
 }
 
 /// Brute force any-hit over every non-degenerate triangle of `triangles`: the reference for [`Bvh::occluded`].
 pub fn brute_force_occluded(triangles: &[[Vec3; 3]], ray: &Ray, test: TriangleTest) -> bool {
     match test {
-        TriangleTest::Watertight => single::brute_force_occluded::<Watertight>(triangles, ray),
-        TriangleTest::MollerTrumbore => single::brute_force_occluded::<MollerTrumbore>(triangles, ray),
+        TriangleTest::Watertight => single::brute_force::<Watertight, true>(triangles, ray).is_hit(),
+        TriangleTest::MollerTrumbore => single::brute_force::<MollerTrumbore, true>(triangles, ray).is_hit(),
     }
 }

@@ -18,7 +18,7 @@
 //! Per-ray data live in fixed arrays on the stack; there is one monomorphisation per capacity (16, 64, 256) so a
 //! small packet does not pay for setting up 256 lanes.
 
-use super::aabb::slab;
+use super::aabb::{slab, BoxRule};
 use super::node::Node;
 use super::triangle::{better, Lanes4, RayPre, TriTest};
 use super::{Bvh, TraversalCounters, MAX_DEPTH};
@@ -104,7 +104,7 @@ type Stack = [(u32, u32); MAX_DEPTH + 2];
 /// Finds the first active ray for node `n` from `fa` on (the three tests of the module docs), skipping rays
 /// `skip` says are finished.
 #[inline(always)]
-fn first_active<const COUNT: bool>(
+fn first_active<B: BoxRule, const COUNT: bool>(
     pre: &[RayPre],
     fa: usize,
     n: &Node,
@@ -115,7 +115,7 @@ fn first_active<const COUNT: bool>(
     if COUNT {
         c.box_tests += 1;
     }
-    if slab(&pre[fa], n).0 {
+    if slab::<B>(&pre[fa], n).0 {
         return Some(fa);
     }
     if let Some(b) = bounds {
@@ -130,7 +130,7 @@ fn first_active<const COUNT: bool>(
         if COUNT {
             c.box_tests += 1;
         }
-        if slab(r, n).0 {
+        if slab::<B>(r, n).0 {
             return Some(i);
         }
     }
@@ -139,48 +139,81 @@ fn first_active<const COUNT: bool>(
 
 /// True when any of `rays` hits `n`'s box.
 #[inline(always)]
-fn any_hits<const COUNT: bool>(rays: &[RayPre], n: &Node, c: &mut TraversalCounters) -> bool {
+fn any_hits<B: BoxRule, const COUNT: bool>(rays: &[RayPre], n: &Node, c: &mut TraversalCounters) -> bool {
     for r in rays {
         if COUNT {
             c.box_tests += 1;
         }
-        if slab(r, n).0 {
+        if slab::<B>(r, n).0 {
             return true;
         }
     }
     false
 }
 
-pub(crate) fn intersect<T: TriTest, const COUNT: bool>(
+/// Closest hits of `rays` into `t` and `prim`, in packets of at most [`MAX_PACKET`].
+pub(crate) fn closest<T: TriTest, B: BoxRule, const COUNT: bool>(
     bvh: &Bvh,
     rays: PacketRays,
     t: &mut [f32],
     prim: &mut [u32],
     c: &mut TraversalCounters,
 ) {
-    let n = rays.len();
     check_lengths(&rays, &[t.len(), prim.len()]);
+    in_packets::<T, B, COUNT, false>(bvh, rays, c, |range, best_t, best_p| {
+        t[range.clone()].copy_from_slice(best_t);
+        prim[range].copy_from_slice(best_p);
+    });
+}
+
+/// Occlusion of `rays` into `occluded`, in packets of at most [`MAX_PACKET`].
+pub(crate) fn occluded<T: TriTest, B: BoxRule, const COUNT: bool>(
+    bvh: &Bvh,
+    rays: PacketRays,
+    occluded: &mut [bool],
+    c: &mut TraversalCounters,
+) {
+    check_lengths(&rays, &[occluded.len()]);
+    in_packets::<T, B, COUNT, true>(bvh, rays, c, |range, _, best_p| {
+        for (o, &p) in occluded[range].iter_mut().zip(best_p) {
+            *o = p != Hit::MISS;
+        }
+    });
+}
+
+/// Traces `rays` in consecutive packets of at most [`MAX_PACKET`], each with the kernel monomorphised for the
+/// smallest capacity (16, 64, 256) that holds it, and hands each packet's answers to `answers` with the packet's
+/// range.
+#[inline(always)]
+fn in_packets<T: TriTest, B: BoxRule, const COUNT: bool, const ANY: bool>(
+    bvh: &Bvh,
+    rays: PacketRays,
+    c: &mut TraversalCounters,
+    mut answers: impl FnMut(std::ops::Range<usize>, &[f32], &[u32]),
+) {
+    let n = rays.len();
     let mut start = 0;
     while start < n {
         let end = (start + MAX_PACKET).min(n);
-        let sub = slice(&rays, start, end);
-        let (ts, ps) = (&mut t[start..end], &mut prim[start..end]);
+        let sub = rays.range(start..end);
+        let out = |t: &[f32], p: &[u32]| answers(start..end, t, p);
         match end - start {
-            1..=16 => intersect_packet::<T, COUNT, 16, 4>(bvh, sub, ts, ps, c),
-            17..=64 => intersect_packet::<T, COUNT, 64, 16>(bvh, sub, ts, ps, c),
-            _ => intersect_packet::<T, COUNT, MAX_PACKET, { MAX_PACKET / 4 }>(bvh, sub, ts, ps, c),
+            1..=16 => packet::<T, B, COUNT, ANY, 16, 4>(bvh, sub, c, out),
+            17..=64 => packet::<T, B, COUNT, ANY, 64, 16>(bvh, sub, c, out),
+            _ => packet::<T, B, COUNT, ANY, MAX_PACKET, { MAX_PACKET / 4 }>(bvh, sub, c, out),
         }
         start = end;
     }
 }
 
-/// One packet of up to `CAP` rays; `GROUPS = CAP / 4` lanes of four.
-fn intersect_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUPS: usize>(
+/// One packet of up to `CAP` rays (`GROUPS = CAP / 4` lanes of four): closest hits, or with `ANY` any hit per ray
+/// (a ray is finished at its first hit, the packet when every ray is). Calls `answers` once with every ray's
+/// distance and triangle ([`Hit::MISS`] on a miss).
+fn packet<T: TriTest, B: BoxRule, const COUNT: bool, const ANY: bool, const CAP: usize, const GROUPS: usize>(
     bvh: &Bvh,
     rays: PacketRays,
-    t_out: &mut [f32],
-    prim_out: &mut [u32],
     c: &mut TraversalCounters,
+    answers: impl FnOnce(&[f32], &[u32]),
 ) {
     let n = rays.len().min(CAP);
     let mut best_t = [f32::INFINITY; CAP];
@@ -188,7 +221,7 @@ fn intersect_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUP
     if !bvh.tris.is_empty() {
         let mut pre = [RayPre::UNUSED; CAP];
         for (i, p) in pre.iter_mut().enumerate().take(n) {
-            *p = bvh.pre(&rays.ray(i));
+            *p = bvh.pre::<B>(&rays.ray(i));
         }
         let pre = &mut pre[..n];
         let bounds = PacketBounds::new(pre);
@@ -200,43 +233,71 @@ fn intersect_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUP
         for (l, rays) in lanes.iter_mut().zip(pre.chunks(4)) {
             *l = Lanes4::new(rays);
         }
+        // Any-hit: a ray with a hit is finished, and is skipped from then on.
+        let mut remaining = n;
         let mut stack: Stack = [(0, 0); MAX_DEPTH + 2];
         let mut sp = 1;
-        while sp > 0 {
+        'traverse: while sp > 0 {
             sp -= 1;
             let (node, fa) = stack[sp];
+            let fa = if ANY {
+                // Finished rays are skipped before the first-hit test.
+                let Some(fa) = (fa as usize..n).find(|&i| !finished::<ANY>(&best_p, i)) else {
+                    continue;
+                };
+                fa
+            } else {
+                fa as usize
+            };
             let nd = bvh.node(node);
             if COUNT {
                 c.packet_nodes += 1;
-                c.active_lanes += (n - fa as usize) as u64;
+                c.active_lanes += (fa..n).filter(|&i| !finished::<ANY>(&best_p, i)).count() as u64;
             }
-            let Some(fa) = first_active::<COUNT>(pre, fa as usize, nd, bounds.as_ref(), |_| false, c) else {
+            let skip = |i| finished::<ANY>(&best_p, i);
+            let Some(fa) = first_active::<B, COUNT>(pre, fa, nd, bounds.as_ref(), skip, c) else {
                 continue;
             };
             if nd.is_leaf() {
                 let first = nd.index as usize;
                 let leaf = bvh.tris.get(first..first + nd.count() as usize).unwrap_or(&[]);
-                if COUNT {
-                    c.prim_tests += (leaf.len() * (n - fa / 4 * 4)) as u64;
-                }
                 // Four rays per triangle test, from the group holding the first active ray (the rays before it in
                 // that group are tested too: a needless test cannot change an answer, a missed one could).
                 for (g, lanes) in lanes.iter().enumerate().take(n.div_ceil(4)).skip(fa / 4) {
                     let (s, e) = (4 * g, (4 * g + 4).min(n));
-                    if cull_groups && g != fa / 4 && !any_hits::<COUNT>(&pre[s..e], nd, c) {
+                    // The lanes whose answers are still open: the group's rays, less those finished (any-hit).
+                    let mut open = (s..e).filter(|&i| !finished::<ANY>(&best_p, i)).fold(0u32, |m, i| m | 1 << (i - s));
+                    if open == 0 || (cull_groups && g != fa / 4 && !any_hits::<B, COUNT>(&pre[s..e], nd, c)) {
                         continue;
                     }
                     for tri in leaf {
-                        let (mut mask, t) = T::intersect4(lanes, &pre[s..e], tri);
-                        mask &= (1 << (e - s)) - 1;
-                        while mask != 0 {
-                            let l = mask.trailing_zeros() as usize;
-                            mask &= mask - 1;
+                        if COUNT {
+                            c.prim_tests += u64::from(open.count_ones());
+                        }
+                        let (hit, t) = T::intersect4(lanes, &pre[s..e], tri);
+                        let mut hit = hit & open;
+                        if ANY {
+                            open &= !hit;
+                            remaining -= hit.count_ones() as usize;
+                        }
+                        while hit != 0 {
+                            let l = hit.trailing_zeros() as usize;
+                            hit &= hit - 1;
                             let i = s + l;
-                            if better(t[l], tri.id, best_t[i], best_p[i]) {
+                            if ANY || better(t[l], tri.id, best_t[i], best_p[i]) {
                                 best_t[i] = t[l];
                                 best_p[i] = tri.id;
-                                pre[i].cull_hi = pre[i].widen(t[l]);
+                                if !ANY {
+                                    pre[i].cull_hi = pre[i].widen::<B>(t[l]);
+                                }
+                            }
+                        }
+                        if ANY {
+                            if remaining == 0 {
+                                break 'traverse;
+                            }
+                            if open == 0 {
+                                break;
                             }
                         }
                     }
@@ -254,118 +315,13 @@ fn intersect_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUP
             }
         }
     }
-    t_out.copy_from_slice(&best_t[..n]);
-    prim_out.copy_from_slice(&best_p[..n]);
+    answers(&best_t[..n], &best_p[..n]);
 }
 
-pub(crate) fn occluded<T: TriTest, const COUNT: bool>(
-    bvh: &Bvh,
-    rays: PacketRays,
-    occluded: &mut [bool],
-    c: &mut TraversalCounters,
-) {
-    let n = rays.len();
-    check_lengths(&rays, &[occluded.len()]);
-    let mut start = 0;
-    while start < n {
-        let end = (start + MAX_PACKET).min(n);
-        let sub = slice(&rays, start, end);
-        let out = &mut occluded[start..end];
-        match end - start {
-            1..=16 => occluded_packet::<T, COUNT, 16, 4>(bvh, sub, out, c),
-            17..=64 => occluded_packet::<T, COUNT, 64, 16>(bvh, sub, out, c),
-            _ => occluded_packet::<T, COUNT, MAX_PACKET, { MAX_PACKET / 4 }>(bvh, sub, out, c),
-        }
-        start = end;
-    }
-}
-
-/// One packet of up to `CAP` rays; `GROUPS = CAP / 4` lanes of four.
-fn occluded_packet<T: TriTest, const COUNT: bool, const CAP: usize, const GROUPS: usize>(
-    bvh: &Bvh,
-    rays: PacketRays,
-    out: &mut [bool],
-    c: &mut TraversalCounters,
-) {
-    let n = rays.len().min(CAP);
-    let mut done = [false; CAP];
-    if !bvh.tris.is_empty() {
-        let mut pre = [RayPre::UNUSED; CAP];
-        for (i, p) in pre.iter_mut().enumerate().take(n) {
-            *p = bvh.pre(&rays.ray(i));
-        }
-        let pre = &pre[..n];
-        let bounds = PacketBounds::new(pre);
-        // An incoherent packet (directions of mixed signs) has many rays past the first active one that miss a
-        // leaf; a box test per group of four then saves the group's triangle tests. A coherent packet's groups
-        // nearly all hit, so there the box test would be pure cost.
-        let cull_groups = bounds.is_none();
-        let mut lanes = [Lanes4::UNUSED; GROUPS];
-        for (l, rays) in lanes.iter_mut().zip(pre.chunks(4)) {
-            *l = Lanes4::new(rays);
-        }
-        let mut remaining = n;
-        let mut stack: Stack = [(0, 0); MAX_DEPTH + 2];
-        let mut sp = 1;
-        'traverse: while sp > 0 {
-            sp -= 1;
-            let (node, fa) = stack[sp];
-            // Occluded rays are finished: skip them before the first-hit test.
-            let Some(fa) = (fa as usize..n).find(|&i| !done[i]) else {
-                continue;
-            };
-            let nd = bvh.node(node);
-            if COUNT {
-                c.packet_nodes += 1;
-                c.active_lanes += (fa..n).filter(|&i| !done[i]).count() as u64;
-            }
-            let Some(fa) = first_active::<COUNT>(pre, fa, nd, bounds.as_ref(), |i| done[i], c) else {
-                continue;
-            };
-            if nd.is_leaf() {
-                let first = nd.index as usize;
-                let leaf = bvh.tris.get(first..first + nd.count() as usize).unwrap_or(&[]);
-                for (g, lanes) in lanes.iter().enumerate().take(n.div_ceil(4)).skip(fa / 4) {
-                    let (s, e) = (4 * g, (4 * g + 4).min(n));
-                    let mut open = (s..e).filter(|&i| !done[i]).fold(0u32, |m, i| m | 1 << (i - s));
-                    if cull_groups && g != fa / 4 && open != 0 && !any_hits::<COUNT>(&pre[s..e], nd, c) {
-                        continue;
-                    }
-                    for tri in leaf {
-                        if open == 0 {
-                            break;
-                        }
-                        if COUNT {
-                            c.prim_tests += open.count_ones() as u64;
-                        }
-                        let (hit, _) = T::intersect4(lanes, &pre[s..e], tri);
-                        let mut newly = hit & open;
-                        open &= !newly;
-                        while newly != 0 {
-                            let l = newly.trailing_zeros() as usize;
-                            newly &= newly - 1;
-                            done[s + l] = true;
-                            remaining -= 1;
-                        }
-                        if remaining == 0 {
-                            break 'traverse;
-                        }
-                    }
-                }
-            } else {
-                let first_child = nd.index;
-                let (near, far) = if pre[fa].neg[nd.axis()] {
-                    (first_child + 1, first_child)
-                } else {
-                    (first_child, first_child + 1)
-                };
-                stack[sp] = (far, fa as u32);
-                stack[sp + 1] = (near, fa as u32);
-                sp += 2;
-            }
-        }
-    }
-    out.copy_from_slice(&done[..n]);
+/// With `ANY`, ray `i` is finished once it has a hit; closest-hit rays are never finished early.
+#[inline(always)]
+fn finished<const ANY: bool>(best_p: &[u32], i: usize) -> bool {
+    ANY && best_p[i] != Hit::MISS
 }
 
 /// The packet's contract: every slice has one length.
@@ -378,22 +334,10 @@ fn check_lengths(rays: &PacketRays, outputs: &[usize]) {
     );
 }
 
-fn slice<'a>(r: &PacketRays<'a>, s: usize, e: usize) -> PacketRays<'a> {
-    PacketRays {
-        ox: &r.ox[s..e],
-        oy: &r.oy[s..e],
-        oz: &r.oz[s..e],
-        dx: &r.dx[s..e],
-        dy: &r.dy[s..e],
-        dz: &r.dz[s..e],
-        tnear: &r.tnear[s..e],
-        tfar: &r.tfar[s..e],
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::bvh::aabb::Conservative;
     use crate::ray::Ray;
     use glam::Vec3;
 
@@ -423,7 +367,7 @@ mod tests {
                     let dir = (Vec3::new(rnd(), rnd(), rnd()) + 0.01) * signs;
                     let origin = base + Vec3::new(rnd(), rnd(), rnd()) * spread * scale;
                     let ray = Ray { origin, direction: dir, tnear: 0.0, tfar: f32::INFINITY };
-                    RayPre::new(&ray, 2.0 * scale)
+                    RayPre::new::<Conservative>(&ray, 2.0 * scale)
                 })
                 .collect();
             let Some(bounds) = PacketBounds::new(&pre) else { continue };
@@ -431,7 +375,7 @@ mod tests {
             if bounds.misses(&node) {
                 culled += 1;
                 for r in &pre {
-                    assert!(!slab(r, &node).0, "interval test culled a box ray {r:?} hits ({node:?})");
+                    assert!(!slab::<Conservative>(r, &node).0, "interval test culled a box ray {r:?} hits ({node:?})");
                 }
             }
         }

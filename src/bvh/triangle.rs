@@ -5,8 +5,7 @@
 //! kernel asks. The only traversal state a test sees is nothing at all: candidates are accepted against the ray's
 //! own fixed `[tnear, tfar]`, and the closest one is then chosen by [`better`], a total order.
 
-use super::aabb::{gamma, EXIT_PAD};
-use super::BoxTest;
+use super::aabb::{gamma, BoxRule};
 use crate::ray::Ray;
 use glam::{BVec3A, BVec4A, Vec3A, Vec4};
 
@@ -64,10 +63,6 @@ pub(crate) struct RayPre {
     pub(crate) cull_hi: f32,
     /// Absolute widening in `t` units.
     pub(crate) slack: f32,
-    /// Relative widening of the culling interval: `CULL_REL`, or 0 for plain box tests.
-    pub(crate) cull_rel: f32,
-    /// Factor on a slab's exit distance: Ize's `1 + 2 gamma(3)` for conservative box tests, 1 for plain ones.
-    pub(crate) exit_pad: f32,
     /// Watertight test: the axis of the largest `|dir|` component and the two others, swapped when
     /// `dir[kz] < 0` so the winding is preserved.
     pub(crate) kx: usize,
@@ -97,8 +92,6 @@ impl RayPre {
         cull_lo: 0.0,
         cull_hi: 0.0,
         slack: 0.0,
-        cull_rel: 0.0,
-        exit_pad: 1.0,
         kx: 0,
         ky: 1,
         kz: 2,
@@ -107,7 +100,8 @@ impl RayPre {
         sz: 0.0,
     };
 
-    /// Precomputes `ray` for a BVH whose coordinates are at most `scale` in magnitude.
+    /// Precomputes `ray` for a BVH whose coordinates are at most `scale` in magnitude, for box tests `B`
+    /// ([`super::aabb::Plain`] drops every widening below: no spatial slack, no culling slack).
     ///
     /// Why the widening: the triangle test accepts a hit when the ray passes inside the triangle *as rounded*,
     /// i.e. within a few ulps of `D` of the true triangle, and its `t` is off by as much divided by `|dir[kz]|`. A
@@ -123,15 +117,7 @@ impl RayPre {
     /// one. Along an axis the shear is zero and a telephoto camera's is tiny, so a camera far from a small object
     /// does not see every box swollen by ULPs of its own distance (the sheared term is what grows with it).
     #[inline(always)]
-    pub(crate) fn new(ray: &Ray, scale: f32) -> RayPre {
-        RayPre::with_boxes(ray, scale, BoxTest::Conservative)
-    }
-
-    /// [`RayPre::new`] with the given box test: [`BoxTest::Plain`] drops every widening (no spatial slack, no
-    /// culling slack, no exit padding), which is the textbook slab test the conservative one is measured against.
-    #[inline(always)]
-    pub(crate) fn with_boxes(ray: &Ray, scale: f32, boxes: BoxTest) -> RayPre {
-        let plain = boxes == BoxTest::Plain;
+    pub(crate) fn new<B: BoxRule>(ray: &Ray, scale: f32) -> RayPre {
         let org = ray.origin.to_array();
         let dir = ray.direction.to_array();
         let rcp = [1.0 / dir[0], 1.0 / dir[1], 1.0 / dir[2]];
@@ -154,8 +140,8 @@ impl RayPre {
         let (sx, sy) = (dir[kx] * sz, dir[ky] * sz);
         let across = scale + org[kx].abs().max(org[ky].abs());
         let along = (scale + org[kz].abs()) * sx.abs().max(sy.abs());
-        let spatial = if plain { 0.0 } else { (across + along) * SLACK_REL };
-        let cull_rel = if plain { 0.0 } else { CULL_REL };
+        let spatial = if B::PLAIN { 0.0 } else { (across + along) * SLACK_REL };
+        let cull_rel = if B::PLAIN { 0.0 } else { CULL_REL };
         let slack = spatial * sz.abs();
         // Entering a slab through a plane moved outward by `spatial` is measuring from an origin moved inward.
         let shift = |a: usize| if neg[a] { -spatial } else { spatial };
@@ -177,8 +163,6 @@ impl RayPre {
             cull_lo: ray.tnear - ray.tnear.abs() * cull_rel - slack,
             cull_hi: 0.0,
             slack,
-            cull_rel,
-            exit_pad: if plain { 1.0 } else { EXIT_PAD },
             kx,
             ky,
             kz,
@@ -186,18 +170,19 @@ impl RayPre {
             sy,
             sz,
         };
-        pre.cull_hi = pre.widen(ray.tfar);
+        pre.cull_hi = pre.widen::<B>(ray.tfar);
         pre
     }
 
-    /// The culling bound for a best distance `t`: boxes entered later than this cannot hold a better hit.
+    /// The culling bound for a best distance `t` under box tests `B`: boxes entered later than this cannot hold a
+    /// better hit.
     #[inline(always)]
-    pub(crate) fn widen(&self, t: f32) -> f32 {
-        // `inf * 0` would be NaN: plain box tests (no relative widening) take `t` as it is.
-        if self.cull_rel == 0.0 {
+    pub(crate) fn widen<B: BoxRule>(&self, t: f32) -> f32 {
+        // Plain box tests take `t` as it is (their slack is 0; `inf * 0` would be NaN).
+        if B::PLAIN {
             t + self.slack
         } else {
-            t + t.abs() * self.cull_rel + self.slack
+            t + t.abs() * CULL_REL + self.slack
         }
     }
 }
