@@ -4,10 +4,11 @@
 //!
 //! Run with `cargo run --release --example octant_policy`. It renders the default scene with this policy and with
 //! the built-in ray-type policy, checks that the images are identical, and prints the packet occupancy of each.
+//! `cargo test` runs the same check (`[[example]] test = true` in Cargo.toml) on a smaller image.
 
 use bumpalo::collections::Vec as BVec;
 use raystream::policy::{AssemblyPolicy, Policy};
-use raystream::render::{RenderOptions, Renderer};
+use raystream::render::{RenderOptions, RenderOutput, Renderer};
 use raystream::stream::{Packet, RayStream, RayType};
 
 /// Groups rays by the signs of their direction components.
@@ -59,15 +60,22 @@ impl AssemblyPolicy for OctantPolicy {
     }
 }
 
-fn main() -> anyhow::Result<()> {
+/// Renders the default scene at `width` x `height` with [`OctantPolicy`] and with the ray-type policy, and checks
+/// that the images are identical: a policy changes grouping, never the image.
+fn render_both(width: u32, height: u32) -> anyhow::Result<[RenderOutput; 2]> {
     let mut scene = raystream::scene::default_scene();
-    scene.image.width = 320;
-    scene.image.height = 240;
+    scene.image.width = width;
+    scene.image.height = height;
     let renderer = Renderer::new(&scene)?;
     let options = RenderOptions::default();
     let ours = renderer.render(&OctantPolicy, &options)?;
     let reference = renderer.render(&Policy::RayType, &options)?;
-    assert_eq!(ours.image, reference.image, "a policy changes grouping, never the image");
+    anyhow::ensure!(ours.image == reference.image, "the octant policy changed the image");
+    Ok([ours, reference])
+}
+
+fn main() -> anyhow::Result<()> {
+    let [ours, reference] = render_both(320, 240)?;
     for (name, out) in [(OctantPolicy.name(), &ours), (Policy::RayType.name(), &reference)] {
         let by_type = out.stats.by_type();
         let occupancy: Vec<String> = [RayType::Shadow, RayType::Reflection, RayType::Refraction]
@@ -77,4 +85,16 @@ fn main() -> anyhow::Result<()> {
         println!("{name:>8}: {:.3} s, rays per packet: {}", out.elapsed.as_secs_f64(), occupancy.join(", "));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn octant_policy_renders_the_ray_type_image() {
+        let [ours, reference] = render_both(160, 120).unwrap();
+        // The same rays were traced, only grouped differently.
+        assert_eq!(ours.stats.total_rays(), reference.stats.total_rays());
+    }
 }

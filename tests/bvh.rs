@@ -418,16 +418,143 @@ fn counted_kernels_give_the_same_answers() {
         assert!(same(bvh.intersect_counted(r, &mut c), bvh.intersect(r)));
         assert_eq!(bvh.occluded_counted(r, &mut c), bvh.occluded(r));
     }
-    assert!(c.box_tests > 0 && c.prim_tests > 0 && c.packet_nodes == 0);
     let soa = RaySoa::new(&rays);
     let mut pc = TraversalCounters::default();
     let (mut t, mut p, mut o) = ([0.0; 64], [0; 64], [false; 64]);
     bvh.intersect_packet_counted(soa.packet(0..64), &mut t, &mut p, &mut pc);
     bvh.occluded_packet_counted(soa.packet(0..64), &mut o, &mut pc);
-    assert!(pc.box_tests > 0 && pc.prim_tests > 0 && pc.packet_nodes > 0);
     for i in 0..64 {
         assert!(same(Hit { t: t[i], prim: p[i] }, bvh.intersect(&rays[i])));
         assert_eq!(o[i], bvh.occluded(&rays[i]));
+    }
+}
+
+/// A hand-countable tree: two coincident copies of a triangle at z = 0 (one leaf: identical boxes and centroids
+/// cannot be split) and a third triangle under them at z = -5 (the other leaf). Root, two leaves.
+fn stacked_leaves() -> Bvh {
+    let tri = |z: f32| [Vec3::new(0.0, 0.0, z), Vec3::new(1.0, 0.0, z), Vec3::new(0.0, 1.0, z)];
+    let bvh = Bvh::build(&[tri(0.0), tri(0.0), tri(-5.0)]);
+    let st = bvh.stats();
+    assert_eq!((st.nodes, st.leaves, st.max_depth), (3, 2, 1), "the tree the counts below assume");
+    bvh
+}
+
+fn down(x: f32, y: f32) -> Ray {
+    Ray { origin: Vec3::new(x, y, 1.0), direction: Vec3::new(0.0, 0.0, -1.0), tnear: 0.0, tfar: f32::INFINITY }
+}
+
+fn up(x: f32, y: f32, z: f32) -> Ray {
+    Ray { origin: Vec3::new(x, y, z), direction: Vec3::Z, tnear: 0.0, tfar: f32::INFINITY }
+}
+
+/// Exact work counts of the single-ray kernels, counted by hand: one box test for the root, two for the children
+/// of an interior node, one triangle test per triangle of a visited leaf (any-hit stops at its first hit); the
+/// farther child is culled on pop when a hit lies before its entry.
+#[test]
+fn single_ray_counters_are_exact() {
+    let bvh = stacked_leaves();
+    // (ray, closest-hit (box, triangle) tests, any-hit (box, triangle) tests, the closest hit)
+    let cases = [
+        // Down onto the pair: both copies tested (the lower index wins the tie), the leaf below culled.
+        (down(0.25, 0.25), (3, 2), (3, 1), Hit { t: 1.0, prim: 0 }),
+        // Up from below: the single triangle first, the pair culled.
+        (up(0.25, 0.25, -6.0), (3, 1), (3, 1), Hit { t: 1.0, prim: 2 }),
+        // Inside both leaves' boxes but outside the triangles: everything tested, nothing hit.
+        (down(0.9, 0.9), (3, 3), (3, 3), Hit::NONE),
+        // Up and away from above: the root box is behind the ray.
+        (up(0.25, 0.25, 1.0), (1, 0), (1, 0), Hit::NONE),
+        // Stopped short by tfar: the root box lies beyond the interval.
+        (Ray { tfar: 0.5, ..down(0.25, 0.25) }, (1, 0), (1, 0), Hit::NONE),
+    ];
+    for (ray, closest, any, hit) in cases {
+        let mut c = TraversalCounters::default();
+        assert_eq!(bvh.intersect_counted(&ray, &mut c), hit, "{ray:?}");
+        assert_eq!((c.box_tests, c.prim_tests, c.packet_nodes, c.active_lanes), (closest.0, closest.1, 0, 0));
+        let mut c = TraversalCounters::default();
+        assert_eq!(bvh.occluded_counted(&ray, &mut c), hit.is_hit(), "{ray:?}");
+        assert_eq!((c.box_tests, c.prim_tests, c.packet_nodes, c.active_lanes), (any.0, any.1, 0, 0), "{ray:?}");
+    }
+}
+
+/// Exact work counts of the packet kernels on the same tree, counted by hand. A packet pops a node with its first
+/// active ray (`active_lanes` adds the rays from it on that are still open); the first-hit test costs one box test,
+/// and when it fails each later open ray is tested in turn. A leaf tests each triangle against every open ray of
+/// every group of four from the first active ray's; in a packet of mixed direction signs each later group first
+/// tests the leaf's box ray by ray, and is skipped if none hits.
+#[test]
+fn packet_counters_are_exact() {
+    let bvh = stacked_leaves();
+    let four_down = [down(0.1, 0.1), down(0.2, 0.1), down(0.1, 0.2), down(0.3, 0.3)];
+    let four_up = [up(0.1, 0.1, 1.0), up(0.2, 0.1, 1.0), up(0.1, 0.2, 1.0), up(0.3, 0.3, 1.0)];
+    let mixed: Vec<Ray> = four_down.iter().chain(&four_up).copied().collect();
+    // (rays, closest-hit counters, any-hit counters), counters as (box, triangle, nodes, active lanes).
+    let cases: [(&[Ray], _, _); 2] = [
+        // Coherent, all onto the pair. Closest: root (1 box test), the pair (1; 2 triangles x 4 rays), the leaf
+        // below (its first ray culled by its hit, then the other 3 one by one): 6 box tests, 8 triangle tests,
+        // 3 nodes with 4 rays each. Any-hit: the first copy hits all four, the packet is done: 2 nodes.
+        (&four_down, (6, 8, 3, 12), (2, 4, 2, 8)),
+        // Mixed signs: four down onto the pair, four up and away. Closest: root (1), the pair (1 by the first
+        // ray; 2 x 4 triangle tests for the first group; 4 box tests, all missing, skip the second group), the
+        // leaf below (1 + 7 box tests, all failing): 14 box tests, 8 triangle tests, 3 nodes x 8 rays. Any-hit:
+        // root (1), the pair (1; the first copy hits all of group one, 4 triangle tests; group two: 4 box
+        // tests), the leaf below with only the four up rays open (4 box tests): 10, 4, 3 nodes, 8 + 8 + 4 rays.
+        (&mixed, (14, 8, 3, 24), (10, 4, 3, 20)),
+    ];
+    for (rays, closest, any) in cases {
+        let soa = RaySoa::new(rays);
+        let n = rays.len();
+        let (mut t, mut p, mut o) = (vec![0.0; n], vec![0; n], vec![false; n]);
+        let mut c = TraversalCounters::default();
+        bvh.intersect_packet_counted(soa.packet(0..n), &mut t, &mut p, &mut c);
+        assert_eq!((c.box_tests, c.prim_tests, c.packet_nodes, c.active_lanes), closest, "{n} rays, closest");
+        let mut c = TraversalCounters::default();
+        bvh.occluded_packet_counted(soa.packet(0..n), &mut o, &mut c);
+        assert_eq!((c.box_tests, c.prim_tests, c.packet_nodes, c.active_lanes), any, "{n} rays, any hit");
+        for (i, r) in rays.iter().enumerate() {
+            assert!(same(Hit { t: t[i], prim: p[i] }, bvh.intersect(r)), "{r:?}");
+            assert_eq!(o[i], bvh.occluded(r), "{r:?}");
+        }
+    }
+}
+
+/// A camera far from a small object must not pay for its distance: with the same framing (field of view scaled
+/// with distance), triangle and box tests per ray stay what they are up close. Culling slack sized by the
+/// origin's magnitude once made the 5,000-unit view nearly brute force (100 times the tests).
+#[test]
+fn a_far_camera_costs_what_a_near_one_does() {
+    let g = raystream::scene::shapes::icosphere(Vec3::ZERO, 0.1, 3);
+    let bvh = Bvh::build(&g.triangles());
+    let per_ray = |distance: f32| {
+        let eye = Vec3::new(0.013, -0.007, distance);
+        let half = 0.12 / distance;
+        let mut c = TraversalCounters::default();
+        let mut hits = 0;
+        for i in 0..32 {
+            for j in 0..32 {
+                let (x, y) = ((i as f32 + 0.5) / 16.0 - 1.0, (j as f32 + 0.5) / 16.0 - 1.0);
+                let r = Ray {
+                    origin: eye,
+                    direction: Vec3::new(x * half, y * half, -1.0),
+                    tnear: 0.0,
+                    tfar: f32::INFINITY,
+                };
+                hits += bvh.intersect_counted(&r, &mut c).is_hit() as u32;
+            }
+        }
+        (c.box_tests as f64 / 1024.0, c.prim_tests as f64 / 1024.0, hits)
+    };
+    let near = per_ray(5.0);
+    for distance in [50.0, 500.0, 5000.0] {
+        let far = per_ray(distance);
+        assert!(
+            far.0 <= 1.25 * near.0 && far.1 <= 1.25 * near.1,
+            "from {distance}: {:.1} box and {:.1} triangle tests per ray, {:.1} and {:.1} from 5",
+            far.0,
+            far.1,
+            near.0,
+            near.1
+        );
+        assert!(far.2.abs_diff(near.2) <= 8, "from {distance}: {} hits, {} from 5", far.2, near.2);
     }
 }
 

@@ -1,16 +1,18 @@
-//! The pipeline end to end: images are identical whatever the policy, packet size and thread count; the queue
-//! bound holds; analytic scenes give the radiance the formulas say.
+//! The pipeline end to end: images are identical whatever the policy, packet size, thread count, tile size and
+//! queue capacity; a policy that breaks its contract stops the render; the work counters of a hand-countable
+//! render are exact; the queue bound holds; analytic scenes give the radiance the formulas say.
 
 mod common;
 
+use bumpalo::collections::Vec as BVec;
 use common::*;
 use glam::Vec3;
 use raystream::generate::PacketShape;
-use raystream::policy::Policy;
+use raystream::policy::{AssemblyPolicy, Policy};
 use raystream::queue::QueueSet;
 use raystream::render::{RenderOptions, Renderer};
 use raystream::shade::fresnel_dielectric;
-use raystream::stream::RayType;
+use raystream::stream::{Packet, RayStream, RayType};
 
 fn options(packet: u32, threads: usize) -> RenderOptions {
     RenderOptions { packet: PacketShape::new(packet, packet).unwrap(), threads, ..RenderOptions::default() }
@@ -32,6 +34,119 @@ fn image_is_identical_across_policies_packet_sizes_and_threads() {
                 assert_eq!(out.stats.total_rays(), reference.stats.total_rays());
             }
         }
+    }
+}
+
+#[test]
+fn image_is_identical_across_tile_sizes_and_queue_capacities() {
+    let mut scene = mixed_scene(48, 40);
+    scene.image.spp = 2;
+    let renderer = Renderer::new(&scene).unwrap();
+    let reference = renderer.render(&Policy::RayType, &options(4, 1)).unwrap();
+    // Tiles that divide the image and tiles that leave ragged edges (13, 48 > 40); queues from exactly one tile
+    // (batches cut mid-bounce, shadow queues flushed often) to far more than the image.
+    for (tile_size, queue_capacity) in [(8, 64), (13, 169), (16, 4096), (32, 1024), (48, 2304)] {
+        for policy in Policy::ALL {
+            for (packet, threads) in [(1, 1), (4, 2), (8, 1)] {
+                if queue_capacity < packet * packet {
+                    continue;
+                }
+                let opts = RenderOptions { tile_size, queue_capacity, ..options(packet as u32, threads) };
+                let out = renderer.render(&policy, &opts).unwrap();
+                let same = out.image.rgb.iter().zip(&reference.image.rgb).all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "image differs: tile {tile_size}, queue {queue_capacity}, {policy:?}, packet {packet}");
+                assert_eq!(out.stats.total_rays(), reference.stats.total_rays());
+            }
+        }
+    }
+}
+
+/// Policies that break the [`AssemblyPolicy`] contract in each way it can be broken.
+enum Broken {
+    /// Leaves the batch's last ray out of every packet.
+    DropsLast,
+    /// Puts the first ray in two packets.
+    Doubles,
+    /// Makes one packet of the whole batch, whatever `max_packet` says.
+    TooLong,
+    /// A packet reaching past the batch.
+    PastTheEnd,
+    /// Removes a ray from the batch.
+    Shrinks,
+}
+
+impl AssemblyPolicy for Broken {
+    fn name(&self) -> &str {
+        "broken"
+    }
+
+    fn assemble(&self, rays: &mut RayStream<'_>, max_packet: usize, packets: &mut BVec<'_, Packet>) {
+        let n = rays.len() as u32;
+        match self {
+            Broken::DropsLast => raystream::policy::chunks(rays.len() - 1, max_packet, packets),
+            Broken::Doubles => {
+                raystream::policy::chunks(rays.len(), max_packet, packets);
+                packets.push(Packet { start: 0, len: 1 });
+            }
+            Broken::TooLong => packets.push(Packet { start: 0, len: n }),
+            Broken::PastTheEnd => packets.push(Packet { start: n - 1, len: 2 }),
+            Broken::Shrinks => {
+                rays.truncate(rays.len() - 1);
+                raystream::policy::chunks(rays.len(), max_packet, packets);
+            }
+        }
+    }
+}
+
+#[test]
+fn a_policy_breaking_its_contract_stops_the_render_with_an_error() {
+    let renderer = Renderer::new(&mixed_scene(16, 16)).unwrap();
+    for (policy, says) in [
+        (Broken::DropsLast, "is in no packet"),
+        (Broken::Doubles, "ray 0 of"),
+        (Broken::TooLong, "outside 1..=16"),
+        (Broken::PastTheEnd, "runs past the batch"),
+        (Broken::Shrinks, "rays may move, not come or go"),
+    ] {
+        let err = renderer.render(&policy, &options(4, 1)).expect_err("a broken policy must not render");
+        let msg = err.to_string();
+        assert!(
+            msg.starts_with("assembly policy 'broken' broke its contract: ") && msg.contains(says),
+            "unclear message: {msg}"
+        );
+        assert!(msg.contains("rays at depth"), "the message names the batch: {msg}");
+    }
+}
+
+/// One triangle filling the view, no lights, nothing reflective: only camera rays are traced, each hits, and the
+/// BVH is one leaf. Every counter is known: per ray one box test (the root) and one triangle test; a packet visits
+/// one node with all its rays, tests the root box with its first ray, and the triangle with every ray. A 4x4
+/// packet straddles the view axis (directions of mixed signs), so each further group of four rays has its own box
+/// test (by its first ray, which hits) before its triangle tests: 1 + 3 per packet.
+#[test]
+fn work_counters_of_a_one_triangle_render_are_exact() {
+    let mut s = empty_scene(Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO, 4, 4);
+    let m = add_material(&mut s, "matte", diffuse(0.5));
+    add_triangle(&mut s, [Vec3::new(-50.0, -50.0, 0.0), Vec3::new(50.0, -50.0, 0.0), Vec3::new(0.0, 50.0, 0.0)], m);
+    s.image.spp = 2;
+    let renderer = Renderer::new(&s).unwrap();
+    assert_eq!(renderer.bvh().stats().nodes, 1);
+    let rays = 4 * 4 * 2;
+    for (packet, policy) in [(1u32, Policy::Single), (2, Policy::RayType), (4, Policy::Runs)] {
+        let opts = RenderOptions { count_work: true, ..options(packet, 1) };
+        let out = renderer.render(&policy, &opts).unwrap();
+        let p = out.stats.by_type()[RayType::Primary.index()];
+        let packets = rays / (packet * packet) as u64;
+        assert_eq!((p.rays, p.hits, p.packets), (rays, rays, packets), "packet {packet}");
+        assert_eq!(p.prim_tests, rays, "packet {packet}");
+        if packet == 1 {
+            assert_eq!((p.box_tests, p.packet_nodes, p.active_lanes, p.lane_slots), (rays, 0, 0, 0));
+        } else {
+            let groups = (packet * packet / 4) as u64;
+            let counts = (p.box_tests, p.packet_nodes, p.active_lanes, p.lane_slots);
+            assert_eq!(counts, (packets * groups, packets, rays, rays), "packet {packet}");
+        }
+        assert_eq!(out.stats.total_rays(), rays, "nothing but camera rays");
     }
 }
 

@@ -90,9 +90,12 @@ impl From<TriangleTest> for IntersectionTests {
 /// plain kernels are separate monomorphisations with the counting compiled out.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct TraversalCounters {
-    /// Ray/box tests, one per ray per box.
+    /// Ray/box tests, one per ray per box (the packet kernels' interval-arithmetic test of a whole packet is not
+    /// counted: it tests no ray).
     pub box_tests: u64,
-    /// Ray/triangle tests, one per ray per triangle.
+    /// Ray/triangle tests, one per ray per triangle tested: the single-ray kernels test every triangle of a leaf
+    /// they visit (any-hit stops at the first hit); the packet kernels test each triangle against the open rays of
+    /// every group of four they do not cull (from the first active ray's group; any-hit rays close at their hit).
     pub prim_tests: u64,
     /// Node visits by a packet (one per node a packet kernel pops, whatever the packet's size); 0 for the
     /// single-ray kernels.
