@@ -47,7 +47,7 @@ impl Tile {
     }
 }
 
-/// A tile's fixed-point sums, in the worker's arena.
+/// A tile's fixed-point sums, in the tile's arena.
 pub struct TileFilm<'a> {
     tile: Tile,
     image_width: u32,

@@ -11,7 +11,7 @@
 //! then runs the pipeline, one module per stage:
 //!
 //! 1. [`generate`] lays out camera rays of a tile in `WxH` pixel blocks, as a structure-of-arrays
-//!    [`RayStream`](stream::RayStream) in a per-worker bumpalo arena;
+//!    [`RayStream`](stream::RayStream) in the tile's bumpalo arena;
 //! 2. [`traverse`] sends each packet through the BVH (the packet kernel, or the single-ray kernel for packets of
 //!    one), giving a [`HitStream`](stream::HitStream);
 //! 3. [`shade`] groups hits by material and computes light weights, Fresnel splits and escaping radiance into the

@@ -324,7 +324,7 @@ impl<const COUNT: bool> Clock<COUNT> {
     }
 }
 
-/// One tile's streams and queues, all in the worker's arena.
+/// One tile's streams and queues, all in the tile's arena (see the module docs for where arenas come from).
 struct TileWork<'a> {
     queues: QueueSet<'a>,
     batch: RayStream<'a>,

@@ -1,8 +1,8 @@
-//! Structure-of-arrays ray and hit streams, allocated in a per-worker bumpalo arena.
+//! Structure-of-arrays ray and hit streams, allocated in the tile's bumpalo arena.
 //!
 //! A [`RayStream`] holds one batch of rays, every field in its own contiguous slice, so that traversal reads only
-//! origins, directions and intervals, and shading reads only what it needs. All of a tile's streams live in one arena
-//! that is reset when the tile is done: no ray ever causes a heap allocation of its own.
+//! origins, directions and intervals, and shading reads only what it needs. All of a tile's streams live in one arena,
+//! reset before the next tile: no ray ever causes a heap allocation of its own.
 
 use bumpalo::collections::Vec as BVec;
 use bumpalo::Bump;
