@@ -27,9 +27,12 @@ impl PacketShape {
         PacketShape { width: 16, height: 16 },
     ];
 
-    /// A `width` x `height` shape, if it fits the kernels ([`crate::ray::MAX_PACKET`] rays at most).
+    /// A `width` x `height` shape, if both sides are at least 1 and it fits the kernels
+    /// ([`crate::ray::MAX_PACKET`] rays at most). Any such shape is accepted, square or not: `16x16`, `32x8`, `3x5`.
     pub fn new(width: u32, height: u32) -> Option<PacketShape> {
-        let ok = width >= 1 && height >= 1 && (width * height) as usize <= crate::ray::MAX_PACKET;
+        // In u64, so no pair of u32 sides can wrap around to a small product.
+        let rays = u64::from(width) * u64::from(height);
+        let ok = width >= 1 && height >= 1 && rays <= crate::ray::MAX_PACKET as u64;
         ok.then_some(PacketShape { width, height })
     }
 
@@ -42,12 +45,21 @@ impl PacketShape {
 impl std::str::FromStr for PacketShape {
     type Err = String;
 
-    /// Parses `WxH`, e.g. `8x8`.
+    /// Parses `WxH` (or `WXH`), e.g. `8x8` or `32x8`: two whole numbers of at least 1 whose product is at most
+    /// [`crate::ray::MAX_PACKET`]. The error says which rule the text breaks.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let bad = || format!("packet size '{s}' is not WxH with W*H at most {}", crate::ray::MAX_PACKET);
-        let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
-        let (w, h) = (w.trim().parse().map_err(|_| bad())?, h.trim().parse().map_err(|_| bad())?);
-        PacketShape::new(w, h).ok_or_else(bad)
+        let max = crate::ray::MAX_PACKET;
+        let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("'{s}' is not WxH, e.g. 8x8"))?;
+        let side =
+            |t: &str| t.trim().parse::<u32>().map_err(|_| format!("'{s}' is not WxH with whole numbers W and H"));
+        let (w, h) = (side(w)?, side(h)?);
+        PacketShape::new(w, h).ok_or_else(|| {
+            if w == 0 || h == 0 {
+                format!("{s} has a side of 0; W and H must be at least 1")
+            } else {
+                format!("{s} is {} rays, more than the {max} a packet holds", u64::from(w) * u64::from(h))
+            }
+        })
     }
 }
 
@@ -132,5 +144,35 @@ pub fn camera_rays(
             }
             packets.push(Packet { start, len: rays.len() as u32 - start });
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::PacketShape;
+
+    #[test]
+    fn packet_shapes_parse_exactly_as_documented() {
+        let ok = |s: &str, w, h| assert_eq!(s.parse::<PacketShape>(), Ok(PacketShape { width: w, height: h }), "{s}");
+        ok("8x8", 8, 8);
+        ok("16X16", 16, 16);
+        ok("32x8", 32, 8);
+        ok("3x5", 3, 5);
+        ok("1x256", 1, 256);
+        ok(" 2 x 2 ", 2, 2);
+        let bad = |s: &str, msg: &str| assert_eq!(s.parse::<PacketShape>(), Err(msg.to_string()), "{s}");
+        // 65536 * 65536 wraps a u32 product to 0; it must be refused, not accepted as an empty packet.
+        bad("65536x65536", "65536x65536 is 4294967296 rays, more than the 256 a packet holds");
+        bad(
+            "4294967295x4294967295",
+            "4294967295x4294967295 is 18446744065119617025 rays, more than the 256 a packet holds",
+        );
+        bad("17x16", "17x16 is 272 rays, more than the 256 a packet holds");
+        bad("0x8", "0x8 has a side of 0; W and H must be at least 1");
+        bad("8", "'8' is not WxH, e.g. 8x8");
+        bad("8x-1", "'8x-1' is not WxH with whole numbers W and H");
+        bad("4294967296x1", "'4294967296x1' is not WxH with whole numbers W and H");
+        assert_eq!(PacketShape::new(65536, 65536), None);
+        assert_eq!(PacketShape::new(u32::MAX, 2), None);
     }
 }

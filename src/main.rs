@@ -1,4 +1,8 @@
-//! The `raystream` command line: `render` and `trace`.
+//! The `raystream` command line: `render` (an image from a scene), `trace` (answers for a ray file, to compare with
+//! another engine), `bench` (the assembly-policy benchmark) and `accuracy` (what each accuracy knob costs).
+//!
+//! Exit status: 0 on success, 1 when the work fails (a bad file, a setting out of range), 2 when the arguments
+//! cannot be parsed. Either way the error is one line on stderr, and no partial output file is left.
 
 mod cli;
 

@@ -273,7 +273,7 @@ pub struct StatsFile {
     pub policy: String,
     /// Packet shape, `WxH`.
     pub packet: String,
-    /// Worker threads asked for (0: one per core).
+    /// Worker threads the render ran on (the number used, never the 0 that asks for one per core).
     pub threads: usize,
     /// Wall-clock seconds of the render itself.
     pub render_seconds: f64,

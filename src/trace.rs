@@ -33,7 +33,8 @@ const RAY_BYTES: usize = 32;
 /// Rays handed to one task: large enough to amortise scheduling, small enough to balance two threads.
 const CHUNK: usize = 4096;
 
-/// Reads a ray file. Values are taken as they are (NaN included: the kernels answer a miss for NaN rays).
+/// Reads a ray file. Values are taken as they are; rays that are not [`is_valid`] are answered as misses by
+/// [`trace_closest`] and [`trace_occluded`].
 pub fn read_rays(path: impl AsRef<Path>) -> Result<Vec<Ray>> {
     let path = path.as_ref();
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
@@ -72,7 +73,27 @@ pub fn write_occluded(path: impl AsRef<Path>, occluded: &[bool]) -> Result<()> {
     crate::output::write_atomic(path.as_ref(), &bytes)
 }
 
-fn pool(threads: usize) -> Result<rayon::ThreadPool> {
+/// Whether `ray` is one the kernels answer: finite origin and direction, a direction that is not zero, and an
+/// interval `tnear <= tfar` within `[0, +inf]` (Embree's rule: an interval may not start behind the origin).
+/// [`trace_closest`] and [`trace_occluded`] answer every other ray with a miss (not occluded), whatever the
+/// kernel would make of it.
+pub fn is_valid(ray: &Ray) -> bool {
+    // Both comparisons fail for NaN, so a NaN in either end of the interval makes the ray invalid.
+    ray.origin.is_finite()
+        && ray.direction.is_finite()
+        && ray.direction != Vec3::ZERO
+        && ray.tnear >= 0.0
+        && ray.tnear <= ray.tfar
+}
+
+/// Overwrites the answers of invalid rays with `miss`.
+fn answer_invalid_as<T: Copy + Send + Sync>(rays: &[Ray], out: &mut [T], miss: T) {
+    out.par_iter_mut().zip(rays).filter(|(_, r)| !is_valid(r)).for_each(|(o, _)| *o = miss);
+}
+
+/// A pool of `threads` worker threads (0: one per core) for [`trace_closest_in`] and [`trace_occluded_in`], built
+/// once so that repeated traces do not pay for (or time) starting threads.
+pub fn pool(threads: usize) -> Result<rayon::ThreadPool> {
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -124,13 +145,24 @@ impl PacketBuf {
 
 /// Closest hits of `rays`, in order, traced with `kernel` on `threads` threads (0: one per core). The packet
 /// kernel takes consecutive rays in packets of `packet` (1 to [`MAX_PACKET`]). The answers are the same bit for
-/// bit whatever the kernel, packet size and thread count.
+/// bit whatever the kernel, packet size and thread count; rays that are not [`is_valid`] get [`Hit::NONE`].
 pub fn trace_closest(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, threads: usize) -> Result<Vec<Hit>> {
+    trace_closest_in(&pool(threads)?, bvh, rays, kernel, packet)
+}
+
+/// [`trace_closest`] on the threads of `pool`.
+pub fn trace_closest_in(
+    pool: &rayon::ThreadPool,
+    bvh: &Bvh,
+    rays: &[Ray],
+    kernel: Kernel,
+    packet: usize,
+) -> Result<Vec<Hit>> {
     check_packet(packet)?;
     let mut hits = vec![Hit::NONE; rays.len()];
     // A multiple of the packet size, so no packet straddles two chunks.
     let chunk = CHUNK.div_ceil(packet) * packet;
-    pool(threads)?.install(|| {
+    pool.install(|| {
         hits.par_chunks_mut(chunk).zip(rays.par_chunks(chunk)).for_each(|(out, rays)| match kernel {
             Kernel::Single => {
                 for (h, r) in out.iter_mut().zip(rays) {
@@ -150,15 +182,28 @@ pub fn trace_closest(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, thr
             }
         })
     });
+    pool.install(|| answer_invalid_as(rays, &mut hits, Hit::NONE));
     Ok(hits)
 }
 
 /// Occlusion of `rays` within their intervals, in order; kernels, packets and threads as for [`trace_closest`].
+/// Rays that are not [`is_valid`] are not occluded.
 pub fn trace_occluded(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, threads: usize) -> Result<Vec<bool>> {
+    trace_occluded_in(&pool(threads)?, bvh, rays, kernel, packet)
+}
+
+/// [`trace_occluded`] on the threads of `pool`.
+pub fn trace_occluded_in(
+    pool: &rayon::ThreadPool,
+    bvh: &Bvh,
+    rays: &[Ray],
+    kernel: Kernel,
+    packet: usize,
+) -> Result<Vec<bool>> {
     check_packet(packet)?;
     let mut occluded = vec![false; rays.len()];
     let chunk = CHUNK.div_ceil(packet) * packet;
-    pool(threads)?.install(|| {
+    pool.install(|| {
         occluded.par_chunks_mut(chunk).zip(rays.par_chunks(chunk)).for_each(|(out, rays)| match kernel {
             Kernel::Single => {
                 for (o, r) in out.iter_mut().zip(rays) {
@@ -172,5 +217,6 @@ pub fn trace_occluded(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, th
             }
         })
     });
+    pool.install(|| answer_invalid_as(rays, &mut occluded, false));
     Ok(occluded)
 }

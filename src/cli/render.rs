@@ -1,4 +1,7 @@
 //! `raystream render`: load a scene (or take the embedded one), render it, write the image, print a summary.
+//!
+//! Everything the command line can get wrong is checked before the scene is loaded: the output names (format,
+//! folder, not an input), the sizes, the packet shape and the thread count.
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -6,10 +9,10 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use raystream::generate::PacketShape;
-use raystream::output::{write_image, ImageFormat};
+use raystream::output::{check_output_path, write_image, ImageFormat};
 use raystream::policy::{AssemblyPolicy, Policy};
 use raystream::render::{RenderOptions, RenderOutput, Renderer};
-use raystream::scene::{default_scene, load_scene};
+use raystream::scene::{default_scene, load_scene, ImageSettings, MAX_IMAGE_SIDE, MAX_SPP};
 use raystream::stream::RayType;
 
 /// Arguments of `raystream render`.
@@ -18,84 +21,111 @@ pub struct RenderArgs {
     /// Scene file (.toml) or bare Wavefront OBJ; the embedded Whitted scene when omitted.
     scene: Option<PathBuf>,
     /// Output image; the extension picks the format (.exr linear float, .png 8-bit sRGB).
-    #[arg(short, long, default_value = "raystream.png")]
+    #[arg(short, long, value_name = "FILE", default_value = "raystream.png")]
     output: PathBuf,
-    /// Image width in pixels (overrides the scene).
-    #[arg(long)]
+    /// Image width in pixels, 1 to 16384 (overrides the scene).
+    #[arg(long, value_name = "W", value_parser = super::u32_in_1_to(MAX_IMAGE_SIDE))]
     width: Option<u32>,
-    /// Image height in pixels (overrides the scene).
-    #[arg(long)]
+    /// Image height in pixels, 1 to 16384 (overrides the scene).
+    #[arg(long, value_name = "H", value_parser = super::u32_in_1_to(MAX_IMAGE_SIDE))]
     height: Option<u32>,
-    /// Samples per pixel (overrides the scene).
-    #[arg(long)]
+    /// Samples per pixel, 1 to 65536 (overrides the scene).
+    #[arg(long, value_name = "N", value_parser = super::u32_in_1_to(MAX_SPP))]
     spp: Option<u32>,
-    /// Camera-ray packet, and the largest packet of secondary rays: 1x1, 2x2, 4x4, 8x8 or 16x16.
-    #[arg(long, default_value = "8x8")]
+    /// Camera-ray packet in pixels, and the largest packet of secondary rays: any WxH of at most 256 rays with
+    /// sides of at most 32 (a tile's side), e.g. 1x1, 4x4, 8x8, 16x16, 32x8.
+    #[arg(long, value_name = "WxH", default_value = "8x8", value_parser = parse_packet)]
     packet: PacketShape,
     /// How secondary rays are grouped into packets: ray-type, runs or single.
     #[arg(long, default_value = "ray-type")]
     policy: Policy,
-    /// Worker threads (0: one per core).
-    #[arg(long, default_value_t = 0)]
+    /// Worker threads; 0 uses one per core. At most one per hardware thread: the work is CPU-bound, so more
+    /// threads could not run at once and would only add scheduling. A larger number is lowered, with a warning.
+    #[arg(long, value_name = "N", default_value_t = 0)]
     threads: usize,
     /// Count the work (box and primitive tests, packet occupancy, stage times) and write every statistic to FILE
     /// as JSON. Implies --count.
     #[arg(long, value_name = "FILE")]
     stats: Option<PathBuf>,
-    /// Count the work and show it in the summary's per-depth table (a separate build of the render loop; without
-    /// it the counting code is not run at all).
+    /// Count the work and show it in the per-depth table (a separate build of the render loop; without it the
+    /// counting code is not run at all). Implies --verbose.
     #[arg(long)]
     count: bool,
+    /// Show the full table per bounce depth and ray type after the summary.
+    #[arg(short, long, conflicts_with = "quiet")]
+    verbose: bool,
     /// Print nothing but errors.
     #[arg(short, long)]
     quiet: bool,
 }
 
+/// The rule `--packet` follows: [`PacketShape`]'s (at most [`raystream::ray::MAX_PACKET`] rays), and no side
+/// longer than a tile's, since the generator cuts camera packets at tile edges and a longer side would never fill.
+fn parse_packet(s: &str) -> Result<PacketShape, String> {
+    let shape: PacketShape = s.parse()?;
+    let tile = RenderOptions::default().tile_size;
+    if shape.width > tile || shape.height > tile {
+        return Err(format!("{shape} has a side longer than a tile's {tile} pixels"));
+    }
+    Ok(shape)
+}
+
 /// Runs `raystream render`.
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
-    // Refuse a bad output name before spending time on the render.
+    // Refuse bad output names before spending time on loading and rendering.
+    check_output_path(&args.output)?;
     ImageFormat::from_path(&args.output)?;
+    if let Some(stats) = &args.stats {
+        check_output_path(stats)?;
+        super::refuse_same_file("--stats", stats, &[("-o", &args.output)])?;
+        if let Some(scene) = &args.scene {
+            super::refuse_same_file("--stats", stats, &[("the scene", scene)])?;
+        }
+    }
+    // With every image setting given, their product can be checked before loading too.
+    if let (Some(width), Some(height), Some(spp)) = (args.width, args.height, args.spp) {
+        ImageSettings { width, height, spp }.validate().map_err(anyhow::Error::msg)?;
+    }
+    let threads = if args.quiet { super::capped_threads(args.threads).0 } else { super::resolve_threads(args.threads) };
+
     let load_start = Instant::now();
     let mut scene = match &args.scene {
         Some(path) => load_scene(path)?,
         None => default_scene(),
     };
-    if !args.quiet {
-        for warning in &scene.warnings {
-            eprintln!("warning: {warning}");
-        }
-    }
     scene.image.width = args.width.unwrap_or(scene.image.width);
     scene.image.height = args.height.unwrap_or(scene.image.height);
     scene.image.spp = args.spp.unwrap_or(scene.image.spp);
     let load_time = load_start.elapsed();
+    let scene_name = args.scene.as_ref().map_or("the default scene".to_string(), |p| p.display().to_string());
+    if !args.quiet {
+        for warning in &scene.warnings {
+            eprintln!("warning: {warning}");
+        }
+        say!(
+            "load   {:>8.3} s  {scene_name}: {} triangles, {}x{} at {} spp",
+            load_time.as_secs_f64(),
+            scene.geometry.len(),
+            scene.image.width,
+            scene.image.height,
+            scene.image.spp
+        );
+    }
+
     let renderer = Renderer::new(&scene)?;
+    if !args.quiet {
+        let s = renderer.bvh().stats();
+        let left_out =
+            if s.degenerate > 0 { format!(", {} degenerate triangles left out", s.degenerate) } else { String::new() };
+        say!("build  {:>8.3} s  BVH of {} nodes, depth {}{left_out}", s.build_time.as_secs_f64(), s.nodes, s.max_depth);
+    }
     let options = RenderOptions {
         packet: args.packet,
-        threads: super::resolve_threads(args.threads),
+        threads,
         count_work: args.count || args.stats.is_some(),
         ..RenderOptions::default()
     };
-
-    let bar = (!args.quiet && std::io::stderr().is_terminal()).then(|| {
-        let bar = ProgressBar::new(0);
-        bar.set_style(
-            ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} tiles, eta {eta}")
-                .expect("the template is valid")
-                .progress_chars("=> "),
-        );
-        bar
-    });
-    let progress = |done: usize, total: usize| {
-        if let Some(bar) = &bar {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
-        }
-    };
-    let output = renderer.render_with_progress(&args.policy, &options, &progress)?;
-    if let Some(bar) = &bar {
-        bar.finish_and_clear();
-    }
+    let output = render_with_bar(&renderer, &args, &options)?;
     write_image(&args.output, output.image.width, output.image.height, &output.image.rgb)?;
     if let Some(path) = &args.stats {
         let report = raystream::stats::StatsFile {
@@ -113,54 +143,74 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         report.write(path)?;
     }
     if !args.quiet {
-        print_summary(&args, &scene, load_time, &renderer, &output, options.threads);
+        print_summary(&args, &options, &output);
     }
     Ok(())
 }
 
-fn print_summary(
-    args: &RenderArgs,
-    scene: &raystream::scene::Scene,
-    load_time: std::time::Duration,
-    renderer: &Renderer,
-    output: &RenderOutput,
-    threads: usize,
-) {
+/// Renders, with a progress bar on stderr when it is a terminal.
+fn render_with_bar(renderer: &Renderer, args: &RenderArgs, options: &RenderOptions) -> anyhow::Result<RenderOutput> {
+    let bar = (!args.quiet && std::io::stderr().is_terminal()).then(|| {
+        let bar = ProgressBar::new(0);
+        bar.set_style(
+            ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} tiles, eta {eta}")
+                .expect("the template is valid")
+                .progress_chars("=> "),
+        );
+        bar
+    });
+    let progress = |done: usize, total: usize| {
+        if let Some(bar) = &bar {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        }
+    };
+    let output = renderer.render_with_progress(&args.policy, options, &progress)?;
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    Ok(output)
+}
+
+/// The depths at which rays were traced, compactly: `depth 0` or `depths 0-12`.
+fn depths_reached(max: Option<u32>) -> String {
+    match max {
+        None => "no rays".to_string(),
+        Some(0) => "depth 0".to_string(),
+        Some(d) => format!("depths 0-{d}"),
+    }
+}
+
+/// The summary after the render: a line of timings, rays per type, and with `--verbose`, `--count` or `--stats` the
+/// full table per depth and type.
+fn print_summary(args: &RenderArgs, options: &RenderOptions, output: &RenderOutput) {
     let stats = &output.stats;
     let seconds = output.elapsed.as_secs_f64();
     let total = stats.total_rays();
-    println!(
-        "rendered {} ({}x{}, {} spp, {} triangles) -> {}",
-        args.scene.as_ref().map_or("the default scene".to_string(), |p| p.display().to_string()),
-        scene.image.width,
-        scene.image.height,
-        scene.image.spp,
-        scene.geometry.len(),
-        args.output.display()
-    );
-    println!(
-        "policy {}, packet {}, threads {}: load {:.3} s, BVH build {:.3} s, render {:.3} s",
+    say!(
+        "render {seconds:>8.3} s  policy {}, packet {}, {} threads: {total} rays, {:.2} Mrays/s, {}",
         args.policy.name(),
-        args.packet,
-        threads,
-        load_time.as_secs_f64(),
-        renderer.build_time().as_secs_f64(),
-        seconds
+        options.packet,
+        options.threads,
+        total as f64 / seconds.max(1e-9) / 1e6,
+        depths_reached(stats.max_depth_reached())
     );
-    println!("degenerate triangles dropped at load: {}", renderer.bvh().stats().degenerate);
-    println!("{:<12} {:>12} {:>12} {:>10}", "rays", "traced", "hit", "per packet");
+    say!("{:<12} {:>12} {:>12} {:>10}", "rays", "traced", "hit", "per packet");
     for kind in RayType::ALL {
         let b = stats.by_type()[kind.index()];
         if b.rays > 0 {
-            println!("{:<12} {:>12} {:>12} {:>10.1}", kind.name(), b.rays, b.hits, b.rays_per_packet());
+            say!("{:<12} {:>12} {:>12} {:>10.1}", kind.name(), b.rays, b.hits, b.rays_per_packet());
         }
     }
-    print!("{}", stats.table());
-    println!(
-        "{:<12} {:>12}   {:.2} Mrays/s, deepest bounce {}",
-        "total",
-        total,
-        total as f64 / seconds.max(1e-9) / 1e6,
-        stats.max_depth_reached().unwrap_or(0)
-    );
+    if stats.rejected_contributions > 0 {
+        say!("{} film contributions were not finite and were left out", stats.rejected_contributions);
+    }
+    if args.verbose || args.count || args.stats.is_some() {
+        say!("peak rays in flight in a tile: {}", stats.peak_rays_in_flight);
+        say!("{}", stats.table().trim_end());
+    }
+    say!("wrote {}", args.output.display());
+    if let Some(path) = &args.stats {
+        say!("wrote {}", path.display());
+    }
 }

@@ -1,25 +1,32 @@
 //! `raystream trace`: trace an externally given ray set through raystream's BVH and write the answers, for
 //! comparison with another engine (the Embree harness in `../shared/anchors`) on identical rays.
+//!
+//! The arguments and the output name are checked, and the rays read and checked, before the scene is loaded and
+//! its BVH built; the thread pool is started before the timed trace, so the time is the trace's alone.
 
 use clap::ValueEnum;
-use glam::Vec3;
 use raystream::bvh::{Bvh, TraversalCounters};
+use raystream::output::check_output_path;
 use raystream::ray::{Ray, RaySoa, MAX_PACKET};
 use raystream::trace::{self, Kernel};
 use raystream::Error;
-use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
 /// Arguments of `raystream trace`.
 #[derive(clap::Args)]
 pub struct TraceArgs {
-    /// The scene: a Wavefront OBJ (triangles numbered in face order after fan triangulation).
+    /// Scene file (.toml) or bare Wavefront OBJ. Triangles are numbered as the hits report them: for an OBJ, in
+    /// face order after fan triangulation; for a scene file, its meshes and shapes in file order.
     scene: PathBuf,
-    /// Ray file: 8 little-endian f32 per ray, `ox oy oz dx dy dz tnear tfar`.
-    #[arg(long)]
+    /// Ray file: 8 little-endian f32 per ray, `ox oy oz dx dy dz tnear tfar`. Invalid rays (a NaN or infinite
+    /// origin or direction, a zero direction, tnear < 0, tnear > tfar or a NaN end) are counted and answered as
+    /// misses (not occluded).
+    #[arg(long, value_name = "FILE")]
     rays: PathBuf,
-    /// Output: per ray f32 t (+inf on a miss) and u32 triangle index; with --occluded one byte per ray.
-    #[arg(long)]
+    /// Output: per ray f32 t (+inf on a miss) and u32 triangle index (0xFFFFFFFF on a miss); with --occluded one
+    /// byte per ray (1 when occluded). Must not name the ray file or the scene.
+    #[arg(long, value_name = "FILE")]
     hits: PathBuf,
     /// Answer occlusion (any hit within [tnear, tfar]) instead of the closest hit.
     #[arg(long)]
@@ -28,13 +35,14 @@ pub struct TraceArgs {
     #[arg(long, value_enum, default_value_t = KernelArg::Single)]
     kernel: KernelArg,
     /// Rays per packet for the packet kernel (consecutive rays of the file), 1 to 256.
-    #[arg(long, default_value_t = trace::DEFAULT_PACKET)]
+    #[arg(long, value_name = "N", default_value_t = trace::DEFAULT_PACKET, value_parser = parse_packet)]
     packet: usize,
-    /// Worker threads; 0 uses one per core.
-    #[arg(long, default_value_t = 0)]
+    /// Worker threads; 0 uses one per core. At most one per hardware thread: the work is CPU-bound, so more
+    /// threads could not run at once and would only add scheduling. A larger number is lowered, with a warning.
+    #[arg(long, value_name = "N", default_value_t = 0)]
     threads: usize,
     /// Trace the rays this many times and report the fastest run (the answers are the same every time).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = super::at_least_one::<u32>)]
     repeat: u32,
     /// After the timed run, trace again with the counted kernels and print box and triangle tests per ray.
     #[arg(long)]
@@ -49,39 +57,51 @@ enum KernelArg {
     Packet,
 }
 
-/// Loads the scene's triangles in the caller's numbering: for a bare OBJ, OBJ face order after fan
-/// triangulation; for a scene file, its meshes and shapes in file order.
-fn load_triangles(path: &Path) -> Result<Vec<[Vec3; 3]>, Error> {
-    Ok(raystream::scene::load_scene(path)?.geometry.triangles())
+/// `--packet`: a ray count the packet kernels take.
+fn parse_packet(s: &str) -> Result<usize, String> {
+    let n: usize = s.trim().parse().map_err(|e| format!("{e}"))?;
+    if (1..=MAX_PACKET).contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!("must be 1..={MAX_PACKET}"))
+    }
 }
 
 /// Runs `raystream trace`.
 pub fn run(args: TraceArgs) -> anyhow::Result<()> {
-    // `Error`'s message already ends with its cause; passing it on as a chain would print the cause twice.
-    run_inner(args).map_err(|e| anyhow::anyhow!("{e}"))
-}
-
-fn run_inner(args: TraceArgs) -> Result<(), Error> {
     let kernel = match args.kernel {
         KernelArg::Single => Kernel::Single,
         KernelArg::Packet => Kernel::Packet,
     };
+    // The output first: a name that cannot be written, or that would overwrite an input, costs nothing to refuse.
+    check_output_path(&args.hits)?;
+    super::refuse_same_file("--hits", &args.hits, &[("--rays", &args.rays), ("the scene", &args.scene)])?;
+    // A scene that is not there should not wait for the rays to be read.
+    std::fs::metadata(&args.scene).map_err(|e| Error::io(&args.scene, e))?;
     let threads = super::resolve_threads(args.threads);
 
-    // Rays first: a bad ray file should not cost a scene load and build to discover.
+    // Rays next: a bad ray file should not cost a scene load and build to discover.
     let rays = trace::read_rays(&args.rays)?;
-    let t0 = Instant::now();
-    let tris = load_triangles(&args.scene)?;
-    let load = t0.elapsed();
-    println!("load  {:>9.3} s  {} triangles from {}", load.as_secs_f64(), tris.len(), args.scene.display());
+    if rays.is_empty() {
+        return Err(Error::invalid(&args.rays, "holds no rays").into());
+    }
+    let invalid = rays.iter().filter(|r| !trace::is_valid(r)).count();
+    say!(
+        "rays   {} from {}{}",
+        rays.len(),
+        args.rays.display(),
+        if invalid > 0 { format!(", {invalid} invalid (answered as misses)") } else { ", all valid".to_string() }
+    );
 
-    let bvh = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| Error::Setting(format!("cannot start {threads} threads: {e}")))?
-        .install(|| Bvh::build(&tris));
+    let pool = trace::pool(threads)?;
+    let t0 = Instant::now();
+    let tris = raystream::scene::load_scene(&args.scene)?.geometry.triangles();
+    let load = t0.elapsed();
+    say!("load  {:>9.3} s  {} triangles from {}", load.as_secs_f64(), tris.len(), args.scene.display());
+
+    let bvh = pool.install(|| Bvh::build(&tris));
     let s = bvh.stats();
-    println!(
+    say!(
         "build {:>9.3} s  {} nodes, {} leaves, depth {}, {} degenerate triangles left out ({threads} threads)",
         s.build_time.as_secs_f64(),
         s.nodes,
@@ -90,42 +110,34 @@ fn run_inner(args: TraceArgs) -> Result<(), Error> {
         s.degenerate
     );
 
-    let mut answered = std::time::Duration::MAX;
-    let what = if args.occluded {
-        let mut occ = Vec::new();
-        for _ in 0..args.repeat {
-            let t1 = Instant::now();
-            occ = trace::trace_occluded(&bvh, &rays, kernel, args.packet, threads)?;
-            answered = answered.min(t1.elapsed());
-        }
+    // Only the traces are timed: the pool is already running and the answers are written afterwards.
+    let (what, fastest) = if args.occluded {
+        let (occ, fastest) =
+            fastest_of(args.repeat, || trace::trace_occluded_in(&pool, &bvh, &rays, kernel, args.packet))?;
         trace::write_occluded(&args.hits, &occ)?;
-        format!("{} occluded", occ.iter().filter(|&&o| o).count())
+        (format!("{} occluded", occ.iter().filter(|&&o| o).count()), fastest)
     } else {
-        let mut hits = Vec::new();
-        for _ in 0..args.repeat {
-            let t1 = Instant::now();
-            hits = trace::trace_closest(&bvh, &rays, kernel, args.packet, threads)?;
-            answered = answered.min(t1.elapsed());
-        }
+        let (hits, fastest) =
+            fastest_of(args.repeat, || trace::trace_closest_in(&pool, &bvh, &rays, kernel, args.packet))?;
         trace::write_hits(&args.hits, &hits)?;
-        format!("{} hits", hits.iter().filter(|h| h.is_hit()).count())
+        (format!("{} hits", hits.iter().filter(|h| h.is_hit()).count()), fastest)
     };
     let kernel_name = match kernel {
         Kernel::Single => "single".to_string(),
         Kernel::Packet => format!("packet {}", args.packet),
     };
-    println!(
+    say!(
         "trace {:>9.3} s  {} rays, {what}, {kernel_name}, {threads} threads{}: {:.2} Mrays/s",
-        answered.as_secs_f64(),
+        fastest.as_secs_f64(),
         rays.len(),
         if args.repeat > 1 { format!(", fastest of {}", args.repeat) } else { String::new() },
-        rays.len() as f64 / answered.as_secs_f64() / 1e6
+        rays.len() as f64 / fastest.as_secs_f64().max(1e-9) / 1e6
     );
-    println!("wrote {}", args.hits.display());
+    say!("wrote {}", args.hits.display());
     if args.counters {
         let c = count(&bvh, &rays, kernel, args.packet, args.occluded);
-        let n = rays.len().max(1) as f64;
-        println!(
+        let n = rays.len() as f64;
+        say!(
             "work  {:.1} box tests, {:.1} triangle tests per ray; {:.1} packet node visits per packet",
             c.box_tests as f64 / n,
             c.prim_tests as f64 / n,
@@ -133,6 +145,19 @@ fn run_inner(args: TraceArgs) -> Result<(), Error> {
         );
     }
     Ok(())
+}
+
+/// Runs `trace` `repeat` times (at least once); returns the last answers and the fastest time.
+fn fastest_of<T>(repeat: u32, mut trace: impl FnMut() -> raystream::Result<T>) -> raystream::Result<(T, Duration)> {
+    let start = Instant::now();
+    let mut answers = trace()?;
+    let mut fastest = start.elapsed();
+    for _ in 1..repeat {
+        let start = Instant::now();
+        answers = trace()?;
+        fastest = fastest.min(start.elapsed());
+    }
+    Ok((answers, fastest))
 }
 
 /// Traces `rays` again, on this thread, with the counted kernels.
