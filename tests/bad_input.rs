@@ -383,3 +383,69 @@ fn bare_obj_too_large_to_frame() {
     let path = write(&dir, "huge.obj", "v -3e38 0 0\nv 3e38 0 0\nv 0 3e38 0\nf 1 2 3\n");
     check(load_scene(&path).expect_err("framed an overflowing box"), &path, None);
 }
+
+/// Rays the kernels cannot answer meaningfully (NaN or infinite values, a zero direction, an interval that starts
+/// behind the origin or ends before it starts) are misses and not occluded, with either kernel, and do not change
+/// the answers of the valid rays they share a packet with.
+#[test]
+fn invalid_rays_are_misses_and_leave_their_packet_alone() {
+    use glam::Vec3;
+    use raystream::bvh::Bvh;
+    use raystream::ray::{Hit, Ray};
+    use raystream::trace::{is_valid, trace_closest, trace_occluded, Kernel};
+
+    // A 4x4 grid of unit quads in z = 0, seen from above.
+    let mut tris = Vec::new();
+    for y in 0..4 {
+        for x in 0..4 {
+            let (x, y) = (x as f32, y as f32);
+            let [a, b, c, d] = [
+                Vec3::new(x, y, 0.0),
+                Vec3::new(x + 1.0, y, 0.0),
+                Vec3::new(x + 1.0, y + 1.0, 0.0),
+                Vec3::new(x, y + 1.0, 0.0),
+            ];
+            tris.extend([[a, b, c], [a, c, d]]);
+        }
+    }
+    let bvh = Bvh::build(&tris);
+    let down =
+        |x: f32, y: f32| Ray { origin: Vec3::new(x, y, 2.0), direction: Vec3::NEG_Z, tnear: 0.0, tfar: f32::INFINITY };
+    let (inf, nan) = (f32::INFINITY, f32::NAN);
+    let invalid = [
+        Ray { origin: Vec3::new(nan, 1.0, 2.0), ..down(1.0, 1.0) },
+        Ray { origin: Vec3::new(1.0, inf, 2.0), ..down(1.0, 1.0) },
+        Ray { direction: Vec3::new(0.0, nan, -1.0), ..down(1.0, 1.0) },
+        Ray { direction: Vec3::new(0.0, 0.0, -inf), ..down(1.0, 1.0) },
+        Ray { direction: Vec3::ZERO, ..down(1.0, 1.0) },
+        Ray { tnear: 3.0, tfar: 2.5, ..down(1.0, 1.0) },
+        Ray { tnear: -1.0, ..down(1.0, 1.0) },
+        Ray { tnear: nan, ..down(1.0, 1.0) },
+        Ray { tfar: nan, ..down(1.0, 1.0) },
+        // Origin below the grid looking down, interval reaching back over it: only a negative tnear could hit.
+        Ray { origin: Vec3::new(1.5, 1.5, -1.0), tnear: -5.0, ..down(1.0, 1.0) },
+    ];
+    // Valid and invalid rays interleaved, so every packet of 4 or 16 holds both.
+    let mut rays = Vec::new();
+    for (i, bad) in invalid.iter().enumerate() {
+        rays.push(down(0.3 + 0.35 * i as f32, 0.6 + 0.3 * i as f32));
+        rays.push(*bad);
+    }
+    assert_eq!(rays.iter().filter(|r| !is_valid(r)).count(), invalid.len());
+    let valid: Vec<Ray> = rays.iter().copied().filter(is_valid).collect();
+    let reference: Vec<Hit> = valid.iter().map(|r| bvh.intersect(r)).collect();
+    assert!(reference.iter().all(Hit::is_hit), "every valid ray is aimed at the grid");
+    for (kernel, packet) in [(Kernel::Single, 1), (Kernel::Packet, 4), (Kernel::Packet, 16)] {
+        let hits = trace_closest(&bvh, &rays, kernel, packet, 1).unwrap();
+        let occluded = trace_occluded(&bvh, &rays, kernel, packet, 1).unwrap();
+        for (i, r) in rays.iter().enumerate() {
+            if !is_valid(r) {
+                assert_eq!(hits[i], Hit::NONE, "{kernel:?} {packet}: ray {i} {r:?}");
+                assert!(!occluded[i], "{kernel:?} {packet}: ray {i} {r:?}");
+            }
+        }
+        let got: Vec<Hit> = rays.iter().zip(&hits).filter(|(r, _)| is_valid(r)).map(|(_, h)| *h).collect();
+        assert_eq!(got, reference, "{kernel:?} {packet}");
+        assert!(rays.iter().zip(&occluded).filter(|(r, _)| is_valid(r)).all(|(_, &o)| o), "{kernel:?} {packet}");
+    }
+}

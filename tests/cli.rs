@@ -24,6 +24,44 @@ fn assert_clean_failure(out: &Output, needle: &str, output_file: &std::path::Pat
     assert!(!output_file.exists(), "no output file may be left behind");
 }
 
+/// Exit status of a run whose work failed (a bad file or setting).
+const FAILURE: i32 = 1;
+/// Exit status of arguments that do not parse (clap's convention).
+const USAGE: i32 = 2;
+
+/// Asserts that a run failed before doing any work: exit status `code`, exactly one `error` line on stderr, which
+/// contains `needle` (and never names a temporary file), no panic, nothing on stdout (the `load` line comes after
+/// loading, so an empty stdout means the scene was never loaded), and none of `outputs` written.
+fn assert_fails_before_work(out: &Output, code: i32, needle: &str, outputs: &[&std::path::Path]) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(code), "exit status; stderr: {stderr}");
+    assert!(!stderr.contains("panicked"), "panicked: {stderr}");
+    let errors: Vec<&str> = stderr.lines().filter(|l| l.starts_with("error")).collect();
+    assert_eq!(errors.len(), 1, "one error line expected: {stderr}");
+    assert!(errors[0].contains(needle), "error should contain `{needle}`: {stderr}");
+    assert!(!errors[0].contains(".tmp"), "the error names a temporary file: {stderr}");
+    assert_eq!(stdout, "", "work was done before the error: {stderr}");
+    for file in outputs {
+        assert!(!file.exists(), "{} was written", file.display());
+    }
+}
+
+/// `n` rays as a ray file: 8 little-endian f32 each.
+fn ray_file(path: &std::path::Path, rays: &[[f32; 8]]) {
+    let bytes: Vec<u8> = rays.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
+    std::fs::write(path, bytes).unwrap();
+}
+
+/// A unit triangle in the z = 0 plane, and a ray file of two rays down onto it, in `dir`.
+fn triangle_and_rays(dir: &std::path::Path) -> (PathBuf, PathBuf) {
+    let obj = common::write(dir, "tri.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+    let rays = dir.join("rays.bin");
+    let down = [0.2, 0.2, 1.0, 0.0, 0.0, -1.0, 0.0, f32::INFINITY];
+    ray_file(&rays, &[down, down]);
+    (obj, rays)
+}
+
 #[test]
 fn renders_the_default_scene_to_png_and_exr() {
     let dir = temp_dir("default");
@@ -66,13 +104,26 @@ fn out_of_range_face_index_names_file_and_line() {
 }
 
 #[test]
-fn zero_and_absurd_image_sizes_are_clean_errors() {
+fn zero_and_absurd_image_sizes_are_refused_at_argument_parsing() {
     let dir = temp_dir("sizes");
     let output = dir.join("out.png");
-    for (w, h) in [("0", "10"), ("10", "0"), ("100000", "100000")] {
-        let out = raystream(&["render", "-o", output.to_str().unwrap(), "--width", w, "--height", h]);
-        assert_clean_failure(&out, "image size", &output);
+    let o = output.to_str().unwrap();
+    for (w, h, needle) in [
+        ("0", "10", "invalid value '0' for '--width <W>': must be 1..=16384"),
+        ("10", "0", "invalid value '0' for '--height <H>': must be 1..=16384"),
+        ("100000", "100000", "invalid value '100000' for '--width <W>': must be 1..=16384"),
+        ("100000000", "10", "invalid value '100000000' for '--width <W>': must be 1..=16384"),
+    ] {
+        let out = raystream(&["render", "-o", o, "--width", w, "--height", h]);
+        assert_fails_before_work(&out, USAGE, needle, &[&output]);
     }
+    let out = raystream(&["render", "-o", o, "--spp", "0"]);
+    assert_fails_before_work(&out, USAGE, "invalid value '0' for '--spp <N>': must be 1..=65536", &[&output]);
+    // Each side within its limit, the product not: with all three given, that is known before loading too.
+    let out =
+        raystream(&["render", "scenes/bunny.toml", "-o", o, "--width", "16384", "--height", "16384", "--spp", "2"]);
+    let needle = "16384x16384 pixels at 2 spp is 536870912 samples, more than the limit of 268435456";
+    assert_fails_before_work(&out, FAILURE, needle, &[&output]);
 }
 
 #[test]
@@ -88,4 +139,352 @@ fn unwritable_output_is_a_clean_error() {
     let output = PathBuf::from("/nonexistent-dir/raystream/out.png");
     let out = raystream(&["render", "-o", output.to_str().unwrap(), "--width", "8", "--height", "8"]);
     assert_clean_failure(&out, "/nonexistent-dir/raystream", &output);
+}
+
+#[test]
+fn output_paths_are_checked_before_loading() {
+    let dir = temp_dir("outputs");
+    let image = dir.join("out.png");
+    let (img, stats) = (image.to_str().unwrap(), "/no/such/dir/s.json");
+    let out = raystream(&["render", "-o", "/no/such/dir/out.png"]);
+    assert_fails_before_work(&out, FAILURE, "/no/such/dir/out.png: the folder /no/such/dir does not exist", &[]);
+    // The statistics file is checked before the render, so no image is written either, and the error names the
+    // file asked for, not the temporary it is written through.
+    let out = raystream(&["render", "-o", img, "--stats", stats]);
+    assert_fails_before_work(&out, FAILURE, "/no/such/dir/s.json: the folder /no/such/dir does not exist", &[&image]);
+    let out = raystream(&["render", "-o", dir.to_str().unwrap()]);
+    assert_fails_before_work(&out, FAILURE, "is a folder; give a file name", &[]);
+    let bmp = dir.join("out.bmp");
+    let out = raystream(&["render", "-o", bmp.to_str().unwrap()]);
+    assert_fails_before_work(&out, FAILURE, "the file name must end in .exr or .png", &[&bmp]);
+    let out = raystream(&["render", "-o", img, "--stats", img]);
+    assert_fails_before_work(&out, FAILURE, "--stats and -o name the same file", &[&image]);
+
+    // A statistics file over the scene would destroy it.
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, raystream::scene::DEFAULT_SCENE_TOML).unwrap();
+    let dotted = dir.join(".").join("scene.toml");
+    let out = raystream(&["render", scene.to_str().unwrap(), "-o", img, "--stats", dotted.to_str().unwrap()]);
+    assert_fails_before_work(&out, FAILURE, "--stats and the scene name the same file", &[&image]);
+    assert_eq!(std::fs::read_to_string(&scene).unwrap(), raystream::scene::DEFAULT_SCENE_TOML);
+
+    let (obj, rays) = triangle_and_rays(&dir);
+    let (obj, rays) = (obj.to_str().unwrap(), rays.to_str().unwrap());
+    let out = raystream(&["trace", obj, "--rays", rays, "--hits", "/no/dir/h.bin"]);
+    assert_fails_before_work(&out, FAILURE, "/no/dir/h.bin: the folder /no/dir does not exist", &[]);
+    let no_scene = dir.join("missing.obj");
+    let hits = dir.join("h.bin");
+    let out = raystream(&["trace", no_scene.to_str().unwrap(), "--rays", rays, "--hits", hits.to_str().unwrap()]);
+    assert_fails_before_work(&out, FAILURE, "missing.obj: No such file", &[&hits]);
+}
+
+#[test]
+fn trace_refuses_to_write_its_answers_over_its_inputs() {
+    let dir = temp_dir("trace-same");
+    let (obj, rays) = triangle_and_rays(&dir);
+    let original = std::fs::read(&rays).unwrap();
+    let link = dir.join("link.bin");
+    std::os::unix::fs::symlink(&rays, &link).unwrap();
+    let sub = dir.join("sub");
+    std::fs::create_dir_all(&sub).unwrap();
+    let spellings = [rays.clone(), dir.join(".").join("rays.bin"), sub.join("..").join("rays.bin"), link.clone()];
+    for hits in &spellings {
+        let out = raystream(&[
+            "trace",
+            obj.to_str().unwrap(),
+            "--rays",
+            rays.to_str().unwrap(),
+            "--hits",
+            hits.to_str().unwrap(),
+        ]);
+        assert_fails_before_work(&out, FAILURE, "--hits and --rays name the same file", &[]);
+        // The same through the link on the --rays side.
+        let out = raystream(&[
+            "trace",
+            obj.to_str().unwrap(),
+            "--rays",
+            link.to_str().unwrap(),
+            "--hits",
+            hits.to_str().unwrap(),
+        ]);
+        assert_fails_before_work(&out, FAILURE, "--hits and --rays name the same file", &[]);
+    }
+    assert_eq!(std::fs::read(&rays).unwrap(), original, "the ray file was changed");
+    let out =
+        raystream(&["trace", obj.to_str().unwrap(), "--rays", rays.to_str().unwrap(), "--hits", obj.to_str().unwrap()]);
+    assert_fails_before_work(&out, FAILURE, "--hits and the scene name the same file", &[]);
+    assert!(std::fs::read_to_string(&obj).unwrap().starts_with("v 0 0 0"));
+}
+
+#[test]
+fn trace_packet_and_repeat_are_checked_at_argument_parsing() {
+    let dir = temp_dir("trace-args");
+    let (obj, rays) = triangle_and_rays(&dir);
+    let hits = dir.join("h.bin");
+    let base = ["trace", obj.to_str().unwrap(), "--rays", rays.to_str().unwrap(), "--hits", hits.to_str().unwrap()];
+    let run = |extra: &[&str]| raystream(&[&base[..], extra].concat());
+    for (packet, needle) in [
+        ("0", "invalid value '0' for '--packet <N>': must be 1..=256"),
+        ("257", "invalid value '257' for '--packet <N>': must be 1..=256"),
+        ("-3", "unexpected argument '-3'"),
+    ] {
+        let out = run(&["--kernel", "packet", "--packet", packet]);
+        assert_fails_before_work(&out, USAGE, needle, &[&hits]);
+    }
+    let out = run(&["--repeat", "0"]);
+    assert_fails_before_work(&out, USAGE, "invalid value '0' for '--repeat <N>': must be at least 1", &[&hits]);
+    // The bounds themselves are accepted.
+    for packet in ["1", "256"] {
+        let out = run(&["--kernel", "packet", "--packet", packet, "--repeat", "2"]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(String::from_utf8_lossy(&out.stdout).contains("2 rays, 2 hits"));
+    }
+    // An empty ray file is refused before the scene is loaded.
+    let empty = dir.join("empty.bin");
+    std::fs::write(&empty, b"").unwrap();
+    let out = raystream(&["trace", obj.to_str().unwrap(), "--rays", empty.to_str().unwrap(), "--hits", "h2.bin"]);
+    assert_fails_before_work(&out, FAILURE, "empty.bin: holds no rays", &[]);
+}
+
+#[test]
+fn packet_shapes_that_overflow_or_exceed_a_packet_are_refused() {
+    let dir = temp_dir("packets");
+    let output = dir.join("out.png");
+    let o = output.to_str().unwrap();
+    for (packet, needle) in [
+        // 65536 * 65536 wraps a u32 to 0.
+        ("65536x65536", "65536x65536 is 4294967296 rays, more than the 256 a packet holds"),
+        ("17x16", "17x16 is 272 rays, more than the 256 a packet holds"),
+        ("0x8", "0x8 has a side of 0"),
+        ("8", "'8' is not WxH"),
+        ("64x4", "64x4 has a side longer than a tile's 32 pixels"),
+    ] {
+        let out = raystream(&["render", "-o", o, "--packet", packet]);
+        assert_fails_before_work(
+            &out,
+            USAGE,
+            &format!("invalid value '{packet}' for '--packet <WxH>': {needle}"),
+            &[&output],
+        );
+    }
+}
+
+#[test]
+fn non_square_packets_render_the_same_image() {
+    let dir = temp_dir("nonsquare");
+    let render = |packet: &str, policy: &str| {
+        let path = dir.join(format!("{packet}-{policy}.exr"));
+        let out = raystream(&[
+            "render",
+            "-o",
+            path.to_str().unwrap(),
+            "--width",
+            "40",
+            "--height",
+            "30",
+            "--spp",
+            "2",
+            "--packet",
+            packet,
+            "--policy",
+            policy,
+            "-q",
+        ]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        std::fs::read(path).unwrap()
+    };
+    let reference = render("8x8", "ray-type");
+    for packet in ["3x5", "32x8", "1x32", "7x1", "16x16"] {
+        for policy in ["ray-type", "runs", "single"] {
+            assert!(render(packet, policy) == reference, "--packet {packet} --policy {policy} changed the image");
+        }
+    }
+}
+
+#[test]
+fn trace_counts_invalid_rays_and_answers_them_as_misses() {
+    let dir = temp_dir("invalid-rays");
+    let obj = common::write(&dir, "tri.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+    let (inf, nan) = (f32::INFINITY, f32::NAN);
+    let rays = dir.join("rays.bin");
+    ray_file(
+        &rays,
+        &[
+            [0.2, 0.2, 1.0, 0.0, 0.0, -1.0, 0.0, inf],  // valid, hits at t = 1
+            [nan, 0.2, 1.0, 0.0, 0.0, -1.0, 0.0, inf],  // NaN origin
+            [0.2, 0.2, 1.0, 0.0, 0.0, nan, 0.0, inf],   // NaN direction
+            [inf, 0.2, 1.0, 0.0, 0.0, -1.0, 0.0, inf],  // infinite origin
+            [0.2, 0.2, 1.0, 0.0, 0.0, 0.0, 0.0, inf],   // zero direction
+            [0.2, 0.2, 1.0, 0.0, 0.0, -1.0, 2.0, 1.5],  // tnear > tfar
+            [0.2, 0.2, 1.0, 0.0, 0.0, -1.0, -5.0, inf], // tnear < 0: behind the origin
+            [0.2, 0.2, 1.0, 0.0, 0.0, -1.0, nan, inf],  // NaN tnear
+            [0.2, 0.2, 1.0, 0.0, 0.0, -1.0, 0.0, nan],  // NaN tfar
+            [0.2, 0.2, -1.0, 0.0, 0.0, 1.0, 0.5, 1.0],  // valid, hits at t = 1 (the end of the interval)
+        ],
+    );
+    let hits = dir.join("hits.bin");
+    for kernel in ["single", "packet"] {
+        for occluded in [false, true] {
+            let mut args = vec!["trace", obj.to_str().unwrap(), "--rays", rays.to_str().unwrap()];
+            args.extend(["--hits", hits.to_str().unwrap(), "--kernel", kernel, "--packet", "4"]);
+            if occluded {
+                args.push("--occluded");
+            }
+            let out = raystream(&args);
+            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+            let stdout = String::from_utf8_lossy(&out.stdout);
+            assert!(stdout.contains("10 from") && stdout.contains("8 invalid (answered as misses)"), "{stdout}");
+            let bytes = std::fs::read(&hits).unwrap();
+            if occluded {
+                assert_eq!(bytes, [1, 0, 0, 0, 0, 0, 0, 0, 0, 1], "{kernel}");
+                assert!(stdout.contains("10 rays, 2 occluded"), "{stdout}");
+            } else {
+                let answers: Vec<(f32, u32)> = bytes
+                    .chunks_exact(8)
+                    .map(|b| {
+                        (f32::from_le_bytes(b[..4].try_into().unwrap()), u32::from_le_bytes(b[4..].try_into().unwrap()))
+                    })
+                    .collect();
+                let miss = (inf, u32::MAX);
+                assert_eq!(answers, [(1.0, 0), miss, miss, miss, miss, miss, miss, miss, miss, (1.0, 0)], "{kernel}");
+                assert!(stdout.contains("10 rays, 2 hits"), "{stdout}");
+            }
+        }
+    }
+    // All valid: said so.
+    let (obj, rays) = triangle_and_rays(&dir);
+    let out = raystream(&[
+        "trace",
+        obj.to_str().unwrap(),
+        "--rays",
+        rays.to_str().unwrap(),
+        "--hits",
+        hits.to_str().unwrap(),
+    ]);
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("2 from")
+            && String::from_utf8_lossy(&out.stdout).contains("all valid")
+    );
+}
+
+/// The machine's hardware threads, as the CLI caps `--threads` at them.
+fn hardware_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+#[test]
+fn threads_are_capped_with_a_warning_and_recorded_as_used() {
+    let dir = temp_dir("threads");
+    let (image, json) = (dir.join("out.png"), dir.join("stats.json"));
+    let cap = hardware_threads();
+    let render = |threads: &str| {
+        let _ = std::fs::remove_file(&json);
+        let out = raystream(&[
+            "render",
+            "-o",
+            image.to_str().unwrap(),
+            "--width",
+            "16",
+            "--height",
+            "16",
+            "--threads",
+            threads,
+            "--stats",
+            json.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let file = raystream::stats::StatsFile::read(&json).unwrap();
+        (
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            file.threads,
+        )
+    };
+    let (stderr, stdout, used) = render("10000");
+    assert_eq!(
+        stderr.trim_end(),
+        format!("warning: --threads 10000 is more than the {cap} hardware threads of this machine; using {cap}")
+    );
+    assert_eq!(used, cap);
+    assert!(stdout.contains(&format!(", {cap} threads: ")), "{stdout}");
+    // 0 asks for one per core; the file records how many that was.
+    let (stderr, _, used) = render("0");
+    assert_eq!((stderr.as_str(), used), ("", cap));
+    let (stderr, _, used) = render("1");
+    assert_eq!((stderr.as_str(), used), ("", 1));
+
+    let (obj, rays) = triangle_and_rays(&dir);
+    let hits = dir.join("h.bin");
+    let out = raystream(&[
+        "trace",
+        obj.to_str().unwrap(),
+        "--rays",
+        rays.to_str().unwrap(),
+        "--hits",
+        hits.to_str().unwrap(),
+        "--threads",
+        "10000",
+    ]);
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains(&format!("using {cap}")));
+    assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("{cap} threads: ")));
+}
+
+#[test]
+fn the_default_summary_is_compact_and_verbose_adds_the_table() {
+    let dir = temp_dir("summary");
+    let image = dir.join("out.png");
+    let run = |extra: &[&str]| {
+        let out = raystream(
+            &[&["render", "-o", image.to_str().unwrap(), "--width", "32", "--height", "24"][..], extra].concat(),
+        );
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let plain = run(&[]);
+    let lines: Vec<&str> = plain.lines().collect();
+    // load, build, render, the header, one line per ray type with rays (all four in the default scene), wrote.
+    assert_eq!(lines.len(), 9, "{plain}");
+    assert!(
+        lines[0].starts_with("load ") && lines[1].starts_with("build ") && lines[2].starts_with("render "),
+        "{plain}"
+    );
+    // The deepest bounce, which the per-depth table below must agree with.
+    let deepest: u32 = lines[2].rsplit_once("Mrays/s, depths 0-").expect("depths reached").1.parse().unwrap();
+    for (line, kind) in lines[4..8].iter().zip(["primary", "shadow", "reflection", "refraction"]) {
+        assert!(line.starts_with(kind), "{plain}");
+    }
+    assert_eq!(lines[8], format!("wrote {}", image.display()));
+    assert!(!plain.contains("depth type"), "the per-depth table is for -v: {plain}");
+
+    for flag in ["-v", "--verbose", "--count"] {
+        let verbose = run(&[flag]);
+        assert!(verbose.contains("depth type"), "{flag}: {verbose}");
+        // Rows for the depths reached, and none beyond.
+        let depths: Vec<u32> = verbose.lines().filter_map(|l| l.split_whitespace().next()?.parse().ok()).collect();
+        assert_eq!(depths.iter().max(), Some(&deepest), "{flag}: {verbose}");
+        assert_eq!(depths.iter().min(), Some(&0), "{flag}: {verbose}");
+        assert!(verbose.starts_with("load "), "{flag}: {verbose}");
+    }
+    let out = raystream(&["render", "-o", image.to_str().unwrap(), "-v", "-q"]);
+    assert_fails_before_work(&out, USAGE, "'--verbose' cannot be used with '--quiet'", &[]);
+    assert_eq!(run(&["-q"]), "");
+}
+
+#[test]
+fn a_closed_stdout_is_not_a_panic() {
+    use std::process::Stdio;
+    let dir = temp_dir("pipe");
+    let image = dir.join("out.png");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_raystream"))
+        .args(["render", "-o", image.to_str().unwrap(), "--width", "16", "--height", "16"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // the reader goes away, like `| head -0`
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success() && !stderr.contains("panicked"), "{stderr}");
+    assert!(image.exists());
 }
