@@ -10,21 +10,39 @@ use clap::{Parser, Subcommand};
 
 /// A data-oriented ray-stream renderer (Whitted ray tracing through staged queues).
 #[derive(Parser)]
-#[command(name = "raystream", version, about)]
+#[command(
+    name = "raystream",
+    version,
+    about,
+    after_help = "Exit status: 0 on success, 1 when the work fails (a bad file or setting), 2 when the arguments do \
+                  not parse."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
 }
 
+// Each subcommand's synopsis names every option, as README.md's does (`tests/cli.rs` checks both against the
+// options clap knows). Continuation lines line up under the first argument after "Usage: raystream NAME ".
 #[derive(Subcommand)]
 enum Command {
     /// Render a scene (the embedded default scene when none is given).
+    #[command(override_usage = "raystream render [SCENE] [-o FILE] [--width W] [--height H] [--spp N] [--packet WxH]
+                        [--policy ray-type|runs|single] [--threads N] [--stats FILE] [--count] [-v | -q]")]
     Render(cli::render::RenderArgs),
     /// Trace an externally given ray set through raystream's BVH and write the answers.
+    #[command(override_usage = "raystream trace SCENE --rays FILE --hits FILE [--occluded] [--kernel single|packet]
+                       [--packet N] [--threads N] [--repeat N] [--counters]")]
     Trace(cli::trace::TraceArgs),
     /// Measure what each accuracy knob costs in time against the error it removes (CSV and SVG plots).
+    #[command(
+        override_usage = "raystream accuracy [SCENES]... [--out OUT] [--quick] [--width WIDTH] [--height HEIGHT]
+                          [--reference-spp REFERENCE_SPP] [--repeats REPEATS] [--threads THREADS]"
+    )]
     Accuracy(cli::accuracy::AccuracyArgs),
     /// Benchmark the assembly policies over packet sizes, scenes and modes; write a report folder.
+    #[command(override_usage = "raystream bench [--out OUT] [--scenes SCENES] [--width WIDTH] [--reps REPS] \
+                                [--threads THREADS] [--quick]")]
     Bench(cli::bench::BenchArgs),
 }
 

@@ -488,3 +488,73 @@ fn a_closed_stdout_is_not_a_panic() {
     assert!(out.status.success() && !stderr.contains("panicked"), "{stderr}");
     assert!(image.exists());
 }
+
+/// The synopsis of `command` in README.md's command-line section, whitespace collapsed.
+fn readme_synopsis(command: &str) -> String {
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let section = &readme[readme.find("## The command line").expect("a command-line section")..];
+    let block = section.split("```text\n").nth(1).and_then(|b| b.split("```").next()).expect("a text block");
+    let mut entries: Vec<String> = Vec::new();
+    for line in block.lines() {
+        if line.starts_with("raystream ") {
+            entries.push(line.to_string());
+        } else if let Some(last) = entries.last_mut() {
+            last.push(' ');
+            last.push_str(line);
+        }
+    }
+    let prefix = format!("raystream {command} ");
+    let entry = entries.iter().find(|e| e.starts_with(&prefix)).unwrap_or_else(|| panic!("no {command} in README"));
+    entry.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// From `raystream COMMAND -h`: the usage, whitespace collapsed, and each option as (short, long, value name).
+fn help_of(command: &str) -> (String, Vec<(Option<String>, String, Option<String>)>) {
+    let out = raystream(&[command, "-h"]); // the short help: one line per option
+    assert!(out.status.success());
+    let help = String::from_utf8(out.stdout).unwrap();
+    let usage = help.split("Usage: ").nth(1).unwrap().split("\n\n").next().unwrap();
+    let usage = usage.split_whitespace().collect::<Vec<_>>().join(" ");
+    let mut options = Vec::new();
+    for line in help.lines().map(str::trim_start).filter(|l| l.starts_with('-')) {
+        let mut words = line.split_whitespace();
+        let first = words.next().unwrap();
+        let (short, long) = match first.strip_suffix(',') {
+            Some(short) => (Some(short.to_string()), words.next().unwrap().to_string()),
+            None => (None, first.to_string()),
+        };
+        let value = words.next().and_then(|w| w.strip_prefix('<')?.strip_suffix('>')).map(str::to_string);
+        if long != "--help" {
+            options.push((short, long, value));
+        }
+    }
+    (usage, options)
+}
+
+#[test]
+fn readme_synopsis_is_the_help_usage_and_names_every_option() {
+    for command in ["render", "trace", "accuracy", "bench"] {
+        let (usage, options) = help_of(command);
+        assert_eq!(readme_synopsis(command), usage, "README and `{command} --help` differ");
+        let tokens: Vec<&str> = usage
+            .split_whitespace()
+            .map(|t| t.trim_matches(|c| c == '[' || c == ']'))
+            .filter(|t| !t.is_empty())
+            .collect();
+        for (short, long, value) in &options {
+            let at = tokens
+                .iter()
+                .position(|t| t == long || Some(*t) == short.as_deref())
+                .unwrap_or_else(|| panic!("`{command} --help` has {long}, the synopsis does not: {usage}"));
+            if let Some(value) = value {
+                assert_eq!(tokens.get(at + 1), Some(&value.as_str()), "{command} {long}: value name in {usage}");
+            }
+        }
+        for flag in tokens.iter().filter(|t| t.starts_with('-')) {
+            assert!(
+                options.iter().any(|(s, l, _)| l == flag || s.as_deref() == Some(*flag)),
+                "the synopsis of {command} names {flag}, which --help does not have"
+            );
+        }
+    }
+}

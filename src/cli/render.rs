@@ -37,7 +37,7 @@ pub struct RenderArgs {
     #[arg(long, value_name = "WxH", default_value = "8x8", value_parser = parse_packet)]
     packet: PacketShape,
     /// How secondary rays are grouped into packets: ray-type, runs or single.
-    #[arg(long, default_value = "ray-type")]
+    #[arg(long, value_name = "ray-type|runs|single", default_value = "ray-type")]
     policy: Policy,
     /// Worker threads; 0 uses one per core. At most one per hardware thread: the work is CPU-bound, so more
     /// threads could not run at once and would only add scheduling. A larger number is lowered, with a warning.

@@ -32,7 +32,7 @@ pub struct TraceArgs {
     #[arg(long)]
     occluded: bool,
     /// Traversal kernel.
-    #[arg(long, value_enum, default_value_t = KernelArg::Single)]
+    #[arg(long, value_enum, value_name = "single|packet", default_value_t = KernelArg::Single)]
     kernel: KernelArg,
     /// Rays per packet for the packet kernel (consecutive rays of the file), 1 to 256.
     #[arg(long, value_name = "N", default_value_t = trace::DEFAULT_PACKET, value_parser = parse_packet)]
