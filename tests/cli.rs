@@ -508,8 +508,11 @@ fn readme_synopsis(command: &str) -> String {
     entry.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
-/// From `raystream COMMAND -h`: the usage, whitespace collapsed, and each option as (short, long, value name).
-fn help_of(command: &str) -> (String, Vec<(Option<String>, String, Option<String>)>) {
+/// An option as `-h` lists it: short name, long name, value name.
+type HelpOption = (Option<String>, String, Option<String>);
+
+/// From `raystream COMMAND -h`: the usage, whitespace collapsed, and each option.
+fn help_of(command: &str) -> (String, Vec<HelpOption>) {
     let out = raystream(&[command, "-h"]); // the short help: one line per option
     assert!(out.status.success());
     let help = String::from_utf8(out.stdout).unwrap();
