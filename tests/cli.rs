@@ -145,13 +145,16 @@ fn unwritable_output_is_a_clean_error() {
 fn output_paths_are_checked_before_loading() {
     let dir = temp_dir("outputs");
     let image = dir.join("out.png");
-    let (img, stats) = (image.to_str().unwrap(), "/no/such/dir/s.json");
-    let out = raystream(&["render", "-o", "/no/such/dir/out.png"]);
-    assert_fails_before_work(&out, FAILURE, "/no/such/dir/out.png: the folder /no/such/dir does not exist", &[]);
+    // A folder that does not exist (made under the test's own folder, so that nothing on the machine can create it).
+    let missing = dir.join("no").join("such").join("dir");
+    let m = missing.display();
+    let (img, stats) = (image.to_str().unwrap(), missing.join("s.json"));
+    let out = raystream(&["render", "-o", missing.join("out.png").to_str().unwrap()]);
+    assert_fails_before_work(&out, FAILURE, &format!("{m}/out.png: the folder {m} does not exist"), &[]);
     // The statistics file is checked before the render, so no image is written either, and the error names the
     // file asked for, not the temporary it is written through.
-    let out = raystream(&["render", "-o", img, "--stats", stats]);
-    assert_fails_before_work(&out, FAILURE, "/no/such/dir/s.json: the folder /no/such/dir does not exist", &[&image]);
+    let out = raystream(&["render", "-o", img, "--stats", stats.to_str().unwrap()]);
+    assert_fails_before_work(&out, FAILURE, &format!("{m}/s.json: the folder {m} does not exist"), &[&image]);
     let out = raystream(&["render", "-o", dir.to_str().unwrap()]);
     assert_fails_before_work(&out, FAILURE, "is a folder; give a file name", &[]);
     let bmp = dir.join("out.bmp");
@@ -170,8 +173,8 @@ fn output_paths_are_checked_before_loading() {
 
     let (obj, rays) = triangle_and_rays(&dir);
     let (obj, rays) = (obj.to_str().unwrap(), rays.to_str().unwrap());
-    let out = raystream(&["trace", obj, "--rays", rays, "--hits", "/no/dir/h.bin"]);
-    assert_fails_before_work(&out, FAILURE, "/no/dir/h.bin: the folder /no/dir does not exist", &[]);
+    let out = raystream(&["trace", obj, "--rays", rays, "--hits", missing.join("h.bin").to_str().unwrap()]);
+    assert_fails_before_work(&out, FAILURE, &format!("{m}/h.bin: the folder {m} does not exist"), &[]);
     let no_scene = dir.join("missing.obj");
     let hits = dir.join("h.bin");
     let out = raystream(&["trace", no_scene.to_str().unwrap(), "--rays", rays, "--hits", hits.to_str().unwrap()]);
@@ -213,6 +216,10 @@ fn trace_refuses_to_write_its_answers_over_its_inputs() {
     let out =
         raystream(&["trace", obj.to_str().unwrap(), "--rays", rays.to_str().unwrap(), "--hits", obj.to_str().unwrap()]);
     assert_fails_before_work(&out, FAILURE, "--hits and the scene name the same file", &[]);
+    let hits = dir.join("h.bin");
+    let out =
+        raystream(&["trace", obj.to_str().unwrap(), "--rays", obj.to_str().unwrap(), "--hits", hits.to_str().unwrap()]);
+    assert_fails_before_work(&out, FAILURE, "--rays and the scene name the same file", &[&hits]);
     assert!(std::fs::read_to_string(&obj).unwrap().starts_with("v 0 0 0"));
 }
 

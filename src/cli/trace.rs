@@ -76,6 +76,8 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     // The output first: a name that cannot be written, or that would overwrite an input, costs nothing to refuse.
     check_output_path(&args.hits)?;
     super::refuse_same_file("--hits", &args.hits, &[("--rays", &args.rays), ("the scene", &args.scene)])?;
+    // Harmless, but surely the arguments swapped by mistake: a mesh read as rays gives nonsense answers.
+    super::refuse_same_file("--rays", &args.rays, &[("the scene", &args.scene)])?;
     // A scene that is not there should not wait for the rays to be read.
     std::fs::metadata(&args.scene).map_err(|e| Error::io(&args.scene, e))?;
     let threads = super::resolve_threads(args.threads);
