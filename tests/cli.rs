@@ -340,7 +340,10 @@ fn trace_counts_invalid_rays_and_answers_them_as_misses() {
             let out = raystream(&args);
             assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
             let stdout = String::from_utf8_lossy(&out.stdout);
-            assert!(stdout.contains("10 from") && stdout.contains("8 invalid (answered as misses)"), "{stdout}");
+            assert!(
+                stdout.contains("read  10 rays from") && stdout.contains("8 invalid (answered as misses)"),
+                "{stdout}"
+            );
             let bytes = std::fs::read(&hits).unwrap();
             if occluded {
                 assert_eq!(bytes, [1, 0, 0, 0, 0, 0, 0, 0, 0, 1], "{kernel}");
@@ -369,7 +372,7 @@ fn trace_counts_invalid_rays_and_answers_them_as_misses() {
         hits.to_str().unwrap(),
     ]);
     assert!(
-        String::from_utf8_lossy(&out.stdout).contains("2 from")
+        String::from_utf8_lossy(&out.stdout).contains("read  2 rays from")
             && String::from_utf8_lossy(&out.stdout).contains("all valid")
     );
 }

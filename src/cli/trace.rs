@@ -89,7 +89,7 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     }
     let invalid = rays.iter().filter(|r| !trace::is_valid(r)).count();
     say!(
-        "rays   {} from {}{}",
+        "read  {} rays from {}{}",
         rays.len(),
         args.rays.display(),
         if invalid > 0 { format!(", {invalid} invalid (answered as misses)") } else { ", all valid".to_string() }
