@@ -72,7 +72,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let renderer = Renderer::new(&scene)?;
     let options = RenderOptions {
         packet: args.packet,
-        threads: args.threads,
+        threads: super::resolve_threads(args.threads),
         count_work: args.count || args.stats.is_some(),
         ..RenderOptions::default()
     };
@@ -113,7 +113,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         report.write(path)?;
     }
     if !args.quiet {
-        print_summary(&args, &scene, load_time, &renderer, &output);
+        print_summary(&args, &scene, load_time, &renderer, &output, options.threads);
     }
     Ok(())
 }
@@ -124,6 +124,7 @@ fn print_summary(
     load_time: std::time::Duration,
     renderer: &Renderer,
     output: &RenderOutput,
+    threads: usize,
 ) {
     let stats = &output.stats;
     let seconds = output.elapsed.as_secs_f64();
@@ -141,7 +142,7 @@ fn print_summary(
         "policy {}, packet {}, threads {}: load {:.3} s, BVH build {:.3} s, render {:.3} s",
         args.policy.name(),
         args.packet,
-        if args.threads == 0 { rayon::current_num_threads() } else { args.threads },
+        threads,
         load_time.as_secs_f64(),
         renderer.build_time().as_secs_f64(),
         seconds

@@ -66,8 +66,7 @@ fn run_inner(args: TraceArgs) -> Result<(), Error> {
         KernelArg::Single => Kernel::Single,
         KernelArg::Packet => Kernel::Packet,
     };
-    let threads =
-        if args.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { args.threads };
+    let threads = super::resolve_threads(args.threads);
 
     // Rays first: a bad ray file should not cost a scene load and build to discover.
     let rays = trace::read_rays(&args.rays)?;
