@@ -47,7 +47,13 @@ fn assert_fails_before_work(out: &Output, code: i32, needle: &str, outputs: &[&s
     }
 }
 
-/// `n` rays as a ray file: 8 little-endian f32 each.
+/// Runs `raystream trace SCENE --rays RAYS --hits HITS EXTRA...`.
+fn trace(scene: &std::path::Path, rays: &std::path::Path, hits: &std::path::Path, extra: &[&str]) -> Output {
+    let (scene, rays, hits) = (scene.to_str().unwrap(), rays.to_str().unwrap(), hits.to_str().unwrap());
+    raystream(&[&["trace", scene, "--rays", rays, "--hits", hits][..], extra].concat())
+}
+
+/// Rays as a ray file: 8 little-endian f32 each.
 fn ray_file(path: &std::path::Path, rays: &[[f32; 8]]) {
     let bytes: Vec<u8> = rays.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
     std::fs::write(path, bytes).unwrap();
@@ -172,12 +178,10 @@ fn output_paths_are_checked_before_loading() {
     assert_eq!(std::fs::read_to_string(&scene).unwrap(), raystream::scene::DEFAULT_SCENE_TOML);
 
     let (obj, rays) = triangle_and_rays(&dir);
-    let (obj, rays) = (obj.to_str().unwrap(), rays.to_str().unwrap());
-    let out = raystream(&["trace", obj, "--rays", rays, "--hits", missing.join("h.bin").to_str().unwrap()]);
+    let out = trace(&obj, &rays, &missing.join("h.bin"), &[]);
     assert_fails_before_work(&out, FAILURE, &format!("{m}/h.bin: the folder {m} does not exist"), &[]);
-    let no_scene = dir.join("missing.obj");
     let hits = dir.join("h.bin");
-    let out = raystream(&["trace", no_scene.to_str().unwrap(), "--rays", rays, "--hits", hits.to_str().unwrap()]);
+    let out = trace(&dir.join("missing.obj"), &rays, &hits, &[]);
     assert_fails_before_work(&out, FAILURE, "missing.obj: No such file", &[&hits]);
 }
 
@@ -192,33 +196,17 @@ fn trace_refuses_to_write_its_answers_over_its_inputs() {
     std::fs::create_dir_all(&sub).unwrap();
     let spellings = [rays.clone(), dir.join(".").join("rays.bin"), sub.join("..").join("rays.bin"), link.clone()];
     for hits in &spellings {
-        let out = raystream(&[
-            "trace",
-            obj.to_str().unwrap(),
-            "--rays",
-            rays.to_str().unwrap(),
-            "--hits",
-            hits.to_str().unwrap(),
-        ]);
+        let out = trace(&obj, &rays, hits, &[]);
         assert_fails_before_work(&out, FAILURE, "--hits and --rays name the same file", &[]);
         // The same through the link on the --rays side.
-        let out = raystream(&[
-            "trace",
-            obj.to_str().unwrap(),
-            "--rays",
-            link.to_str().unwrap(),
-            "--hits",
-            hits.to_str().unwrap(),
-        ]);
+        let out = trace(&obj, &link, hits, &[]);
         assert_fails_before_work(&out, FAILURE, "--hits and --rays name the same file", &[]);
     }
     assert_eq!(std::fs::read(&rays).unwrap(), original, "the ray file was changed");
-    let out =
-        raystream(&["trace", obj.to_str().unwrap(), "--rays", rays.to_str().unwrap(), "--hits", obj.to_str().unwrap()]);
+    let out = trace(&obj, &rays, &obj, &[]);
     assert_fails_before_work(&out, FAILURE, "--hits and the scene name the same file", &[]);
     let hits = dir.join("h.bin");
-    let out =
-        raystream(&["trace", obj.to_str().unwrap(), "--rays", obj.to_str().unwrap(), "--hits", hits.to_str().unwrap()]);
+    let out = trace(&obj, &obj, &hits, &[]);
     assert_fails_before_work(&out, FAILURE, "--rays and the scene name the same file", &[&hits]);
     assert!(std::fs::read_to_string(&obj).unwrap().starts_with("v 0 0 0"));
 }
@@ -228,8 +216,7 @@ fn trace_packet_and_repeat_are_checked_at_argument_parsing() {
     let dir = temp_dir("trace-args");
     let (obj, rays) = triangle_and_rays(&dir);
     let hits = dir.join("h.bin");
-    let base = ["trace", obj.to_str().unwrap(), "--rays", rays.to_str().unwrap(), "--hits", hits.to_str().unwrap()];
-    let run = |extra: &[&str]| raystream(&[&base[..], extra].concat());
+    let run = |extra: &[&str]| trace(&obj, &rays, &hits, extra);
     for (packet, needle) in [
         ("0", "invalid value '0' for '--packet <N>': must be 1..=256"),
         ("257", "invalid value '257' for '--packet <N>': must be 1..=256"),
@@ -249,7 +236,7 @@ fn trace_packet_and_repeat_are_checked_at_argument_parsing() {
     // An empty ray file is refused before the scene is loaded.
     let empty = dir.join("empty.bin");
     std::fs::write(&empty, b"").unwrap();
-    let out = raystream(&["trace", obj.to_str().unwrap(), "--rays", empty.to_str().unwrap(), "--hits", "h2.bin"]);
+    let out = trace(&obj, &empty, &dir.join("h2.bin"), &[]);
     assert_fails_before_work(&out, FAILURE, "empty.bin: holds no rays", &[]);
 }
 
@@ -332,12 +319,11 @@ fn trace_counts_invalid_rays_and_answers_them_as_misses() {
     let hits = dir.join("hits.bin");
     for kernel in ["single", "packet"] {
         for occluded in [false, true] {
-            let mut args = vec!["trace", obj.to_str().unwrap(), "--rays", rays.to_str().unwrap()];
-            args.extend(["--hits", hits.to_str().unwrap(), "--kernel", kernel, "--packet", "4"]);
+            let mut args = vec!["--kernel", kernel, "--packet", "4"];
             if occluded {
                 args.push("--occluded");
             }
-            let out = raystream(&args);
+            let out = trace(&obj, &rays, &hits, &args);
             assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
             let stdout = String::from_utf8_lossy(&out.stdout);
             assert!(
@@ -363,14 +349,7 @@ fn trace_counts_invalid_rays_and_answers_them_as_misses() {
     }
     // All valid: said so.
     let (obj, rays) = triangle_and_rays(&dir);
-    let out = raystream(&[
-        "trace",
-        obj.to_str().unwrap(),
-        "--rays",
-        rays.to_str().unwrap(),
-        "--hits",
-        hits.to_str().unwrap(),
-    ]);
+    let out = trace(&obj, &rays, &hits, &[]);
     assert!(
         String::from_utf8_lossy(&out.stdout).contains("read  2 rays from")
             && String::from_utf8_lossy(&out.stdout).contains("all valid")
@@ -425,16 +404,7 @@ fn threads_are_capped_with_a_warning_and_recorded_as_used() {
 
     let (obj, rays) = triangle_and_rays(&dir);
     let hits = dir.join("h.bin");
-    let out = raystream(&[
-        "trace",
-        obj.to_str().unwrap(),
-        "--rays",
-        rays.to_str().unwrap(),
-        "--hits",
-        hits.to_str().unwrap(),
-        "--threads",
-        "10000",
-    ]);
+    let out = trace(&obj, &rays, &hits, &["--threads", "10000"]);
     assert!(out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains(&format!("using {cap}")));
     assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("{cap} threads: ")));
