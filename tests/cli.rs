@@ -395,7 +395,8 @@ fn threads_are_capped_with_a_warning_and_recorded_as_used() {
         format!("warning: --threads 10000 is more than the {cap} hardware threads of this machine; using {cap}")
     );
     assert_eq!(used, cap);
-    assert!(stdout.contains(&format!(", {cap} threads: ")), "{stdout}");
+    let on_cap = if cap == 1 { "1 thread".to_string() } else { format!("{cap} threads") };
+    assert!(stdout.contains(&format!(", {on_cap}: ")), "{stdout}");
     // 0 asks for one per core; the file records how many that was.
     let (stderr, _, used) = render("0");
     assert_eq!((stderr.as_str(), used), ("", cap));
@@ -407,7 +408,7 @@ fn threads_are_capped_with_a_warning_and_recorded_as_used() {
     let out = trace(&obj, &rays, &hits, &["--threads", "10000"]);
     assert!(out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains(&format!("using {cap}")));
-    assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("{cap} threads: ")));
+    assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("{on_cap}: ")));
 }
 
 #[test]

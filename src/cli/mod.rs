@@ -81,6 +81,11 @@ pub(crate) fn refuse_same_file(what: &str, output: &Path, others: &[(&str, &Path
     Ok(())
 }
 
+/// `1 thread`, `2 threads`: for the summaries.
+pub(crate) fn threads_label(n: usize) -> String {
+    format!("{n} thread{}", if n == 1 { "" } else { "s" })
+}
+
 /// The most worker threads any subcommand starts: the machine's available parallelism (hardware threads, or
 /// fewer where a CPU quota or affinity mask says so).
 ///

@@ -112,7 +112,12 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         );
     }
 
-    let renderer = Renderer::new(&scene)?;
+    // The BVH build runs on the same number of threads as the render, so `--threads 1` means one thread throughout.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| anyhow::anyhow!("cannot start {threads} worker threads: {e}"))?;
+    let renderer = pool.install(|| Renderer::new(&scene))?;
     if !args.quiet {
         let s = renderer.bvh().stats();
         let left_out =
@@ -188,10 +193,10 @@ fn print_summary(args: &RenderArgs, options: &RenderOptions, output: &RenderOutp
     let seconds = output.elapsed.as_secs_f64();
     let total = stats.total_rays();
     say!(
-        "render {seconds:>8.3} s  policy {}, packet {}, {} threads: {total} rays, {:.2} Mrays/s, {}",
+        "render {seconds:>8.3} s  policy {}, packet {}, {}: {total} rays, {:.2} Mrays/s, {}",
         args.policy.name(),
         options.packet,
-        options.threads,
+        super::threads_label(options.threads),
         total as f64 / seconds.max(1e-9) / 1e6,
         depths_reached(stats.max_depth_reached())
     );

@@ -81,6 +81,7 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     // A scene that is not there should not wait for the rays to be read.
     std::fs::metadata(&args.scene).map_err(|e| Error::io(&args.scene, e))?;
     let threads = super::resolve_threads(args.threads);
+    let on_threads = super::threads_label(threads);
 
     // Rays next: a bad ray file should not cost a scene load and build to discover.
     let rays = trace::read_rays(&args.rays)?;
@@ -104,7 +105,7 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     let bvh = pool.install(|| Bvh::build(&tris));
     let s = bvh.stats();
     say!(
-        "build {:>9.3} s  {} nodes, {} leaves, depth {}, {} degenerate triangles left out ({threads} threads)",
+        "build {:>9.3} s  {} nodes, {} leaves, depth {}, {} degenerate triangles left out ({on_threads})",
         s.build_time.as_secs_f64(),
         s.nodes,
         s.leaves,
@@ -129,7 +130,7 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
         Kernel::Packet => format!("packet {}", args.packet),
     };
     say!(
-        "trace {:>9.3} s  {} rays, {what}, {kernel_name}, {threads} threads{}: {:.2} Mrays/s",
+        "trace {:>9.3} s  {} rays, {what}, {kernel_name}, {on_threads}{}: {:.2} Mrays/s",
         fastest.as_secs_f64(),
         rays.len(),
         if args.repeat > 1 { format!(", fastest of {}", args.repeat) } else { String::new() },
