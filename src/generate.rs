@@ -36,9 +36,10 @@ impl PacketShape {
         ok.then_some(PacketShape { width, height })
     }
 
-    /// Rays per full packet.
+    /// Rays per full packet. Computed without overflow, so a shape built field by field (bypassing
+    /// [`PacketShape::new`]) is too large for the render's checks rather than wrapping to a small number.
     pub fn rays(self) -> usize {
-        (self.width * self.height) as usize
+        usize::try_from(u64::from(self.width) * u64::from(self.height)).unwrap_or(usize::MAX)
     }
 }
 
@@ -174,5 +175,6 @@ mod tests {
         bad("4294967296x1", "'4294967296x1' is not WxH with whole numbers W and H");
         assert_eq!(PacketShape::new(65536, 65536), None);
         assert_eq!(PacketShape::new(u32::MAX, 2), None);
+        assert_eq!(PacketShape { width: 65536, height: 65536 }.rays(), 1 << 32);
     }
 }
