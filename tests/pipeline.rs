@@ -10,12 +10,20 @@ use glam::Vec3;
 use raystream::generate::PacketShape;
 use raystream::policy::{AssemblyPolicy, Policy};
 use raystream::queue::QueueSet;
-use raystream::render::{RenderOptions, Renderer};
+use raystream::render::{RenderOptions, RenderOutput, Renderer};
 use raystream::shade::fresnel_dielectric;
 use raystream::stream::{Packet, RayStream, RayType};
 
 fn options(packet: u32, threads: usize) -> RenderOptions {
     RenderOptions { packet: PacketShape::new(packet, packet).unwrap(), threads, ..RenderOptions::default() }
+}
+
+/// Renders with `policy` and `opts` and checks the image is `reference`'s bit for bit, from the same rays.
+fn assert_same_render(renderer: &Renderer, reference: &RenderOutput, policy: Policy, opts: &RenderOptions) {
+    let out = renderer.render(&policy, opts).unwrap();
+    let same = out.image.rgb.iter().zip(&reference.image.rgb).all(|(a, b)| a.to_bits() == b.to_bits());
+    assert!(same, "image differs: {policy:?}, {opts:?}");
+    assert_eq!(out.stats.total_rays(), reference.stats.total_rays(), "{policy:?}, {opts:?}");
 }
 
 #[test]
@@ -28,10 +36,7 @@ fn image_is_identical_across_policies_packet_sizes_and_threads() {
     for policy in Policy::ALL {
         for packet in [1, 2, 4, 8, 16] {
             for threads in [1, 2] {
-                let out = renderer.render(&policy, &options(packet, threads)).unwrap();
-                let same = out.image.rgb.iter().zip(&reference.image.rgb).all(|(a, b)| a.to_bits() == b.to_bits());
-                assert!(same, "image differs: policy {policy:?}, packet {packet}, threads {threads}");
-                assert_eq!(out.stats.total_rays(), reference.stats.total_rays());
+                assert_same_render(&renderer, &reference, policy, &options(packet, threads));
             }
         }
     }
@@ -52,10 +57,7 @@ fn image_is_identical_across_tile_sizes_and_queue_capacities() {
                     continue;
                 }
                 let opts = RenderOptions { tile_size, queue_capacity, ..options(packet as u32, threads) };
-                let out = renderer.render(&policy, &opts).unwrap();
-                let same = out.image.rgb.iter().zip(&reference.image.rgb).all(|(a, b)| a.to_bits() == b.to_bits());
-                assert!(same, "image differs: tile {tile_size}, queue {queue_capacity}, {policy:?}, packet {packet}");
-                assert_eq!(out.stats.total_rays(), reference.stats.total_rays());
+                assert_same_render(&renderer, &reference, policy, &opts);
             }
         }
     }
@@ -259,11 +261,7 @@ fn shipped_scenes_are_identical_across_policies_packet_sizes_and_threads() {
         for policy in Policy::ALL {
             for packet in [1, 2, 4, 8, 16] {
                 for threads in [1, 2] {
-                    let out = renderer.render(&policy, &options(packet, threads)).unwrap();
-                    assert!(
-                        out.image.rgb.iter().zip(&reference.image.rgb).all(|(a, b)| a.to_bits() == b.to_bits()),
-                        "image differs: policy {policy:?}, packet {packet}, threads {threads}"
-                    );
+                    assert_same_render(&renderer, &reference, policy, &options(packet, threads));
                 }
             }
         }
