@@ -30,9 +30,9 @@ impl Tri {
 /// roundings a slab entry and a hit distance carry. (It was 256 ulps; at 5,000 units that kept every box within
 /// 0.08 units behind a hit, the whole depth of a small object.)
 const CULL_REL: f32 = 1.0 / 1_048_576.0;
-/// Spatial widening of boxes and of the culling interval, as a fraction of the magnitudes the triangle test's
-/// ray-space coordinates are rounded at (see [`RayPre::new`]): 64 ulps, about four times the test's worst-case
-/// error.
+/// Spatial widening of boxes and of the culling interval, as a fraction of the larger magnitude the triangle
+/// test's ray-space coordinates are rounded at (see [`RayPre::new`]): 64 ulps, at least three times the test's
+/// worst-case error (about 10 ulps of the sum of the two magnitudes).
 const SLACK_REL: f32 = 1.0 / 262144.0;
 
 /// Per-ray data precomputed once per traversal: reciprocal direction and slab origins for the box test, the
@@ -112,10 +112,11 @@ impl RayPre {
     /// own rounding) makes culling conservative with respect to the rounded triangle test. It costs nothing per
     /// box: the enlargement is folded into the two slab origins.
     ///
-    /// `D` is what the ray-space coordinates `x = (v - o)[kx] - sx (v - o)[kz]` (and `y`) are rounded at:
-    /// `scale + max(|o[kx]|, |o[ky]|)` for the first term, `max(|sx|, |sy|) (scale + |o[kz]|)` for the sheared
-    /// one. Along an axis the shear is zero and a telephoto camera's is tiny, so a camera far from a small object
-    /// does not see every box swollen by ULPs of its own distance (the sheared term is what grows with it).
+    /// `D` is the larger of the magnitudes the ray-space coordinates `x = (v - o)[kx] - sx (v - o)[kz]` (and `y`)
+    /// are rounded at: `scale + max(|o[kx]|, |o[ky]|)` for the first term, `max(|sx|, |sy|) (scale + |o[kz]|)` for
+    /// the sheared one. Along an axis the shear is zero and a telephoto camera's is tiny, so a camera far from a
+    /// small object does not see every box swollen by ULPs of its own distance (the sheared term is what grows
+    /// with it). `D` never exceeds `scale + max |o|`, what the slack was sized by before.
     #[inline(always)]
     pub(crate) fn new<B: BoxRule>(ray: &Ray, scale: f32) -> RayPre {
         let org = ray.origin.to_array();
@@ -140,7 +141,9 @@ impl RayPre {
         let (sx, sy) = (dir[kx] * sz, dir[ky] * sz);
         let across = scale + org[kx].abs().max(org[ky].abs());
         let along = (scale + org[kz].abs()) * sx.abs().max(sy.abs());
-        let spatial = if B::PLAIN { 0.0 } else { (across + along) * SLACK_REL };
+        // A plain comparison (one `maxss`); a NaN origin makes the slack NaN either way, and NaN rays hit nothing.
+        let larger = if across > along { across } else { along };
+        let spatial = if B::PLAIN { 0.0 } else { larger * SLACK_REL };
         let cull_rel = if B::PLAIN { 0.0 } else { CULL_REL };
         let slack = spatial * sz.abs();
         // Entering a slab through a plane moved outward by `spatial` is measuring from an origin moved inward.
@@ -349,12 +352,15 @@ impl TriTest for Watertight {
         let max_e = u.abs().max(v.abs()).max(w.abs());
         // Exactly the four-lane version's `t > bound || in_front`, which is false when a side is NaN.
         let bound = t_error_bound(max_x, max_y, max_z, max_e, det);
-        let dz = z_error_bound(max_z);
-        let in_front = az > dz && bz > dz && cz > dz;
-        if !(t > bound || in_front) {
-            return None;
-        }
-        let t = refine_t(r, tri, t, az.min(bz).min(cz) - dz, az.max(bz).max(cz) + dz);
+        let t = if t > bound {
+            refine_t(r, tri, t)
+        } else {
+            let dz = z_error_bound(max_z);
+            if !(az > dz && bz > dz && cz > dz) {
+                return None;
+            }
+            within_corners(refine_t(r, tri, t), t, [az, bz, cz], dz)
+        };
         if t >= r.tnear && t <= r.tfar {
             Some(t)
         } else {
@@ -406,12 +412,8 @@ fn z_error_bound(max_z: f32) -> f32 {
 /// on the conference room's 2.6 m floor); this runs only for accepted candidates, so it costs little, and every
 /// kernel calls it on the same inputs, so answers stay identical across kernels.
 ///
-/// The plane distance is kept only within `[lo, hi]`, the corners' distances along the ray widened by their
-/// error. A ray accepted by a rounding decision although it passes just outside an edge, nearly parallel to the
-/// plane, meets the plane far from the triangle; there the single-precision `t`, a weighted mean of the corners'
-/// distances, is the better answer.
 #[inline(always)]
-fn refine_t(r: &RayPre, tri: &Tri, t: f32, lo: f32, hi: f32) -> f32 {
+fn refine_t(r: &RayPre, tri: &Tri, t: f32) -> f32 {
     let v = |k: usize| tri.v[k].map(f64::from);
     let (a, b, c) = (v(0), v(1), v(2));
     let (o, d) = (r.org.map(f64::from), r.dir.map(f64::from));
@@ -424,7 +426,17 @@ fn refine_t(r: &RayPre, tri: &Tri, t: f32, lo: f32, hi: f32) -> f32 {
     }
     let num = (a[0] - o[0]) * n[0] + (a[1] - o[1]) * n[1] + (a[2] - o[2]) * n[2];
     // Adding +0.0 turns a -0.0 into +0.0, so equal distances are equal bits.
-    let refined = (num / denom) as f32 + 0.0;
+    (num / denom) as f32 + 0.0
+}
+
+/// For a hit accepted only because the triangle lies wholly in front of the origin ([`z_error_bound`]): the
+/// refined distance `refined` if it lies within the corners' distances along the ray, `z`, widened by their error
+/// `dz`, else the single-precision `t`. Such a hit has passed no bound on its edge functions' error, and a ray
+/// accepted by a rounding decision although it passes just outside an edge, nearly parallel to the plane, meets
+/// the plane far from the triangle; there `t`, a weighted mean of the corners' distances, is the better answer.
+#[inline(always)]
+fn within_corners(refined: f32, t: f32, z: [f32; 3], dz: f32) -> f32 {
+    let (lo, hi) = (z[0].min(z[1]).min(z[2]) - dz, z[0].max(z[1]).max(z[2]) + dz);
     if refined >= lo && refined <= hi {
         refined
     } else {
@@ -483,16 +495,23 @@ impl Watertight {
         let bound = t_error_bound4(max_x, max_y, max_z, max_e, det);
         let dz = Vec4::splat(gamma(3.0)) * max_z;
         let in_front = az.cmpgt(dz) & bz.cmpgt(dz) & cz.cmpgt(dz);
+        let by_bound = t.cmpgt(bound);
         let accept: BVec4A = !(neg & pos)
-            & (t.cmpgt(bound) | in_front)
+            & (by_bound | in_front)
             & det.cmpne(zero)
             & !(ts.cmplt(l.tnear * adet) | ts.cmpgt(l.tfar * adet));
         let mut mask = accept.bitmask() & !redo;
+        let front_only = mask & !by_bound.bitmask();
         let mut t = t.to_array();
-        let (lo, hi) = ((az.min(bz).min(cz) - dz).to_array(), (az.max(bz).max(cz) + dz).to_array());
         for (i, r) in rays.iter().enumerate().take(4) {
             if mask & (1 << i) != 0 {
-                t[i] = refine_t(r, tri, t[i], lo[i], hi[i]);
+                let refined = refine_t(r, tri, t[i]);
+                t[i] = if front_only & (1 << i) == 0 {
+                    refined
+                } else {
+                    let z = [az, bz, cz].map(|v| v.to_array()[i]);
+                    within_corners(refined, t[i], z, dz.to_array()[i])
+                };
                 if !(t[i] >= r.tnear && t[i] <= r.tfar) {
                     mask &= !(1 << i);
                 }
