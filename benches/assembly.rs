@@ -12,25 +12,11 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use glam::Vec3;
 use raystream::bvh::{Bvh, TriangleTest};
 use raystream::policy::{AssemblyPolicy, Policy};
+use raystream::rng::Pcg32;
 use raystream::stats::BounceStats;
 use raystream::stream::{HitStream, MediumStack, RayRecord, RayStream, RayType};
 use std::hint::black_box;
 use std::path::Path;
-
-/// xorshift64*, deterministic.
-struct Rng(u64);
-
-impl Rng {
-    fn f(&mut self) -> f32 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545F4914F6CDD1D) >> 40) as f32 / (1u64 << 24) as f32
-    }
-    fn dir(&mut self) -> Vec3 {
-        Vec3::new(self.f() - 0.5, self.f() - 0.5, self.f() - 0.5).normalize_or(Vec3::Y)
-    }
-}
 
 const BATCH: usize = 1024;
 
@@ -38,15 +24,15 @@ fn batch(scene: &raystream::scene::Scene) -> Vec<RayRecord> {
     let (lo, hi) =
         scene.geometry.triangles().iter().flatten().fold((Vec3::MAX, Vec3::MIN), |(a, b), &p| (a.min(p), b.max(p)));
     let (center, extent) = ((lo + hi) * 0.5, (hi - lo) * 0.25);
-    let mut rng = Rng(0x9E3779B97F4A7C15);
+    let mut rng = Pcg32::new(1);
     let mut records = Vec::with_capacity(BATCH);
     for run in 0..BATCH / 8 {
-        let base = rng.dir();
-        let origin = center + extent * (rng.dir() * rng.f());
+        let base = rng.direction();
+        let origin = center + extent * (rng.direction() * rng.next_f32());
         for _ in 0..8 {
             records.push(RayRecord {
-                origin: origin + extent * 0.02 * rng.dir(),
-                direction: (base + 0.05 * rng.dir()).normalize_or(base),
+                origin: origin + extent * 0.02 * rng.direction(),
+                direction: (base + 0.05 * rng.direction()).normalize_or(base),
                 tnear: 0.0,
                 tfar: f32::INFINITY,
                 weight: Vec3::ONE,

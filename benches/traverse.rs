@@ -5,31 +5,17 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use glam::Vec3;
 use raystream::bvh::Bvh;
 use raystream::ray::{Ray, RaySoa};
+use raystream::rng::Pcg32;
 use std::hint::black_box;
 use std::path::Path;
 
-/// xorshift64*, deterministic.
-struct Rng(u64);
-
-impl Rng {
-    fn f(&mut self) -> f32 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545F4914F6CDD1D) >> 40) as f32 / (1u64 << 24) as f32
-    }
-    fn vec(&mut self, s: f32) -> Vec3 {
-        Vec3::new(self.f() - 0.5, self.f() - 0.5, self.f() - 0.5) * 2.0 * s
-    }
-}
-
 /// A sphere-ish blob of small triangles: 100k of them.
 fn generated() -> Vec<[Vec3; 3]> {
-    let mut rng = Rng(0x9E3779B97F4A7C15);
+    let mut rng = Pcg32::new(1);
     (0..100_000)
         .map(|_| {
-            let c = rng.vec(1.0).normalize_or_zero() * (0.5 + rng.f() * 0.5);
-            [c + rng.vec(0.01), c + rng.vec(0.01), c + rng.vec(0.01)]
+            let c = rng.direction() * (0.5 + rng.next_f32() * 0.5);
+            [c + rng.vec3(-0.01, 0.01), c + rng.vec3(-0.01, 0.01), c + rng.vec3(-0.01, 0.01)]
         })
         .collect()
 }
@@ -69,11 +55,11 @@ fn camera(eye: Vec3, at: Vec3, w: usize, h: usize, fov_deg: f32) -> Vec<Ray> {
 }
 
 fn random_rays(n: usize, centre: Vec3, extent: f32) -> Vec<Ray> {
-    let mut rng = Rng(12345);
+    let mut rng = Pcg32::new(2);
     (0..n)
         .map(|_| Ray {
-            origin: centre + rng.vec(extent),
-            direction: rng.vec(1.0).normalize_or(Vec3::X),
+            origin: centre + rng.vec3(-extent, extent),
+            direction: rng.direction(),
             tnear: 0.0,
             tfar: f32::INFINITY,
         })

@@ -15,20 +15,9 @@
 use glam::Vec3;
 use raystream::bvh::Bvh;
 use raystream::ray::{Hit, Ray};
+use raystream::rng::Pcg32;
 use raystream::trace::{trace_closest, Kernel};
 use std::time::Instant;
-
-/// xorshift64*, deterministic.
-struct Rng(u64);
-
-impl Rng {
-    fn f(&mut self) -> f32 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545F4914F6CDD1D) >> 40) as f32 / (1u64 << 24) as f32
-    }
-}
 
 /// Camera rays through pixel centres in 4x4 pixel tiles, as the Embree harness orders them; the renderer's own
 /// camera model, so these are the rays `raystream render` would trace.
@@ -49,8 +38,8 @@ fn camera_rays(cam: &raystream::scene::Camera, w: usize, h: usize) -> Vec<Ray> {
 }
 
 fn random_rays(lo: Vec3, hi: Vec3, n: usize) -> Vec<Ray> {
-    let mut rng = Rng(0x9E3779B97F4A7C15);
-    let mut p = || lo + (hi - lo) * Vec3::new(rng.f(), rng.f(), rng.f());
+    let mut rng = Pcg32::new(1);
+    let mut p = || lo + (hi - lo) * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
     (0..n)
         .map(|_| {
             let (a, b) = (p(), p());

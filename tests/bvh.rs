@@ -5,54 +5,16 @@ use raystream::bvh::{
     brute_force_intersect, brute_force_occluded, is_degenerate, Bvh, TraversalCounters, TriangleTest,
 };
 use raystream::ray::{Hit, Ray, RaySoa, MAX_PACKET};
+use raystream::rng::Pcg32;
 use std::path::Path;
 
-/// PCG32 (O'Neill), so the tests need no rand crate and are the same on every run.
-struct Pcg(u64);
-
-impl Pcg {
-    fn new(seed: u64) -> Pcg {
-        let mut p = Pcg(seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407));
-        p.next();
-        p
-    }
-    fn next(&mut self) -> u32 {
-        let old = self.0;
-        self.0 = old.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        let x = (((old >> 18) ^ old) >> 27) as u32;
-        x.rotate_right((old >> 59) as u32)
-    }
-    /// Uniform in [0, 1).
-    fn f(&mut self) -> f32 {
-        (self.next() >> 8) as f32 / (1u32 << 24) as f32
-    }
-    fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.f()
-    }
-    fn vec(&mut self, lo: f32, hi: f32) -> Vec3 {
-        Vec3::new(self.range(lo, hi), self.range(lo, hi), self.range(lo, hi))
-    }
-    fn dir(&mut self) -> Vec3 {
-        loop {
-            let v = self.vec(-1.0, 1.0);
-            let l = v.length_squared();
-            if l > 1e-4 && l <= 1.0 {
-                return v / l.sqrt();
-            }
-        }
-    }
-    fn below(&mut self, n: u32) -> u32 {
-        self.next() % n
-    }
-}
-
 /// Triangles scattered in [-1, 1]^3, sizes from slivers to large, a share of them degenerate when asked.
-fn soup(rng: &mut Pcg, n: usize, degenerate: bool) -> Vec<[Vec3; 3]> {
+fn soup(rng: &mut Pcg32, n: usize, degenerate: bool) -> Vec<[Vec3; 3]> {
     (0..n)
         .map(|i| {
-            let c = rng.vec(-1.0, 1.0);
+            let c = rng.vec3(-1.0, 1.0);
             let size = 0.02 * 10f32.powf(rng.range(-1.0, 1.5));
-            let mut t = [c + rng.dir() * size, c + rng.dir() * size, c + rng.dir() * size];
+            let mut t = [c + rng.direction() * size, c + rng.direction() * size, c + rng.direction() * size];
             if degenerate && i % 7 == 3 {
                 match rng.below(4) {
                     0 => t[2] = t[0],
@@ -89,16 +51,16 @@ fn grid_boxes() -> Vec<[Vec3; 3]> {
     tris
 }
 
-fn random_rays(rng: &mut Pcg, n: usize, scale: f32) -> Vec<Ray> {
+fn random_rays(rng: &mut Pcg32, n: usize, scale: f32) -> Vec<Ray> {
     (0..n)
         .map(|i| {
             let (origin, direction) = if i % 2 == 0 {
                 // From inside the soup's box, any direction.
-                (rng.vec(-scale, scale), rng.dir() * rng.range(0.5, 2.0))
+                (rng.vec3(-scale, scale), rng.direction() * rng.range(0.5, 2.0))
             } else {
                 // From outside, aimed at a point inside.
-                let o = rng.dir() * 3.0 * scale;
-                (o, rng.vec(-scale, scale) - o)
+                let o = rng.direction() * 3.0 * scale;
+                (o, rng.vec3(-scale, scale) - o)
             };
             let (tnear, tfar) = match i % 5 {
                 0 => (0.0, f32::INFINITY),
@@ -113,9 +75,9 @@ fn random_rays(rng: &mut Pcg, n: usize, scale: f32) -> Vec<Ray> {
 }
 
 /// Rays from one eye through a grid on an image plane: what a 16x16 tile of a camera makes.
-fn camera_rays(rng: &mut Pcg, n: usize, eye: Vec3, mixed_signs: bool) -> Vec<Ray> {
+fn camera_rays(rng: &mut Pcg32, n: usize, eye: Vec3, mixed_signs: bool) -> Vec<Ray> {
     let side = (n as f32).sqrt().ceil() as usize;
-    let centre = if mixed_signs { Vec3::ZERO } else { rng.vec(-0.5, 0.5) };
+    let centre = if mixed_signs { Vec3::ZERO } else { rng.vec3(-0.5, 0.5) };
     let fwd = (centre - eye).normalize();
     let right = fwd.cross(Vec3::Y).normalize();
     let up = right.cross(fwd);
@@ -179,7 +141,7 @@ fn check_packets(bvh: &Bvh, rays: &[Ray], test: TriangleTest) {
 
 #[test]
 fn soups_agree_with_brute_force() {
-    let mut rng = Pcg::new(1);
+    let mut rng = Pcg32::new(1);
     for (n, degenerate) in [(1, false), (2, false), (7, true), (50, false), (300, true), (3000, true)] {
         let tris = soup(&mut rng, n, degenerate);
         let bvh = Bvh::build(&tris);
@@ -200,12 +162,12 @@ fn soups_agree_with_brute_force() {
 
 #[test]
 fn packets_agree_with_single_rays() {
-    let mut rng = Pcg::new(2);
+    let mut rng = Pcg32::new(2);
     let tris = soup(&mut rng, 4000, true);
     let bvh = Bvh::build(&tris);
     let mut rays = Vec::new();
     for k in 0..4 {
-        let eye = rng.dir() * 3.0;
+        let eye = rng.direction() * 3.0;
         rays.extend(camera_rays(&mut rng, 256, eye, k % 2 == 1));
     }
     rays.extend(random_rays(&mut rng, 1024, 1.0));
@@ -285,11 +247,11 @@ fn watertight_on_a_closed_mesh() {
         }
     }
     let bvh = Bvh::build(&tris);
-    let mut rng = Pcg::new(3);
+    let mut rng = Pcg32::new(3);
     let mut rays = Vec::new();
     for k in 0..20_000 {
-        let origin = rng.vec(-0.3, 0.3);
-        let target = if k % 4 == 0 { verts[rng.below(verts.len() as u32) as usize] } else { rng.dir() };
+        let origin = rng.vec3(-0.3, 0.3);
+        let target = if k % 4 == 0 { verts[rng.below(verts.len() as u32) as usize] } else { rng.direction() };
         rays.push(Ray { origin, direction: target - origin, tnear: 0.0, tfar: f32::INFINITY });
     }
     for r in &rays {
@@ -301,7 +263,7 @@ fn watertight_on_a_closed_mesh() {
 
 #[test]
 fn nan_and_degenerate_rays_do_not_panic() {
-    let mut rng = Pcg::new(4);
+    let mut rng = Pcg32::new(4);
     let tris = soup(&mut rng, 500, true);
     let bvh = Bvh::build(&tris);
     let nan = f32::NAN;
@@ -356,7 +318,7 @@ fn empty_and_all_degenerate_scenes_hit_nothing() {
 
 #[test]
 fn packets_longer_than_max_are_split() {
-    let mut rng = Pcg::new(5);
+    let mut rng = Pcg32::new(5);
     let tris = soup(&mut rng, 1000, false);
     let bvh = Bvh::build(&tris);
     let rays = random_rays(&mut rng, MAX_PACKET * 2 + 17, 1.0);
@@ -371,7 +333,7 @@ fn packets_longer_than_max_are_split() {
 
 #[test]
 fn build_is_deterministic_across_thread_counts() {
-    let mut rng = Pcg::new(6);
+    let mut rng = Pcg32::new(6);
     // Large enough for the parallel paths (subtrees and top-level reductions).
     let tris = soup(&mut rng, 150_000, true);
     let build =
@@ -403,13 +365,13 @@ fn many_coincident_triangles_stay_within_the_depth_limit() {
     // All 1000 copies tie at the same t: the lowest index wins.
     assert_eq!(h.prim, 0);
     assert!(same(h, brute_force_intersect(&tris, &ray, TriangleTest::Watertight)));
-    let mut rng = Pcg::new(7);
+    let mut rng = Pcg32::new(7);
     check_brute_force(&tris, &bvh, &random_rays(&mut rng, 300, 1.0), TriangleTest::Watertight);
 }
 
 #[test]
 fn counted_kernels_give_the_same_answers() {
-    let mut rng = Pcg::new(8);
+    let mut rng = Pcg32::new(8);
     let tris = soup(&mut rng, 2000, false);
     let bvh = Bvh::build(&tris);
     let rays = camera_rays(&mut rng, 64, Vec3::new(0.0, 0.0, -3.0), false);
@@ -457,11 +419,11 @@ fn bunny_agrees_with_brute_force() {
     let bvh = Bvh::build(&tris);
     let (lo, hi) = tris.iter().flatten().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(l, h), v| (l.min(*v), h.max(*v)));
     let (c, r) = ((lo + hi) * 0.5, (hi - lo).max_element());
-    let mut rng = Pcg::new(9);
+    let mut rng = Pcg32::new(9);
     // Camera-like rays aimed at the bunny from around it, and random ones from inside its box.
     let mut rays = Vec::new();
     for _ in 0..16 {
-        let eye = c + rng.dir() * 2.0 * r;
+        let eye = c + rng.direction() * 2.0 * r;
         let fwd = (c - eye).normalize();
         let right = fwd.cross(Vec3::Y).normalize();
         let up = right.cross(fwd);
@@ -476,7 +438,12 @@ fn bunny_agrees_with_brute_force() {
         }
     }
     for _ in 0..1024 {
-        rays.push(Ray { origin: c + rng.vec(-0.5, 0.5) * r, direction: rng.dir(), tnear: 0.0, tfar: f32::INFINITY });
+        rays.push(Ray {
+            origin: c + rng.vec3(-0.5, 0.5) * r,
+            direction: rng.direction(),
+            tnear: 0.0,
+            tfar: f32::INFINITY,
+        });
     }
     let sample: Vec<Ray> = rays.iter().step_by(2).copied().collect();
     check_brute_force(&tris, &bvh, &sample, TriangleTest::Watertight);
