@@ -15,9 +15,9 @@
 //!
 //! Errors are RMSE over all channels, and relative MSE, `mean((x - r)^2 / (r^2 + 0.01))`, which weighs dark regions
 //! by their own brightness (the `0.01` keeps black pixels finite).
-
-use std::fmt::Write as _;
-use std::path::Path;
+//!
+//! This module measures and returns [`Measurement`]s; the CSV and the error–time plots are written by the
+//! `raystream accuracy` command.
 
 use crate::bvh::{BoxTest, TriangleTest};
 use crate::error::{Error, Result};
@@ -25,6 +25,7 @@ use crate::film::Image;
 use crate::policy::Policy;
 use crate::render::{RenderOptions, Renderer};
 use crate::scene::Scene;
+use crate::stats::median;
 
 /// The `epsilon` of relative MSE: `(x - r)^2 / (r^2 + epsilon)`.
 pub const REL_MSE_EPSILON: f64 = 0.01;
@@ -163,11 +164,6 @@ fn render(scene: &Scene, plan: &Plan, setting: &Setting) -> Result<(Image, f64, 
     Ok((out.image, out.elapsed.as_secs_f64(), out.stats.total_rays()))
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 /// RMSE and relative MSE of `image` against `reference` over every channel.
 ///
 /// # Panics
@@ -193,6 +189,12 @@ pub fn measure(
 ) -> Result<Vec<Measurement>> {
     if plan.width == 0 || plan.height == 0 || plan.reference_spp == 0 {
         return Err(Error::Setting("accuracy: image size and reference spp must be positive".into()));
+    }
+    if plan.repeats == 0 {
+        return Err(Error::Setting("accuracy: the repeat count must be at least 1".into()));
+    }
+    if let Some(s) = plan.settings.iter().find(|s| s.spp == 0) {
+        return Err(Error::Setting(format!("accuracy: setting {} = {} has 0 samples per pixel", s.knob, s.value)));
     }
     let (reference, ref_seconds, ref_rays) = render(scene, plan, &accurate(plan.reference_spp))?;
     let mut out = Vec::new();
@@ -243,7 +245,8 @@ pub fn measure(
         let m = Measurement {
             scene: label.into(),
             setting: setting.clone(),
-            seconds: median(t),
+            // One time per setting at least: the first round's when `repeats` is 1, else `repeats` of them.
+            seconds: median(&t).expect("repeats >= 1"),
             rays,
             rmse,
             rel_mse,
@@ -254,206 +257,4 @@ pub fn measure(
         out.push(m);
     }
     Ok(out)
-}
-
-/// The CSV header of [`csv_row`].
-pub const CSV_HEADER: &str =
-    "scene,knob,value,spp,cutoff,max_depth,triangle,boxes,seconds,rays,rmse,rel_mse,rmse_knob,rel_mse_knob";
-
-/// One measurement as a CSV line (no newline).
-pub fn csv_row(m: &Measurement) -> String {
-    let s = &m.setting;
-    format!(
-        "{},{},{},{},{:e},{},{:?},{:?},{:.6},{},{:.6e},{:.6e},{:.6e},{:.6e}",
-        m.scene.replace(',', ";"),
-        s.knob,
-        s.value,
-        s.spp,
-        s.cutoff,
-        s.max_depth,
-        s.triangle,
-        s.boxes,
-        m.seconds,
-        m.rays,
-        m.rmse,
-        m.rel_mse,
-        m.rmse_knob,
-        m.rel_mse_knob
-    )
-}
-
-/// Writes `rows` as CSV to `path`.
-pub fn write_csv(path: &Path, rows: &[Measurement]) -> Result<()> {
-    let mut text = String::from(CSV_HEADER);
-    text.push('\n');
-    for m in rows {
-        text.push_str(&csv_row(m));
-        text.push('\n');
-    }
-    std::fs::write(path, text).map_err(|e| Error::io(path, e))
-}
-
-/// The error–time plane of one scene as a hand-written SVG: log time against log RMSE against the reference, one
-/// colour and polyline per knob in sweep order, and the non-dominated settings (the frontier: nothing both faster
-/// and more accurate) ringed. A zero RMSE is drawn at the bottom edge.
-pub fn svg(scene: &str, rows: &[Measurement]) -> String {
-    plot(&format!("{scene}: RMSE against the reference, against time"), "RMSE against the reference", rows, |m| m.rmse)
-}
-
-/// [`svg`] with each knob's own error: RMSE against the isolating reference (same spp, every other knob accurate).
-/// At 1 spp anti-aliasing error hides every other knob in [`svg`]; this plot shows them.
-pub fn svg_knob(scene: &str, rows: &[Measurement]) -> String {
-    plot(&format!("{scene}: each knob's own RMSE, against time"), "RMSE of the knob alone", rows, |m| m.rmse_knob)
-}
-
-fn plot(title: &str, y_label: &str, rows: &[Measurement], error: fn(&Measurement) -> f64) -> String {
-    const W: f64 = 720.0;
-    const H: f64 = 480.0;
-    const L: f64 = 80.0;
-    const R: f64 = 170.0;
-    const T: f64 = 40.0;
-    const B: f64 = 60.0;
-    let rows: Vec<&Measurement> = rows.iter().filter(|m| m.setting.knob != "reference").collect();
-    let positive = |v: f64| v.is_finite() && v > 0.0;
-    let xs: Vec<f64> = rows.iter().map(|m| m.seconds).filter(|&v| positive(v)).collect();
-    let ys: Vec<f64> = rows.iter().map(|m| error(m)).filter(|&v| positive(v)).collect();
-    let range = |v: &[f64]| {
-        let lo = v.iter().cloned().fold(f64::INFINITY, f64::min);
-        let hi = v.iter().cloned().fold(0.0, f64::max);
-        if lo.is_finite() && hi > 0.0 {
-            ((lo.log10() - 0.1).floor(), (hi.log10() + 0.1).ceil())
-        } else {
-            (-3.0, 0.0)
-        }
-    };
-    let ((x0, x1), (y0, y1)) = (range(&xs), range(&ys));
-    let px = |v: f64| L + (v.max(1e-12).log10() - x0) / (x1 - x0).max(1e-9) * (W - L - R);
-    let py = |v: f64| {
-        if positive(v) {
-            H - B - (v.log10() - y0) / (y1 - y0).max(1e-9) * (H - T - B)
-        } else {
-            H - B
-        }
-    };
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" font-family="sans-serif" font-size="12">"#
-    );
-    let _ = writeln!(s, r#"<rect width="{W}" height="{H}" fill="white"/>"#);
-    let _ = writeln!(
-        s,
-        r#"<text x="{}" y="22" font-size="15" text-anchor="middle">{} (log-log)</text>"#,
-        (L + W - R) / 2.0,
-        escape(title)
-    );
-    // Grid and axes, one line per decade.
-    for d in (x0 as i32)..=(x1 as i32) {
-        let x = px(10f64.powi(d));
-        let _ = writeln!(
-            s,
-            r##"<line x1="{x:.1}" y1="{T}" x2="{x:.1}" y2="{}" stroke="#ddd"/><text x="{x:.1}" y="{}" text-anchor="middle">1e{d}</text>"##,
-            H - B,
-            H - B + 16.0
-        );
-    }
-    for d in (y0 as i32)..=(y1 as i32) {
-        let y = py(10f64.powi(d));
-        let _ = writeln!(
-            s,
-            r##"<line x1="{L}" y1="{y:.1}" x2="{}" y2="{y:.1}" stroke="#ddd"/><text x="{}" y="{:.1}" text-anchor="end">1e{d}</text>"##,
-            W - R,
-            L - 6.0,
-            y + 4.0
-        );
-    }
-    let _ = writeln!(
-        s,
-        r#"<rect x="{L}" y="{T}" width="{}" height="{}" fill="none" stroke="black"/>"#,
-        W - L - R,
-        H - T - B
-    );
-    let _ = writeln!(
-        s,
-        r#"<text x="{}" y="{}" text-anchor="middle">render time, seconds (median)</text>"#,
-        (L + W - R) / 2.0,
-        H - 18.0
-    );
-    let _ = writeln!(
-        s,
-        r#"<text x="18" y="{}" text-anchor="middle" transform="rotate(-90 18 {})">{}</text>"#,
-        (T + H - B) / 2.0,
-        (T + H - B) / 2.0,
-        escape(y_label)
-    );
-    let colours = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"];
-    let mut knobs: Vec<&str> = Vec::new();
-    for m in &rows {
-        if !knobs.contains(&m.setting.knob) {
-            knobs.push(m.setting.knob);
-        }
-    }
-    for (k, knob) in knobs.iter().enumerate() {
-        let colour = colours[k % colours.len()];
-        let pts: Vec<&&Measurement> = rows.iter().filter(|m| m.setting.knob == *knob).collect();
-        let line: Vec<String> = pts.iter().map(|m| format!("{:.1},{:.1}", px(m.seconds), py(error(m)))).collect();
-        let _ =
-            writeln!(s, r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="1.5"/>"#, line.join(" "));
-        for m in &pts {
-            let (x, y) = (px(m.seconds), py(error(m)));
-            let _ = writeln!(
-                s,
-                r#"<circle cx="{x:.1}" cy="{y:.1}" r="3.5" fill="{colour}"><title>{} = {}: {:.4} s, RMSE {:.3e}</title></circle>"#,
-                knob,
-                escape(&m.setting.value),
-                m.seconds,
-                error(m)
-            );
-            let _ = writeln!(
-                s,
-                r#"<text x="{:.1}" y="{:.1}" font-size="10" fill="{colour}">{}</text>"#,
-                x + 5.0,
-                y - 5.0,
-                escape(&m.setting.value)
-            );
-        }
-        let ly = T + 16.0 + 20.0 * k as f64;
-        let _ = writeln!(
-            s,
-            r#"<circle cx="{}" cy="{}" r="4" fill="{colour}"/><text x="{}" y="{}">{knob}</text>"#,
-            W - R + 16.0,
-            ly - 4.0,
-            W - R + 26.0,
-            ly
-        );
-    }
-    // The frontier: settings no other setting beats in both time and error.
-    for m in &rows {
-        let dominated = rows
-            .iter()
-            .any(|o| o.seconds <= m.seconds && error(o) <= error(m) && (o.seconds < m.seconds || error(o) < error(m)));
-        if !dominated {
-            let _ = writeln!(
-                s,
-                r#"<circle cx="{:.1}" cy="{:.1}" r="7" fill="none" stroke="black"/>"#,
-                px(m.seconds),
-                py(error(m))
-            );
-        }
-    }
-    let ly = T + 16.0 + 20.0 * knobs.len() as f64;
-    let _ = writeln!(
-        s,
-        r#"<circle cx="{}" cy="{}" r="6" fill="none" stroke="black"/><text x="{}" y="{}">frontier</text>"#,
-        W - R + 16.0,
-        ly - 4.0,
-        W - R + 26.0,
-        ly
-    );
-    s.push_str("</svg>\n");
-    s
-}
-
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
 }

@@ -1,6 +1,7 @@
 //! The `raystream` command line: `render` and `trace`.
 
 mod cli;
+mod report;
 
 use clap::{Parser, Subcommand};
 

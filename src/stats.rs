@@ -258,6 +258,21 @@ impl Stats {
     }
 }
 
+/// The median of `values` (the mean of the middle two for an even count); `None` when there are none. NaN sorts
+/// last ([`f64::total_cmp`]), so a NaN among many values moves the median by at most one place.
+///
+/// Every median the benchmarks and the accuracy sweep report is this one.
+pub fn median(values: &[f64]) -> Option<f64> {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(v[n / 2]),
+        _ => Some((v[n / 2 - 1] + v[n / 2]) / 2.0),
+    }
+}
+
 /// What `raystream render --stats FILE.json` writes: the render's settings and its [`Stats`], unchanged.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StatsFile {

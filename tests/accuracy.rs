@@ -1,6 +1,9 @@
 //! `raystream accuracy --quick`: the sweep runs in seconds and writes a CSV and a plot; the error metrics behave.
 
-use raystream::accuracy::{errors, Plan, CSV_HEADER};
+use raystream::accuracy::{errors, Plan};
+
+const CSV_HEADER: &str =
+    "scene,knob,value,spp,cutoff,max_depth,triangle,boxes,seconds,rays,rmse,rel_mse,rmse_knob,rel_mse_knob";
 use raystream::film::Image;
 use std::process::Command;
 

@@ -90,7 +90,7 @@ fn bench_quick_writes_the_report() {
     let out =
         Command::new(env!("CARGO_BIN_EXE_raystream")).args(["bench", "--quick", "--out"]).arg(&dir).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    for name in raystream::bench::REPORT_FILES {
+    for name in ["report.md", "results.json", "fig6_tests_vs_packet.svg", "fig8_tests_vs_depth.svg", "coherence.svg"] {
         let len = std::fs::metadata(dir.join(name)).map(|m| m.len()).unwrap_or(0);
         assert!(len > 100, "{name} missing or empty");
     }

@@ -1,33 +1,39 @@
-//! `raystream accuracy`: what each accuracy knob costs in time, as a CSV and one error–time plot per scene.
+//! `raystream accuracy`: what each accuracy knob costs in time (measured by `raystream::accuracy`), written as a
+//! CSV and two error–time plots per scene.
 
 use std::path::PathBuf;
 
-use raystream::accuracy::{csv_row, measure, svg, svg_knob, write_csv, Plan};
+use raystream::accuracy::{measure, Plan};
 use raystream::scene::{default_scene, load_scene};
+use raystream::Error;
+
+use super::at_least_one;
+use crate::report::{self, accuracy::csv};
 
 /// Arguments of `raystream accuracy`.
 #[derive(clap::Args)]
 pub struct AccuracyArgs {
     /// Scenes to measure: scene files, or `default` for the embedded scene. Default: the embedded scene.
     scenes: Vec<String>,
-    /// Directory for `accuracy.csv` and per scene `accuracy-SCENE.svg` (error against the reference) and
-    /// `accuracy-SCENE-knob.svg` (each knob's own error), created if missing.
-    #[arg(long, default_value = "accuracy")]
+    /// Folder for `accuracy.csv` and per scene `accuracy-SCENE.svg` (error against the reference) and
+    /// `accuracy-SCENE-knob.svg` (each knob's own error). Created if missing; an existing folder is fine (these
+    /// files in it are replaced, other files are left alone).
+    #[arg(long, default_value = "accuracy-report")]
     out: PathBuf,
     /// A sweep of seconds for CI: a 48x36 image, an 8-spp reference, one repeat, fewer settings.
     #[arg(long)]
     quick: bool,
     /// Image width (default 256, quick 48).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one::<u32>)]
     width: Option<u32>,
     /// Image height (default 192, quick 36).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one::<u32>)]
     height: Option<u32>,
     /// Samples per pixel of the reference render (default 64, quick 8).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one::<u32>)]
     reference_spp: Option<u32>,
     /// Renders per setting; the median time is reported (default 3, quick 1).
-    #[arg(long)]
+    #[arg(long, value_name = "N", value_parser = at_least_one::<usize>)]
     repeats: Option<usize>,
     /// Worker threads (default 1, so times measure the work, not the scheduling).
     #[arg(long, default_value_t = 1)]
@@ -36,6 +42,11 @@ pub struct AccuracyArgs {
 
 /// Runs `raystream accuracy`.
 pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
+    // `Error`'s message already ends with its cause; passing it on as a chain would print the cause twice.
+    run_inner(args).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+fn run_inner(args: AccuracyArgs) -> Result<(), Error> {
     let mut plan = if args.quick { Plan::quick() } else { Plan::full() };
     plan.width = args.width.unwrap_or(plan.width);
     plan.height = args.height.unwrap_or(plan.height);
@@ -43,30 +54,53 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
     plan.repeats = args.repeats.unwrap_or(plan.repeats);
     plan.threads = args.threads;
     let names = if args.scenes.is_empty() { vec!["default".to_string()] } else { args.scenes.clone() };
-    // Load everything first, so a bad path fails before minutes of rendering.
+    let labels: Vec<String> = names
+        .iter()
+        .map(|name| {
+            let stem = PathBuf::from(name).file_stem().map(|s| s.to_string_lossy().into_owned());
+            if name == "default" {
+                "default".to_string()
+            } else {
+                stem.unwrap_or_else(|| name.clone())
+            }
+        })
+        .collect();
+    if let Some((i, label)) = labels.iter().enumerate().find(|(i, l)| labels[..*i].contains(l)) {
+        return Err(Error::Setting(format!(
+            "accuracy: {} and {} would both write accuracy-{label}.svg; measure them in separate runs",
+            names[labels.iter().position(|l| l == label).expect("found above")],
+            names[i]
+        )));
+    }
+    let mut files = vec!["accuracy.csv".to_string()];
+    for label in &labels {
+        files.push(format!("accuracy-{label}.svg"));
+        files.push(format!("accuracy-{label}-knob.svg"));
+    }
+    // The output folder, then every scene, before minutes of rendering.
+    report::check_folder(&args.out, files.iter().map(String::as_str))?;
     let mut scenes = Vec::new();
-    for name in &names {
+    for (name, label) in names.iter().zip(&labels) {
         let scene = if name == "default" { default_scene() } else { load_scene(name.as_ref())? };
-        let label = if name == "default" {
-            "default".to_string()
-        } else {
-            PathBuf::from(name).file_stem().map_or(name.clone(), |s| s.to_string_lossy().into_owned())
-        };
         scenes.push((label, scene));
     }
-    std::fs::create_dir_all(&args.out).map_err(|e| anyhow::anyhow!("cannot create {}: {e}", args.out.display()))?;
-    println!("{}", raystream::accuracy::CSV_HEADER);
     let mut all = Vec::new();
+    let mut contents = Vec::new();
     for (label, scene) in &scenes {
-        let rows = measure(label, scene, &plan, &mut |m| println!("{}", csv_row(m)))?;
-        let path = args.out.join(format!("accuracy-{label}.svg"));
-        std::fs::write(&path, svg(label, &rows))
-            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
-        let path = args.out.join(format!("accuracy-{label}-knob.svg"));
-        std::fs::write(&path, svg_knob(label, &rows))
-            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+        let rows = measure(label, scene, &plan, &mut |m| {
+            eprintln!(
+                "{label:<12} {:<10} {:<16} {:>8.3} s {:>11} rays   RMSE {:.3e}, of the knob alone {:.3e}",
+                m.setting.knob, m.setting.value, m.seconds, m.rays, m.rmse, m.rmse_knob
+            )
+        })?;
+        contents.push(report::accuracy::plot_total(label, &rows).into_bytes());
+        contents.push(report::accuracy::plot_knob(label, &rows).into_bytes());
         all.extend(rows);
     }
-    write_csv(&args.out.join("accuracy.csv"), &all)?;
+    contents.insert(0, csv(&all).into_bytes());
+    let named: Vec<(String, Vec<u8>)> = files.into_iter().zip(contents).collect();
+    for path in report::write_files(&args.out, &named)? {
+        println!("wrote {}", path.display());
+    }
     Ok(())
 }

@@ -1,69 +1,60 @@
-//! `raystream bench`: the assembly-policy benchmark (see `raystream::bench`), writing a report folder.
+//! `raystream bench`: the assembly-policy benchmark (measured by `raystream::bench`), writing a report folder.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use raystream::bench::{self, BenchScene, BenchSettings, Machine, Mode};
+use raystream::bench::{self, BenchScene, BenchSettings, Mode};
 use raystream::generate::PacketShape;
 use raystream::scene::{default_scene, load_scene};
+use raystream::Error;
+
+use super::at_least_one;
+use crate::report::{self, bench::REPORT_FILES, machine::Machine};
 
 /// Arguments of `raystream bench`.
 #[derive(clap::Args)]
 pub struct BenchArgs {
-    /// Report folder (created if missing).
+    /// Report folder, created if missing. An existing folder is fine: the report's files in it are replaced, other
+    /// files are left alone.
     #[arg(long, default_value = "bench-report")]
     out: PathBuf,
-    /// Folder of scene files to sweep; scenes whose meshes are missing (e.g. ../shared) are skipped with a note.
-    #[arg(long, default_value = "scenes")]
-    scenes: PathBuf,
-    /// Image width (height keeps each scene's aspect ratio).
-    #[arg(long, default_value_t = 256)]
-    width: u32,
-    /// Timed repetitions per configuration (medians are reported).
-    #[arg(long, default_value_t = 3)]
-    reps: usize,
+    /// Folder of scene files (*.toml) to sweep [default: scenes; with --quick, the embedded scene only]. Scenes
+    /// whose meshes are missing (e.g. ../shared) are skipped with a note; a folder that cannot be read or has no
+    /// scene that loads is an error.
+    #[arg(long, value_name = "DIR")]
+    scenes: Option<PathBuf>,
+    /// Image width; the height keeps each scene's aspect ratio [default: 256; with --quick, 32].
+    #[arg(long, value_parser = at_least_one::<u32>)]
+    width: Option<u32>,
+    /// Timed repetitions per configuration; medians are reported [default: 3; with --quick, 1].
+    #[arg(long, value_name = "N", value_parser = at_least_one::<usize>)]
+    reps: Option<usize>,
     /// Worker threads (default 1: the paper's figures are per core; 0 uses every core).
     #[arg(long, default_value_t = 1)]
     threads: usize,
-    /// Smoke run: the embedded scene only, tiny images, one repetition (well under a minute).
+    /// Smoke run of seconds: the defaults above become the embedded scene, 32 pixels wide, one repetition (each
+    /// can still be given).
     #[arg(long)]
     quick: bool,
 }
 
 /// Runs `raystream bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    // `Error`'s message already ends with its cause; passing it on as a chain would print the cause twice.
+    run_inner(args).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+fn run_inner(args: BenchArgs) -> Result<(), Error> {
+    // The report folder first: a bad --out should not cost a sweep to discover.
+    report::check_folder(&args.out, REPORT_FILES)?;
     let mut notes = Vec::new();
-    let mut scenes = Vec::new();
-    if args.quick {
-        scenes.push(BenchScene { name: "default".into(), scene: default_scene() });
-    } else {
-        let mut files: Vec<PathBuf> = match std::fs::read_dir(&args.scenes) {
-            Ok(dir) => dir
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-                .collect(),
-            Err(e) => {
-                notes.push(format!("cannot read {}: {e}; benchmarking the embedded scene", args.scenes.display()));
-                Vec::new()
-            }
-        };
-        files.sort();
-        for path in files {
-            let name = path.file_stem().map_or("?".into(), |s| s.to_string_lossy().into_owned());
-            match load_scene(&path) {
-                Ok(scene) => scenes.push(BenchScene { name, scene }),
-                Err(e) => {
-                    eprintln!("skipping {}: {e}", path.display());
-                    notes.push(format!("skipped {name}: {e}"));
-                }
-            }
-        }
-        if scenes.is_empty() {
-            scenes.push(BenchScene { name: "default".into(), scene: default_scene() });
-        }
-    }
+    let scenes = match (&args.scenes, args.quick) {
+        (Some(dir), _) => load_folder(dir, &mut notes)?,
+        (None, false) => load_folder(Path::new("scenes"), &mut notes)?,
+        (None, true) => vec![BenchScene { name: "default".into(), scene: default_scene() }],
+    };
     let settings = BenchSettings {
-        width: if args.quick { args.width.min(32) } else { args.width },
-        reps: if args.quick { 1 } else { args.reps.max(1) },
+        width: args.width.unwrap_or(if args.quick { 32 } else { 256 }),
+        reps: args.reps.unwrap_or(if args.quick { 1 } else { 3 }),
         threads: args.threads,
         packets: PacketShape::SQUARES.to_vec(),
         modes: vec![Mode::Rcs, Mode::Wrt],
@@ -72,9 +63,42 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let machine = Machine::detect();
     eprintln!("bench on {} ({} cores), commit {}", machine.cpu, machine.cores, machine.commit);
     let ms = bench::run(&scenes, &settings, &mut |line| eprintln!("{line}"))?;
-    let files = bench::write_report(&args.out, &machine, &settings, &notes, &ms)?;
-    for f in files {
-        println!("{}", f.display());
+    let files = report::bench::report(&machine, &settings, &notes, &ms);
+    for path in report::write_files(&args.out, &files)? {
+        println!("wrote {}", path.display());
     }
     Ok(())
+}
+
+/// Every scene file (`*.toml`) in `dir`, in name order. A scene that does not load is skipped with a line on stderr
+/// and a note in the report; a folder that cannot be read, or where no scene loads, is an error.
+fn load_folder(dir: &Path, notes: &mut Vec<String>) -> Result<Vec<BenchScene>, Error> {
+    let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+    let mut files = Vec::new();
+    for entry in entries {
+        let path = entry.map_err(|e| Error::io(dir, e))?.path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            files.push(path);
+        }
+    }
+    files.sort();
+    if files.is_empty() {
+        return Err(Error::invalid(dir, "no scene files (*.toml) in this folder"));
+    }
+    let mut scenes = Vec::new();
+    for path in &files {
+        let name = path.file_stem().map_or("?".into(), |s| s.to_string_lossy().into_owned());
+        match load_scene(path) {
+            Ok(scene) => scenes.push(BenchScene { name, scene }),
+            Err(e) => {
+                eprintln!("skipping {}: {e}", path.display());
+                notes.push(format!("skipped {name}: {e}"));
+            }
+        }
+    }
+    if scenes.is_empty() {
+        let msg = format!("none of its {} scene file(s) loads ({})", files.len(), notes.join("; "));
+        return Err(Error::invalid(dir, msg));
+    }
+    Ok(scenes)
 }
