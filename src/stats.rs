@@ -122,10 +122,16 @@ impl BounceStats {
 }
 
 /// Statistics of a render. Integer counters, so tiles merge to the same totals in any order.
+///
+/// In JSON (serde) the table is a flat list, `records`: one object per depth and ray type that names both, every
+/// cell of the table in depth-then-type order, empty ones included, e.g.
+/// `{"depth": 1, "ray_type": "reflection", "rays": 4021, "hits": 3877, "packets": 96, "box_tests": ..., ...}`, with
+/// the [`BounceStats`] fields. The other fields are as below.
 #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Stats {
     /// `bounces[depth][ray_type.index()]`, types in [`RayType::ALL`] order (primary, shadow, reflection,
-    /// refraction).
+    /// refraction). Serialised as `records` (see above).
+    #[serde(rename = "records", serialize_with = "records::serialize", deserialize_with = "records::deserialize")]
     pub bounces: Vec<[BounceStats; RayType::COUNT]>,
     /// The most rays in flight (waiting in queues plus the batch in hand) in any one tile.
     pub peak_rays_in_flight: u64,
@@ -258,6 +264,76 @@ impl Stats {
     }
 }
 
+/// The JSON form of [`Stats::bounces`]: a flat list of records, each naming its depth and ray type.
+mod records {
+    use serde::de::Error as _;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use super::BounceStats;
+    use crate::stream::RayType;
+
+    /// Deeper than any render goes (shadow rays of the deepest bounce included): refused on reading, so a corrupt
+    /// depth cannot make the reader allocate without bound.
+    const DEPTH_BOUND: u32 = crate::scene::MAX_DEPTH_LIMIT + 1;
+
+    #[derive(Serialize)]
+    struct RecordOut {
+        depth: u32,
+        ray_type: &'static str,
+        #[serde(flatten)]
+        counters: BounceStats,
+    }
+
+    #[derive(Deserialize)]
+    struct RecordIn {
+        depth: u32,
+        ray_type: String,
+        #[serde(flatten)]
+        counters: BounceStats,
+    }
+
+    pub(super) fn serialize<S: Serializer>(bounces: &[[BounceStats; RayType::COUNT]], s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(bounces.iter().enumerate().flat_map(|(depth, level)| {
+            RayType::ALL.into_iter().map(move |kind| RecordOut {
+                depth: depth as u32,
+                ray_type: kind.name(),
+                counters: level[kind.index()],
+            })
+        }))
+    }
+
+    /// Records in any order; cells without a record are zero. A record twice, an unknown type or an impossible
+    /// depth is an error.
+    pub(super) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<[BounceStats; RayType::COUNT]>, D::Error> {
+        let records = Vec::<RecordIn>::deserialize(d)?;
+        let mut bounces: Vec<[BounceStats; RayType::COUNT]> = Vec::new();
+        let mut seen: Vec<[bool; RayType::COUNT]> = Vec::new();
+        for r in records {
+            let kind = RayType::ALL.into_iter().find(|k| k.name() == r.ray_type).ok_or_else(|| {
+                D::Error::custom(format!(
+                    "record for depth {}: unknown ray_type \"{}\" (expected one of {})",
+                    r.depth,
+                    r.ray_type,
+                    RayType::ALL.map(|k| k.name()).join(", ")
+                ))
+            })?;
+            if r.depth > DEPTH_BOUND {
+                return Err(D::Error::custom(format!("record depth {} is beyond the limit {DEPTH_BOUND}", r.depth)));
+            }
+            let depth = r.depth as usize;
+            if bounces.len() <= depth {
+                bounces.resize(depth + 1, Default::default());
+                seen.resize(depth + 1, [false; RayType::COUNT]);
+            }
+            if std::mem::replace(&mut seen[depth][kind.index()], true) {
+                return Err(D::Error::custom(format!("two records for depth {depth}, {}", kind.name())));
+            }
+            bounces[depth][kind.index()] = r.counters;
+        }
+        Ok(bounces)
+    }
+}
+
 /// The median of `values` (the mean of the middle two for an even count); `None` when there are none. NaN sorts
 /// last ([`f64::total_cmp`]), so a NaN among many values moves the median by at most one place.
 ///
@@ -274,6 +350,10 @@ pub fn median(values: &[f64]) -> Option<f64> {
 }
 
 /// What `raystream render --stats FILE.json` writes: the render's settings and its [`Stats`], unchanged.
+///
+/// The counters are in `stats.records`, one record per depth and ray type (see [`Stats`]), so a `jq` or pandas
+/// user needs no index arithmetic: `jq '.stats.records[] | select(.ray_type == "shadow" and .rays > 0)'`, or
+/// `pandas.DataFrame(json.load(f)["stats"]["records"])`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StatsFile {
     /// The scene file, or `default` for the embedded scene.
@@ -292,7 +372,8 @@ pub struct StatsFile {
     pub threads: usize,
     /// Wall-clock seconds of the render itself.
     pub render_seconds: f64,
-    /// The ray type of each column of `stats.bounces`, in order.
+    /// The ray type names a record's `ray_type` takes, in [`RayType::ALL`] order (the order of each depth's
+    /// records in `stats.records`).
     pub ray_types: Vec<String>,
     /// The statistics, as [`RenderOutput::stats`](crate::render::RenderOutput::stats) returns them.
     pub stats: Stats,
@@ -309,5 +390,68 @@ impl StatsFile {
     pub fn read(path: &std::path::Path) -> crate::Result<StatsFile> {
         let text = std::fs::read_to_string(path).map_err(|e| crate::Error::io(path, e))?;
         serde_json::from_str(&text).map_err(|e| crate::Error::invalid(path, e.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Stats {
+        let mut s =
+            Stats { peak_rays_in_flight: 77, rejected_contributions: 1, work_counted: true, ..Stats::default() };
+        *s.bounce_mut(0, RayType::Primary) =
+            BounceStats { rays: 10, hits: 9, packets: 1, box_tests: 40, ..Default::default() };
+        *s.bounce_mut(0, RayType::Shadow) =
+            BounceStats { rays: 9, hits: 2, packets: 1, traverse_ns: 5, ..Default::default() };
+        // Depth 1 stays empty, and an empty depth 3 ends the table: both must survive the round trip.
+        *s.bounce_mut(2, RayType::Refraction) = BounceStats { rays: 3, hits: 3, packets: 3, ..Default::default() };
+        s.bounce_mut(3, RayType::Reflection);
+        s
+    }
+
+    #[test]
+    fn json_is_a_flat_list_of_named_records_and_round_trips() {
+        let stats = sample();
+        let json: serde_json::Value = serde_json::to_value(&stats).unwrap();
+        let records = json["records"].as_array().unwrap();
+        assert_eq!(records.len(), 4 * RayType::COUNT, "every cell, empty ones included");
+        assert!(json.get("bounces").is_none());
+        let r = records.iter().find(|r| r["depth"] == 2 && r["ray_type"] == "refraction").unwrap();
+        assert_eq!((r["rays"].as_u64(), r["hits"].as_u64(), r["packets"].as_u64()), (Some(3), Some(3), Some(3)));
+        assert_eq!(records[1]["ray_type"], "shadow");
+        assert_eq!(records[1]["traverse_ns"], 5);
+        let back: Stats = serde_json::from_value(json).unwrap();
+        assert_eq!(back, stats);
+    }
+
+    #[test]
+    fn records_may_come_in_any_order_and_bad_ones_are_refused() {
+        let json = r#"{"records": [
+            {"depth": 1, "ray_type": "reflection", "rays": 4, "hits": 1, "packets": 2},
+            {"depth": 0, "ray_type": "primary", "rays": 8, "hits": 8, "packets": 1}
+        ], "peak_rays_in_flight": 0, "rejected_contributions": 0}"#;
+        let s: Stats = serde_json::from_str(json).unwrap();
+        assert_eq!(s.bounces.len(), 2);
+        assert_eq!(s.bounces[1][RayType::Reflection.index()].rays, 4);
+        assert_eq!(s.total_rays(), 12);
+        let bad = |records: &str| {
+            let json = format!(r#"{{"records": [{records}], "peak_rays_in_flight": 0, "rejected_contributions": 0}}"#);
+            serde_json::from_str::<Stats>(&json).unwrap_err().to_string()
+        };
+        let one = r#"{"depth": 0, "ray_type": "primary", "rays": 1, "hits": 0, "packets": 1}"#;
+        assert!(bad(&format!("{one}, {one}")).contains("two records for depth 0, primary"));
+        let e = bad(r#"{"depth": 0, "ray_type": "camera", "rays": 1, "hits": 0, "packets": 1}"#);
+        assert!(e.contains("unknown ray_type \"camera\""), "{e}");
+        let e = bad(r#"{"depth": 4000000000, "ray_type": "shadow", "rays": 1, "hits": 0, "packets": 1}"#);
+        assert!(e.contains("beyond the limit"), "{e}");
+    }
+
+    #[test]
+    fn median_of_odd_even_and_empty() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), Some(2.5));
+        assert_eq!(median(&[5.0]), Some(5.0));
+        assert_eq!(median(&[]), None);
     }
 }

@@ -1,7 +1,15 @@
-//! Per-bounce statistics: the library's `Stats`, the `--stats` JSON and the summary table agree; the counters are
-//! identical whatever the thread count; counting never changes the image; `bench --quick` writes its report.
+//! Per-bounce statistics: the library's `Stats`, the `--stats` JSON (a flat list of records naming depth and ray
+//! type) and the summary table agree; the counters are identical whatever the thread count; counting never changes
+//! the image. `bench --quick` writes a report whose tables have a row per configuration with consistent numbers and
+//! whose figures have the expected series; bad bench arguments are refused before any work.
 
+mod report;
+
+use std::path::Path;
 use std::process::Command;
+
+use raystream::bench::{self, BenchScene, BenchSettings, Mode};
+use report::{markdown_table, svg_series};
 
 use raystream::generate::PacketShape;
 use raystream::policy::Policy;
@@ -60,10 +68,32 @@ fn library_json_and_table_agree() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let file = StatsFile::read(&json).unwrap();
     assert_eq!(file.ray_types, RayType::ALL.map(|k| k.name()).to_vec());
+    // Written again, it reads back the same.
+    let again = dir.join("again.json");
+    file.write(&again).unwrap();
+    assert_eq!(StatsFile::read(&again).unwrap(), file);
     assert_eq!((file.policy.as_str(), file.packet.as_str(), file.width, file.height), ("runs", "4x4", 48, 36));
 
     let lib = Renderer::new(&small_scene()).unwrap().render(&Policy::Runs, &options(4, 1, true)).unwrap();
     assert_eq!(file.stats.counters(), lib.stats.counters(), "JSON and library disagree");
+
+    // The raw JSON, as jq or pandas sees it: one record per depth and ray type, naming both, no index arithmetic.
+    let raw: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let records = raw["stats"]["records"].as_array().expect("stats.records is a list");
+    assert_eq!(records.len(), lib.stats.bounces.len() * RayType::COUNT);
+    for (depth, kind, b) in lib.stats.rows() {
+        let r = records
+            .iter()
+            .find(|r| r["depth"] == depth && r["ray_type"] == kind.name())
+            .unwrap_or_else(|| panic!("no record for depth {depth} {}", kind.name()));
+        assert_eq!(r["rays"], b.rays);
+        assert_eq!(r["hits"], b.hits);
+        assert_eq!(r["packets"], b.packets);
+        assert_eq!(r["box_tests"], b.box_tests);
+        assert_eq!(r["prim_tests"], b.prim_tests);
+    }
+    let rays: u64 = records.iter().map(|r| r["rays"].as_u64().unwrap()).sum();
+    assert_eq!(rays, lib.stats.total_rays());
 
     // The table printed in the summary is `Stats::table` of the same struct: every row's rays and hits appear in it.
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -84,17 +114,238 @@ fn library_json_and_table_agree() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-#[test]
-fn bench_quick_writes_the_report() {
-    let dir = std::env::temp_dir().join(format!("raystream-bench-{}", std::process::id()));
-    let out =
-        Command::new(env!("CARGO_BIN_EXE_raystream")).args(["bench", "--quick", "--out"]).arg(&dir).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    for name in ["report.md", "results.json", "fig6_tests_vs_packet.svg", "fig8_tests_vs_depth.svg", "coherence.svg"] {
-        let len = std::fs::metadata(dir.join(name)).map(|m| m.len()).unwrap_or(0);
-        assert!(len > 100, "{name} missing or empty");
+fn raystream(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_raystream")).args(args).output().expect("the binary runs")
+}
+
+fn temp_dir(test: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("raystream-bench-{test}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_file(&dir);
+    dir
+}
+
+/// The configurations of one scene and mode as the report names them: the single-ray baseline, then each policy
+/// at each packet size.
+fn expected_configs() -> Vec<(String, String)> {
+    let mut c = vec![("single".to_string(), "1x1".to_string())];
+    for p in ["2x2", "4x4", "8x8", "16x16"] {
+        for policy in ["single", "runs", "ray-type"] {
+            c.push((policy.to_string(), p.to_string()));
+        }
     }
+    c
+}
+
+#[test]
+fn bench_quick_writes_tables_and_figures_that_hold_together() {
+    let dir = temp_dir("quick");
+    let out = raystream(&["bench", "--quick", "--out", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    for name in ["report.md", "results.json", "fig6_tests_vs_packet.svg", "fig8_tests_vs_depth.svg", "coherence.svg"] {
+        let line = format!("wrote {}", dir.join(name).display());
+        assert!(stdout.lines().any(|l| l == line), "{line:?} not in {stdout}");
+    }
+
+    // What the quick run renders, from the library: the embedded scene at 32 pixels wide, RCS and WRT.
+    let mut scene = raystream::scene::default_scene();
+    let height = (32.0 * scene.image.height as f64 / scene.image.width as f64).round() as u32;
+    (scene.image.width, scene.image.height) = (32, height);
+    let wrt = Renderer::new(&scene).unwrap().render(&Policy::RayType, &RenderOptions::default()).unwrap().stats;
+    scene.tree.max_depth = 0;
+    let rcs = Renderer::new(&scene).unwrap().render(&Policy::RayType, &RenderOptions::default()).unwrap().stats;
+
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
-    assert!(md.contains("Table 1") && md.contains("Table 2") && md.contains("Table 3") && md.contains("commit"));
+    assert!(md.contains("Quick smoke run") && md.contains("- commit: `") && md.contains("Table 3"));
+    // The work table: one row per mode and configuration, in order, every number parsing, and the same rays for
+    // every policy and packet size (the same image, so the same ray set), equal to the library's count.
+    let (header, rows) = markdown_table(&md, "## Work per ray, every configuration");
+    assert_eq!(
+        header,
+        [
+            "scene",
+            "mode",
+            "policy",
+            "packet",
+            "rays",
+            "Mrays/s",
+            "spread",
+            "box/ray",
+            "prim/ray",
+            "rays/packet",
+            "lanes",
+            "occupancy",
+            "count overhead"
+        ]
+    );
+    let mut expected = Vec::new();
+    for mode in ["RCS", "WRT"] {
+        for (policy, packet) in expected_configs() {
+            expected.push(vec!["default".to_string(), mode.to_string(), policy, packet]);
+        }
+    }
+    assert_eq!(rows.iter().map(|r| r[..4].to_vec()).collect::<Vec<_>>(), expected);
+    for r in &rows {
+        let num = |c: usize| -> f64 { r[c].parse().unwrap_or_else(|_| panic!("{:?} in {r:?}", r[c])) };
+        let rays: u64 = r[4].parse().unwrap();
+        assert_eq!(rays, if r[1] == "RCS" { rcs.total_rays() } else { wrt.total_rays() }, "{r:?}");
+        assert!(num(5) > 0.0 && num(6) >= 1.0, "{r:?}");
+        assert!(num(7) > 0.0 && num(8) > 0.0, "{r:?}");
+        let packet: f64 = r[3].split('x').map(|n| n.parse::<f64>().unwrap()).product();
+        let (per_packet, lanes, occupancy) = (num(9), num(10), num(11));
+        assert!(per_packet >= 1.0 && per_packet <= packet, "{r:?}");
+        assert!(lanes >= 1.0 && lanes <= packet && occupancy > 0.0 && occupancy <= 1.0, "{r:?}");
+        if r[3] == "1x1" {
+            assert_eq!((per_packet, lanes, occupancy), (1.0, 1.0, 1.0), "{r:?}");
+        }
+        assert!(num(12) > 0.0, "{r:?}");
+    }
+    assert!(rcs.total_rays() < wrt.total_rays());
+    // Table 1, per mode: a row per packet size; the speed-up columns are the ratios of the speed columns.
+    for mode in ["RCS", "WRT"] {
+        let (_, t1) = markdown_table(&md, &format!("### default, {mode}"));
+        assert_eq!(t1.iter().map(|r| r[0].as_str()).collect::<Vec<_>>(), ["2x2", "4x4", "8x8", "16x16"]);
+        for r in &t1 {
+            let v: Vec<f64> = r[1..].iter().map(|c| c.trim_end_matches('x').parse().unwrap()).collect();
+            assert!((v[4] - v[3] / v[0]).abs() <= 0.006 + 0.001 * v[4], "ray type / single rays: {r:?}");
+            assert!((v[5] - v[2] / v[0]).abs() <= 0.006 + 0.001 * v[5], "runs / single rays: {r:?}");
+            assert!((v[6] - v[3] / v[2]).abs() <= 0.006 + 0.001 * v[6], "ray type / runs: {r:?}");
+        }
+    }
+    let (_, t2) = markdown_table(&md, "## Table 2");
+    assert_eq!(
+        t2.iter().map(|r| (r[0].as_str(), r[2].as_str())).collect::<Vec<_>>(),
+        [("default", "RCS"), ("default", "WRT")]
+    );
+    assert_eq!(t2[0][3], rcs.total_rays().to_string());
+    assert_eq!(t2[1][3], wrt.total_rays().to_string());
+
+    // results.json: every measurement, with its counters as named records.
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap();
+    let ms = json["measurements"].as_array().unwrap();
+    assert_eq!(ms.len(), rows.len());
+    for m in ms {
+        let records = m["stats"]["records"].as_array().unwrap();
+        let rays: u64 = records.iter().map(|r| r["rays"].as_u64().unwrap()).sum();
+        assert_eq!(m["rays"].as_u64(), Some(rays));
+        assert!(records.iter().all(|r| r["depth"].is_u64() && r["ray_type"].is_string()));
+    }
+
+    // Figures: the series each should have, with a marker per x position that has data.
+    let deepest = wrt.max_depth_reached().unwrap().min(12) as usize;
+    let types_present: Vec<RayType> = RayType::ALL.into_iter().filter(|k| wrt.by_type()[k.index()].rays > 0).collect();
+    assert_eq!(types_present.len(), 4, "the default scene has every ray type");
+    let fig6 = svg_series(&std::fs::read_to_string(dir.join("fig6_tests_vs_packet.svg")).unwrap());
+    let want: Vec<(String, usize)> = types_present
+        .iter()
+        .flat_map(|k| [(format!("{} box", k.name()), 5), (format!("{} prim", k.name()), 5)])
+        .collect();
+    assert_eq!(fig6.iter().map(|s| (s.name.clone(), s.markers)).collect::<Vec<_>>(), want);
+    let fig8 = svg_series(&std::fs::read_to_string(dir.join("fig8_tests_vs_depth.svg")).unwrap());
+    let want: Vec<(String, usize)> = ["ray-type box", "ray-type prim", "runs box", "runs prim"]
+        .iter()
+        .map(|n| (n.to_string(), deepest + 1))
+        .collect();
+    assert_eq!(fig8.iter().map(|s| (s.name.clone(), s.markers)).collect::<Vec<_>>(), want);
+    let coherence = svg_series(&std::fs::read_to_string(dir.join("coherence.svg")).unwrap());
+    let mut want = Vec::new();
+    for policy in ["ray-type", "runs"] {
+        for k in &types_present {
+            let depths = (0..=deepest).filter(|&d| wrt.bounces[d][k.index()].rays > 0).count();
+            want.push((format!("{policy} {}", k.name()), depths));
+        }
+    }
+    assert_eq!(coherence.iter().map(|s| (s.name.clone(), s.markers)).collect::<Vec<_>>(), want);
+    for s in fig6.iter().chain(&fig8).chain(&coherence) {
+        assert_eq!(s.declared_points, s.markers, "{s:?}");
+    }
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bench_quick_honours_scenes_and_writes_into_an_existing_folder() {
+    let dir = temp_dir("scenes");
+    let scenes = dir.join("scenes");
+    std::fs::create_dir_all(&scenes).unwrap();
+    let whitted = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/whitted.toml");
+    std::fs::copy(&whitted, scenes.join("mine.toml")).unwrap();
+    // Something that is not a scene is left alone; a scene that does not load is skipped with a note.
+    std::fs::write(scenes.join("broken.toml"), "[camera\n").unwrap();
+    let out_dir = dir.join("report");
+    std::fs::create_dir_all(&out_dir).unwrap();
+    std::fs::write(out_dir.join("README.md"), "mine").unwrap();
+    let out =
+        raystream(&["bench", "--quick", "--scenes", scenes.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("skipping"));
+    let md = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
+    assert!(md.contains("- note: skipped broken:"), "{md}");
+    let (_, rows) = markdown_table(&md, "## Work per ray, every configuration");
+    assert!(rows.iter().all(|r| r[0] == "mine"), "only the given folder's scene: {rows:?}");
+    assert_eq!(rows.len(), 2 * expected_configs().len());
+    assert_eq!(std::fs::read_to_string(out_dir.join("README.md")).unwrap(), "mine");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_bench_arguments_fail_at_once_with_one_line() {
+    let dir = temp_dir("bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let report = dir.join("report");
+    let fails = |args: &[&str], needle: &str| {
+        let out = raystream(args);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        let err = String::from_utf8_lossy(&out.stderr);
+        let first = err.lines().next().unwrap_or_default();
+        assert!(first.starts_with("error: ") && first.contains(needle), "{args:?}: {err}");
+        assert!(!report.exists(), "{args:?} left {}", report.display());
+        first.to_string()
+    };
+    let out = ["--out", report.to_str().unwrap()];
+    let missing = dir.join("nonexistent");
+    let e = fails(&[&["bench", "--scenes", missing.to_str().unwrap()], &out[..]].concat(), "nonexistent");
+    assert!(e.contains("No such file"), "{e}");
+    // --quick does not hide a bad --scenes either.
+    fails(&[&["bench", "--quick", "--scenes", missing.to_str().unwrap()], &out[..]].concat(), "nonexistent");
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    std::fs::write(empty.join("notes.txt"), "").unwrap();
+    fails(&[&["bench", "--scenes", empty.to_str().unwrap()], &out[..]].concat(), "no scene files (*.toml)");
+    std::fs::write(empty.join("bad.toml"), "[camera\n").unwrap();
+    fails(&[&["bench", "--scenes", empty.to_str().unwrap()], &out[..]].concat(), "none of its 1 scene file(s) loads");
+    for flag in ["--reps", "--width"] {
+        let e = fails(&[&["bench", "--quick", flag, "0"], &out[..]].concat(), flag);
+        assert!(e.ends_with("must be at least 1"), "{e}");
+    }
+    // An existing file as --out: refused before any scene is loaded or rendered, the file untouched.
+    let file = dir.join("a-file");
+    std::fs::write(&file, "keep").unwrap();
+    let e = fails(&["bench", "--quick", "--out", file.to_str().unwrap()], "a-file");
+    assert!(e.contains("is not a folder"), "{e}");
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "keep");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_library_bench_refuses_what_the_cli_guards() {
+    let scene = BenchScene { name: "default".into(), scene: raystream::scene::default_scene() };
+    let settings = BenchSettings {
+        width: 8,
+        reps: 0,
+        threads: 1,
+        packets: vec![PacketShape::new(2, 2).unwrap()],
+        modes: vec![Mode::Rcs],
+        quick: true,
+    };
+    let err = bench::run(std::slice::from_ref(&scene), &settings, &mut |_| {}).unwrap_err().to_string();
+    assert!(err.contains("repetition count must be at least 1"), "{err}");
+    let zero_width = BenchSettings { width: 0, reps: 1, ..settings.clone() };
+    assert!(bench::run(std::slice::from_ref(&scene), &zero_width, &mut |_| {}).is_err());
+    assert!(bench::run(&[], &BenchSettings { reps: 1, ..settings.clone() }, &mut |_| {}).is_err());
+    // And with a repetition, it measures: the baseline and each policy at 2x2, the same rays for all.
+    let ms = bench::run(std::slice::from_ref(&scene), &BenchSettings { reps: 1, ..settings }, &mut |_| {}).unwrap();
+    assert_eq!(ms.len(), 4);
+    assert!(ms.iter().all(|m| m.rays == ms[0].rays && m.seconds.len() == 1));
 }

@@ -71,7 +71,8 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
 }
 
 /// Every scene file (`*.toml`) in `dir`, in name order. A scene that does not load is skipped with a line on stderr
-/// and a note in the report; a folder that cannot be read, or where no scene loads, is an error.
+/// and a note in the report; a folder that cannot be read, or where no scene loads, is an error (one line, with
+/// every scene's reason).
 fn load_folder(dir: &Path, notes: &mut Vec<String>) -> Result<Vec<BenchScene>, Error> {
     let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
     let mut files = Vec::new();
@@ -85,20 +86,22 @@ fn load_folder(dir: &Path, notes: &mut Vec<String>) -> Result<Vec<BenchScene>, E
     if files.is_empty() {
         return Err(Error::invalid(dir, "no scene files (*.toml) in this folder"));
     }
-    let mut scenes = Vec::new();
+    let (mut scenes, mut skipped) = (Vec::new(), Vec::new());
     for path in &files {
         let name = path.file_stem().map_or("?".into(), |s| s.to_string_lossy().into_owned());
         match load_scene(path) {
             Ok(scene) => scenes.push(BenchScene { name, scene }),
-            Err(e) => {
-                eprintln!("skipping {}: {e}", path.display());
-                notes.push(format!("skipped {name}: {e}"));
-            }
+            Err(e) => skipped.push((name, e)),
         }
     }
     if scenes.is_empty() {
-        let msg = format!("none of its {} scene file(s) loads ({})", files.len(), notes.join("; "));
+        let why: Vec<String> = skipped.iter().map(|(_, e)| e.to_string()).collect();
+        let msg = format!("none of its {} scene file(s) loads ({})", files.len(), why.join("; "));
         return Err(Error::invalid(dir, msg));
+    }
+    for (name, e) in skipped {
+        eprintln!("skipping {name}: {e}");
+        notes.push(format!("skipped {name}: {e}"));
     }
     Ok(scenes)
 }
