@@ -35,7 +35,8 @@ pub struct AccuracyArgs {
     /// Renders per setting; the median time is reported (default 3, quick 1).
     #[arg(long, value_name = "N", value_parser = at_least_one::<usize>)]
     repeats: Option<usize>,
-    /// Worker threads (default 1, so times measure the work, not the scheduling).
+    /// Worker threads (default 1, so times measure the work, not the scheduling; 0 uses every core; capped at the
+    /// hardware threads with a warning).
     #[arg(long, default_value_t = 1)]
     threads: usize,
 }
@@ -52,7 +53,7 @@ fn run_inner(args: AccuracyArgs) -> Result<(), Error> {
     plan.height = args.height.unwrap_or(plan.height);
     plan.reference_spp = args.reference_spp.unwrap_or(plan.reference_spp);
     plan.repeats = args.repeats.unwrap_or(plan.repeats);
-    plan.threads = args.threads;
+    plan.threads = super::resolve_threads(args.threads);
     let names = if args.scenes.is_empty() { vec!["default".to_string()] } else { args.scenes.clone() };
     let labels: Vec<String> = names
         .iter()

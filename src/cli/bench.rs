@@ -28,7 +28,8 @@ pub struct BenchArgs {
     /// Timed repetitions per configuration; medians are reported [default: 3; with --quick, 1].
     #[arg(long, value_name = "N", value_parser = at_least_one::<usize>)]
     reps: Option<usize>,
-    /// Worker threads (default 1: the paper's figures are per core; 0 uses every core).
+    /// Worker threads (default 1: the paper's figures are per core; 0 uses every core; capped at the hardware
+    /// threads with a warning).
     #[arg(long, default_value_t = 1)]
     threads: usize,
     /// Smoke run of seconds: the defaults above become the embedded scene, 32 pixels wide, one repetition (each
@@ -55,7 +56,7 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
     let settings = BenchSettings {
         width: args.width.unwrap_or(if args.quick { 32 } else { 256 }),
         reps: args.reps.unwrap_or(if args.quick { 1 } else { 3 }),
-        threads: args.threads,
+        threads: super::resolve_threads(args.threads),
         packets: PacketShape::SQUARES.to_vec(),
         modes: vec![Mode::Rcs, Mode::Wrt],
         quick: args.quick,
