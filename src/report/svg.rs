@@ -340,9 +340,10 @@ pub(crate) fn place_labels(
     let mut placed: Vec<Option<Placement>> = vec![None; requests.len()];
     let mut taken: Vec<Rect> = Vec::new();
     const DISTANCES: [f64; 8] = [3.0, 8.0, 14.0, 22.0, 32.0, 45.0, 62.0, 85.0];
-    // East first (the conventional place), then the other directions round the compass.
+    // Right of the point first (where a reader looks), then above and below it, then left: a label to the left
+    // reads as naming whatever lies further left.
     const DIRECTIONS: [(f64, f64); 8] =
-        [(1.0, 0.0), (1.0, -1.0), (0.0, -1.0), (-1.0, -1.0), (-1.0, 0.0), (-1.0, 1.0), (0.0, 1.0), (1.0, 1.0)];
+        [(1.0, 0.0), (1.0, -1.0), (1.0, 1.0), (0.0, -1.0), (0.0, 1.0), (-1.0, 0.0), (-1.0, -1.0), (-1.0, 1.0)];
     for i in order {
         let r = &requests[i];
         let (ax, ay) = r.anchor;
@@ -645,7 +646,7 @@ impl Chart {
                 let (lx, ly) = pl.rect.nearest(req.anchor.0, req.anchor.1);
                 let _ = writeln!(
                     s,
-                    r##"<line class="leader" x1="{:.1}" y1="{:.1}" x2="{lx:.1}" y2="{ly:.1}" stroke="#888" stroke-width="0.75"/>"##,
+                    r##"<line class="leader" x1="{:.1}" y1="{:.1}" x2="{lx:.1}" y2="{ly:.1}" stroke="#555" stroke-width="1"/>"##,
                     req.anchor.0, req.anchor.1
                 );
             }
