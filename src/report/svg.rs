@@ -500,7 +500,41 @@ impl Chart {
         let bounds = Rect { x0, y0: y1, x1, y1: y0 };
         let placements = place_labels(&requests, &markers, &segments, bounds);
 
-        let table_height = if table.is_empty() { 0.0 } else { 10.0 + 16.0 * table.len() as f64 };
+        // The table of coincident points under the plot: per letter, each point's series and label in its colour,
+        // wrapped to the chart's width (a wrapped entry is a tspan starting a new line).
+        const TABLE_FONT: f64 = 11.0;
+        const TABLE_LINE: f64 = 16.0;
+        let table_top = TOP + PLOT_HEIGHT + BOTTOM + 8.0;
+        let mut table_svg = Vec::new();
+        let mut table_lines = 0usize;
+        for (letter, members) in &table {
+            let indent = x0 + 16.0;
+            let mut line = format!(
+                r#"<text x="{x0}" y="{:.1}" font-size="{TABLE_FONT}"><tspan font-weight="bold">{letter}</tspan>"#,
+                table_top + TABLE_LINE * table_lines as f64
+            );
+            table_lines += 1;
+            let mut used = text_width(&format!("{letter}: "), TABLE_FONT);
+            for (n, &m) in members.iter().enumerate() {
+                let (k, _, text) = &labelled[m];
+                let se = &self.series[*k];
+                let entry = format!("{} {}", se.name, text);
+                let width = text_width(&entry, TABLE_FONT) + text_width("; ", TABLE_FONT);
+                let sep = if n == 0 { ": " } else { "; " };
+                let wrap = if used + width > WIDTH - 10.0 - x0 && n > 0 {
+                    used = indent - x0;
+                    table_lines += 1;
+                    format!(r#" x="{indent}" dy="{TABLE_LINE}""#)
+                } else {
+                    String::new()
+                };
+                used += width;
+                let _ = write!(line, r#"{sep}<tspan fill="{}"{wrap}>{}</tspan>"#, se.color, escape(&entry));
+            }
+            line.push_str("</text>");
+            table_svg.push(line);
+        }
+        let table_height = if table.is_empty() { 0.0 } else { 10.0 + TABLE_LINE * table_lines as f64 };
         let height = TOP + PLOT_HEIGHT + BOTTOM + table_height;
         let mut s = String::new();
         let _ = writeln!(
@@ -693,28 +727,10 @@ impl Chart {
             );
         }
 
-        // The table of coincident points: letter, then each point's series and label in its colour.
-        if !table.is_empty() {
-            let _ = writeln!(s, r#"<g class="coincident">"#);
-            let mut ty = TOP + PLOT_HEIGHT + BOTTOM + 8.0;
-            for (letter, members) in &table {
-                let mut line =
-                    format!(r#"<text x="{x0}" y="{ty:.1}" font-size="11"><tspan font-weight="bold">{letter}</tspan>"#);
-                for (n, &m) in members.iter().enumerate() {
-                    let (k, _, text) = &labelled[m];
-                    let se = &self.series[*k];
-                    let sep = if n == 0 { ": " } else { "; " };
-                    let _ = write!(
-                        line,
-                        r#"{sep}<tspan fill="{}">{} {}</tspan>"#,
-                        se.color,
-                        escape(&se.name),
-                        escape(text)
-                    );
-                }
-                line.push_str("</text>");
+        if !table_svg.is_empty() {
+            s.push_str("<g class=\"coincident\">\n");
+            for line in &table_svg {
                 let _ = writeln!(s, "{line}");
-                ty += 16.0;
             }
             s.push_str("</g>\n");
         }
