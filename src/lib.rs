@@ -24,7 +24,7 @@
 //! [`SinglePolicy`](policy::SinglePolicy), or one of your own). The image is the same, bit for bit, whatever the
 //! policy, packet size or thread count. [`trace`] traces a caller's own rays; [`output`] writes EXR and PNG.
 //!
-//! Two measurements sit on top of the pipeline: [`bench`] sweeps policies and packet sizes, [`accuracy`] sweeps the
+//! Two measurements sit on top of the pipeline: [`bench`](mod@bench) sweeps policies and packet sizes, [`accuracy`] sweeps the
 //! accuracy knobs against a reference render. Both return data (with [`stats::Stats`] per render); the `raystream`
 //! binary writes their reports (Markdown, CSV, SVG, the machine's description). [`rng`] holds the keyed sample
 //! hash and [`rng::Pcg32`], the one sequential generator of the tests, benches and examples.
