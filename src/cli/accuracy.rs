@@ -33,7 +33,7 @@ pub struct AccuracyArgs {
     #[arg(long, value_parser = at_least_one::<u32>)]
     reference_spp: Option<u32>,
     /// Renders per setting; the median time is reported (default 3, quick 1).
-    #[arg(long, value_name = "N", value_parser = at_least_one::<usize>)]
+    #[arg(long, value_parser = at_least_one::<usize>)]
     repeats: Option<usize>,
     /// Worker threads (default 1, so times measure the work, not the scheduling; 0 uses every core; capped at the
     /// hardware threads with a warning).

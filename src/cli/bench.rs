@@ -20,13 +20,13 @@ pub struct BenchArgs {
     /// Folder of scene files (*.toml) to sweep [default: scenes; with --quick, the embedded scene only]. Scenes
     /// whose meshes are missing (e.g. ../shared) are skipped with a note; a folder that cannot be read or has no
     /// scene that loads is an error.
-    #[arg(long, value_name = "DIR")]
+    #[arg(long)]
     scenes: Option<PathBuf>,
     /// Image width; the height keeps each scene's aspect ratio [default: 256; with --quick, 32].
     #[arg(long, value_parser = at_least_one::<u32>)]
     width: Option<u32>,
     /// Timed repetitions per configuration; medians are reported [default: 3; with --quick, 1].
-    #[arg(long, value_name = "N", value_parser = at_least_one::<usize>)]
+    #[arg(long, value_parser = at_least_one::<usize>)]
     reps: Option<usize>,
     /// Worker threads (default 1: the paper's figures are per core; 0 uses every core; capped at the hardware
     /// threads with a warning).
