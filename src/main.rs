@@ -5,6 +5,7 @@
 //! cannot be parsed. Either way the error is one line on stderr, and no partial output file is left.
 
 mod cli;
+mod report;
 
 use clap::{Parser, Subcommand};
 
