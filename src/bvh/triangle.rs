@@ -5,8 +5,7 @@
 //! kernel asks. The only traversal state a test sees is nothing at all: candidates are accepted against the ray's
 //! own fixed `[tnear, tfar]`, and the closest one is then chosen by [`better`], a total order.
 
-use super::aabb::{gamma, EXIT_PAD};
-use super::BoxTest;
+use super::aabb::{gamma, BoxRule};
 use crate::ray::Ray;
 use glam::{BVec3A, BVec4A, Vec3A, Vec4};
 
@@ -27,11 +26,13 @@ impl Tri {
     }
 }
 
-/// Relative widening of the culling interval (see [`RayPre::new`]).
-const CULL_REL: f32 = 1.0 / 65536.0;
-/// Spatial widening of boxes and of the culling interval, as a fraction of the largest coordinate magnitude of the
-/// scene and the ray's origin: about 64 ulps, four times the triangle test's worst-case error (see
-/// [`RayPre::new`]).
+/// Relative widening of the culling interval (see [`RayPre::new`]): 16 ulps of the distance, four times the few
+/// roundings a slab entry and a hit distance carry. (It was 256 ulps; at 5,000 units that kept every box within
+/// 0.08 units behind a hit, the whole depth of a small object.)
+const CULL_REL: f32 = 1.0 / 1_048_576.0;
+/// Spatial widening of boxes and of the culling interval, as a fraction of the larger magnitude the triangle
+/// test's ray-space coordinates are rounded at (see [`RayPre::new`]): 64 ulps, at least three times the test's
+/// worst-case error (about 10 ulps of the sum of the two magnitudes).
 const SLACK_REL: f32 = 1.0 / 262144.0;
 
 /// Per-ray data precomputed once per traversal: reciprocal direction and slab origins for the box test, the
@@ -62,10 +63,6 @@ pub(crate) struct RayPre {
     pub(crate) cull_hi: f32,
     /// Absolute widening in `t` units.
     pub(crate) slack: f32,
-    /// Relative widening of the culling interval: `CULL_REL`, or 0 for plain box tests.
-    pub(crate) cull_rel: f32,
-    /// Factor on a slab's exit distance: Ize's `1 + 2 gamma(3)` for conservative box tests, 1 for plain ones.
-    pub(crate) exit_pad: f32,
     /// Watertight test: the axis of the largest `|dir|` component and the two others, swapped when
     /// `dir[kz] < 0` so the winding is preserved.
     pub(crate) kx: usize,
@@ -95,8 +92,6 @@ impl RayPre {
         cull_lo: 0.0,
         cull_hi: 0.0,
         slack: 0.0,
-        cull_rel: 0.0,
-        exit_pad: 1.0,
         kx: 0,
         ky: 1,
         kz: 2,
@@ -105,27 +100,25 @@ impl RayPre {
         sz: 0.0,
     };
 
-    /// Precomputes `ray` for a BVH whose coordinates are at most `scale` in magnitude.
+    /// Precomputes `ray` for a BVH whose coordinates are at most `scale` in magnitude, for box tests `B`
+    /// ([`super::aabb::Plain`] drops every widening below: no spatial slack, no culling slack).
     ///
     /// Why the widening: the triangle test accepts a hit when the ray passes inside the triangle *as rounded*,
-    /// i.e. within a few ulps of `D = scale + |origin|` of the true triangle (the ray-space coordinates are
-    /// differences of numbers of magnitude `D`), and its `t` is off by as much divided by `|dir[kz]|`. A slab test,
-    /// however conservative, decides on the true ray. So a ray grazing a box face, or hitting a triangle on the
-    /// face at a near-tie, could have its box culled in one traversal order and kept in another, and the kernels
-    /// would disagree with each other and with brute force. Seeing every box enlarged by `SLACK_REL * D` and the
-    /// interval `[tnear, best]` widened by the matching `t` slack (plus a relative bit for the slab test's own
-    /// rounding) makes culling conservative with respect to the rounded triangle test. It costs nothing per box:
-    /// the enlargement is folded into the two slab origins.
+    /// i.e. within a few ulps of `D` of the true triangle, and its `t` is off by as much divided by `|dir[kz]|`. A
+    /// slab test, however conservative, decides on the true ray. So a ray grazing a box face, or hitting a triangle
+    /// on the face at a near-tie, could have its box culled in one traversal order and kept in another, and the
+    /// kernels would disagree with each other and with brute force. Seeing every box enlarged by `SLACK_REL * D`
+    /// and the interval `[tnear, best]` widened by the matching `t` slack (plus a relative bit for the slab test's
+    /// own rounding) makes culling conservative with respect to the rounded triangle test. It costs nothing per
+    /// box: the enlargement is folded into the two slab origins.
+    ///
+    /// `D` is the larger of the magnitudes the ray-space coordinates `x = (v - o)[kx] - sx (v - o)[kz]` (and `y`)
+    /// are rounded at: `scale + max(|o[kx]|, |o[ky]|)` for the first term, `max(|sx|, |sy|) (scale + |o[kz]|)` for
+    /// the sheared one. Along an axis the shear is zero and a telephoto camera's is tiny, so a camera far from a
+    /// small object does not see every box swollen by ULPs of its own distance (the sheared term is what grows
+    /// with it). `D` never exceeds `scale + max |o|`, what the slack was sized by before.
     #[inline(always)]
-    pub(crate) fn new(ray: &Ray, scale: f32) -> RayPre {
-        RayPre::with_boxes(ray, scale, BoxTest::Conservative)
-    }
-
-    /// [`RayPre::new`] with the given box test: [`BoxTest::Plain`] drops every widening (no spatial slack, no
-    /// culling slack, no exit padding), which is the textbook slab test the conservative one is measured against.
-    #[inline(always)]
-    pub(crate) fn with_boxes(ray: &Ray, scale: f32, boxes: BoxTest) -> RayPre {
-        let plain = boxes == BoxTest::Plain;
+    pub(crate) fn new<B: BoxRule>(ray: &Ray, scale: f32) -> RayPre {
         let org = ray.origin.to_array();
         let dir = ray.direction.to_array();
         let rcp = [1.0 / dir[0], 1.0 / dir[1], 1.0 / dir[2]];
@@ -145,9 +138,13 @@ impl RayPre {
             std::mem::swap(&mut kx, &mut ky);
         }
         let sz = 1.0 / dir[kz];
-        let omax = org[0].abs().max(org[1].abs()).max(org[2].abs());
-        let spatial = if plain { 0.0 } else { (scale + omax) * SLACK_REL };
-        let cull_rel = if plain { 0.0 } else { CULL_REL };
+        let (sx, sy) = (dir[kx] * sz, dir[ky] * sz);
+        let across = scale + org[kx].abs().max(org[ky].abs());
+        let along = (scale + org[kz].abs()) * sx.abs().max(sy.abs());
+        // A plain comparison (one `maxss`); a NaN origin makes the slack NaN either way, and NaN rays hit nothing.
+        let larger = if across > along { across } else { along };
+        let spatial = if B::PLAIN { 0.0 } else { larger * SLACK_REL };
+        let cull_rel = if B::PLAIN { 0.0 } else { CULL_REL };
         let slack = spatial * sz.abs();
         // Entering a slab through a plane moved outward by `spatial` is measuring from an origin moved inward.
         let shift = |a: usize| if neg[a] { -spatial } else { spatial };
@@ -169,27 +166,26 @@ impl RayPre {
             cull_lo: ray.tnear - ray.tnear.abs() * cull_rel - slack,
             cull_hi: 0.0,
             slack,
-            cull_rel,
-            exit_pad: if plain { 1.0 } else { EXIT_PAD },
             kx,
             ky,
             kz,
-            sx: dir[kx] * sz,
-            sy: dir[ky] * sz,
+            sx,
+            sy,
             sz,
         };
-        pre.cull_hi = pre.widen(ray.tfar);
+        pre.cull_hi = pre.widen::<B>(ray.tfar);
         pre
     }
 
-    /// The culling bound for a best distance `t`: boxes entered later than this cannot hold a better hit.
+    /// The culling bound for a best distance `t` under box tests `B`: boxes entered later than this cannot hold a
+    /// better hit.
     #[inline(always)]
-    pub(crate) fn widen(&self, t: f32) -> f32 {
-        // `inf * 0` would be NaN: plain box tests (no relative widening) take `t` as it is.
-        if self.cull_rel == 0.0 {
+    pub(crate) fn widen<B: BoxRule>(&self, t: f32) -> f32 {
+        // Plain box tests take `t` as it is (their slack is 0; `inf * 0` would be NaN).
+        if B::PLAIN {
             t + self.slack
         } else {
-            t + t.abs() * self.cull_rel + self.slack
+            t + t.abs() * CULL_REL + self.slack
         }
     }
 }
@@ -354,12 +350,17 @@ impl TriTest for Watertight {
         let max_y = ay.abs().max(by.abs()).max(cy.abs());
         let max_z = az.abs().max(bz.abs()).max(cz.abs());
         let max_e = u.abs().max(v.abs()).max(w.abs());
-        // Exactly the four-lane version's `t > bound`, which is false when either side is NaN.
+        // Exactly the four-lane version's `t > bound || in_front`, which is false when a side is NaN.
         let bound = t_error_bound(max_x, max_y, max_z, max_e, det);
-        if t.partial_cmp(&bound) != Some(std::cmp::Ordering::Greater) {
-            return None;
-        }
-        let t = refine_t(r, tri, t);
+        let t = if t > bound {
+            refine_t(r, tri, t)
+        } else {
+            let dz = z_error_bound(max_z);
+            if !(az > dz && bz > dz && cz > dz) {
+                return None;
+            }
+            within_corners(refine_t(r, tri, t), t, [az, bz, cz], dz)
+        };
         if t >= r.tnear && t <= r.tfar {
             Some(t)
         } else {
@@ -375,6 +376,11 @@ impl TriTest for Watertight {
 /// A hit whose `t` is not above the bound may really lie behind the origin. Secondary rays start a few ULPs off
 /// the surface they leave, and on a large triangle `T / det` has an absolute error far bigger than that offset, so
 /// without this rejection the ray can hit its own triangle (shadow acne on the conference room's floor).
+///
+/// The bound grows with the corners' distance along the ray (`max_z`) times their *relative* error across it,
+/// which is about `gamma(5) * max_z / triangle size`: it exceeds `t` itself once a triangle is some 10^5 times
+/// smaller than its distance (a unit triangle 10^6 away, a 0.01 one 10^4 away). It is therefore not the only way
+/// in: see [`z_error_bound`].
 #[inline(always)]
 fn t_error_bound(max_x: f32, max_y: f32, max_z: f32, max_e: f32, det: f32) -> f32 {
     let delta_z = gamma(3.0) * max_z;
@@ -384,6 +390,20 @@ fn t_error_bound(max_x: f32, max_y: f32, max_z: f32, max_e: f32, det: f32) -> f3
     3.0 * (gamma(3.0) * max_e * max_z + delta_e * max_z + delta_z * max_e) / det.abs()
 }
 
+/// Bound on the rounding error of a ray-space corner distance `z = sz * (v[kz] - o[kz])` (three roundings), for
+/// corners whose largest such magnitude is `max_z`.
+///
+/// When every corner lies further along the ray than this (`z > bound` for all three), the whole triangle is in
+/// front of the origin, so a hit on it cannot lie behind: the hit is accepted whatever [`t_error_bound`] says.
+/// That is what lets a small, distant triangle be hit. Its `t` is sound too: for an accepted hit the edge
+/// functions share one sign, so `T / det` is a weighted mean of the three corner distances, accurate to a few
+/// ULPs of `max_z` however inaccurate the weights are. A triangle the origin's plane cuts (the one a secondary ray
+/// leaves, above all) still needs `t > t_error_bound`.
+#[inline(always)]
+fn z_error_bound(max_z: f32) -> f32 {
+    gamma(3.0) * max_z
+}
+
 /// The hit distance recomputed in double precision as the ray's distance to the triangle's plane, for a ray the
 /// watertight test has already found inside the triangle; `t` (the single-precision answer) if the plane is
 /// parallel to the ray in double precision too.
@@ -391,6 +411,7 @@ fn t_error_bound(max_x: f32, max_y: f32, max_z: f32, max_e: f32, det: f32) -> f3
 /// `T / det` in single precision loses digits on large triangles seen at grazing angles (relative errors near 1e-4
 /// on the conference room's 2.6 m floor); this runs only for accepted candidates, so it costs little, and every
 /// kernel calls it on the same inputs, so answers stay identical across kernels.
+///
 #[inline(always)]
 fn refine_t(r: &RayPre, tri: &Tri, t: f32) -> f32 {
     let v = |k: usize| tri.v[k].map(f64::from);
@@ -406,6 +427,21 @@ fn refine_t(r: &RayPre, tri: &Tri, t: f32) -> f32 {
     let num = (a[0] - o[0]) * n[0] + (a[1] - o[1]) * n[1] + (a[2] - o[2]) * n[2];
     // Adding +0.0 turns a -0.0 into +0.0, so equal distances are equal bits.
     (num / denom) as f32 + 0.0
+}
+
+/// For a hit accepted only because the triangle lies wholly in front of the origin ([`z_error_bound`]): the
+/// refined distance `refined` if it lies within the corners' distances along the ray, `z`, widened by their error
+/// `dz`, else the single-precision `t`. Such a hit has passed no bound on its edge functions' error, and a ray
+/// accepted by a rounding decision although it passes just outside an edge, nearly parallel to the plane, meets
+/// the plane far from the triangle; there `t`, a weighted mean of the corners' distances, is the better answer.
+#[inline(always)]
+fn within_corners(refined: f32, t: f32, z: [f32; 3], dz: f32) -> f32 {
+    let (lo, hi) = (z[0].min(z[1]).min(z[2]) - dz, z[0].max(z[1]).max(z[2]) + dz);
+    if refined >= lo && refined <= hi {
+        refined
+    } else {
+        t
+    }
 }
 
 /// [`t_error_bound`] on four lanes, operation for operation, so each lane gives the scalar bound's bits.
@@ -457,13 +493,25 @@ impl Watertight {
         let max_z = az.abs().max(bz.abs()).max(cz.abs());
         let max_e = u.abs().max(vv.abs()).max(w.abs());
         let bound = t_error_bound4(max_x, max_y, max_z, max_e, det);
-        let accept: BVec4A =
-            !(neg & pos) & t.cmpgt(bound) & det.cmpne(zero) & !(ts.cmplt(l.tnear * adet) | ts.cmpgt(l.tfar * adet));
+        let dz = Vec4::splat(gamma(3.0)) * max_z;
+        let in_front = az.cmpgt(dz) & bz.cmpgt(dz) & cz.cmpgt(dz);
+        let by_bound = t.cmpgt(bound);
+        let accept: BVec4A = !(neg & pos)
+            & (by_bound | in_front)
+            & det.cmpne(zero)
+            & !(ts.cmplt(l.tnear * adet) | ts.cmpgt(l.tfar * adet));
         let mut mask = accept.bitmask() & !redo;
+        let front_only = mask & !by_bound.bitmask();
         let mut t = t.to_array();
         for (i, r) in rays.iter().enumerate().take(4) {
             if mask & (1 << i) != 0 {
-                t[i] = refine_t(r, tri, t[i]);
+                let refined = refine_t(r, tri, t[i]);
+                t[i] = if front_only & (1 << i) == 0 {
+                    refined
+                } else {
+                    let z = [az, bz, cz].map(|v| v.to_array()[i]);
+                    within_corners(refined, t[i], z, dz.to_array()[i])
+                };
                 if !(t[i] >= r.tnear && t[i] <= r.tfar) {
                     mask &= !(1 << i);
                 }
