@@ -476,3 +476,94 @@ fn indented_lines_and_tab_separated_names_are_read_as_the_scan_reads_them() {
     assert_eq!(mesh.geometry.len(), 1);
     assert_eq!(mesh.materials[mesh.geometry.material_of[0] as usize].name, "red");
 }
+
+#[test]
+fn obj_normals_are_shading_normals_only_on_faces_that_name_them_at_every_corner() {
+    let dir = temp_dir("vn");
+    let obj = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n\
+               vn 0 0 2\nvn 1 0 1\nvn 0 0 0\n\
+               f 1//1 2//2 3//1 4//2\n\
+               f 1 2 3\n\
+               f 1/ 2//1 3//2\n\
+               g other\n\
+               f 3//2 4//1 1//1\n\
+               f 1//3 2//1 3//1\n";
+    let mesh = load_obj(&write(&dir, "n.obj", obj)).unwrap();
+    let g = &mesh.geometry;
+    assert_eq!(g.len(), 6);
+    let (up, lean) = (Vec3::Z, Vec3::new(1.0, 0.0, 1.0).normalize());
+    let normals = |i: usize| g.shading_normals(i).map(|n| n.map(|v| (v * 1e5).round()));
+    let want = |n: [Vec3; 3]| Some(n.map(|v| (v * 1e5).round()));
+    // The quad fans into (1 2 3) and (1 3 4); normals come unit length.
+    assert_eq!(normals(0), want([up, lean, up]));
+    assert_eq!(normals(1), want([up, up, lean]));
+    // No normals, or only some corners' normals: flat.
+    assert_eq!(g.shading_normals(2), None);
+    assert_eq!(g.shading_normals(3), None);
+    // A later group's face refers to the same normals.
+    assert_eq!(normals(4), want([lean, up, up]));
+    // A zero normal cannot shade: the face is flat.
+    assert_eq!(g.shading_normals(5), None);
+    assert!(g.has_shading_normals());
+    // Without any `vn`, nothing is stored.
+    let mesh = load_obj(&write(&dir, "plain.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\n")).unwrap();
+    assert!(mesh.geometry.normals.is_empty() && mesh.geometry.normal_indices.is_empty());
+}
+
+#[test]
+fn shading_normals_follow_the_transform_and_smooth_false_drops_them() {
+    let dir = temp_dir("vn-transform");
+    write(&dir, "t.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 1 1 0\nvn 0 0 1\nf 1//1 2//1 3//2\n");
+    let scene = |extra: &str| {
+        let toml = format!(
+            "[materials.m]\ntype = \"diffuse\"\n[[mesh]]\npath = \"t.obj\"\nmaterial = \"m\"\n{extra}\n\
+             [[sphere]]\ncenter = [0, 0, 0]\nradius = 1\nsubdivisions = 1\nmaterial = \"m\"\n{extra}\n"
+        );
+        Scene::from_toml_str(&toml, &dir.join("s.toml")).unwrap()
+    };
+    // Scale (2, 1, 1) then a quarter turn about z: normals go through the inverse transpose, (x, y) -> (-y, x / 2).
+    let s = scene("transform = { scale = [2, 1, 1], rotate = [0, 0, 90] }");
+    let [a, _, c] = s.geometry.shading_normals(0).unwrap();
+    assert!(a.abs_diff_eq(Vec3::new(-1.0, 0.5, 0.0).normalize(), 1e-6), "{a}");
+    assert!(c.abs_diff_eq(Vec3::Z, 1e-6), "{c}");
+    // The sphere's normals stay radial under a uniform scale and a mirroring one.
+    let s = scene("transform = { scale = [-3, 3, 3], translate = [5, 0, 0] }");
+    for i in 1..s.geometry.len() {
+        let normals = s.geometry.shading_normals(i).unwrap();
+        for (p, n) in s.geometry.triangle(i).into_iter().zip(normals) {
+            assert!(((p - Vec3::new(5.0, 0.0, 0.0)) / 3.0).abs_diff_eq(n, 1e-5), "{p}: {n}");
+        }
+    }
+    // `smooth = false`: every triangle of both entries is flat.
+    let s = scene("smooth = false");
+    assert!(!s.geometry.has_shading_normals());
+    assert!((0..s.geometry.len()).all(|i| s.geometry.shading_normals(i).is_none()));
+    // `smooth = true` is the default.
+    assert_eq!(scene("smooth = true").geometry, scene("").geometry);
+}
+
+#[test]
+fn flat_shapes_after_smooth_ones_stay_flat() {
+    let toml = r#"
+        [materials.m]
+        type = "diffuse"
+        [[box]]
+        center = [0, 0, 0]
+        size = 1
+        material = "m"
+        [[sphere]]
+        center = [3, 0, 0]
+        radius = 1
+        subdivisions = 0
+        material = "m"
+        [[quad]]
+        origin = [0, 0, 5]
+        u = [1, 0, 0]
+        v = [0, 1, 0]
+        material = "m"
+    "#;
+    let g = Scene::from_toml_str(toml, Path::new("order.toml")).unwrap().geometry;
+    assert_eq!(g.len(), 12 + 20 + 2);
+    let smooth: Vec<bool> = (0..g.len()).map(|i| g.shading_normals(i).is_some()).collect();
+    assert_eq!(smooth, [vec![false; 12], vec![true; 20], vec![false; 2]].concat());
+}

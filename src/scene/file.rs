@@ -221,6 +221,7 @@ struct TransformSpec {
 struct MeshSpec {
     path: Spanned<String>,
     material: Option<Spanned<String>>,
+    smooth: Option<bool>,
     transform: Option<TransformSpec>,
 }
 
@@ -231,6 +232,7 @@ struct SphereSpec {
     radius: Spanned<F>,
     material: Option<Spanned<String>>,
     subdivisions: Option<Spanned<u32>>,
+    smooth: Option<bool>,
     transform: Option<TransformSpec>,
 }
 
@@ -366,7 +368,10 @@ impl<'a> Builder<'a> {
         let lights: Vec<PointLight> =
             spec.light.iter().map(|l| PointLight { position: l.position.0, intensity: l.intensity.0 }).collect();
         if lights.is_empty() {
-            self.warnings.push(format!("{}: no [[light]]: only emission lights the scene", self.path.display()));
+            self.warnings.push(format!(
+                "{}: no [[light]]: only emission lights the scene",
+                self.path.display()
+            ));
         }
         Ok(Scene {
             geometry: self.geometry,
@@ -454,17 +459,14 @@ impl<'a> Builder<'a> {
             let msg = "the entry's vertices overflow to infinity: size, scale or position is too large";
             return Err(Error::at_line(self.path, self.entry_line, msg));
         }
-        let offset = self.geometry.positions.len();
-        if offset + piece.positions.len() > u32::MAX as usize {
+        let (g, p) = (&self.geometry, &piece);
+        if g.positions.len() + p.positions.len() > u32::MAX as usize
+            || g.normals.len() + p.normals.len() > u32::MAX as usize
+        {
             return Err(Error::invalid(self.path, "the scene has more than 2^32 vertices"));
         }
-        let offset = offset as u32;
-        self.geometry.positions.extend(piece.positions);
-        self.geometry.indices.extend(piece.indices.iter().map(|t| t.map(|v| v + offset)));
         // Slots come from the shape or the OBJ loader, which only use slots they declared.
-        self.geometry
-            .material_of
-            .extend(piece.material_of.iter().map(|&m| slots.get(m as usize).copied().unwrap_or(0)));
+        self.geometry.append(&piece, |m| slots.get(m as usize).copied().unwrap_or(0));
         Ok(())
     }
 
@@ -479,9 +481,14 @@ impl<'a> Builder<'a> {
         for p in &mut piece.positions {
             *p = matrix.transform_point3(*p);
         }
+        // Normals go through the inverse transpose of the linear part, which for rotate-after-scale is the rotation
+        // after the inverse scale. One that degenerates becomes zero, which shades its triangle flat.
+        for n in &mut piece.normals {
+            *n = (rotation * (*n / scale)).normalize_or_zero();
+        }
         // A mirroring scale turns counter-clockwise faces clockwise; swapping two corners keeps them facing out.
         if scale.x * scale.y * scale.z < 0.0 {
-            for tri in &mut piece.indices {
+            for tri in piece.indices.iter_mut().chain(&mut piece.normal_indices) {
                 tri.swap(1, 2);
             }
         }
@@ -490,8 +497,11 @@ impl<'a> Builder<'a> {
 
     fn mesh(&mut self, m: &MeshSpec) -> Result<()> {
         let path = self.base.join(m.path.get_ref());
-        let obj = load_obj(&path)?;
+        let mut obj = load_obj(&path)?;
         self.warnings.extend(obj.warnings);
+        if m.smooth == Some(false) {
+            obj.geometry.flatten();
+        }
         let slots: Vec<u32> = match &m.material {
             Some(name) => vec![self.material_id(Some(name))?; obj.materials.len()],
             None => {
@@ -512,7 +522,11 @@ impl<'a> Builder<'a> {
             ok.then_some(*l.get_ref()).ok_or_else(|| self.at(l, format!("subdivisions must be 0..={MAX_SPHERE_LEVEL}")))
         })?;
         let id = self.material_id(s.material.as_ref())?;
-        self.add(shapes::icosphere(s.center.0, s.radius.get_ref().0, level), &[id], s.transform.as_ref())
+        let mut sphere = shapes::icosphere(s.center.0, s.radius.get_ref().0, level);
+        if s.smooth == Some(false) {
+            sphere.flatten();
+        }
+        self.add(sphere, &[id], s.transform.as_ref())
     }
 
     fn checker(&mut self, c: &CheckerSpec) -> Result<()> {

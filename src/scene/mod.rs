@@ -27,7 +27,8 @@ pub struct Phong {
     pub ns: f32,
     /// Weight of a perfect-mirror reflection ray (MTL `illum 3` takes `Ks`). Zero spawns no reflection ray.
     pub kr: Vec3,
-    /// Emitted radiance (MTL `Ke`). Reserved for area lights; added when a camera or secondary ray hits it.
+    /// Emitted radiance (MTL `Ke`): what a camera, reflection or refraction ray that hits the surface sees of it,
+    /// times the ray's throughput. It lights nothing else: only point lights cast shadow rays.
     pub emission: Vec3,
 }
 
@@ -126,6 +127,11 @@ pub const DEFAULT_CUTOFF: f32 = 1e-3;
 /// Triangle `i` has corners `positions[indices[i][k]]` and material `materials[material_of[i]]`. For a scene made
 /// from one OBJ, `i` counts triangles in OBJ face order after fan triangulation, the numbering that
 /// `../shared/anchors/embree-rays` uses.
+///
+/// A triangle may carry *shading normals*, one per corner (OBJ `vn`, or the exact normals of a built-in curved
+/// shape), which shading interpolates across it; traversal never sees them. Triangles without them are shaded
+/// with their geometric normal. The rules that keep rays on the right side of the surface when the two normals
+/// disagree are in `docs/scene-format.md` ("Shading normals").
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Geometry {
     /// Vertex positions in world space.
@@ -134,9 +140,20 @@ pub struct Geometry {
     pub indices: Vec<[u32; 3]>,
     /// Material index per triangle, into [`Scene::materials`].
     pub material_of: Vec<u32>,
+    /// Shading normals in world space (unit length), which [`Geometry::normal_indices`] refers to.
+    pub normals: Vec<Vec3>,
+    /// Per triangle, the indices into [`Geometry::normals`] of its three corners' shading normals, or
+    /// [`Geometry::FLAT`] for a triangle shaded with its geometric normal. It may be shorter than
+    /// [`Geometry::indices`] (empty when no triangle has shading normals): triangles past its end are flat, so code
+    /// that appends plain triangles stays correct. An index out of range, or a corner normal that is zero or not
+    /// finite, also makes the triangle flat.
+    pub normal_indices: Vec<[u32; 3]>,
 }
 
 impl Geometry {
+    /// The [`Geometry::normal_indices`] entry of a triangle without shading normals.
+    pub const FLAT: [u32; 3] = [u32::MAX; 3];
+
     /// Number of triangles.
     pub fn len(&self) -> usize {
         self.indices.len()
@@ -156,6 +173,48 @@ impl Geometry {
     /// All triangles as corner triples, the form the BVH builder takes.
     pub fn triangles(&self) -> Vec<[Vec3; 3]> {
         (0..self.len()).map(|i| self.triangle(i)).collect()
+    }
+
+    /// The unit shading normals of triangle `i`'s corners, or `None` when it is shaded flat (see
+    /// [`Geometry::normal_indices`]).
+    pub fn shading_normals(&self, i: usize) -> Option<[Vec3; 3]> {
+        let corners = self.normal_indices.get(i)?;
+        let mut out = [Vec3::ZERO; 3];
+        for (slot, &k) in out.iter_mut().zip(corners) {
+            let n = self.normals.get(k as usize)?.normalize_or_zero();
+            if n == Vec3::ZERO {
+                return None;
+            }
+            *slot = n;
+        }
+        Some(out)
+    }
+
+    /// True when some triangle has shading normals.
+    pub fn has_shading_normals(&self) -> bool {
+        (0..self.normal_indices.len().min(self.len())).any(|i| self.shading_normals(i).is_some())
+    }
+
+    /// Drops every shading normal, so that all triangles are shaded flat (TOML `smooth = false`).
+    pub fn flatten(&mut self) {
+        self.normals.clear();
+        self.normal_indices.clear();
+    }
+
+    /// Appends `other`'s triangles, with their shading normals, mapping each triangle's material through
+    /// `material` (from `other`'s index to this geometry's).
+    pub fn append(&mut self, other: &Geometry, mut material: impl FnMut(u32) -> u32) {
+        let (base, normal_base) = (self.positions.len() as u32, self.normals.len() as u32);
+        if other.normal_indices.iter().any(|&k| k != Self::FLAT) {
+            self.normal_indices.resize(self.len(), Self::FLAT);
+            let shifted = |k: [u32; 3]| if k == Self::FLAT { k } else { k.map(|v| v.saturating_add(normal_base)) };
+            self.normal_indices.extend(other.normal_indices.iter().map(|&k| shifted(k)));
+            self.normal_indices.resize(self.len() + other.len(), Self::FLAT);
+            self.normals.extend(&other.normals);
+        }
+        self.positions.extend(&other.positions);
+        self.indices.extend(other.indices.iter().map(|t| t.map(|v| v + base)));
+        self.material_of.extend(other.material_of.iter().map(|&m| material(m)));
     }
 
     /// Axis-aligned bounds of all vertices referenced by triangles, or `None` when empty.

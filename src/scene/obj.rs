@@ -9,6 +9,10 @@
 //! `v0 v1 v2 v3 ...` gives `(v0 v1 v2), (v0 v2 v3), ...`), the numbering Embree's harness uses: `tobj` splits the
 //! file into models at `o`, `g` and `usemtl` lines but emits them in file order, and they are concatenated in that
 //! order.
+//!
+//! Faces whose every corner names a normal (`f v//vn`, `f v/vt/vn`) get those as shading normals; faces without
+//! (or with only some corners' normals) are shaded flat. `tobj` makes up normal indices for corners that have
+//! none, so which faces are smooth is taken from the scan, not from `tobj`.
 
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -48,7 +52,7 @@ pub fn load_obj(path: &Path) -> Result<ObjMesh> {
     let mut warnings = scan.warnings(path);
     let text = if scan.rewrite { normalized(&text) } else { text };
     let (models, tobj_materials) = run_tobj(path, &text, &mut warnings)?;
-    let mesh = assemble(path, models, &tobj_materials, &mut warnings)?;
+    let mesh = assemble(path, models, &tobj_materials, &scan.smooth, &mut warnings)?;
     if mesh.geometry.len() != scan.triangles {
         let msg = format!("tobj returned {} triangles where the file has {}", mesh.geometry.len(), scan.triangles);
         return Err(Error::invalid(path, msg));
@@ -62,6 +66,8 @@ pub fn load_obj(path: &Path) -> Result<ObjMesh> {
 struct Scan {
     /// Triangles after fan triangulation.
     triangles: usize,
+    /// Per triangle, whether its face names a normal at every corner.
+    smooth: Vec<bool>,
     /// Faces with one or two vertices: dropped, as Embree's reader drops them.
     short_faces: usize,
     /// `l` lines: ignored.
@@ -119,9 +125,12 @@ fn scan(path: &Path, text: &str) -> Result<Scan> {
                 counts.vn += 1;
             }
             Some("f") => match check_face(words, &counts).map_err(at)? {
-                0 => return Err(at("face without vertices".into())),
-                1 | 2 => scan.short_faces += 1,
-                n => scan.triangles += n - 2,
+                (0, _) => return Err(at("face without vertices".into())),
+                (1 | 2, _) => scan.short_faces += 1,
+                (n, smooth) => {
+                    scan.triangles += n - 2;
+                    scan.smooth.extend(std::iter::repeat(smooth).take(n - 2));
+                }
             },
             Some("l") => {
                 scan.polylines += 1;
@@ -177,9 +186,10 @@ fn numbers(words: std::str::SplitWhitespace, n: usize, what: &str) -> std::resul
     }
 }
 
-/// Checks an `f` line after the keyword; returns its number of vertices.
-fn check_face(words: std::str::SplitWhitespace, counts: &Counts) -> std::result::Result<usize, String> {
+/// Checks an `f` line after the keyword; returns its number of vertices and whether every one names a normal.
+fn check_face(words: std::str::SplitWhitespace, counts: &Counts) -> std::result::Result<(usize, bool), String> {
     let mut n = 0;
+    let mut normals = 0;
     for word in words {
         let mut parts = word.split('/');
         let v = parts.next().unwrap_or_default();
@@ -190,6 +200,7 @@ fn check_face(words: std::str::SplitWhitespace, counts: &Counts) -> std::result:
         for (part, (count, what)) in parts.by_ref().zip([(counts.vt, "texture coordinate"), (counts.vn, "normal")]) {
             if !part.is_empty() {
                 check_index(part, count, what, word)?;
+                normals += usize::from(what == "normal");
             }
         }
         if parts.next().is_some() {
@@ -197,7 +208,7 @@ fn check_face(words: std::str::SplitWhitespace, counts: &Counts) -> std::result:
         }
         n += 1;
     }
-    Ok(n)
+    Ok((n, n > 0 && normals == n))
 }
 
 /// Checks one 1-based (or negative, relative) index against the `defined` elements so far.
@@ -278,10 +289,12 @@ fn load_library(path: &Path, outcome: &mut MtlOutcome) -> tobj::MTLLoadResult {
     }
 }
 
+/// Concatenates `tobj`'s models in file order; `smooth[i]` says whether triangle `i` keeps its normals.
 fn assemble(
     path: &Path,
     models: Vec<tobj::Model>,
     tobj_materials: &[tobj::Material],
+    smooth: &[bool],
     warnings: &mut Vec<String>,
 ) -> Result<ObjMesh> {
     let mut materials: Vec<NamedMaterial> =
@@ -295,12 +308,21 @@ fn assemble(
             None => *default_id.get_or_insert_with(|| push_default(&mut materials)),
         };
         let base = geometry.positions.len();
+        let normal_base = geometry.normals.len();
         geometry.positions.extend(mesh.positions.chunks_exact(3).map(|p| Vec3::new(p[0], p[1], p[2])));
+        geometry.normals.extend(mesh.normals.chunks_exact(3).map(|n| Vec3::new(n[0], n[1], n[2]).normalize_or_zero()));
+        let mut normal_corners = mesh.normal_indices.chunks_exact(3);
         for tri in mesh.indices.chunks_exact(3) {
             let corner = |k: usize| u32::try_from(base + tri[k] as usize);
             let (Ok(a), Ok(b), Ok(c)) = (corner(0), corner(1), corner(2)) else {
                 return Err(Error::invalid(path, "more than 2^32 vertices"));
             };
+            let normals = normal_corners.next();
+            if let Some(n) = normals.filter(|_| smooth.get(geometry.indices.len()) == Some(&true)) {
+                let corner = |k: usize| u32::try_from(normal_base + n[k] as usize).unwrap_or(u32::MAX);
+                geometry.normal_indices.resize(geometry.indices.len(), Geometry::FLAT);
+                geometry.normal_indices.push([corner(0), corner(1), corner(2)]);
+            }
             geometry.indices.push([a, b, c]);
             geometry.material_of.push(material as u32);
         }

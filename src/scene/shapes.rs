@@ -17,7 +17,9 @@ pub const MAX_SPHERE_LEVEL: u32 = 7;
 pub const MAX_CHECKER_TILES: u32 = 1024;
 
 /// An icosphere: the icosahedron subdivided `level` times (clamped to [`MAX_SPHERE_LEVEL`]) and projected onto the
-/// sphere. Its vertices lie exactly on the sphere, so its faces lie slightly inside it.
+/// sphere. Its vertices lie exactly on the sphere, so its faces lie slightly inside it. Each vertex carries the
+/// sphere's exact normal there as its shading normal, so shading sees a smooth sphere; [`Geometry::flatten`]
+/// drops them for a faceted one.
 pub fn icosphere(center: Vec3, radius: f32, level: u32) -> Geometry {
     let (mut unit, mut faces) = icosahedron();
     let mut midpoints = HashMap::new();
@@ -32,7 +34,8 @@ pub fn icosphere(center: Vec3, radius: f32, level: u32) -> Geometry {
         faces = next;
     }
     let positions = unit.iter().map(|&p| center + radius * p).collect();
-    single_material(positions, faces)
+    let normal_indices = faces.clone();
+    Geometry { normals: unit, normal_indices, ..single_material(positions, faces) }
 }
 
 fn icosahedron() -> (Vec<Vec3>, Vec<[u32; 3]>) {
@@ -139,7 +142,7 @@ pub fn quad(origin: Vec3, u: Vec3, v: Vec3) -> Geometry {
 
 fn single_material(positions: Vec<Vec3>, indices: Vec<[u32; 3]>) -> Geometry {
     let material_of = vec![0; indices.len()];
-    Geometry { positions, indices, material_of }
+    Geometry { positions, indices, material_of, ..Geometry::default() }
 }
 
 #[cfg(test)]
@@ -176,6 +179,14 @@ mod tests {
             assert_watertight(&g);
             assert_outward(&g, Vec3::new(1.0, 2.0, 3.0));
             assert!(g.positions.iter().all(|p| ((*p - Vec3::new(1.0, 2.0, 3.0)).length() - 2.0).abs() < 1e-5));
+            // The shading normals are the sphere's: radial at every corner, and unit length.
+            for i in 0..g.len() {
+                let normals = g.shading_normals(i).expect("every icosphere triangle is smooth");
+                for (p, n) in g.triangle(i).iter().zip(normals) {
+                    assert!((n.length() - 1.0).abs() < 1e-6);
+                    assert!(((*p - Vec3::new(1.0, 2.0, 3.0)) / 2.0 - n).length() < 1e-5, "{p} has normal {n}");
+                }
+            }
         }
     }
 
