@@ -35,6 +35,13 @@ pub fn offset_origin(p: Vec3, n: Vec3) -> Vec3 {
 /// hit point's error is proportional to its corners' magnitude (it is rebuilt from barycentrics), so for
 /// triangles smaller than 1 both constants are scaled by `extent`; from 1 up the chapter's constants are kept
 /// as they are, and its ULP branch is scale-free anyway.
+///
+/// The chapter moves each coordinate by its own number of ULPs, so its step is not along `n`: where coordinates
+/// differ in magnitude it has a tangential part as large as the step. Near an edge that part carries the origin
+/// across the plane of the neighbouring triangle, and the child hits that triangle from the wrong side at a tiny
+/// `t`: a refracted ray entering a rotated box there was recorded as leaving it, corrupting its medium stack (one
+/// hit in 200,000 in `scenes/glass_and_metal.toml`, each a bright or dark speckle). So the step is taken along
+/// `n`, as long as the chapter's: at least as far from the plane, with no drift along it.
 #[inline]
 pub fn offset_origin_scaled(p: Vec3, n: Vec3, extent: f32) -> Vec3 {
     const ORIGIN: f32 = 1.0 / 32.0;
@@ -53,7 +60,8 @@ pub fn offset_origin_scaled(p: Vec3, n: Vec3, extent: f32) -> Vec3 {
             f32::from_bits(if p < 0.0 { bits.wrapping_sub(ulps) } else { bits.wrapping_add(ulps) } as u32)
         }
     };
-    Vec3::new(offset(p.x, n.x), offset(p.y, n.y), offset(p.z, n.z))
+    let step = Vec3::new(offset(p.x, n.x), offset(p.y, n.y), offset(p.z, n.z)) - p;
+    p + n * step.length()
 }
 
 /// Numbers the runs of a batch: `runs[i]` is the key of ray `i`'s run. A run ends at a packet boundary or where

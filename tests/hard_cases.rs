@@ -12,7 +12,8 @@ use raystream::policy::Policy;
 use raystream::queue::QueueSet;
 use raystream::ray::{Hit, Ray};
 use raystream::render::{RenderOptions, RenderOutput, Renderer};
-use raystream::scene::{shapes, Geometry, PointLight, Scene};
+use raystream::scene::{shapes, Geometry, Material, Phong, PointLight, Scene};
+use raystream::stream::RayType;
 use raystream::trace::{trace_closest, trace_occluded, Kernel};
 
 /// One hard case.
@@ -76,6 +77,22 @@ const CASES: &[Case] = &[
         hard: "the index on each side of an interface depends on the media the ray is already in",
         guards: "wrong relative index (energy created), medium stack corruption, NaN",
         run: nested_dielectrics,
+    },
+    Case {
+        name: "smooth mirror and glass spheres",
+        hard: "interpolated shading normals disagree with the flat facets the rays travel against, most near \
+               silhouettes: reflected by the shading normal, a ray can point into the surface, refracted, back out",
+        guards: "rays leaking into a closed mirror or back out of glass, energy created by a smoothed interface, \
+                 smoothing that does not reach the image",
+        run: smooth_spheres,
+    },
+    Case {
+        name: "origins near the edges of a rotated box",
+        hard: "a per-coordinate ULP offset is not along the normal: near an edge its drift crosses the plane of the \
+               neighbouring face",
+        guards: "a refracted ray starting outside the box it just entered, so its medium stack records an exit \
+                 (speckles in nested glass)",
+        run: offsets_near_rotated_edges,
     },
     Case {
         name: "degenerate and sliver triangles",
@@ -469,6 +486,146 @@ fn nested_dielectrics() -> Result<(), String> {
     add_box(&mut s, Vec3::new(-0.5, 0.1, -0.5), Vec3::new(0.5, 1.0, 0.5), glass_m);
     add_box(&mut s, Vec3::new(-0.5, 0.1, -0.5), Vec3::new(0.5, 0.6, 0.5), water);
     furnace(s, 0.05, "liquid in glass")
+}
+
+/// The white furnace of [`furnace`] for a scene, with the render returned.
+fn furnace_render(mut s: Scene) -> Result<RenderOutput, String> {
+    s.background = Vec3::ONE;
+    s.tree.cutoff = 1e-6;
+    s.tree.max_depth = 50;
+    render_everywhere(&s)
+}
+
+fn smooth_spheres() -> Result<(), String> {
+    // A coarse smooth mirror sphere (80 facets, normals up to 20 degrees off them) with an emitter sealed inside, in
+    // a white furnace. A reflection leaves its facet's plane, and nothing convex is hit again from there: every
+    // ray hitting the mirror reflects exactly once and escapes, so every pixel is exactly 1 (fixed point), the
+    // reflection rays are exactly the camera rays that hit, and none of them hits anything. A ray sent into the
+    // mirror would hit it again, or get inside and see the emitter or be trapped there.
+    let mut s = empty_scene(Vec3::new(0.0, 0.0, 3.2), Vec3::ZERO, 48, 48);
+    s.camera.fov_y = 45.0;
+    let m = add_material(&mut s, "mirror", mirror(1.0));
+    let hot = add_material(
+        &mut s,
+        "emitter",
+        Material::Phong(Phong {
+            kd: Vec3::ZERO,
+            ks: Vec3::ZERO,
+            ns: 1.0,
+            kr: Vec3::ZERO,
+            emission: Vec3::splat(100.0),
+        }),
+    );
+    let sphere = shapes::icosphere(Vec3::ZERO, 1.0, 1);
+    if !sphere.has_shading_normals() {
+        return Err("the icosphere has no shading normals".into());
+    }
+    s.geometry.append(&sphere, |_| m);
+    let mut core = shapes::icosphere(Vec3::ZERO, 0.3, 1);
+    core.flatten();
+    s.geometry.append(&core, |_| hot);
+    let out = furnace_render(s)?;
+    if let Some(c) = out.image.rgb.iter().find(|c| (**c - 1.0).abs() > 1e-6) {
+        return Err(format!("mirror: a pixel is {c}, not 1: a ray went into the mirror"));
+    }
+    let by_type = out.stats.by_type();
+    let (primary, reflection) = (by_type[RayType::Primary.index()], by_type[RayType::Reflection.index()]);
+    if primary.hits == 0 || reflection.rays != primary.hits || reflection.hits != 0 {
+        return Err(format!(
+            "mirror: {} camera rays hit, {} reflections spawned, {} of them hit the mirror again",
+            primary.hits, reflection.rays, reflection.hits
+        ));
+    }
+
+    // Smooth glass, coarse and dense: Fresnel splits with the shading normal still sum to 1, and mirroring a
+    // direction across the facet changes no weight, so the furnace holds as for faceted glass.
+    for (level, ior) in [(1, 1.5), (2, 2.4)] {
+        let mut s = empty_scene(Vec3::new(0.0, 0.3, 4.0), Vec3::ZERO, 32, 32);
+        let g = add_material(&mut s, "glass", glass(ior));
+        s.geometry.append(&shapes::icosphere(Vec3::ZERO, 1.0, level), |_| g);
+        furnace(s, 0.03, &format!("smooth glass, level {level}, ior {ior}"))?;
+    }
+
+    // The smoothing reaches the image: a diffuse level-2 sphere lit from the camera's side. Flat, neighbouring
+    // pixels jump where they straddle a facet edge; smooth, the lit disc varies gradually.
+    let lit = |smooth: bool| -> Result<f32, String> {
+        let mut s = empty_scene(Vec3::new(0.0, 0.0, 4.0), Vec3::ZERO, 64, 64);
+        s.camera.fov_y = 32.0;
+        let d = add_material(&mut s, "white", diffuse(0.8));
+        let mut sphere = shapes::icosphere(Vec3::ZERO, 1.0, 2);
+        if !smooth {
+            sphere.flatten();
+        }
+        s.geometry.append(&sphere, |_| d);
+        s.lights.push(PointLight { position: Vec3::new(1.0, 1.0, 6.0), intensity: Vec3::splat(40.0) });
+        let out = render_everywhere(&s)?;
+        let px = |x: usize, y: usize| out.image.rgb[3 * (y * 64 + x)];
+        let mut jump = 0.0f32;
+        for y in 16..48 {
+            for x in 16..47 {
+                if px(x, y) > 0.0 && px(x + 1, y) > 0.0 {
+                    jump = jump.max((px(x, y) - px(x + 1, y)).abs());
+                }
+            }
+        }
+        Ok(jump)
+    };
+    let (flat, smooth) = (lit(false)?, lit(true)?);
+    if smooth * 3.0 > flat {
+        return Err(format!("diffuse sphere: largest step between neighbours {smooth} smooth, {flat} flat"));
+    }
+    Ok(())
+}
+
+fn offsets_near_rotated_edges() -> Result<(), String> {
+    use raystream::spawn::offset_origin_scaled;
+    // A unit cube turned about two axes, far enough from the origin that the three coordinates differ in ULP size.
+    for (center, rotation) in [
+        (Vec3::new(0.9, 0.45, -3.6), glam::Quat::from_rotation_y(0.52)),
+        (Vec3::new(-1.0, 0.4, -3.6), glam::Quat::from_rotation_y(0.52) * glam::Quat::from_rotation_x(0.3)),
+        (Vec3::new(120.0, 3.0, -0.7), glam::Quat::from_rotation_z(0.9) * glam::Quat::from_rotation_y(0.2)),
+    ] {
+        let face_normals = [Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z].map(|n| rotation * n);
+        // Signed distance (in double precision) from the plane of face k, negative inside.
+        let distance = |p: Vec3, k: usize| {
+            let (n, q) = (face_normals[k].as_dvec3(), (center + 0.5 * face_normals[k]).as_dvec3());
+            (p.as_dvec3() - q).dot(n)
+        };
+        for (a, &na) in face_normals.iter().enumerate() {
+            for (b, &nb) in face_normals.iter().enumerate() {
+                if na.dot(nb).abs() > 0.5 {
+                    continue;
+                }
+                // Points on face a, `gap` in from its edge with face b, along that edge: from a few ULPs of the
+                // coordinates (below which the point itself rounds across the edge) to the per-coordinate offset's
+                // 256 ULPs.
+                let along = na.cross(nb);
+                let big = (center.abs() + Vec3::splat(0.87)).max_element();
+                let ulp = f32::from_bits(big.to_bits() + 1) - big;
+                for gap in [8.0, 32.0, 128.0, 256.0].map(|k| k * ulp) {
+                    for k in 0..16 {
+                        let p = center + 0.5 * na + (0.5 - gap) * nb + (k as f32 / 16.0 - 0.47) * along;
+                        if distance(p, b) >= 0.0 {
+                            continue; // rounding put the point itself outside: nothing to ask of the offset
+                        }
+                        let inside = offset_origin_scaled(p, -na, 4.0);
+                        let outside = offset_origin_scaled(p, na, 4.0);
+                        if distance(inside, a) >= 0.0 || distance(outside, a) <= 0.0 {
+                            return Err(format!("{p} offset to the wrong side of its own face"));
+                        }
+                        if distance(inside, b) >= 0.0 {
+                            return Err(format!(
+                                "{p}, {gap} from the edge of faces {a} and {b} (box at {center}): offset inward to \
+                                 {inside}, {:.2e} outside face {b}",
+                                distance(inside, b)
+                            ));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 fn degenerate_and_slivers() -> Result<(), String> {
