@@ -61,10 +61,12 @@ fn missing_scene_file() {
 
 #[test]
 fn missing_mesh_named_by_a_scene() {
+    // The scene's error: its file and the line of `path`, the path as written and where it led.
     let dir = temp_dir("missing-mesh");
     let scene = write(&dir, "s.toml", "[[mesh]]\npath = \"gone.obj\"\n");
-    let err = load_scene(&scene).unwrap_err();
-    check(err, &dir.join("gone.obj"), None);
+    let msg = check(load_scene(&scene).unwrap_err(), &scene, Some(2));
+    let resolved = dir.canonicalize().unwrap().join("gone.obj");
+    assert_eq!(msg, format!("{}:2: mesh gone.obj (resolved {}) not found", scene.display(), resolved.display()));
 }
 
 #[test]
@@ -382,4 +384,28 @@ fn bare_obj_too_large_to_frame() {
     let dir = temp_dir("huge-frame");
     let path = write(&dir, "huge.obj", "v -3e38 0 0\nv 3e38 0 0\nv 0 3e38 0\nf 1 2 3\n");
     check(load_scene(&path).expect_err("framed an overflowing box"), &path, None);
+}
+
+#[test]
+fn missing_mesh_through_root_and_dot_dot_names_the_resolved_path() {
+    // As in scenes/conference.toml: `root` and `..` lead out of the scene's folder to a mesh that is not there.
+    let dir = temp_dir("missing-mesh-root");
+    let text = "# comment\nroot = \"..\"\n\n[[mesh]]\nmaterial = \"m\"\npath = \"../shared/x/none.obj\"\n\n\
+                [materials.m]\ntype = \"diffuse\"\n";
+    std::fs::create_dir_all(dir.join("scenes")).unwrap();
+    let scene = write(&dir.join("scenes"), "s.toml", text);
+    let msg = check(load_scene(&scene).unwrap_err(), &scene, Some(6));
+    let resolved = dir.canonicalize().unwrap().parent().unwrap().join("shared/x/none.obj");
+    let want = format!("mesh ../shared/x/none.obj (resolved {}) not found", resolved.display());
+    assert!(msg.ends_with(&want), "`{msg}` does not end with `{want}`");
+}
+
+#[test]
+fn unreadable_mesh_named_by_a_scene() {
+    // A mesh path that is a directory: not "not found", but the scene's error all the same.
+    let dir = temp_dir("mesh-dir");
+    std::fs::create_dir_all(dir.join("d.obj")).unwrap();
+    let scene = write(&dir, "s.toml", "[materials.m]\ntype = \"diffuse\"\n[[mesh]]\npath = \"d.obj\"\n");
+    let msg = check(load_scene(&scene).unwrap_err(), &scene, Some(4));
+    assert!(msg.contains("mesh d.obj (resolved ") && msg.contains(") cannot be read: "), "{msg}");
 }

@@ -7,7 +7,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::ops::Range;
-use std::path::{Path, PathBuf};
+use std::path::{Component, Path, PathBuf};
 
 use glam::{Mat4, Quat, Vec3};
 use serde::de::{self, Deserializer, SeqAccess, Visitor};
@@ -285,6 +285,26 @@ fn in_file_order(spec: &SceneSpec) -> Vec<(Range<usize>, Item<'_>)> {
     items
 }
 
+/// `path` made absolute for an error message, component by component: symbolic links and `..` are resolved as far
+/// as the path exists, and the rest (the file may not exist) is taken as written, `..` lexically.
+fn resolved(path: &Path) -> PathBuf {
+    let absolute = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    let mut out = PathBuf::new();
+    for component in absolute.components() {
+        match component {
+            Component::ParentDir => {
+                out.pop();
+            }
+            Component::CurDir => {}
+            other => out.push(other),
+        }
+        if let Ok(real) = out.canonicalize() {
+            out = real;
+        }
+    }
+    out
+}
+
 // ---------------------------------------------------------------------------------------------------------------
 // Building.
 
@@ -369,7 +389,7 @@ impl<'a> Builder<'a> {
             spec.light.iter().map(|l| PointLight { position: l.position.0, intensity: l.intensity.0 }).collect();
         if lights.is_empty() {
             self.warnings.push(format!(
-                "{}: no [[light]]: only emission lights the scene",
+                "{}: no [[light]]: only the background and emissive surfaces will be visible",
                 self.path.display()
             ));
         }
@@ -497,7 +517,20 @@ impl<'a> Builder<'a> {
 
     fn mesh(&mut self, m: &MeshSpec) -> Result<()> {
         let path = self.base.join(m.path.get_ref());
-        let mut obj = load_obj(&path)?;
+        // A mesh the scene names but that cannot be opened is the scene's error: say where it is named, what it
+        // says, and where that led, since relative paths go through the scene's directory and `root`. Errors in
+        // the mesh's contents name the mesh's own file and line.
+        let mut obj = match load_obj(&path) {
+            Err(Error::Io { path: failed, source }) if failed == path => {
+                let what = match source.kind() {
+                    std::io::ErrorKind::NotFound => "not found".to_string(),
+                    _ => format!("cannot be read: {source}"),
+                };
+                let msg = format!("mesh {} (resolved {}) {what}", m.path.get_ref(), resolved(&path).display());
+                return Err(self.at(&m.path, msg));
+            }
+            loaded => loaded?,
+        };
         self.warnings.extend(obj.warnings);
         if m.smooth == Some(false) {
             obj.geometry.flatten();
