@@ -394,8 +394,18 @@ fn conference_room_loads_in_face_order() {
 #[test]
 fn conference_scene_file_finds_the_mesh_from_the_repository_root() {
     let path = repo().join("scenes/conference.toml");
-    if !repo().join("../shared/scenes/conference/conference.obj").exists() {
-        println!("skipping: ../shared/scenes/conference is absent");
+    let mesh = repo().join("../shared/scenes/conference/conference.obj");
+    if !mesh.exists() {
+        // Without ../shared the scene names itself, the line of its mesh path, and where that path led.
+        let msg = load_scene(&path).expect_err("loaded without its mesh").to_string();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let line = 1 + text.lines().position(|l| l.starts_with("path = ")).expect("a mesh path");
+        let want = format!(
+            "{}:{line}: mesh ../shared/scenes/conference/conference.obj (resolved {}) not found",
+            path.display(),
+            repo().canonicalize().unwrap().parent().unwrap().join("shared/scenes/conference/conference.obj").display()
+        );
+        assert_eq!(msg, want);
         return;
     }
     let scene = load_scene(&path).unwrap();
