@@ -42,6 +42,8 @@ fn batch(scene: &raystream::scene::Scene) -> Vec<RayRecord> {
                 kind: RayType::Reflection,
                 medium: MediumStack::VACUUM,
                 run: run as u32,
+                key: raystream::stream::PathKey::ROOT,
+                lobe_pdf: 0.0,
             });
         }
     }

@@ -15,9 +15,9 @@ use raystream::stream::{Packet, RayStream, RayType};
 struct OctantPolicy;
 
 fn octant(rays: &RayStream<'_>, i: usize) -> u8 {
-    u8::from(rays.dx[i].is_sign_negative())
-        | u8::from(rays.dy[i].is_sign_negative()) << 1
-        | u8::from(rays.dz[i].is_sign_negative()) << 2
+    u8::from(rays.direction(i).x.is_sign_negative())
+        | u8::from(rays.direction(i).y.is_sign_negative()) << 1
+        | u8::from(rays.direction(i).z.is_sign_negative()) << 2
 }
 
 impl AssemblyPolicy for OctantPolicy {
@@ -36,7 +36,7 @@ impl AssemblyPolicy for OctantPolicy {
             starts[k] += starts[k - 1];
         }
         let group_ends: [usize; 8] = std::array::from_fn(|k| starts[k + 1]);
-        let mut sorted = RayStream::with_capacity_in(n, rays.ox.bump());
+        let mut sorted = RayStream::with_capacity_in(n, rays.arena());
         let mut slots: Vec<(usize, usize)> = (0..n).map(|i| (0, i)).collect();
         for (i, slot) in slots.iter_mut().enumerate() {
             let k = octant(rays, i) as usize;

@@ -86,7 +86,7 @@ impl<'a> TileFilm<'a> {
     /// contribution).
     #[inline]
     pub fn add_ray(&mut self, rays: &RayStream<'_>, i: usize, radiance: Vec3) {
-        self.add(rays.pixel[i], rays.weight(i) * radiance);
+        self.add(rays.pixel()[i], rays.weight()[i] * radiance);
     }
 
     /// The tile's pixels as linear RGB averages over `spp` samples, row-major.

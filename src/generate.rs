@@ -4,7 +4,7 @@ use bumpalo::collections::Vec as BVec;
 use glam::Vec3;
 
 use crate::film::Tile;
-use crate::rng::{sample_2d, Dimension};
+use crate::rng::{sample_2d, Dimension, PathKey};
 use crate::scene::Camera;
 use crate::stream::{MediumStack, Packet, RayRecord, RayStream, RayType};
 
@@ -70,7 +70,49 @@ impl std::fmt::Display for PacketShape {
     }
 }
 
-/// The camera's orthonormal frame and image-plane extent, set up once per render.
+/// What one camera-ray packet holds: the paper's two ways to fill a packet under distribution ray tracing.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum PacketLayout {
+    /// A `WxH` block of pixels at one sample each (the default): packets of neighbouring pixels, one pass over the
+    /// tile per sample index.
+    #[default]
+    Pixels,
+    /// One pixel's samples (up to `W * H` of them per packet): Boulos et al.'s Table 3, where 4, 16 and 64 spp are
+    /// traced as 2x2, 4x4 and 8x8 packets "equivalent to 1 pixel".
+    Samples,
+}
+
+impl PacketLayout {
+    /// Both layouts.
+    pub const ALL: [PacketLayout; 2] = [PacketLayout::Pixels, PacketLayout::Samples];
+
+    /// The name the CLI takes and reports print.
+    pub fn name(self) -> &'static str {
+        match self {
+            PacketLayout::Pixels => "pixels",
+            PacketLayout::Samples => "samples",
+        }
+    }
+}
+
+impl std::str::FromStr for PacketLayout {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        PacketLayout::ALL
+            .into_iter()
+            .find(|l| l.name() == s)
+            .ok_or_else(|| format!("unknown packet layout '{s}' (expected pixels or samples)"))
+    }
+}
+
+impl std::fmt::Display for PacketLayout {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The camera's orthonormal frame, image-plane extent and lens, set up once per render.
 #[derive(Clone, Copy, Debug)]
 pub struct CameraFrame {
     eye: Vec3,
@@ -81,6 +123,8 @@ pub struct CameraFrame {
     half_height: f32,
     width: u32,
     height: u32,
+    lens_radius: f32,
+    focus_distance: f32,
 }
 
 impl CameraFrame {
@@ -92,7 +136,19 @@ impl CameraFrame {
         let up = right.cross(forward);
         let half_height = (camera.fov_y.to_radians() * 0.5).tan();
         let half_width = half_height * width as f32 / height as f32;
-        CameraFrame { eye: camera.eye, forward, right, up, half_width, half_height, width, height }
+        let lens_radius = if camera.aperture > 0.0 { camera.aperture * 0.5 } else { 0.0 };
+        CameraFrame {
+            eye: camera.eye,
+            forward,
+            right,
+            up,
+            half_width,
+            half_height,
+            width,
+            height,
+            lens_radius,
+            focus_distance: camera.focus_distance,
+        }
     }
 
     /// The normalised direction through image position `(x, y)` in pixels (continuous, top-left origin).
@@ -102,13 +158,176 @@ impl CameraFrame {
         let sy = (1.0 - 2.0 * y / self.height as f32) * self.half_height;
         (self.forward + sx * self.right + sy * self.up).normalize()
     }
+
+    /// True when the camera has a lens (depth of field); false for a pinhole, whose rays all start at the eye.
+    pub fn has_lens(&self) -> bool {
+        self.lens_radius > 0.0
+    }
+
+    /// The thin-lens ray for the pinhole direction `d` (unit) and the lens sample `(u, v)`: from a point of the
+    /// lens disc through the point where `d` meets the plane of focus (pbrt's `PerspectiveCamera`).
+    #[inline]
+    pub fn thin_lens(&self, d: Vec3, u: f32, v: f32) -> (Vec3, Vec3) {
+        let focus = self.eye + d * (self.focus_distance / d.dot(self.forward));
+        let [lx, ly] = concentric_disk(u, v);
+        let origin = self.eye + self.lens_radius * (lx * self.right + ly * self.up);
+        (origin, (focus - origin).normalize())
+    }
+}
+
+/// Shirley and Chiu's concentric map from `[0, 1)^2` to the unit disc: area-preserving, and it keeps strata
+/// compact (pbrt's `SampleUniformDiskConcentric`).
+#[inline]
+pub fn concentric_disk(u: f32, v: f32) -> [f32; 2] {
+    let (x, y) = (2.0 * u - 1.0, 2.0 * v - 1.0);
+    if x == 0.0 && y == 0.0 {
+        return [0.0, 0.0];
+    }
+    let (r, theta) = if x.abs() > y.abs() {
+        (x, std::f32::consts::FRAC_PI_4 * (y / x))
+    } else {
+        (y, std::f32::consts::FRAC_PI_2 - std::f32::consts::FRAC_PI_4 * (x / y))
+    };
+    [r * theta.cos(), r * theta.sin()]
+}
+
+/// The camera rays of one tile and sample range, cut into batches of whole packets.
+///
+/// Every ray is a pure function of its pixel and sample index: through the pixel centre at one sample per pixel,
+/// else at a stratified sub-pixel position ([`Dimension::PixelJitter`]); from the eye for a pinhole, else from a
+/// stratified lens point ([`Dimension::Lens`]). Its path key is [`PathKey::ROOT`]. The layout and the batch size
+/// change which rays travel together, never a ray.
+pub struct CameraBatches {
+    tile: Tile,
+    samples: std::ops::Range<u32>,
+    spp: u32,
+    layout: PacketLayout,
+    shape: PacketShape,
+    batch: usize,
+    /// Pixels layout: the sample index and the next block (row-major over the tile's blocks).
+    /// Samples layout: the next pixel (row-major over the tile) and the next sample index.
+    cursor: (u32, u32),
+}
+
+impl CameraBatches {
+    /// Batches of at most `batch` rays (at least one packet's worth) for samples `samples` (of `spp` per pixel)
+    /// of every pixel of `tile`, in packets of `shape` laid out as `layout`.
+    pub fn new(
+        tile: Tile,
+        samples: std::ops::Range<u32>,
+        spp: u32,
+        layout: PacketLayout,
+        shape: PacketShape,
+        batch: usize,
+    ) -> Self {
+        let start = match layout {
+            PacketLayout::Pixels => (samples.start, 0),
+            PacketLayout::Samples => (0, samples.start),
+        };
+        CameraBatches { tile, samples, spp, layout, shape, batch: batch.max(shape.rays()), cursor: start }
+    }
+
+    /// Fills `rays` and `packets` (cleared first) with the next batch; false when every ray has been generated.
+    pub fn next_batch(
+        &mut self,
+        frame: &CameraFrame,
+        rays: &mut RayStream<'_>,
+        packets: &mut BVec<'_, Packet>,
+    ) -> bool {
+        rays.clear();
+        packets.clear();
+        if frame.has_lens() {
+            self.fill::<true>(frame, rays, packets);
+        } else {
+            self.fill::<false>(frame, rays, packets);
+        }
+        !rays.is_empty()
+    }
+
+    fn fill<const LENS: bool>(
+        &mut self,
+        frame: &CameraFrame,
+        rays: &mut RayStream<'_>,
+        packets: &mut BVec<'_, Packet>,
+    ) {
+        let (tile, shape) = (self.tile, self.shape);
+        match self.layout {
+            PacketLayout::Pixels => {
+                let (cols, rows) = (tile.width.div_ceil(shape.width), tile.height.div_ceil(shape.height));
+                while self.cursor.0 < self.samples.end {
+                    let (sample, block) = self.cursor;
+                    let (bx, by) = ((block % cols) * shape.width, (block / cols) * shape.height);
+                    let (w, h) = (shape.width.min(tile.width - bx), shape.height.min(tile.height - by));
+                    if rays.len() + (w * h) as usize > self.batch {
+                        return;
+                    }
+                    let start = rays.len() as u32;
+                    for y in tile.y0 + by..tile.y0 + by + h {
+                        for x in tile.x0 + bx..tile.x0 + bx + w {
+                            rays.push(self.ray::<LENS>(frame, x, y, sample, packets.len() as u32));
+                        }
+                    }
+                    packets.push(Packet { start, len: rays.len() as u32 - start });
+                    self.cursor = if block + 1 == cols * rows { (sample + 1, 0) } else { (sample, block + 1) };
+                }
+            }
+            PacketLayout::Samples => {
+                let per_packet = shape.rays() as u32;
+                while self.cursor.0 < tile.width * tile.height && !self.samples.is_empty() {
+                    let (pixel, first) = self.cursor;
+                    let n = per_packet.min(self.samples.end - first);
+                    if rays.len() + n as usize > self.batch {
+                        return;
+                    }
+                    let (x, y) = (tile.x0 + pixel % tile.width, tile.y0 + pixel / tile.width);
+                    let start = rays.len() as u32;
+                    for sample in first..first + n {
+                        rays.push(self.ray::<LENS>(frame, x, y, sample, packets.len() as u32));
+                    }
+                    packets.push(Packet { start, len: n });
+                    self.cursor = if first + n == self.samples.end {
+                        (pixel + 1, self.samples.start)
+                    } else {
+                        (pixel, first + n)
+                    };
+                }
+            }
+        }
+    }
+
+    #[inline]
+    fn ray<const LENS: bool>(&self, frame: &CameraFrame, x: u32, y: u32, sample: u32, run: u32) -> RayRecord {
+        let pixel = y * frame.width + x;
+        let (jx, jy) =
+            if self.spp <= 1 { (0.5, 0.5) } else { sample_2d(pixel, sample, PathKey::ROOT, Dimension::PixelJitter) };
+        let d = frame.direction(x as f32 + jx, y as f32 + jy);
+        let (origin, direction) = if LENS {
+            let (u, v) = sample_2d(pixel, sample, PathKey::ROOT, Dimension::Lens);
+            frame.thin_lens(d, u, v)
+        } else {
+            (frame.eye, d)
+        };
+        RayRecord {
+            origin,
+            direction,
+            tnear: 0.0,
+            tfar: f32::INFINITY,
+            weight: Vec3::ONE,
+            pixel,
+            sample,
+            depth: 0,
+            kind: RayType::Primary,
+            medium: MediumStack::VACUUM,
+            run,
+            key: PathKey::ROOT,
+            lobe_pdf: 0.0,
+        }
+    }
 }
 
 /// Generates the camera rays of `sample` for every pixel of `tile` into `rays` (cleared first), one
-/// `shape`-sized pixel block after another, and records each block as a packet.
-///
-/// With one sample per pixel the ray goes through the pixel centre; otherwise it is jittered, keyed by pixel and
-/// sample.
+/// `shape`-sized pixel block after another, and records each block as a packet: the one-batch case of
+/// [`CameraBatches`] in the pixels layout, for callers that want one sample's rays at once.
 pub fn camera_rays(
     frame: &CameraFrame,
     tile: Tile,
@@ -118,34 +337,8 @@ pub fn camera_rays(
     rays: &mut RayStream<'_>,
     packets: &mut BVec<'_, Packet>,
 ) {
-    rays.clear();
-    packets.clear();
-    for by in (0..tile.height).step_by(shape.height as usize) {
-        for bx in (0..tile.width).step_by(shape.width as usize) {
-            let start = rays.len() as u32;
-            for y in tile.y0 + by..tile.y0 + (by + shape.height).min(tile.height) {
-                for x in tile.x0 + bx..tile.x0 + (bx + shape.width).min(tile.width) {
-                    let pixel = y * frame.width + x;
-                    let (jx, jy) =
-                        if spp <= 1 { (0.5, 0.5) } else { sample_2d(pixel, sample, Dimension::PixelJitter, 0) };
-                    rays.push(RayRecord {
-                        origin: frame.eye,
-                        direction: frame.direction(x as f32 + jx, y as f32 + jy),
-                        tnear: 0.0,
-                        tfar: f32::INFINITY,
-                        weight: Vec3::ONE,
-                        pixel,
-                        sample,
-                        depth: 0,
-                        kind: RayType::Primary,
-                        medium: MediumStack::VACUUM,
-                        run: packets.len() as u32,
-                    });
-                }
-            }
-            packets.push(Packet { start, len: rays.len() as u32 - start });
-        }
-    }
+    let mut batches = CameraBatches::new(tile, sample..sample + 1, spp, PacketLayout::Pixels, shape, usize::MAX);
+    batches.next_batch(frame, rays, packets);
 }
 
 #[cfg(test)]

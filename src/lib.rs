@@ -54,11 +54,14 @@
 
 pub mod accuracy;
 pub mod bench;
+pub mod bsdf;
 pub mod bvh;
 pub mod error;
 pub mod film;
 pub mod generate;
+pub mod light;
 pub mod output;
+pub mod plan;
 pub mod policy;
 pub mod queue;
 pub mod ray;

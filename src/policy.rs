@@ -122,9 +122,9 @@ impl AssemblyPolicy for RunsPolicy {
     }
 
     fn assemble(&self, rays: &mut RayStream<'_>, max_packet: usize, packets: &mut BVec<'_, Packet>) {
-        let mut start = 0;
+        let (mut start, run) = (0, rays.run());
         for i in 1..=rays.len() {
-            if i == rays.len() || rays.run[i] != rays.run[start] || i - start == max_packet {
+            if i == rays.len() || run[i] != run[start] || i - start == max_packet {
                 packets.push(Packet { start: start as u32, len: (i - start) as u32 });
                 start = i;
             }

@@ -1,17 +1,27 @@
-//! Per-depth bounded ray queues, one per secondary ray type, drained deepest first.
+//! Per-depth bounded ray queues, one per queued ray type of the render plan, drained deepest first.
 //!
-//! The render loop always takes its next batch from the deepest non-empty queue. A batch of at most `capacity`
-//! rays at depth `d` spawns reflection and refraction rays into depth `d + 1`, whose queues are empty at that
-//! moment (nothing deeper is waiting), so each receives at most `capacity` rays. Shadow rays have no children; their
-//! queue is traced whenever it cannot take another light's worth. Rays waiting are therefore bounded by
-//! `(max_depth + 1) * 3 * capacity`, whatever the image size.
+//! The render loop always takes its next batch from the deepest non-empty queue, shadow types first within a
+//! depth. A batch taken from a queue at depth `d` holds at most `capacity / branching` rays, where `branching`
+//! is the most children one ray sends into one queue (the plan's glossy children; 1 for Whitted scenes). Its
+//! children go to the queues of depth `d + 1`, which are empty at that moment (nothing deeper is waiting), so each
+//! receives at most `capacity` rays. Shadow rays have no children, and their queue is traced whenever it cannot
+//! take the next light sample's rays. Rays waiting are therefore bounded by `(max_depth + 1) * queues * capacity`,
+//! whatever the image size, the number of light samples or the number of glossy children.
 
 use bumpalo::Bump;
 
 use crate::stream::{RayRecord, RayStream, RayType};
 
-/// The secondary ray types that have queues.
-pub const QUEUED_TYPES: [RayType; 3] = [RayType::Shadow, RayType::Reflection, RayType::Refraction];
+/// The queued ray types, in the order a depth's queues are drained: shadow types first (they free their room
+/// without spawning), then reflection and refraction kinds.
+pub const QUEUED_TYPES: [RayType; 6] = [
+    RayType::Shadow,
+    RayType::AreaShadow,
+    RayType::Reflection,
+    RayType::GlossyReflection,
+    RayType::Refraction,
+    RayType::GlossyRefraction,
+];
 
 /// A bounded queue of rays of one type and one depth.
 pub struct RayQueue<'a> {
@@ -42,37 +52,51 @@ impl<'a> RayQueue<'a> {
     }
 }
 
-/// All queues of one tile: for each depth, one queue per type in [`QUEUED_TYPES`], allocated when first used.
-pub struct QueueSet<'a> {
-    arena: &'a Bump,
-    capacity: usize,
-    levels: bumpalo::collections::Vec<'a, [Option<RayQueue<'a>>; 3]>,
-    peak: usize,
-}
-
 fn slot(kind: RayType) -> usize {
     match kind {
         RayType::Shadow => 0,
-        RayType::Reflection => 1,
-        RayType::Refraction => 2,
+        RayType::AreaShadow => 1,
+        RayType::Reflection => 2,
+        RayType::GlossyReflection => 3,
+        RayType::Refraction => 4,
+        RayType::GlossyRefraction => 5,
         RayType::Primary => unreachable!("camera rays are never queued"),
     }
 }
 
+/// All queues of one tile: for each depth, one queue per type the plan queues, allocated when first used.
+pub struct QueueSet<'a> {
+    arena: &'a Bump,
+    capacity: usize,
+    kinds: [bool; 6],
+    levels: bumpalo::collections::Vec<'a, [Option<RayQueue<'a>>; 6]>,
+    peak: usize,
+}
+
 impl<'a> QueueSet<'a> {
-    /// Queues for depths `0..=max_depth`, each holding at most `capacity` rays.
-    pub fn new_in(max_depth: u32, capacity: usize, arena: &'a Bump) -> Self {
-        let levels = bumpalo::collections::Vec::from_iter_in((0..=max_depth).map(|_| [None, None, None]), arena);
-        QueueSet { arena, capacity, levels, peak: 0 }
+    /// Queues for depths `0..=max_depth` and the types `kinds`, each holding at most `capacity` rays.
+    pub fn new_in(max_depth: u32, capacity: usize, kinds: &[RayType], arena: &'a Bump) -> Self {
+        let levels =
+            bumpalo::collections::Vec::from_iter_in((0..=max_depth).map(|_| std::array::from_fn(|_| None)), arena);
+        let mut allowed = [false; 6];
+        for &k in kinds {
+            allowed[slot(k)] = true;
+        }
+        QueueSet { arena, capacity, kinds: allowed, levels, peak: 0 }
     }
 
     /// The queue for `kind` rays at `depth`.
+    ///
+    /// # Panics
+    /// When `kind` has no queue in this set: the render plan, derived from the same scene as the shading, decides
+    /// what can be spawned, so such a ray is a bug.
     pub fn queue(&mut self, depth: u32, kind: RayType) -> &mut RayQueue<'a> {
         let (arena, capacity) = (self.arena, self.capacity);
+        assert!(self.kinds[slot(kind)], "no {} queue: the render plan left it out", kind.name());
         self.levels[depth as usize][slot(kind)].get_or_insert_with(|| RayQueue::new_in(capacity, arena))
     }
 
-    /// The deepest non-empty queue, shadow rays first within a depth (they free their room without spawning).
+    /// The deepest non-empty queue, shadow types first within a depth.
     pub fn deepest(&self) -> Option<(u32, RayType)> {
         self.levels.iter().enumerate().rev().find_map(|(depth, level)| {
             QUEUED_TYPES
@@ -98,8 +122,15 @@ impl<'a> QueueSet<'a> {
         self.peak
     }
 
-    /// The bound the design guarantees on rays in flight: `(max_depth + 1) * 3 * capacity`, plus one batch in hand.
-    pub fn bound(max_depth: u32, capacity: usize) -> usize {
-        (max_depth as usize + 1) * 3 * capacity + capacity
+    /// The bound the design guarantees on rays in flight with `queues` queued types per depth:
+    /// `(max_depth + 1) * queues * capacity`, plus one batch in hand (at most `capacity`).
+    pub fn bound(max_depth: u32, queues: usize, capacity: usize) -> usize {
+        (max_depth as usize + 1) * queues * capacity + capacity
+    }
+
+    /// The largest batch taken from a queue (or generated as camera rays) when one ray sends up to `branching`
+    /// children into one queue: what keeps the children of a whole batch within `capacity`.
+    pub fn batch_size(capacity: usize, branching: u32) -> usize {
+        (capacity / branching.max(1) as usize).max(1)
     }
 }

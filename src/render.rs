@@ -1,9 +1,13 @@
 //! The render loop: generate, traverse, shade, spawn, with secondary rays waiting in per-depth queues.
 //!
-//! For every tile and sample index the loop generates a batch of camera rays and sends it through the stages;
-//! then, until every queue is empty, it takes the deepest non-empty queue, lets the assembly policy cut it into
-//! packets, and sends that batch through the same stages. Draining deepest first bounds the rays in flight by
-//! `(max_depth + 1) * 3 * capacity` (see [`crate::queue`]).
+//! For every tile the loop generates the camera rays in batches of whole packets (a block of pixels at one sample,
+//! or one pixel's samples: [`PacketLayout`]) and sends each through the stages; then, until every queue is empty,
+//! it takes the deepest non-empty queue, lets the assembly policy cut it into packets, and sends that batch
+//! through the same stages. Draining deepest first, with batches of at most `capacity / branching` rays, bounds
+//! the rays in flight by `(max_depth + 1) * queues * capacity` plus the batch in hand (see [`crate::queue`]).
+//!
+//! Which stages a batch goes through is the scene's [`RenderPlan`]: one light-sample pass per light sample of each
+//! light, one child pass per child slot, the queues the plan lists and no others.
 //!
 //! Tiles are rendered in parallel, each from start to finish by one worker. Every tile's streams and queues live
 //! in a bumpalo arena that rayon's `map_init` provides: one per piece rayon splits the tile list into (so at
@@ -19,12 +23,14 @@ use rayon::prelude::*;
 use crate::bvh::{BoxTest, Bvh, IntersectionTests, TriangleTest};
 use crate::error::{Error, Result};
 use crate::film::{Image, Tile, TileFilm};
-use crate::generate::{camera_rays, CameraFrame, PacketShape};
+use crate::generate::{CameraBatches, CameraFrame, PacketLayout, PacketShape};
+use crate::light::LightSource;
+use crate::plan::RenderPlan;
 use crate::policy::{assemble_checked, AssemblyPolicy};
 use crate::queue::{QueueSet, RayQueue};
 use crate::scene::{ImageSettings, Scene, TreeSettings};
-use crate::shade::{shade, MaterialGroups, Shaded, ShadingScene};
-use crate::spawn::{number_runs, spawn_children, SpawnLimits};
+use crate::shade::{scatter, shade, shade_light, MaterialGroups, Shaded, ShadingScene};
+use crate::spawn::{number_runs, spawn_children, spawn_shadows, SpawnLimits};
 use crate::stats::Stats;
 use crate::stream::{HitStream, Packet, RayStream, RayType};
 use crate::traverse;
@@ -32,13 +38,17 @@ use crate::traverse;
 /// How to render: the knobs that change speed but never the image.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderOptions {
-    /// Pixel block of a camera-ray packet, and the largest packet any policy may form.
+    /// Pixel block of a camera-ray packet (or, in the [`PacketLayout::Samples`] layout, the most samples of one
+    /// pixel in a packet), and the largest packet any policy may form.
     pub packet: PacketShape,
+    /// What a camera-ray packet holds: a block of pixels at one sample, or one pixel's samples.
+    pub layout: PacketLayout,
     /// Worker threads; 0 uses every core.
     pub threads: usize,
     /// Side of the square tiles that workers take, in pixels.
     pub tile_size: u32,
-    /// Rays each queue holds, and the largest batch taken from one. Must hold a whole tile.
+    /// Rays each queue holds. Batches hold at most `queue_capacity / branching` rays (the plan's branching factor),
+    /// which must be at least one packet.
     pub queue_capacity: usize,
     /// The ray/triangle test of every kernel (watertight by default). Unlike the other options this one can
     /// change the image, which is why it is here: to measure what accuracy costs.
@@ -55,6 +65,7 @@ impl Default for RenderOptions {
     fn default() -> Self {
         RenderOptions {
             packet: PacketShape { width: 8, height: 8 },
+            layout: PacketLayout::Pixels,
             threads: 0,
             tile_size: 32,
             queue_capacity: 1024,
@@ -66,12 +77,12 @@ impl Default for RenderOptions {
 }
 
 impl RenderOptions {
-    fn validate(&self) -> Result<()> {
-        let tile_rays = self.tile_size as usize * self.tile_size as usize;
-        if self.tile_size == 0 || self.queue_capacity < tile_rays || self.queue_capacity < self.packet.rays() {
+    fn validate(&self, branching: u32) -> Result<()> {
+        let batch = QueueSet::batch_size(self.queue_capacity, branching);
+        if self.tile_size == 0 || self.queue_capacity < branching as usize || batch < self.packet.rays() {
             return Err(Error::Setting(format!(
-                "queue capacity {} must hold a whole {}x{} tile and a {} packet",
-                self.queue_capacity, self.tile_size, self.tile_size, self.packet
+                "queue capacity {} must hold {branching} children of each ray of a {} packet (tile size {})",
+                self.queue_capacity, self.packet, self.tile_size
             )));
         }
         Ok(())
@@ -98,6 +109,7 @@ pub struct RenderOutput {
 pub struct Renderer {
     bvh: Bvh,
     shading: ShadingScene,
+    plan: RenderPlan,
     frame: CameraFrame,
     image: ImageSettings,
     tree: TreeSettings,
@@ -117,12 +129,14 @@ impl Renderer {
         if g.indices.iter().flatten().any(|&v| v as usize >= g.positions.len()) {
             return Err(Error::Setting("a triangle names a vertex the scene does not have".into()));
         }
+        let shading = ShadingScene::new(scene)?;
         let start = Instant::now();
         let bvh = Bvh::build(&g.triangles());
         let build_time = start.elapsed();
         Ok(Renderer {
             bvh,
-            shading: ShadingScene::new(scene),
+            shading,
+            plan: RenderPlan::new(scene),
             frame: CameraFrame::new(&scene.camera, width, height),
             image: scene.image.clone(),
             tree: scene.tree.clone(),
@@ -133,6 +147,11 @@ impl Renderer {
     /// The scene's BVH.
     pub fn bvh(&self) -> &Bvh {
         &self.bvh
+    }
+
+    /// What the render does: the effects the scene calls for, the sample dimensions, branching and queues.
+    pub fn plan(&self) -> &RenderPlan {
+        &self.plan
     }
 
     /// How long building the BVH took.
@@ -170,7 +189,7 @@ impl Renderer {
         options: &RenderOptions,
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<RenderOutput> {
-        options.validate()?;
+        options.validate(self.plan.branching)?;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(options.threads)
             .build()
@@ -207,15 +226,26 @@ impl Renderer {
         arena: &Bump,
     ) -> Result<(Vec<[f32; 3]>, Stats)> {
         let mut work = TileWork::new_in(self, options, tile, arena);
-        for sample in 0..self.image.spp {
-            camera_rays(&self.frame, tile, sample, self.image.spp, options.packet, &mut work.batch, &mut work.packets);
+        let batch = QueueSet::batch_size(options.queue_capacity, self.plan.branching);
+        let spp = self.image.spp;
+        let mut camera = CameraBatches::new(tile, 0..spp, spp, options.layout, options.packet, batch);
+        while camera.next_batch(&self.frame, &mut work.batch, &mut work.packets) {
             self.process_batch::<P, COUNT>(policy, options, 0, RayType::Primary, &mut work)?;
             while let Some((depth, kind)) = work.queues.deepest() {
-                if kind == RayType::Shadow {
+                if kind.is_shadow() {
                     let queue = work.queues.queue(depth, kind);
-                    trace_shadows::<P, COUNT>(self, policy, options, depth, queue, &mut work.out, &mut work.shadows)?;
+                    trace_shadows::<P, COUNT>(
+                        self,
+                        policy,
+                        options,
+                        depth,
+                        kind,
+                        queue,
+                        &mut work.out,
+                        &mut work.shadows,
+                    )?;
                 } else {
-                    work.queues.queue(depth, kind).rays.pop_batch_into(options.queue_capacity, &mut work.batch);
+                    work.queues.queue(depth, kind).rays.pop_batch_into(batch, &mut work.batch);
                     let (max, seen) = (options.packet.rays(), &mut work.seen);
                     assemble_checked(policy, &mut work.batch, max, &mut work.packets, seen)
                         .map_err(|e| batch_error(e, depth, kind))?;
@@ -245,17 +275,47 @@ impl Renderer {
         let traverse_ns = clock.lap();
         shade(&self.shading, &work.batch, &work.hits, &mut out.film, &mut work.groups, &mut work.shaded);
         number_runs(&work.packets, &work.shaded, &mut work.next_run, &mut work.runs);
+        // Shading time leaves out spawning shadow rays, which may trace a full shadow queue (timed as shadow work).
+        let mut shade_ns = clock.lap() - traverse_ns;
+        let scene = &self.shading;
+        let lights = scene.lights.len();
+        // Light samples: one pass per sample of each light, each leaving one shadow ray per lit hit.
+        for l in 0..lights {
+            let shadow = match scene.lights.sources[l] {
+                LightSource::Point(_) => RayType::Shadow,
+                LightSource::Area(_) => RayType::AreaShadow,
+            };
+            if !self.plan.has_queue(shadow) {
+                continue;
+            }
+            let samples = scene.samples_of(l);
+            for j in 0..samples {
+                let start = clock.lap();
+                shade_light(scene, l, j, depth, &work.batch, &work.groups, &mut work.shaded);
+                shade_ns += clock.lap() - start;
+                let shadows = &mut work.shadows;
+                let slot = (l, j, lights, samples);
+                spawn_shadows(&work.batch, &work.runs, &work.shaded, depth, slot, shadow, &mut work.queues, |queue| {
+                    trace_shadows::<P, COUNT>(self, policy, options, depth, shadow, queue, out, shadows)
+                })?;
+            }
+        }
+        // Child slots: one pass per slot the plan has (one, unless glossy materials branch).
+        if depth < self.tree.max_depth {
+            let start = clock.lap();
+            let limits = SpawnLimits { tree: &self.tree };
+            for k in 0..self.plan.branching {
+                scatter(scene, k, &work.batch, &work.groups, &mut work.shaded);
+                spawn_children(&work.batch, &work.runs, &work.shaded, depth, k, &limits, &mut work.queues);
+            }
+            shade_ns += clock.lap() - start;
+        }
         if COUNT {
-            // Spawning is left out of the shading time: it may trace a full shadow queue, timed as shadow work.
             let b = out.stats.bounce_mut(depth, kind);
             b.traverse_ns += traverse_ns;
-            b.shade_ns += clock.lap() - traverse_ns;
+            b.shade_ns += shade_ns;
         }
-        let limits = SpawnLimits { lights: &self.shading.lights, tree: &self.tree };
-        let shadows = &mut work.shadows;
-        spawn_children(&work.batch, &work.runs, &work.shaded, depth, &limits, &mut work.queues, |queue| {
-            trace_shadows::<P, COUNT>(self, policy, options, depth, queue, out, shadows)
-        })
+        Ok(())
     }
 }
 
@@ -272,20 +332,23 @@ struct ShadowScratch<'a> {
     seen: BVec<'a, bool>,
 }
 
-/// Traces every ray in a shadow queue, adds the unoccluded ones' contributions, and empties the queue.
+/// Traces every ray in a shadow queue of type `kind`, adds the unoccluded ones' contributions, and empties the
+/// queue.
+#[allow(clippy::too_many_arguments)] // the loop's state, passed apart so the caller can hold its queue borrowed
 fn trace_shadows<P: AssemblyPolicy, const COUNT: bool>(
     renderer: &Renderer,
     policy: &P,
     options: &RenderOptions,
     depth: u32,
+    kind: RayType,
     queue: &mut RayQueue<'_>,
     out: &mut TileOutput<'_>,
     scratch: &mut ShadowScratch<'_>,
 ) -> Result<()> {
     assemble_checked(policy, &mut queue.rays, options.packet.rays(), &mut scratch.packets, &mut scratch.seen)
-        .map_err(|e| batch_error(e, depth, RayType::Shadow))?;
+        .map_err(|e| batch_error(e, depth, kind))?;
     let clock = Clock::<COUNT>::start();
-    let stats = out.stats.bounce_mut(depth, RayType::Shadow);
+    let stats = out.stats.bounce_mut(depth, kind);
     let (bvh, tests) = (&renderer.bvh, options.tests());
     traverse::occluded::<COUNT>(bvh, tests, &queue.rays, &scratch.packets, &mut scratch.occluded, stats);
     let traverse_ns = clock.lap();
@@ -295,7 +358,7 @@ fn trace_shadows<P: AssemblyPolicy, const COUNT: bool>(
         out.film.add_ray(rays, i, glam::Vec3::ONE);
     }
     if COUNT {
-        let b = out.stats.bounce_mut(depth, RayType::Shadow);
+        let b = out.stats.bounce_mut(depth, kind);
         b.traverse_ns += traverse_ns;
         b.shade_ns += clock.lap() - traverse_ns;
     }
@@ -343,13 +406,14 @@ struct TileWork<'a> {
 impl<'a> TileWork<'a> {
     fn new_in(renderer: &Renderer, options: &RenderOptions, tile: Tile, arena: &'a Bump) -> Self {
         let capacity = options.queue_capacity;
-        let lights = renderer.shading.lights.len();
+        let batch = QueueSet::batch_size(capacity, renderer.plan.branching);
+        let kinds = renderer.plan.queue_types();
         TileWork {
-            queues: QueueSet::new_in(renderer.tree.max_depth, capacity, arena),
-            batch: RayStream::with_capacity_in(capacity, arena),
-            packets: BVec::with_capacity_in(capacity, arena),
-            hits: HitStream::with_capacity_in(capacity, arena),
-            shaded: Shaded::with_capacity_in(capacity, lights, arena),
+            queues: QueueSet::new_in(renderer.tree.max_depth, capacity, &kinds, arena),
+            batch: RayStream::with_capacity_in(batch, arena),
+            packets: BVec::with_capacity_in(batch, arena),
+            hits: HitStream::with_capacity_in(batch, arena),
+            shaded: Shaded::with_capacity_in(batch, arena),
             groups: MaterialGroups::with_capacity_in(capacity, renderer.shading.materials.len(), arena),
             runs: BVec::with_capacity_in(capacity, arena),
             next_run: 0,

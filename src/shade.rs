@@ -1,9 +1,15 @@
-//! Stage 3, shade: what each hit does with its ray — direct lighting weights for the shadow rays, and the weights
-//! and directions of the reflection and refraction rays — and the radiance of rays that leave the scene.
+//! Stage 3, shade: what each hit does with its ray — the radiance it sees (background, emitters), the weights of
+//! its shadow rays towards every light sample, and the directions and weights of its reflection and refraction
+//! children — for a batch at a time.
 //!
 //! Hits are grouped by material and each group is shaded by one loop specialised to its material, so the material
-//! enum is matched once per group, not once per ray. Every ray's result depends only on that ray and its hit,
-//! never on which other rays share its batch.
+//! enum is matched once per group, not once per ray. Every ray's result depends only on that ray and its hit (and
+//! the keyed samples of [`crate::rng`]), never on which other rays share its batch.
+//!
+//! Shading runs in three steps, each writing one *slot* of per-ray results into [`Shaded`] for the spawn stage to
+//! turn into rays: [`shade`] (the hit frames, the background and emission, once per batch), [`shade_light`] (one
+//! light sample of one light) and [`scatter`] (one child slot). The render loop runs the last two once per light
+//! sample and child slot the render plan has, so the storage is one slot per ray however much the tree branches.
 //!
 //! Two normals meet at a hit. The *geometric* normal is the triangle's; it decides which side of the surface a
 //! child ray starts on (spawn offsets along it) and so which side it really travels. The *shading* normal is
@@ -14,10 +20,15 @@
 //! - the shading normal is turned into the hemisphere of the geometric one facing the ray; if the ray still comes
 //!   from behind its tangent plane (near a silhouette), the hit is shaded with the geometric normal;
 //! - a reflected direction below the geometric surface, or a refracted one above it, is mirrored across the
-//!   triangle's plane ([`keep_side`]), which is continuous where the two agree and changes no weight;
+//!   triangle's plane ([`keep_side`]), which is continuous where the two agree and changes no weight; a *sampled*
+//!   direction on the wrong side (glossy, rough glass) is dropped instead, as the horizon clips the lobe;
 //! - a light lights the hit only if it is in front of both normals: in front of the shading normal for the cosine,
 //!   and of the geometric one because the shadow ray leaves on that side;
 //! - whether a refraction enters or leaves a medium is read off the medium stack, never off either normal.
+//!
+//! Glossy lobes are estimated twice, by light samples and by glossy children that hit emitters; the two are
+//! combined by the balance heuristic (Veach 1997) with their sample counts, `N p_light / (N p_light + M p_lobe)`
+//! for a light sample and the complement for a child, so every emitter's glossy reflection is counted once.
 
 use std::f32::consts::PI;
 
@@ -25,14 +36,20 @@ use bumpalo::collections::Vec as BVec;
 use bumpalo::Bump;
 use glam::Vec3;
 
+use crate::bsdf;
 use crate::film::TileFilm;
+use crate::light::{LightSource, Lights};
 use crate::ray::Hit;
-use crate::scene::{Dielectric, Material, Mirror, Phong, PointLight, Scene};
-use crate::stream::{HitStream, MediumStack, RayStream};
+use crate::rng::{sample_2d, Dimension};
+use crate::scene::{Dielectric, Glossy, Material, Mirror, Phong, Scene};
+use crate::spawn::offset_origin_scaled;
+use crate::stream::{HitStream, MediumStack, RayStream, RayType};
+use crate::{Error, Result};
 
 /// What shading needs of a scene, laid out for lookups by triangle.
 pub struct ShadingScene {
-    /// Unit geometric normal per triangle (zero for degenerate triangles, which are never hit).
+    /// Unit geometric normal per triangle (zero for degenerate triangles, which are never hit), unflipped: the
+    /// front side, from which emitters emit.
     pub normals: Vec<Vec3>,
     /// Unit shading normals of each triangle's corners, `[Vec3::ZERO; 3]` for a flat triangle; empty when no
     /// triangle has any.
@@ -43,15 +60,26 @@ pub struct ShadingScene {
     pub material_of: Vec<u32>,
     /// Materials.
     pub materials: Vec<Material>,
-    /// Point lights.
-    pub lights: Vec<PointLight>,
+    /// Emitted radiance per material (a table, so emission costs no match per ray).
+    pub emission_of: Vec<Vec3>,
+    /// The lights, prepared for sampling.
+    pub lights: Lights,
     /// Radiance of escaping rays.
     pub background: Vec3,
+    /// Shadow rays per area light per lit hit.
+    pub light_samples: u32,
+    /// Children per glossy or rough-dielectric hit.
+    pub glossy_samples: u32,
+    /// The deepest bounce: hits there spawn no children, so their light samples take the whole lobe.
+    pub max_depth: u32,
 }
 
 impl ShadingScene {
-    /// Precomputes normals and flattens materials.
-    pub fn new(scene: &Scene) -> Self {
+    /// Precomputes normals, flattens materials and prepares the lights.
+    ///
+    /// # Errors
+    /// [`Error::Setting`] for an area light that cannot be sampled ([`Lights::new`]).
+    pub fn new(scene: &Scene) -> Result<Self> {
         let g = &scene.geometry;
         let (normals, corners) = (0..g.len())
             .map(|i| {
@@ -64,15 +92,24 @@ impl ShadingScene {
         } else {
             Vec::new()
         };
-        ShadingScene {
+        let materials: Vec<Material> = scene.materials.iter().map(|m| m.material.clone()).collect();
+        let lights = Lights::new(scene)?;
+        if lights.len() > u16::MAX as usize {
+            return Err(Error::Setting(format!("{} lights: at most {} are supported", lights.len(), u16::MAX)));
+        }
+        Ok(ShadingScene {
             normals,
             shading_normals,
             corners,
             material_of: g.material_of.clone(),
-            materials: scene.materials.iter().map(|m| m.material.clone()).collect(),
-            lights: scene.lights.clone(),
+            emission_of: materials.iter().map(Material::emission).collect(),
+            materials,
+            lights,
             background: scene.background,
-        }
+            light_samples: scene.tree.light_samples,
+            glossy_samples: scene.tree.glossy_samples,
+            max_depth: scene.tree.max_depth,
+        })
     }
 
     /// The unit shading normal of triangle `prim` at barycentric coordinates `(v, w)`, or `None` for a flat
@@ -93,38 +130,119 @@ impl ShadingScene {
             _ => 1.0,
         }
     }
+
+    /// Shadow rays light `l` gets per lit hit: one for a point light, `light_samples` for an area light.
+    pub fn samples_of(&self, l: usize) -> u32 {
+        match self.lights.sources[l] {
+            LightSource::Point(_) => 1,
+            LightSource::Area(_) => self.light_samples,
+        }
+    }
+
+    /// The glossy children a hit at `depth` sends: none at the deepest bounce, which the light samples' share of
+    /// multiple importance sampling must know.
+    #[inline]
+    fn children_at(&self, depth: u32) -> u32 {
+        if depth < self.max_depth {
+            self.glossy_samples
+        } else {
+            0
+        }
+    }
 }
 
 /// Marks a ray that hit nothing in [`Shaded::material`].
 pub const NO_MATERIAL: u32 = u32::MAX;
 
-/// Per-ray results of shading a batch, in the worker's arena. Weights are final throughputs: zero means "spawn
-/// nothing".
-pub struct Shaded<'a> {
+/// Declares [`Shaded`]'s columns once, with the value each is reset to: the struct (columns private to this
+/// module, so only shading writes them and every reset keeps their lengths equal), its allocation, and a slice
+/// accessor per column for the spawn stage.
+macro_rules! shaded_columns {
+    ($( $(#[$meta:meta])* $name:ident: $ty:ty = $default:expr, )*) => {
+        /// Per-ray results of shading a batch, in the worker's arena: the hit's frame, and the current light-sample
+        /// and child slots. Weights are final throughputs: zero means "spawn nothing".
+        pub struct Shaded<'a> {
+            $( $name: BVec<'a, $ty>, )*
+        }
+
+        impl<'a> Shaded<'a> {
+            /// Empty results with room for `capacity` rays.
+            pub fn with_capacity_in(capacity: usize, arena: &'a Bump) -> Self {
+                Shaded { $( $name: BVec::with_capacity_in(capacity, arena), )* }
+            }
+
+            /// Every column cleared and filled with its reset value for `n` rays.
+            fn reset(&mut self, n: usize) {
+                $( self.$name.clear(); self.$name.resize(n, $default); )*
+            }
+
+            $(
+                $(#[$meta])*
+                #[inline]
+                pub fn $name(&self) -> &[$ty] {
+                    &self.$name
+                }
+            )*
+        }
+    };
+}
+
+shaded_columns! {
     /// Material of the hit, [`NO_MATERIAL`] on a miss.
-    pub material: BVec<'a, u32>,
+    material: u32 = NO_MATERIAL,
     /// Hit position.
-    pub position: BVec<'a, Vec3>,
+    position: Vec3 = Vec3::ZERO,
     /// Unit geometric normal, turned to face the incoming ray: the side children are offset to.
-    pub normal: BVec<'a, Vec3>,
+    normal: Vec3 = Vec3::ZERO,
     /// Unit shading normal, in the hemisphere of [`Shaded::normal`] and facing the incoming ray; equal to it on
     /// flat triangles and where the ray comes from behind the interpolated normal.
-    pub shading_normal: BVec<'a, Vec3>,
+    shading_normal: Vec3 = Vec3::ZERO,
     /// Largest coordinate magnitude of the hit triangle's corners: the scale of the hit position's rounding
     /// error, which [`crate::spawn::offset_origin_scaled`] offsets by.
-    pub extent: BVec<'a, f32>,
-    /// Direction of the mirror reflection.
-    pub reflect_dir: BVec<'a, Vec3>,
-    /// Throughput of the reflection ray.
-    pub reflect_weight: BVec<'a, Vec3>,
-    /// Direction of the refracted ray.
-    pub refract_dir: BVec<'a, Vec3>,
-    /// Throughput of the refracted ray.
-    pub refract_weight: BVec<'a, Vec3>,
-    /// The media the refracted ray travels in.
-    pub refract_medium: BVec<'a, MediumStack>,
-    /// Unoccluded contribution of light `l` for ray `i` at `l * len + i`.
-    pub light_weight: BVec<'a, Vec3>,
+    extent: f32 = 0.0,
+    /// The ray's unit direction.
+    incoming: Vec3 = Vec3::ZERO,
+    /// Light slot: the unoccluded contribution of the current light sample (zero: no shadow ray).
+    light_weight: Vec3 = Vec3::ZERO,
+    /// Light slot: the point the shadow ray goes to (the light, or the sampled light point moved off its surface).
+    light_target: Vec3 = Vec3::ZERO,
+    /// Child slot: direction of the reflection ray.
+    reflect_dir: Vec3 = Vec3::ZERO,
+    /// Child slot: throughput of the reflection ray (zero: none).
+    reflect_weight: Vec3 = Vec3::ZERO,
+    /// Child slot: [`RayType::Reflection`] or [`RayType::GlossyReflection`].
+    reflect_kind: RayType = RayType::Reflection,
+    /// Child slot: the reflection's lobe density for multiple importance sampling (0: none).
+    reflect_pdf: f32 = 0.0,
+    /// Child slot: direction of the refracted ray.
+    refract_dir: Vec3 = Vec3::ZERO,
+    /// Child slot: throughput of the refracted ray (zero: none).
+    refract_weight: Vec3 = Vec3::ZERO,
+    /// Child slot: [`RayType::Refraction`] or [`RayType::GlossyRefraction`].
+    refract_kind: RayType = RayType::Refraction,
+    /// Child slot: the media the refracted ray travels in.
+    refract_medium: MediumStack = MediumStack::VACUUM,
+}
+
+impl Shaded<'_> {
+    /// Number of rays shaded.
+    pub fn len(&self) -> usize {
+        self.material.len()
+    }
+
+    /// True when nothing was shaded.
+    pub fn is_empty(&self) -> bool {
+        self.material.is_empty()
+    }
+
+    fn clear_light_slot(&mut self) {
+        self.light_weight.iter_mut().for_each(|w| *w = Vec3::ZERO);
+    }
+
+    fn clear_child_slot(&mut self) {
+        self.reflect_weight.iter_mut().for_each(|w| *w = Vec3::ZERO);
+        self.refract_weight.iter_mut().for_each(|w| *w = Vec3::ZERO);
+    }
 }
 
 /// Scratch for grouping a batch's hits by material: ray indices sorted by material, and each group's end.
@@ -169,57 +287,9 @@ impl<'a> MaterialGroups<'a> {
     }
 }
 
-impl<'a> Shaded<'a> {
-    /// Empty results with room for `capacity` rays and `lights` lights.
-    pub fn with_capacity_in(capacity: usize, lights: usize, arena: &'a Bump) -> Self {
-        Shaded {
-            material: BVec::with_capacity_in(capacity, arena),
-            position: BVec::with_capacity_in(capacity, arena),
-            normal: BVec::with_capacity_in(capacity, arena),
-            shading_normal: BVec::with_capacity_in(capacity, arena),
-            extent: BVec::with_capacity_in(capacity, arena),
-            reflect_dir: BVec::with_capacity_in(capacity, arena),
-            reflect_weight: BVec::with_capacity_in(capacity, arena),
-            refract_dir: BVec::with_capacity_in(capacity, arena),
-            refract_weight: BVec::with_capacity_in(capacity, arena),
-            refract_medium: BVec::with_capacity_in(capacity, arena),
-            light_weight: BVec::with_capacity_in(capacity * lights, arena),
-        }
-    }
-
-    fn reset(&mut self, n: usize, lights: usize) {
-        macro_rules! fill {
-            ($($field:ident = $value:expr),*) => { $( self.$field.clear(); self.$field.resize(n, $value); )* };
-        }
-        fill!(
-            material = NO_MATERIAL,
-            position = Vec3::ZERO,
-            normal = Vec3::ZERO,
-            shading_normal = Vec3::ZERO,
-            extent = 0.0,
-            reflect_dir = Vec3::ZERO,
-            reflect_weight = Vec3::ZERO,
-            refract_dir = Vec3::ZERO,
-            refract_weight = Vec3::ZERO,
-            refract_medium = MediumStack::VACUUM
-        );
-        self.light_weight.clear();
-        self.light_weight.resize(n * lights, Vec3::ZERO);
-    }
-
-    /// Number of rays shaded.
-    pub fn len(&self) -> usize {
-        self.material.len()
-    }
-
-    /// True when nothing was shaded.
-    pub fn is_empty(&self) -> bool {
-        self.material.is_empty()
-    }
-}
-
-/// Shades a traced batch: escaping rays add the background to the film, emitters add their emission, and every
-/// hit gets its light weights and its reflection and refraction rays in `out`.
+/// Shades a traced batch: escaping rays add the background to the film, rays meeting the front of an emitter add
+/// its emission (weighted for multiple importance sampling when the ray was a glossy sample), and every hit gets
+/// its frame in `out`; the hits are grouped by material for [`shade_light`] and [`scatter`].
 pub fn shade(
     scene: &ShadingScene,
     rays: &RayStream<'_>,
@@ -229,7 +299,7 @@ pub fn shade(
     out: &mut Shaded<'_>,
 ) {
     let n = rays.len();
-    out.reset(n, scene.lights.len());
+    out.reset(n);
     for i in 0..n {
         let prim = hits.prim[i];
         if prim == Hit::MISS {
@@ -238,15 +308,17 @@ pub fn shade(
             }
             continue;
         }
-        let d = Vec3::new(rays.dx[i], rays.dy[i], rays.dz[i]);
-        let n_geo = scene.normals[prim as usize];
-        out.material[i] = scene.material_of[prim as usize];
-        let p = Vec3::new(rays.ox[i], rays.oy[i], rays.oz[i]) + hits.t[i] * d;
+        let d = rays.direction(i);
+        let front = scene.normals[prim as usize];
+        let m = scene.material_of[prim as usize];
+        out.material[i] = m;
+        let p = rays.origin(i) + hits.t[i] * d;
         let corners = &scene.corners[prim as usize];
         let (position, [v, w]) = on_triangle(p, corners);
         out.position[i] = position;
         out.extent[i] = corners[0].abs().max(corners[1].abs()).max(corners[2].abs()).max_element();
-        let n_geo = if n_geo.dot(d) > 0.0 { -n_geo } else { n_geo };
+        out.incoming[i] = d.normalize();
+        let n_geo = if front.dot(d) > 0.0 { -front } else { front };
         out.normal[i] = n_geo;
         out.shading_normal[i] = match scene.shading_normal(prim as usize, v, w) {
             Some(n) => {
@@ -261,17 +333,99 @@ pub fn shade(
             }
             None => n_geo,
         };
+        let emission = scene.emission_of[m as usize];
+        if emission != Vec3::ZERO && front.dot(d) < 0.0 {
+            let lobe_pdf = rays.lobe_pdf()[i];
+            let weight = if lobe_pdf > 0.0 {
+                lobe_share(scene, m, lobe_pdf, hits.t[i] * d.length(), -front.dot(out.incoming[i]))
+            } else {
+                1.0
+            };
+            film.add_ray(rays, i, emission * weight);
+        }
     }
     groups.sort(scene.materials.len(), &out.material);
+}
+
+/// The balance-heuristic weight of a glossy child that met emitter material `m` at `distance`, its direction at
+/// cosine `cos_light` to the emitter's normal, when its lobe sampled it with `lobe_pdf` (times its children).
+#[inline]
+fn lobe_share(scene: &ShadingScene, m: u32, lobe_pdf: f32, distance: f32, cos_light: f32) -> f32 {
+    let l = scene.lights.emitter_of[m as usize];
+    match scene.lights.sources.get(l as usize) {
+        Some(LightSource::Area(e)) => {
+            let light_pdf = scene.light_samples as f32 * e.pdf_solid_angle(distance, cos_light);
+            lobe_pdf / (lobe_pdf + light_pdf)
+        }
+        // An emitter that is not a light is found by no light sample: the child's estimate is the only one.
+        _ => 1.0,
+    }
+}
+
+/// Fills the light slot of `out` for sample `j` of light `l` at every hit of a material that takes direct light:
+/// the contribution its shadow ray carries if unoccluded, and where the ray goes. Hits that the sample cannot
+/// light (behind the surface or the emitter) get none.
+pub fn shade_light(
+    scene: &ShadingScene,
+    l: usize,
+    j: u32,
+    depth: u32,
+    rays: &RayStream<'_>,
+    groups: &MaterialGroups<'_>,
+    out: &mut Shaded<'_>,
+) {
+    out.clear_light_slot();
+    let light = &scene.lights.sources[l];
+    for (m, material) in scene.materials.iter().enumerate() {
+        let group = groups.group(m);
+        if group.is_empty() {
+            continue;
+        }
+        match (material, light) {
+            (Material::Phong(p), LightSource::Point(point)) => {
+                let f = PhongLobe::whitted(p);
+                light_point_light(&f, point, group, rays, out);
+            }
+            (Material::Glossy(g), LightSource::Point(point)) => {
+                let f = PhongLobe::glossy(g, 0);
+                light_point_light(&f, point, group, rays, out);
+            }
+            (Material::Phong(p), LightSource::Area(e)) => {
+                let f = PhongLobe::whitted(p);
+                light_area_light(scene, &f, e, l, j, group, rays, out);
+            }
+            (Material::Glossy(g), LightSource::Area(e)) => {
+                let f = PhongLobe::glossy(g, scene.children_at(depth));
+                light_area_light(scene, &f, e, l, j, group, rays, out);
+            }
+            (Material::Mirror(_) | Material::Dielectric(_), _) => {}
+        }
+    }
+}
+
+/// Fills the child slot `k` of `out`: the reflection and refraction rays the hits send in that slot. Slot 0 is
+/// the only one of mirrors, Whitted's `kr` and smooth glass; glossy materials and rough glass fill slots
+/// `0..glossy_samples`, each from its own sample.
+pub fn scatter(scene: &ShadingScene, k: u32, rays: &RayStream<'_>, groups: &MaterialGroups<'_>, out: &mut Shaded<'_>) {
+    out.clear_child_slot();
     for (m, material) in scene.materials.iter().enumerate() {
         let group = groups.group(m);
         if group.is_empty() {
             continue;
         }
         match material {
-            Material::Phong(p) => shade_phong(scene, p, group, rays, film, out),
-            Material::Mirror(p) => shade_mirror(p, group, rays, out),
-            Material::Dielectric(p) => shade_dielectric(scene, m as u32, p, group, rays, out),
+            Material::Phong(p) if k == 0 && p.kr != Vec3::ZERO => scatter_whitted(p, group, rays, out),
+            Material::Mirror(p) if k == 0 => scatter_mirror(p, group, rays, out),
+            Material::Dielectric(d) if !d.is_rough() && k == 0 => {
+                scatter_dielectric(scene, m as u32, d, group, rays, out)
+            }
+            Material::Dielectric(d) if d.is_rough() && k < scene.glossy_samples => {
+                scatter_rough_dielectric(scene, m as u32, d, k, group, rays, out)
+            }
+            Material::Glossy(g) if k < scene.glossy_samples && g.ks != Vec3::ZERO => {
+                scatter_glossy(scene, g, k, group, rays, out)
+            }
+            _ => {}
         }
     }
 }
@@ -295,16 +449,6 @@ fn on_triangle(p: Vec3, [a, b, c]: &[Vec3; 3]) -> (Vec3, [f32; 2]) {
     let v = ((d11 * d20 - d01 * d21) / denom).clamp(0.0, 1.0);
     let w = ((d00 * d21 - d01 * d20) / denom).clamp(0.0, 1.0 - v);
     ((1.0 - v - w) * *a + v * *b + w * *c, [v, w])
-}
-
-#[inline]
-fn weight_of(rays: &RayStream<'_>, i: usize) -> Vec3 {
-    rays.weight(i)
-}
-
-#[inline]
-fn direction_of(rays: &RayStream<'_>, i: usize) -> Vec3 {
-    Vec3::new(rays.dx[i], rays.dy[i], rays.dz[i]).normalize()
 }
 
 /// Mirror direction of `d` about the unit normal `n`.
@@ -335,55 +479,164 @@ pub fn keep_side(dir: Vec3, side: Vec3) -> Vec3 {
     }
 }
 
-/// Lambertian plus normalised Phong: `kd / pi + ks (ns + 2) / (2 pi) cos^ns(alpha)`, where `alpha` is the angle
-/// between the light direction and the mirror direction of the view ray. Cosines are taken with the shading
-/// normal; a light behind the geometric surface gives nothing (see the module notes).
-fn shade_phong(
-    scene: &ShadingScene,
-    m: &Phong,
-    group: &[u32],
-    rays: &RayStream<'_>,
-    film: &mut TileFilm<'_>,
-    out: &mut Shaded<'_>,
-) {
-    let n_rays = out.len();
-    let diffuse = m.kd / PI;
-    let specular = m.ks * ((m.ns + 2.0) / (2.0 * PI));
-    let has_specular = m.ks != Vec3::ZERO;
-    for &i in group {
-        let i = i as usize;
-        let (w, d, p, n) = (weight_of(rays, i), direction_of(rays, i), out.position[i], out.shading_normal[i]);
-        let n_geo = out.normal[i];
-        let mirror = keep_side(reflect(d, n), n_geo);
-        if m.emission != Vec3::ZERO {
-            film.add_ray(rays, i, m.emission);
+/// The BRDF of a Phong or Glossy material towards lights: `kd / pi + ks (ns + 2) / (2 pi) cos^ns(alpha)`, and how
+/// many glossy children share the lobe with the light samples (0 for Whitted's highlight, which no ray samples).
+struct PhongLobe {
+    diffuse: Vec3,
+    specular: Vec3,
+    has_specular: bool,
+    ns: f32,
+    children: u32,
+}
+
+impl PhongLobe {
+    fn whitted(m: &Phong) -> PhongLobe {
+        PhongLobe {
+            diffuse: m.kd / PI,
+            specular: m.ks * ((m.ns + 2.0) / (2.0 * PI)),
+            has_specular: m.ks != Vec3::ZERO,
+            ns: m.ns,
+            children: 0,
         }
-        for (l, light) in scene.lights.iter().enumerate() {
-            let to_light = light.position - p;
-            let r2 = to_light.length_squared();
-            let wi = to_light / r2.sqrt();
-            let cos = n.dot(wi);
-            if cos <= 0.0 || n_geo.dot(wi) <= 0.0 || !r2.is_normal() {
-                continue;
-            }
-            let mut f = diffuse;
-            if has_specular {
-                f += specular * mirror.dot(wi).max(0.0).powf(m.ns);
-            }
-            out.light_weight[l * n_rays + i] = w * f * light.intensity * (cos / r2);
-        }
-        if m.kr != Vec3::ZERO {
-            out.reflect_dir[i] = mirror;
-            out.reflect_weight[i] = w * m.kr;
+    }
+
+    fn glossy(m: &Glossy, children: u32) -> PhongLobe {
+        let has_specular = m.ks != Vec3::ZERO;
+        PhongLobe {
+            diffuse: m.kd / PI,
+            specular: m.ks * ((m.ns + 2.0) / (2.0 * PI)),
+            has_specular,
+            ns: m.ns,
+            children: if has_specular { children } else { 0 },
         }
     }
 }
 
-fn shade_mirror(m: &Mirror, group: &[u32], rays: &RayStream<'_>, out: &mut Shaded<'_>) {
+/// Lambertian plus normalised Phong towards a point light: `w f I cos / r^2`. Cosines are taken with the shading
+/// normal; a light behind the geometric surface gives nothing (see the module notes).
+fn light_point_light(
+    f: &PhongLobe,
+    light: &crate::scene::PointLight,
+    group: &[u32],
+    rays: &RayStream<'_>,
+    out: &mut Shaded<'_>,
+) {
     for &i in group {
         let i = i as usize;
-        out.reflect_dir[i] = keep_side(reflect(direction_of(rays, i), out.shading_normal[i]), out.normal[i]);
-        out.reflect_weight[i] = weight_of(rays, i) * m.kr;
+        let (w, d, p, n) = (rays.weight()[i], out.incoming[i], out.position[i], out.shading_normal[i]);
+        let n_geo = out.normal[i];
+        let to_light = light.position - p;
+        let r2 = to_light.length_squared();
+        let wi = to_light / r2.sqrt();
+        let cos = n.dot(wi);
+        if cos <= 0.0 || n_geo.dot(wi) <= 0.0 || !r2.is_normal() {
+            continue;
+        }
+        let mut brdf = f.diffuse;
+        if f.has_specular {
+            let mirror = keep_side(reflect(d, n), n_geo);
+            brdf += f.specular * mirror.dot(wi).max(0.0).powf(f.ns);
+        }
+        out.light_weight[i] = w * brdf * light.intensity * (cos / r2);
+        out.light_target[i] = light.position;
+    }
+}
+
+/// Lambertian plus normalised Phong towards a point sampled on an area light, the lobe's part weighted by the
+/// balance heuristic against the glossy children (module notes):
+/// `w (f_d + f_s w_light) Le cos / (N pdf_omega)`.
+#[allow(clippy::too_many_arguments)] // one call site per material kind; a struct would only rename the arguments
+fn light_area_light(
+    scene: &ShadingScene,
+    f: &PhongLobe,
+    e: &crate::light::AreaEmitter,
+    l: usize,
+    j: u32,
+    group: &[u32],
+    rays: &RayStream<'_>,
+    out: &mut Shaded<'_>,
+) {
+    let samples = scene.light_samples;
+    let (lights, children) = (samples as f32, f.children as f32);
+    for &i in group {
+        let i = i as usize;
+        let index = rays.sample()[i].wrapping_mul(samples).wrapping_add(j);
+        let (u, v) = sample_2d(rays.pixel()[i], index, rays.key()[i], Dimension::Light(l as u32));
+        let y = e.sample(u, v);
+        let (w, d, p, n) = (rays.weight()[i], out.incoming[i], out.position[i], out.shading_normal[i]);
+        let n_geo = out.normal[i];
+        let to_light = y.position - p;
+        let r2 = to_light.length_squared();
+        let distance = r2.sqrt();
+        let wi = to_light / distance;
+        let (cos, cos_light) = (n.dot(wi), -y.normal.dot(wi));
+        if cos <= 0.0 || n_geo.dot(wi) <= 0.0 || cos_light <= 0.0 || !r2.is_normal() {
+            continue;
+        }
+        let light_pdf = e.pdf_solid_angle(distance, cos_light);
+        let mut brdf = f.diffuse;
+        if f.has_specular {
+            let mirror = keep_side(reflect(d, n), n_geo);
+            let cos_alpha = mirror.dot(wi);
+            if cos_alpha > 0.0 {
+                let lobe = f.specular * cos_alpha.powf(f.ns);
+                let share = if f.children > 0 {
+                    let lobe_pdf = children * bsdf::phong_lobe_pdf(f.ns, cos_alpha);
+                    lights * light_pdf / (lights * light_pdf + lobe_pdf)
+                } else {
+                    1.0
+                };
+                brdf += lobe * share;
+            }
+        }
+        out.light_weight[i] = w * brdf * e.radiance * (cos / (lights * light_pdf));
+        // Moved off the emitter towards the receiver, so that the shadow ray cannot end on the emitter's own
+        // triangle: the emitter is never its own occluder.
+        out.light_target[i] = offset_origin_scaled(y.position, y.normal, y.extent);
+    }
+}
+
+/// Whitted's mirror term of a Phong material.
+fn scatter_whitted(m: &Phong, group: &[u32], rays: &RayStream<'_>, out: &mut Shaded<'_>) {
+    for &i in group {
+        let i = i as usize;
+        out.reflect_dir[i] = keep_side(reflect(out.incoming[i], out.shading_normal[i]), out.normal[i]);
+        out.reflect_weight[i] = rays.weight()[i] * m.kr;
+        out.reflect_kind[i] = RayType::Reflection;
+        out.reflect_pdf[i] = 0.0;
+    }
+}
+
+fn scatter_mirror(m: &Mirror, group: &[u32], rays: &RayStream<'_>, out: &mut Shaded<'_>) {
+    for &i in group {
+        let i = i as usize;
+        out.reflect_dir[i] = keep_side(reflect(out.incoming[i], out.shading_normal[i]), out.normal[i]);
+        out.reflect_weight[i] = rays.weight()[i] * m.kr;
+        out.reflect_kind[i] = RayType::Reflection;
+        out.reflect_pdf[i] = 0.0;
+    }
+}
+
+/// Child `k` of a glossy hit: a direction sampled from the lobe about the mirror direction, weighted
+/// `ks (ns + 2) / (ns + 1) cos / M`; one below the surface is dropped.
+fn scatter_glossy(scene: &ShadingScene, m: &Glossy, k: u32, group: &[u32], rays: &RayStream<'_>, out: &mut Shaded<'_>) {
+    let children = scene.glossy_samples;
+    let share = 1.0 / children as f32;
+    for &i in group {
+        let i = i as usize;
+        let (d, n, n_geo) = (out.incoming[i], out.shading_normal[i], out.normal[i]);
+        let mirror = keep_side(reflect(d, n), n_geo);
+        let index = rays.sample()[i].wrapping_mul(children).wrapping_add(k);
+        let (u, v) = sample_2d(rays.pixel()[i], index, rays.key()[i], Dimension::Bounce);
+        let wo = bsdf::sample_phong_lobe(mirror, m.ns, u, v);
+        let cos = n.dot(wo);
+        if cos <= 0.0 || n_geo.dot(wo) <= 0.0 {
+            continue;
+        }
+        out.reflect_dir[i] = wo;
+        out.reflect_weight[i] = rays.weight()[i] * bsdf::phong_lobe_weight(m.ks, m.ns, cos) * share;
+        out.reflect_kind[i] = RayType::GlossyReflection;
+        out.reflect_pdf[i] = children as f32 * bsdf::phong_lobe_pdf(m.ns, mirror.dot(wo));
     }
 }
 
@@ -414,7 +667,19 @@ pub fn refract(d: Vec3, n: Vec3, eta: f32) -> Option<Vec3> {
     Some((eta * d + (eta * cos_i - cos_t) * n).normalize())
 }
 
-fn shade_dielectric(
+/// The indices on both sides of a dielectric interface of material `material` for a ray in `medium`, and the
+/// medium stack beyond it: inside or outside is read off the stack, not the triangle's winding.
+#[inline]
+fn interface(scene: &ShadingScene, material: u32, ior: f32, medium: MediumStack) -> (f32, f32, MediumStack) {
+    if medium.contains(material) {
+        let outer = medium.remove(material);
+        (ior, scene.ior_of(outer.top()), outer)
+    } else {
+        (scene.ior_of(medium.top()), ior, medium.push(material))
+    }
+}
+
+fn scatter_dielectric(
     scene: &ShadingScene,
     material: u32,
     m: &Dielectric,
@@ -424,22 +689,63 @@ fn shade_dielectric(
 ) {
     for &i in group {
         let i = i as usize;
-        let (w, d, n, n_geo) =
-            (weight_of(rays, i) * m.tint, direction_of(rays, i), out.shading_normal[i], out.normal[i]);
-        let medium = rays.medium[i];
-        // Inside or outside is read off the medium stack, not the triangle's winding.
-        let (n1, n2, beyond) = if medium.contains(material) {
-            let outer = medium.remove(material);
-            (m.ior, scene.ior_of(outer.top()), outer)
-        } else {
-            (scene.ior_of(medium.top()), m.ior, medium.push(material))
-        };
+        let (w, d, n, n_geo) = (rays.weight()[i] * m.tint, out.incoming[i], out.shading_normal[i], out.normal[i]);
+        let (n1, n2, beyond) = interface(scene, material, m.ior, rays.medium()[i]);
         let reflectance = fresnel_dielectric(-d.dot(n), n1, n2);
         out.reflect_dir[i] = keep_side(reflect(d, n), n_geo);
         out.reflect_weight[i] = w * reflectance;
+        out.reflect_kind[i] = RayType::Reflection;
+        out.reflect_pdf[i] = 0.0;
         if let Some(t) = refract(d, n, n1 / n2) {
             out.refract_dir[i] = keep_side(t, -n_geo);
             out.refract_weight[i] = w * (1.0 - reflectance);
+            out.refract_kind[i] = RayType::Refraction;
+            out.refract_medium[i] = beyond;
+        }
+    }
+}
+
+/// Child `k` of a rough dielectric hit (Walter et al. 2007, Phong microfacet distribution): a microfacet normal
+/// `m` sampled with density `D(m) cos theta_m`, and through it both a reflected ray weighted `F w_m / M` and a
+/// refracted one weighted `(1 - F) w_m / M`, with `w_m = |wo . m| G / (|wo . n| |m . n|)` ([`bsdf::microfacet_weight`]).
+/// Splitting on Fresnel rather than choosing keeps the smooth case's behaviour; like it, radiance is not scaled by
+/// the squared ratio of indices (it cancels for a camera outside a closed object). Children on the wrong side of
+/// the geometric surface are dropped.
+fn scatter_rough_dielectric(
+    scene: &ShadingScene,
+    material: u32,
+    m: &Dielectric,
+    k: u32,
+    group: &[u32],
+    rays: &RayStream<'_>,
+    out: &mut Shaded<'_>,
+) {
+    let children = scene.glossy_samples;
+    let (a, share) = (m.microfacet_exponent(), 1.0 / children as f32);
+    for &i in group {
+        let i = i as usize;
+        let (w, d, n, n_geo) = (rays.weight()[i] * m.tint, out.incoming[i], out.shading_normal[i], out.normal[i]);
+        let index = rays.sample()[i].wrapping_mul(children).wrapping_add(k);
+        let (u, v) = sample_2d(rays.pixel()[i], index, rays.key()[i], Dimension::Bounce);
+        let facet = bsdf::sample_microfacet(n, a, u, v);
+        let wo = -d;
+        let cos_o = wo.dot(facet);
+        if cos_o <= 0.0 {
+            continue;
+        }
+        let (n1, n2, beyond) = interface(scene, material, m.ior, rays.medium()[i]);
+        let reflectance = fresnel_dielectric(cos_o, n1, n2);
+        let r = reflect(d, facet);
+        if r.dot(n) > 0.0 && r.dot(n_geo) > 0.0 {
+            out.reflect_dir[i] = r;
+            out.reflect_weight[i] = w * (reflectance * bsdf::microfacet_weight(a, wo, r, facet, n) * share);
+            out.reflect_kind[i] = RayType::GlossyReflection;
+            out.reflect_pdf[i] = 0.0;
+        }
+        if let Some(t) = refract(d, facet, n1 / n2).filter(|t| t.dot(n) < 0.0 && t.dot(n_geo) < 0.0) {
+            out.refract_dir[i] = t;
+            out.refract_weight[i] = w * ((1.0 - reflectance) * bsdf::microfacet_weight(a, wo, t, facet, n) * share);
+            out.refract_kind[i] = RayType::GlossyRefraction;
             out.refract_medium[i] = beyond;
         }
     }
@@ -449,8 +755,9 @@ fn shade_dielectric(
 mod tests {
     use super::*;
     use crate::film::Tile;
-    use crate::scene::Geometry;
-    use crate::stream::{RayRecord, RayType};
+    use crate::rng::PathKey;
+    use crate::scene::{Geometry, PointLight};
+    use crate::stream::RayRecord;
 
     /// One triangle in the plane z = 0 (geometric normal +z) whose corner normals lean up to 60 degrees away from
     /// it, in different directions, so shading and geometric normals disagree strongly everywhere.
@@ -468,9 +775,9 @@ mod tests {
         scene.materials = vec![crate::scene::NamedMaterial { name: "m".into(), material }];
         // Lights on both sides and at grazing heights above the plane.
         scene.lights = [Vec3::new(0.0, 0.0, 3.0), Vec3::new(3.0, 0.0, 0.05), Vec3::new(0.0, 2.0, -3.0)]
-            .map(|position| PointLight { position, intensity: Vec3::ONE })
+            .map(|position| PointLight { position, intensity: Vec3::ONE }.into())
             .to_vec();
-        ShadingScene::new(&scene)
+        ShadingScene::new(&scene).unwrap()
     }
 
     /// Rays from both sides of the plane at every angle down to grazing, aimed at points spread over the triangle.
@@ -496,6 +803,8 @@ mod tests {
                 // Every other pair of rays is inside the material (index 0) and leaves it.
                 medium: if k % 4 < 2 { MediumStack::VACUUM } else { MediumStack::VACUUM.push(0) },
                 run: 0,
+                key: PathKey::ROOT,
+                lobe_pdf: 0.0,
             });
         }
         hits.reset(rays.len());
@@ -504,28 +813,34 @@ mod tests {
         (rays, hits)
     }
 
-    fn shade_all<'a>(scene: &ShadingScene, arena: &'a Bump, rays: &RayStream<'_>, hits: &HitStream<'_>) -> Shaded<'a> {
+    fn shade_all<'a>(
+        scene: &ShadingScene,
+        arena: &'a Bump,
+        rays: &RayStream<'_>,
+        hits: &HitStream<'_>,
+    ) -> (Shaded<'a>, MaterialGroups<'a>) {
         let mut film = TileFilm::new_in(Tile { x0: 0, y0: 0, width: 1, height: 1 }, 1, arena);
         let mut groups = MaterialGroups::with_capacity_in(rays.len(), 1, arena);
-        let mut out = Shaded::with_capacity_in(rays.len(), scene.lights.len(), arena);
+        let mut out = Shaded::with_capacity_in(rays.len(), arena);
         shade(scene, rays, hits, &mut film, &mut groups, &mut out);
+        scatter(scene, 0, rays, &groups, &mut out);
         assert_eq!(film.rejected, 0);
-        out
+        (out, groups)
     }
 
     #[test]
     fn children_leave_on_their_geometric_side_whatever_the_shading_normal() {
         let arena = Bump::new();
         let (rays, hits) = rays_at_the_triangle(&arena);
-        let glass = Material::Dielectric(Dielectric { ior: 1.5, tint: Vec3::ONE });
+        let glass = Material::Dielectric(Dielectric::smooth(1.5, Vec3::ONE));
         let mirror = Material::Mirror(Mirror { kr: Vec3::ONE });
         let (mut smooth_hits, mut flipped_reflections, mut flipped_refractions) = (0, 0, 0);
         for material in [glass, mirror] {
             let scene = tilted_scene(material);
-            let out = shade_all(&scene, &arena, &rays, &hits);
+            let (out, _) = shade_all(&scene, &arena, &rays, &hits);
             for i in 0..rays.len() {
                 let (n, s) = (out.normal[i], out.shading_normal[i]);
-                let d = direction_of(&rays, i);
+                let d = rays.direction(i).normalize();
                 assert!(n.dot(d) < 0.0 && s.dot(d) < 0.0 && s.dot(n) > 0.0, "ray {i}: normals {n} {s} for {d}");
                 smooth_hits += usize::from(s != n);
                 let r = out.reflect_dir[i];
@@ -534,7 +849,7 @@ mod tests {
                 if out.refract_weight[i] != Vec3::ZERO {
                     let t = out.refract_dir[i];
                     assert!(t.dot(n) < 0.0 && (t.length() - 1.0).abs() < 1e-5, "ray {i}: refraction {t} out of {n}");
-                    let eta = if rays.medium[i] == MediumStack::VACUUM { 1.0 / 1.5 } else { 1.5 };
+                    let eta = if rays.medium()[i] == MediumStack::VACUUM { 1.0 / 1.5 } else { 1.5 };
                     flipped_refractions += usize::from(refract(d, s, eta).is_some_and(|t| t.dot(n) >= 0.0));
                     // Fresnel splits the whole weight, whichever normal it used.
                     let total = out.reflect_weight[i] + out.refract_weight[i];
@@ -554,22 +869,24 @@ mod tests {
         let phong =
             Material::Phong(Phong { kd: Vec3::ONE, ks: Vec3::ONE, ns: 8.0, kr: Vec3::ONE, emission: Vec3::ZERO });
         let scene = tilted_scene(phong);
-        let out = shade_all(&scene, &arena, &rays, &hits);
+        let (mut out, groups) = shade_all(&scene, &arena, &rays, &hits);
         let n_rays = rays.len();
         let mut lit_by_shading_only = 0;
-        for i in 0..n_rays {
-            let (n, s, p) = (out.normal[i], out.shading_normal[i], out.position[i]);
-            for (l, light) in scene.lights.iter().enumerate() {
+        for (l, light) in scene.lights.sources.iter().enumerate() {
+            let LightSource::Point(light) = light else { unreachable!("point lights only") };
+            shade_light(&scene, l, 0, 1, &rays, &groups, &mut out);
+            for i in 0..n_rays {
+                let (n, s, p) = (out.normal[i], out.shading_normal[i], out.position[i]);
                 let wi = (light.position - p).normalize();
-                let lit = out.light_weight[l * n_rays + i] != Vec3::ZERO;
+                let lit = out.light_weight[i] != Vec3::ZERO;
                 assert_eq!(
                     lit,
                     wi.dot(n) > 0.0 && wi.dot(s) > 0.0,
                     "ray {i}, light {l}: normals {n} {s}, to light {wi}"
                 );
                 lit_by_shading_only += usize::from(wi.dot(s) > 0.0 && wi.dot(n) <= 0.0);
+                assert!(out.reflect_dir[i].dot(n) > 0.0);
             }
-            assert!(out.reflect_dir[i].dot(n) > 0.0);
         }
         assert!(lit_by_shading_only > 0, "no light was in front of a shading normal but behind the surface");
     }

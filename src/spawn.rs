@@ -1,4 +1,6 @@
-//! Stage 4, spawn: turn shaded hits into shadow, reflection and refraction rays and queue them by type and depth.
+//! Stage 4, spawn: turn shaded hits into shadow, reflection and refraction rays and queue them by type and depth,
+//! each with its path key (its parent's, hashed with its slot: the light and light sample of a shadow ray, the
+//! child number of a reflection or refraction).
 //!
 //! This is where the ray tree is pruned. A reflection or refraction ray is spawned only below `max_depth` and only
 //! when its throughput reaches the attenuation cutoff in some channel. It is also where runs are numbered: consecutive
@@ -9,7 +11,7 @@ use bumpalo::collections::Vec as BVec;
 use glam::Vec3;
 
 use crate::queue::{QueueSet, RayQueue};
-use crate::scene::{PointLight, TreeSettings};
+use crate::scene::TreeSettings;
 use crate::shade::{Shaded, NO_MATERIAL};
 use crate::stream::{Packet, RayRecord, RayStream, RayType};
 
@@ -62,10 +64,11 @@ pub fn offset_origin_scaled(p: Vec3, n: Vec3, extent: f32) -> Vec3 {
 pub fn number_runs(packets: &[Packet], shaded: &Shaded<'_>, next_run: &mut u32, runs: &mut BVec<'_, u32>) {
     runs.clear();
     runs.resize(shaded.len(), 0);
+    let material = shaded.material();
     for packet in packets {
         let mut previous = None;
         for i in packet.range() {
-            let m = shaded.material[i];
+            let m = material[i];
             if previous != Some(m) {
                 *next_run = next_run.wrapping_add(1);
                 previous = Some(m);
@@ -75,11 +78,9 @@ pub fn number_runs(packets: &[Packet], shaded: &Shaded<'_>, next_run: &mut u32, 
     }
 }
 
-/// Where a batch's children go and what limits them.
+/// What limits a batch's children.
 pub struct SpawnLimits<'s> {
-    /// The scene's lights, in the order of [`Shaded::light_weight`].
-    pub lights: &'s [PointLight],
-    /// Depth and attenuation limits.
+    /// Depth and attenuation limits, and the branching factors.
     pub tree: &'s TreeSettings,
 }
 
@@ -88,76 +89,125 @@ fn worth_tracing(weight: Vec3, cutoff: f32) -> bool {
     weight.is_finite() && weight.max_element() >= cutoff && weight.max_element() > 0.0
 }
 
-/// Spawns the children of a shaded batch at `depth`: shadow rays into the shadow queue of `depth` (calling
-/// `flush_shadows` on it whenever it lacks room for another light's rays), reflection and refraction rays into the
-/// queues of `depth + 1`, which the deepest-first schedule guarantees are empty.
+/// The slot of light sample `j` of light `l` among a hit's shadow rays: distinct for every pair, since `j` is below
+/// [`crate::scene::MAX_BRANCHING`] (256).
+#[inline]
+fn shadow_slot(l: usize, j: u32) -> u32 {
+    ((l as u32) << 8) | j
+}
+
+/// Spawns the shadow rays of light sample `j` of light `l` that [`crate::shade::shade_light`] left in `shaded`'s
+/// light slot, into the `kind` shadow queue of `depth`, calling `flush_shadows` on it first when it lacks room for
+/// all of them.
 ///
 /// # Errors
-/// The first error `flush_shadows` returns; the batch's remaining children are then not spawned.
+/// The error `flush_shadows` returns; the rays are then not spawned.
+#[allow(clippy::too_many_arguments)] // the stage's inputs, each a different stream or setting
+pub fn spawn_shadows(
+    parents: &RayStream<'_>,
+    runs: &[u32],
+    shaded: &Shaded<'_>,
+    depth: u32,
+    (l, j, lights, samples): (usize, u32, usize, u32),
+    kind: RayType,
+    queues: &mut QueueSet<'_>,
+    mut flush_shadows: impl FnMut(&mut RayQueue<'_>) -> crate::Result<()>,
+) -> crate::Result<()> {
+    let weights = shaded.light_weight();
+    let count = weights.iter().filter(|w| **w != Vec3::ZERO).count();
+    if count == 0 {
+        return Ok(());
+    }
+    let queue = queues.queue(depth, kind);
+    if queue.remaining() < count {
+        flush_shadows(queue)?;
+    }
+    let (position, normal, extent, target) =
+        (shaded.position(), shaded.normal(), shaded.extent(), shaded.light_target());
+    let slot = shadow_slot(l, j);
+    for (i, &w) in weights.iter().enumerate().filter(|(_, w)| **w != Vec3::ZERO) {
+        let origin = offset_origin_scaled(position[i], normal[i], extent[i]);
+        let run = runs[i].wrapping_mul(lights as u32).wrapping_add(l as u32).wrapping_mul(samples).wrapping_add(j);
+        queue.push(RayRecord {
+            origin,
+            direction: target[i] - origin,
+            tnear: 0.0,
+            tfar: SHADOW_TFAR,
+            weight: w,
+            pixel: parents.pixel()[i],
+            sample: parents.sample()[i],
+            depth: depth as u16,
+            kind,
+            medium: parents.medium()[i],
+            run,
+            key: parents.key()[i].child(kind, slot),
+            lobe_pdf: 0.0,
+        });
+    }
+    Ok(())
+}
+
+/// Spawns the reflection and refraction rays of child slot `k` that [`crate::shade::scatter`] left in `shaded`,
+/// into the queues of `depth + 1` (which the deepest-first schedule guarantees are empty, and the batch size
+/// guarantees are large enough for every slot), pruned by the attenuation cutoff. Nothing is spawned from
+/// `max_depth`.
 pub fn spawn_children(
     parents: &RayStream<'_>,
     runs: &[u32],
     shaded: &Shaded<'_>,
     depth: u32,
+    k: u32,
     limits: &SpawnLimits<'_>,
     queues: &mut QueueSet<'_>,
-    mut flush_shadows: impl FnMut(&mut RayQueue<'_>) -> crate::Result<()>,
-) -> crate::Result<()> {
-    let n = parents.len();
-    let lights = limits.lights.len() as u32;
-    let child = |i: usize, kind: RayType, origin: Vec3, direction: Vec3, tfar: f32, weight: Vec3, run: u32| RayRecord {
+) {
+    if depth >= limits.tree.max_depth {
+        return;
+    }
+    let cutoff = limits.tree.cutoff;
+    let (material, position, normal, extent) = (shaded.material(), shaded.position(), shaded.normal(), shaded.extent());
+    let child = |i: usize, kind: RayType, origin: Vec3, direction: Vec3, weight: Vec3| RayRecord {
         origin,
         direction,
         tnear: 0.0,
-        tfar,
+        tfar: f32::INFINITY,
         weight,
-        pixel: parents.pixel[i],
-        sample: parents.sample[i],
-        depth: depth as u16,
+        pixel: parents.pixel()[i],
+        sample: parents.sample()[i],
+        depth: (depth + 1) as u16,
         kind,
-        medium: parents.medium[i],
-        run,
+        medium: parents.medium()[i],
+        run: runs[i],
+        key: parents.key()[i].child(kind, k),
+        lobe_pdf: 0.0,
     };
-    for (l, light) in limits.lights.iter().enumerate() {
-        let weights = &shaded.light_weight[l * n..(l + 1) * n];
-        let count = weights.iter().filter(|w| **w != Vec3::ZERO).count();
-        if count == 0 {
+    let (dir, weight, kinds, pdf) =
+        (shaded.reflect_dir(), shaded.reflect_weight(), shaded.reflect_kind(), shaded.reflect_pdf());
+    for kind in [RayType::Reflection, RayType::GlossyReflection] {
+        let spawns = |i: &usize| material[*i] != NO_MATERIAL && kinds[*i] == kind && worth_tracing(weight[*i], cutoff);
+        if !(0..parents.len()).any(|i| spawns(&i)) {
             continue;
         }
-        let queue = queues.queue(depth, RayType::Shadow);
-        if queue.remaining() < count {
-            flush_shadows(queue)?;
-        }
-        for (i, &w) in weights.iter().enumerate().filter(|(_, w)| **w != Vec3::ZERO) {
-            let origin = offset_origin_scaled(shaded.position[i], shaded.normal[i], shaded.extent[i]);
-            let run = runs[i].wrapping_mul(lights).wrapping_add(l as u32);
-            queue.push(child(i, RayType::Shadow, origin, light.position - origin, SHADOW_TFAR, w, run));
+        let queue = queues.queue(depth + 1, kind);
+        for i in (0..parents.len()).filter(spawns) {
+            let origin = offset_origin_scaled(position[i], normal[i], extent[i]);
+            let mut ray = child(i, kind, origin, dir[i], weight[i]);
+            ray.lobe_pdf = pdf[i];
+            queue.push(ray);
         }
     }
-    if depth >= limits.tree.max_depth {
-        return Ok(());
-    }
-    let cutoff = limits.tree.cutoff;
-    let reflections = queues.queue(depth + 1, RayType::Reflection);
-    for i in (0..n).filter(|&i| shaded.material[i] != NO_MATERIAL) {
-        let w = shaded.reflect_weight[i];
-        if worth_tracing(w, cutoff) {
-            let origin = offset_origin_scaled(shaded.position[i], shaded.normal[i], shaded.extent[i]);
-            let mut ray = child(i, RayType::Reflection, origin, shaded.reflect_dir[i], f32::INFINITY, w, runs[i]);
-            ray.depth = (depth + 1) as u16;
-            reflections.push(ray);
+    let (dir, weight, kinds, medium) =
+        (shaded.refract_dir(), shaded.refract_weight(), shaded.refract_kind(), shaded.refract_medium());
+    for kind in [RayType::Refraction, RayType::GlossyRefraction] {
+        let spawns = |i: &usize| material[*i] != NO_MATERIAL && kinds[*i] == kind && worth_tracing(weight[*i], cutoff);
+        if !(0..parents.len()).any(|i| spawns(&i)) {
+            continue;
+        }
+        let queue = queues.queue(depth + 1, kind);
+        for i in (0..parents.len()).filter(spawns) {
+            let origin = offset_origin_scaled(position[i], -normal[i], extent[i]);
+            let mut ray = child(i, kind, origin, dir[i], weight[i]);
+            ray.medium = medium[i];
+            queue.push(ray);
         }
     }
-    let refractions = queues.queue(depth + 1, RayType::Refraction);
-    for i in (0..n).filter(|&i| shaded.material[i] != NO_MATERIAL) {
-        let w = shaded.refract_weight[i];
-        if worth_tracing(w, cutoff) {
-            let origin = offset_origin_scaled(shaded.position[i], -shaded.normal[i], shaded.extent[i]);
-            let mut ray = child(i, RayType::Refraction, origin, shaded.refract_dir[i], f32::INFINITY, w, runs[i]);
-            ray.depth = (depth + 1) as u16;
-            ray.medium = shaded.refract_medium[i];
-            refractions.push(ray);
-        }
-    }
-    Ok(())
 }

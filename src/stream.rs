@@ -9,6 +9,7 @@ use bumpalo::Bump;
 use glam::Vec3;
 
 use crate::ray::PacketRays;
+pub use crate::rng::PathKey;
 
 /// The kind of a ray, which decides the queue it waits in and how its answer is used.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -18,276 +19,289 @@ pub enum RayType {
     Primary = 0,
     /// Rays toward a point light; only occlusion is asked.
     Shadow = 1,
-    /// Mirror reflection rays.
+    /// Perfect-mirror reflection rays (mirrors, Whitted's `kr`, smooth dielectrics).
     Reflection = 2,
-    /// Rays transmitted through a dielectric interface.
+    /// Rays transmitted through a smooth dielectric interface.
     Refraction = 3,
+    /// Rays toward a point sampled on an area light; only occlusion is asked.
+    AreaShadow = 4,
+    /// Reflection rays sampled from a glossy lobe or reflected off a sampled microfacet of a rough dielectric.
+    GlossyReflection = 5,
+    /// Rays transmitted through a sampled microfacet of a rough dielectric (frosted glass).
+    GlossyRefraction = 6,
 }
 
 impl RayType {
     /// Every ray type, in index order.
-    pub const ALL: [RayType; 4] = [RayType::Primary, RayType::Shadow, RayType::Reflection, RayType::Refraction];
+    pub const ALL: [RayType; 7] = [
+        RayType::Primary,
+        RayType::Shadow,
+        RayType::Reflection,
+        RayType::Refraction,
+        RayType::AreaShadow,
+        RayType::GlossyReflection,
+        RayType::GlossyRefraction,
+    ];
     /// Number of ray types.
-    pub const COUNT: usize = 4;
+    pub const COUNT: usize = 7;
 
     /// The type's position in [`RayType::ALL`].
     pub fn index(self) -> usize {
         self as usize
     }
 
-    /// Lower-case name, as the CLI and reports print it.
+    /// Lower-case name, as the CLI, reports and JSON statistics print it.
     pub fn name(self) -> &'static str {
         match self {
             RayType::Primary => "primary",
             RayType::Shadow => "shadow",
             RayType::Reflection => "reflection",
             RayType::Refraction => "refraction",
+            RayType::AreaShadow => "area-shadow",
+            RayType::GlossyReflection => "glossy-reflection",
+            RayType::GlossyRefraction => "glossy-refraction",
         }
+    }
+
+    /// True for the types that only ask for occlusion and never have children.
+    pub fn is_shadow(self) -> bool {
+        matches!(self, RayType::Shadow | RayType::AreaShadow)
     }
 }
 
-/// The dielectrics a ray is inside, innermost last: up to four material indices packed into a `u64`.
+/// The dielectrics a ray is inside, innermost first: up to [`MediumStack::DEPTH`] full material indices.
 ///
 /// Entering or leaving is decided by whether the material is already on the stack, not by the winding of the
-/// triangle, so glass inside glass and liquid in glass work with meshes of either orientation.
+/// triangle, so glass inside glass and liquid in glass work with meshes of either orientation. Every `u32` but
+/// [`MediumStack::EMPTY`] (which is [`crate::shade::NO_MATERIAL`], never a material) is a valid entry.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub struct MediumStack(u64);
+pub struct MediumStack([u32; MediumStack::DEPTH]);
 
 impl MediumStack {
-    const EMPTY_SLOT: u64 = 0xFFFF;
+    /// The value of an empty slot.
+    pub const EMPTY: u32 = u32::MAX;
     /// Outside every object: the ray travels through vacuum (index of refraction 1).
-    pub const VACUUM: MediumStack = MediumStack(u64::MAX);
+    pub const VACUUM: MediumStack = MediumStack([Self::EMPTY; Self::DEPTH]);
     /// How deep dielectrics may nest; a fifth level drops the outermost.
     pub const DEPTH: usize = 4;
 
     /// The innermost medium's material index, if any.
     pub fn top(self) -> Option<u32> {
-        let slot = self.0 & Self::EMPTY_SLOT;
-        (slot != Self::EMPTY_SLOT).then_some(slot as u32)
+        (self.0[0] != Self::EMPTY).then_some(self.0[0])
     }
 
     /// True when `material` is one of the media the ray is inside.
     pub fn contains(self, material: u32) -> bool {
-        (0..Self::DEPTH).any(|k| (self.0 >> (16 * k)) & Self::EMPTY_SLOT == u64::from(material as u16))
+        material != Self::EMPTY && self.0.contains(&material)
     }
 
     /// The stack after entering `material`.
     pub fn push(self, material: u32) -> MediumStack {
-        MediumStack((self.0 << 16) | u64::from(material as u16))
+        let [a, b, c, _] = self.0;
+        MediumStack([material, a, b, c])
     }
 
     /// The stack after leaving `material`, wherever it sits (overlapping objects need not nest properly).
     pub fn remove(self, material: u32) -> MediumStack {
-        let mut kept = Self::VACUUM.0;
-        for k in (0..Self::DEPTH).rev() {
-            let slot = (self.0 >> (16 * k)) & Self::EMPTY_SLOT;
-            if slot != Self::EMPTY_SLOT && slot != u64::from(material as u16) {
-                kept = (kept << 16) | slot;
-            }
+        let mut kept = Self::VACUUM;
+        for (n, m) in self.0.into_iter().filter(|&m| m != Self::EMPTY && m != material).enumerate() {
+            kept.0[n] = m;
         }
-        MediumStack(kept)
+        kept
     }
 }
 
-/// One ray with everything the pipeline carries for it, as pushed into or read from a [`RayStream`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RayRecord {
-    /// Origin.
-    pub origin: Vec3,
-    /// Direction (not necessarily normalised; shadow rays reach the light at `t = 1`).
-    pub direction: Vec3,
-    /// Interval start.
-    pub tnear: f32,
-    /// Interval end.
-    pub tfar: f32,
-    /// Throughput: the weight of this ray's radiance in its pixel. For shadow rays, the whole contribution the light
-    /// makes if the ray is unoccluded.
-    pub weight: Vec3,
-    /// Pixel index `y * width + x`.
-    pub pixel: u32,
-    /// Sample index within the pixel.
-    pub sample: u32,
-    /// Bounce depth: camera rays are 0; a shadow ray has its parent hit's depth.
-    pub depth: u16,
-    /// The ray's type.
-    pub kind: RayType,
-    /// The dielectrics the ray travels inside.
-    pub medium: MediumStack,
-    /// Run key: rays spawned from one run of same-material hits in one packet share it (Manta's runs).
-    pub run: u32,
+/// Declares a structure-of-arrays stream and its one-ray record from one list of columns, so that every method
+/// that must touch all columns (allocation, push, get, set, truncate, swap) is written once, here, and the columns
+/// stay private: nothing outside the stream's methods can make their lengths differ.
+///
+/// `split` fields are `Vec3`s stored as three `f32` columns (what the traversal kernels read as slices), with an
+/// accessor of the field's name for ray `i` and slice accessors of the columns' names; `columns` are stored as one
+/// column of their own type, with a slice accessor of the field's name. `len` names the column that gives the
+/// stream's length (all have it).
+macro_rules! soa_stream {
+    (
+        $(#[$smeta:meta])*
+        pub struct $stream:ident;
+        $(#[$rmeta:meta])*
+        pub struct $record:ident;
+        len: $len:ident;
+        split { $( $(#[$vmeta:meta])* $vfield:ident: [$x:ident, $y:ident, $z:ident], )* }
+        columns { $( $(#[$cmeta:meta])* $cfield:ident: $cty:ty, )* }
+    ) => {
+        $(#[$rmeta])*
+        #[derive(Clone, Copy, Debug, PartialEq)]
+        pub struct $record {
+            $( $(#[$vmeta])* pub $vfield: Vec3, )*
+            $( $(#[$cmeta])* pub $cfield: $cty, )*
+        }
+
+        $(#[$smeta])*
+        pub struct $stream<'a> {
+            arena: &'a Bump,
+            $( $x: BVec<'a, f32>, $y: BVec<'a, f32>, $z: BVec<'a, f32>, )*
+            $( $cfield: BVec<'a, $cty>, )*
+        }
+
+        impl<'a> $stream<'a> {
+            /// An empty stream with room for `capacity` rays, allocated once in `arena`.
+            pub fn with_capacity_in(capacity: usize, arena: &'a Bump) -> Self {
+                $stream {
+                    arena,
+                    $(
+                        $x: BVec::with_capacity_in(capacity, arena),
+                        $y: BVec::with_capacity_in(capacity, arena),
+                        $z: BVec::with_capacity_in(capacity, arena),
+                    )*
+                    $( $cfield: BVec::with_capacity_in(capacity, arena), )*
+                }
+            }
+
+            /// The arena the stream lives in, for scratch streams of the same lifetime.
+            pub fn arena(&self) -> &'a Bump {
+                self.arena
+            }
+
+            /// Number of rays.
+            pub fn len(&self) -> usize {
+                self.$len.len()
+            }
+
+            /// True when the stream holds no rays.
+            pub fn is_empty(&self) -> bool {
+                self.$len.is_empty()
+            }
+
+            /// Rays the stream holds without growing.
+            pub fn capacity(&self) -> usize {
+                self.$len.capacity()
+            }
+
+            /// Removes every ray, keeping the storage.
+            pub fn clear(&mut self) {
+                self.truncate(0);
+            }
+
+            /// Keeps the first `len` rays.
+            pub fn truncate(&mut self, len: usize) {
+                $( self.$x.truncate(len); self.$y.truncate(len); self.$z.truncate(len); )*
+                $( self.$cfield.truncate(len); )*
+            }
+
+            /// Appends one ray.
+            #[inline]
+            pub fn push(&mut self, r: $record) {
+                $( self.$x.push(r.$vfield.x); self.$y.push(r.$vfield.y); self.$z.push(r.$vfield.z); )*
+                $( self.$cfield.push(r.$cfield); )*
+            }
+
+            /// Ray `i` as a record.
+            #[inline]
+            pub fn get(&self, i: usize) -> $record {
+                $record {
+                    $( $vfield: Vec3::new(self.$x[i], self.$y[i], self.$z[i]), )*
+                    $( $cfield: self.$cfield[i], )*
+                }
+            }
+
+            /// Overwrites ray `i`.
+            #[inline]
+            pub fn set(&mut self, i: usize, r: $record) {
+                $( self.$x[i] = r.$vfield.x; self.$y[i] = r.$vfield.y; self.$z[i] = r.$vfield.z; )*
+                $( self.$cfield[i] = r.$cfield; )*
+            }
+
+            /// Exchanges rays `i` and `j`.
+            #[inline]
+            pub fn swap(&mut self, i: usize, j: usize) {
+                $( self.$x.swap(i, j); self.$y.swap(i, j); self.$z.swap(i, j); )*
+                $( self.$cfield.swap(i, j); )*
+            }
+
+            $(
+                $(#[$vmeta])*
+                #[inline]
+                pub fn $vfield(&self, i: usize) -> Vec3 {
+                    Vec3::new(self.$x[i], self.$y[i], self.$z[i])
+                }
+
+                /// The x column of the field above.
+                #[inline]
+                pub fn $x(&self) -> &[f32] {
+                    &self.$x
+                }
+
+                /// The y column of the field above.
+                #[inline]
+                pub fn $y(&self) -> &[f32] {
+                    &self.$y
+                }
+
+                /// The z column of the field above.
+                #[inline]
+                pub fn $z(&self) -> &[f32] {
+                    &self.$z
+                }
+            )*
+
+            $(
+                $(#[$cmeta])*
+                ///
+                /// (The whole column, one entry per ray.)
+                #[inline]
+                pub fn $cfield(&self) -> &[$cty] {
+                    &self.$cfield
+                }
+            )*
+        }
+    };
 }
 
-/// A batch of rays as structure of arrays, in an arena.
-pub struct RayStream<'a> {
-    /// Origins, x.
-    pub ox: BVec<'a, f32>,
-    /// Origins, y.
-    pub oy: BVec<'a, f32>,
-    /// Origins, z.
-    pub oz: BVec<'a, f32>,
-    /// Directions, x.
-    pub dx: BVec<'a, f32>,
-    /// Directions, y.
-    pub dy: BVec<'a, f32>,
-    /// Directions, z.
-    pub dz: BVec<'a, f32>,
-    /// Interval starts.
-    pub tnear: BVec<'a, f32>,
-    /// Interval ends.
-    pub tfar: BVec<'a, f32>,
-    /// Throughput, red.
-    pub wr: BVec<'a, f32>,
-    /// Throughput, green.
-    pub wg: BVec<'a, f32>,
-    /// Throughput, blue.
-    pub wb: BVec<'a, f32>,
-    /// Pixel indices.
-    pub pixel: BVec<'a, u32>,
-    /// Sample indices.
-    pub sample: BVec<'a, u32>,
-    /// Bounce depths.
-    pub depth: BVec<'a, u16>,
-    /// Ray types.
-    pub kind: BVec<'a, RayType>,
-    /// Medium stacks.
-    pub medium: BVec<'a, MediumStack>,
-    /// Run keys.
-    pub run: BVec<'a, u32>,
+soa_stream! {
+    /// A batch of rays as structure of arrays, in an arena. The columns are private; every method keeps their
+    /// lengths equal.
+    pub struct RayStream;
+    /// One ray with everything the pipeline carries for it, as pushed into or read from a [`RayStream`].
+    pub struct RayRecord;
+    len: kind;
+    split {
+        /// Origin.
+        origin: [ox, oy, oz],
+        /// Direction (not necessarily normalised; shadow rays reach their light at `t = 1`).
+        direction: [dx, dy, dz],
+    }
+    columns {
+        /// Interval start.
+        tnear: f32,
+        /// Interval end.
+        tfar: f32,
+        /// Throughput: the weight of this ray's radiance in its pixel. For shadow rays, the whole contribution the
+        /// light makes if the ray is unoccluded.
+        weight: Vec3,
+        /// Pixel index `y * width + x`.
+        pixel: u32,
+        /// Sample index within the pixel.
+        sample: u32,
+        /// Bounce depth: camera rays are 0; a shadow ray has its parent hit's depth.
+        depth: u16,
+        /// The ray's type.
+        kind: RayType,
+        /// The dielectrics the ray travels inside.
+        medium: MediumStack,
+        /// Run key: rays spawned from one run of same-material hits in one packet share it (Manta's runs).
+        run: u32,
+        /// Path key: the camera ray's [`PathKey::ROOT`], then the parent's key and the child's slot hashed, set
+        /// when the ray is spawned and never changed by a policy. Random numbers are keyed by it.
+        key: PathKey,
+        /// For multiple importance sampling where the ray meets an emitter: the solid-angle density with which its
+        /// direction was sampled from a glossy lobe, times the number of such children its parent sent; 0 for a
+        /// direction no light sample could also have produced (camera rays, mirrors, glass), which then sees an
+        /// emitter with weight 1.
+        lobe_pdf: f32,
+    }
 }
 
 impl<'a> RayStream<'a> {
-    /// An empty stream with room for `capacity` rays, allocated once in `arena`.
-    pub fn with_capacity_in(capacity: usize, arena: &'a Bump) -> Self {
-        RayStream {
-            ox: BVec::with_capacity_in(capacity, arena),
-            oy: BVec::with_capacity_in(capacity, arena),
-            oz: BVec::with_capacity_in(capacity, arena),
-            dx: BVec::with_capacity_in(capacity, arena),
-            dy: BVec::with_capacity_in(capacity, arena),
-            dz: BVec::with_capacity_in(capacity, arena),
-            tnear: BVec::with_capacity_in(capacity, arena),
-            tfar: BVec::with_capacity_in(capacity, arena),
-            wr: BVec::with_capacity_in(capacity, arena),
-            wg: BVec::with_capacity_in(capacity, arena),
-            wb: BVec::with_capacity_in(capacity, arena),
-            pixel: BVec::with_capacity_in(capacity, arena),
-            sample: BVec::with_capacity_in(capacity, arena),
-            depth: BVec::with_capacity_in(capacity, arena),
-            kind: BVec::with_capacity_in(capacity, arena),
-            medium: BVec::with_capacity_in(capacity, arena),
-            run: BVec::with_capacity_in(capacity, arena),
-        }
-    }
-
-    /// Number of rays.
-    pub fn len(&self) -> usize {
-        self.ox.len()
-    }
-
-    /// True when the stream holds no rays.
-    pub fn is_empty(&self) -> bool {
-        self.ox.is_empty()
-    }
-
-    /// Rays the stream holds without growing.
-    pub fn capacity(&self) -> usize {
-        self.ox.capacity()
-    }
-
-    /// Removes every ray, keeping the storage.
-    pub fn clear(&mut self) {
-        self.truncate(0);
-    }
-
-    /// Keeps the first `len` rays.
-    pub fn truncate(&mut self, len: usize) {
-        self.ox.truncate(len);
-        self.oy.truncate(len);
-        self.oz.truncate(len);
-        self.dx.truncate(len);
-        self.dy.truncate(len);
-        self.dz.truncate(len);
-        self.tnear.truncate(len);
-        self.tfar.truncate(len);
-        self.wr.truncate(len);
-        self.wg.truncate(len);
-        self.wb.truncate(len);
-        self.pixel.truncate(len);
-        self.sample.truncate(len);
-        self.depth.truncate(len);
-        self.kind.truncate(len);
-        self.medium.truncate(len);
-        self.run.truncate(len);
-    }
-
-    /// Appends one ray.
-    #[inline]
-    pub fn push(&mut self, r: RayRecord) {
-        self.ox.push(r.origin.x);
-        self.oy.push(r.origin.y);
-        self.oz.push(r.origin.z);
-        self.dx.push(r.direction.x);
-        self.dy.push(r.direction.y);
-        self.dz.push(r.direction.z);
-        self.tnear.push(r.tnear);
-        self.tfar.push(r.tfar);
-        self.wr.push(r.weight.x);
-        self.wg.push(r.weight.y);
-        self.wb.push(r.weight.z);
-        self.pixel.push(r.pixel);
-        self.sample.push(r.sample);
-        self.depth.push(r.depth);
-        self.kind.push(r.kind);
-        self.medium.push(r.medium);
-        self.run.push(r.run);
-    }
-
-    /// Ray `i` as a record.
-    #[inline]
-    pub fn get(&self, i: usize) -> RayRecord {
-        RayRecord {
-            origin: Vec3::new(self.ox[i], self.oy[i], self.oz[i]),
-            direction: Vec3::new(self.dx[i], self.dy[i], self.dz[i]),
-            tnear: self.tnear[i],
-            tfar: self.tfar[i],
-            weight: self.weight(i),
-            pixel: self.pixel[i],
-            sample: self.sample[i],
-            depth: self.depth[i],
-            kind: self.kind[i],
-            medium: self.medium[i],
-            run: self.run[i],
-        }
-    }
-
-    /// Ray `i`'s throughput: the weight of its radiance in its pixel.
-    #[inline]
-    pub fn weight(&self, i: usize) -> Vec3 {
-        Vec3::new(self.wr[i], self.wg[i], self.wb[i])
-    }
-
-    /// Overwrites ray `i`.
-    #[inline]
-    pub fn set(&mut self, i: usize, r: RayRecord) {
-        self.ox[i] = r.origin.x;
-        self.oy[i] = r.origin.y;
-        self.oz[i] = r.origin.z;
-        self.dx[i] = r.direction.x;
-        self.dy[i] = r.direction.y;
-        self.dz[i] = r.direction.z;
-        self.tnear[i] = r.tnear;
-        self.tfar[i] = r.tfar;
-        self.wr[i] = r.weight.x;
-        self.wg[i] = r.weight.y;
-        self.wb[i] = r.weight.z;
-        self.pixel[i] = r.pixel;
-        self.sample[i] = r.sample;
-        self.depth[i] = r.depth;
-        self.kind[i] = r.kind;
-        self.medium[i] = r.medium;
-        self.run[i] = r.run;
-    }
-
     /// Moves the last `count` rays (or all, if fewer) into `out`, which is cleared first, keeping their order.
     pub fn pop_batch_into(&mut self, count: usize, out: &mut RayStream<'_>) {
         out.clear();
@@ -342,5 +356,67 @@ impl<'a> HitStream<'a> {
         self.prim.clear();
         self.t.resize(n, f32::INFINITY);
         self.prim.resize(n, crate::ray::Hit::MISS);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Full-width indices: 65,535 (which the old 16-bit packing confused with an empty slot) and `u32::MAX - 1`
+    /// (the largest material index there can be) are media like any other.
+    #[test]
+    fn medium_stack_holds_full_width_material_indices() {
+        for m in [0, 1, 65_535, 65_536, 1 << 31, u32::MAX - 1] {
+            let inside = MediumStack::VACUUM.push(m);
+            assert_eq!(inside.top(), Some(m), "{m}");
+            assert!(inside.contains(m) && !MediumStack::VACUUM.contains(m), "{m}");
+            assert_ne!(inside, MediumStack::VACUUM, "{m}");
+            assert_eq!(inside.remove(m), MediumStack::VACUUM, "{m}");
+        }
+        // Nesting and leaving out of order.
+        let s = MediumStack::VACUUM.push(65_535).push(u32::MAX - 1).push(7);
+        assert_eq!(s.top(), Some(7));
+        let s = s.remove(u32::MAX - 1);
+        assert_eq!((s.top(), s.contains(65_535), s.contains(u32::MAX - 1)), (Some(7), true, false));
+        assert_eq!(s.remove(7).top(), Some(65_535));
+        // The empty slot is never a medium, and a fifth level drops the outermost.
+        assert!(!MediumStack::VACUUM.contains(MediumStack::EMPTY));
+        let deep = (1..=5).fold(MediumStack::VACUUM, |s, m| s.push(m));
+        assert!(!deep.contains(1) && deep.contains(2) && deep.top() == Some(5));
+    }
+
+    #[test]
+    fn streams_keep_their_columns_together() {
+        let arena = Bump::new();
+        let mut s = RayStream::with_capacity_in(4, &arena);
+        let ray = |k: u32| RayRecord {
+            origin: Vec3::splat(k as f32),
+            direction: Vec3::new(1.0, k as f32, 0.0),
+            tnear: 0.0,
+            tfar: k as f32,
+            weight: Vec3::ONE * k as f32,
+            pixel: k,
+            sample: k + 1,
+            depth: k as u16,
+            kind: RayType::GlossyReflection,
+            medium: MediumStack::VACUUM.push(k),
+            run: k * 2,
+            key: PathKey::ROOT.child(RayType::GlossyReflection, k),
+            lobe_pdf: 0.5 * k as f32,
+        };
+        for k in 0..4 {
+            s.push(ray(k));
+        }
+        s.swap(0, 3);
+        assert_eq!((s.get(0), s.get(3)), (ray(3), ray(0)));
+        s.set(1, ray(9));
+        assert_eq!(s.get(1), ray(9));
+        assert_eq!((s.ox()[1], s.pixel()[1], s.key()[1]), (9.0, 9, ray(9).key));
+        let mut out = RayStream::with_capacity_in(4, &arena);
+        s.pop_batch_into(2, &mut out);
+        assert_eq!((s.len(), out.len(), out.get(1)), (2, 2, ray(0)));
+        s.truncate(1);
+        assert_eq!((s.len(), s.tfar().len(), s.lobe_pdf().len()), (1, 1, 1));
     }
 }

@@ -538,7 +538,9 @@ fn contact_scene(scale: f32, offset: Vec3) -> Scene {
         ],
         mirror_m,
     );
-    s.lights.push(PointLight { position: at(Vec3::new(1.0, 3.0, 2.0)), intensity: Vec3::splat(20.0 * scale * scale) });
+    s.lights.push(
+        PointLight { position: at(Vec3::new(1.0, 3.0, 2.0)), intensity: Vec3::splat(20.0 * scale * scale) }.into(),
+    );
     s.background = Vec3::new(0.1, 0.1, 0.2);
     s
 }
@@ -595,10 +597,10 @@ fn no_acne_at_grazing_light() -> Result<(), String> {
         add_geometry(&mut s, &shapes::checkerboard(at(Vec3::ZERO), 20.0 * scale, 16), floor);
         s.geometry.material_of.iter_mut().for_each(|m| *m = floor);
         // The light just above the far edge: shadow rays leave the floor at 1 to 10 degrees.
-        s.lights.push(PointLight {
-            position: at(Vec3::new(0.0, 0.6, -12.0)),
-            intensity: Vec3::splat(50.0 * scale * scale),
-        });
+        s.lights.push(
+            PointLight { position: at(Vec3::new(0.0, 0.6, -12.0)), intensity: Vec3::splat(50.0 * scale * scale) }
+                .into(),
+        );
         // Sky pixels get a little background, so a pixel that is exactly black is a floor point whose only light
         // was shadowed: by the floor itself.
         s.background = Vec3::splat(0.01);
@@ -771,7 +773,7 @@ fn smooth_spheres() -> Result<(), String> {
             sphere.flatten();
         }
         s.geometry.append(&sphere, |_| d);
-        s.lights.push(PointLight { position: Vec3::new(1.0, 1.0, 6.0), intensity: Vec3::splat(40.0) });
+        s.lights.push(PointLight { position: Vec3::new(1.0, 1.0, 6.0), intensity: Vec3::splat(40.0) }.into());
         let out = render_everywhere(&s)?;
         let px = |x: usize, y: usize| out.image.rgb[3 * (y * 64 + x)];
         let mut jump = 0.0f32;
@@ -907,14 +909,14 @@ fn deep_stacked_glass() -> Result<(), String> {
         let z = -1.0 - 0.5 * k as f32;
         add_box(&mut s, Vec3::new(-3.0, -3.0, z - 0.1), Vec3::new(3.0, 3.0, z), g);
     }
-    s.lights.push(PointLight { position: Vec3::new(0.0, 2.0, 0.0), intensity: Vec3::ONE });
+    s.lights.push(PointLight { position: Vec3::new(0.0, 2.0, 0.0), intensity: Vec3::ONE }.into());
     s.tree.max_depth = 50;
     s.tree.cutoff = 1e-3;
     let out = render_everywhere(&s)?;
     if out.stats.max_depth_reached() != Some(50) {
         return Err(format!("deepest bounce {:?}, expected 50", out.stats.max_depth_reached()));
     }
-    let bound = QueueSet::bound(50, RenderOptions::default().queue_capacity) as u64;
+    let bound = QueueSet::bound(50, 3, RenderOptions::default().queue_capacity) as u64;
     if out.stats.peak_rays_in_flight > bound {
         return Err(format!("{} rays in flight, bound {bound}", out.stats.peak_rays_in_flight));
     }

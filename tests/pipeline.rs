@@ -172,14 +172,14 @@ fn rays_in_flight_stay_within_the_queue_bound_on_a_deep_glass_scene() {
     add_quad(&mut s, wall(-2.0), m);
     add_quad(&mut s, wall(2.0), m);
     add_box(&mut s, Vec3::new(-1.0, -1.0, -0.6), Vec3::new(1.0, 1.0, -0.4), g);
-    s.lights.push(raystream::scene::PointLight { position: Vec3::new(0.0, 1.5, 0.0), intensity: Vec3::ONE });
+    s.lights.push(raystream::scene::PointLight { position: Vec3::new(0.0, 1.5, 0.0), intensity: Vec3::ONE }.into());
     s.tree.max_depth = 50;
     // Every glass interface splits a ray in two; the default cutoff keeps the tree finite, while the transmitted
     // chain (0.96 per interface) still reaches depth 50.
     let opts = RenderOptions { queue_capacity: 1024, tile_size: 32, ..options(8, 1) };
     let out = Renderer::new(&s).unwrap().render(&Policy::RayType, &opts).unwrap();
     assert_eq!(out.stats.max_depth_reached(), Some(50), "the scene should reach max depth");
-    let bound = QueueSet::bound(50, 1024) as u64;
+    let bound = QueueSet::bound(50, 3, 1024) as u64;
     assert!(out.stats.peak_rays_in_flight <= bound, "{} > {bound}", out.stats.peak_rays_in_flight);
     let refractions: u64 = out.stats.by_type()[RayType::Refraction.index()].rays;
     assert!(refractions > 0);
@@ -197,8 +197,9 @@ fn diffuse_plane_under_a_point_light_has_the_analytic_radiance() {
         m,
     );
     let intensity = 3.0;
-    s.lights
-        .push(raystream::scene::PointLight { position: Vec3::new(0.0, 2.0, 0.0), intensity: Vec3::splat(intensity) });
+    s.lights.push(
+        raystream::scene::PointLight { position: Vec3::new(0.0, 2.0, 0.0), intensity: Vec3::splat(intensity) }.into(),
+    );
     let out = Renderer::new(&s).unwrap().render(&Policy::RayType, &options(1, 1)).unwrap();
     let expected = 0.5 / std::f32::consts::PI * intensity / 4.0;
     let got = out.image.pixel(1, 1);

@@ -39,7 +39,7 @@ fn default_scene_parses_with_lights_and_materials() {
     let (glass, mirror) = (Vec3::new(-0.55, 1.0, -2.6), Vec3::new(0.9, 1.1, -5.0));
     assert!(in_view(&scene, glass) && in_view(&scene, mirror));
     assert!((glass - scene.camera.eye).length() < (mirror - scene.camera.eye).length());
-    assert!(scene.lights[0].position.y > 0.0);
+    assert!(scene.lights[0].as_point().unwrap().position.y > 0.0);
     // The embedded copy is the file in scenes/.
     assert_eq!(scene, load_scene(&repo().join("scenes/whitted.toml")).unwrap());
 }
@@ -285,13 +285,10 @@ fn toml_settings_and_defaults() {
     assert!((s.camera.focus_distance - 14f32.sqrt()).abs() < 1e-6);
     assert_eq!((s.image.width, s.image.height, s.image.spp), (320, 480, 4));
     assert_eq!((s.tree.max_depth, s.tree.cutoff), (7, 0.01));
-    assert_eq!(s.lights[0].intensity, Vec3::new(1.0, 2.0, 3.0));
+    assert_eq!(s.lights[0].as_point().unwrap().intensity, Vec3::new(1.0, 2.0, 3.0));
     let p = phong(&s.materials[0].material);
     assert_eq!((p.kd, p.ks, p.ns, p.kr), (Vec3::splat(0.7), Vec3::splat(0.5), 32.0, Vec3::ZERO));
-    assert_eq!(
-        s.materials[1].material,
-        Material::Dielectric(raystream::scene::Dielectric { ior: 1.5, tint: Vec3::ONE })
-    );
+    assert_eq!(s.materials[1].material, Material::Dielectric(raystream::scene::Dielectric::smooth(1.5, Vec3::ONE)));
     assert_eq!(s.geometry.len(), 20 * 4usize.pow(5));
 }
 
@@ -324,7 +321,7 @@ fn bare_obj_is_framed_with_its_bounding_box_in_view() {
     assert_eq!((scene.image.width, scene.image.height, scene.image.spp), (640, 480, 1));
     assert_eq!(scene.camera.fov_y, 45.0);
     assert_eq!(scene.lights.len(), 1);
-    let light = &scene.lights[0];
+    let light = scene.lights[0].as_point().unwrap();
     let center = (lo + hi) / 2.0;
     assert!(light.position.y > scene.camera.eye.y, "light is not above the camera");
     assert!((light.position - center).length() > (scene.camera.eye - center).length(), "light is not behind");
@@ -413,7 +410,7 @@ fn conference_scene_file_finds_the_mesh_from_the_repository_root() {
     assert_eq!(scene.camera.eye, Vec3::new(1500.0, 450.0, 500.0));
     assert_eq!(scene.camera.look_at, Vec3::new(0.0, 100.0, -400.0));
     assert_eq!(scene.camera.fov_y, 60.0);
-    assert_eq!(scene.lights[0].position, Vec3::new(300.0, 600.0, -200.0));
+    assert_eq!(scene.lights[0].as_point().unwrap().position, Vec3::new(300.0, 600.0, -200.0));
 }
 
 #[test]

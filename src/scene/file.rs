@@ -14,11 +14,13 @@ use serde::de::{self, Deserializer, SeqAccess, Visitor};
 use serde::Deserialize;
 use toml::Spanned;
 
+use super::mtl::{make_glossy, MtlReflection};
 use super::obj::{load_obj, DEFAULT_MATERIAL_NAME};
 use super::shapes::{self, MAX_CHECKER_TILES, MAX_SPHERE_LEVEL};
 use super::{
-    frame, lines, Camera, Dielectric, Geometry, ImageSettings, Material, Mirror, NamedMaterial, Phong, PointLight,
-    Scene, TreeSettings, MAX_DEPTH_LIMIT, MAX_IMAGE_SIDE, MAX_SPP,
+    frame, lines, AreaLight, Camera, Dielectric, Geometry, Glossy, ImageSettings, Light, Material, Mirror,
+    NamedMaterial, Phong, PointLight, Scene, TreeSettings, MAX_BRANCHING, MAX_DEPTH_LIMIT, MAX_IMAGE_SIDE, MAX_SAMPLES,
+    MAX_SPP,
 };
 use crate::{Error, Result};
 
@@ -28,6 +30,11 @@ pub const DEFAULT_FOV_Y: f32 = 45.0;
 pub const DEFAULT_SPHERE_LEVEL: u32 = 5;
 /// Checkerboard tiles per side without `tiles`.
 pub const DEFAULT_CHECKER_TILES: u32 = 8;
+/// Icosphere subdivision level of a sphere light without `subdivisions` (1,280 triangles).
+pub const DEFAULT_SPHERE_LIGHT_LEVEL: u32 = 3;
+/// Samples per pixel of a scene file without `spp` that samples something (depth of field, area lights, glossy
+/// or rough materials); one that samples nothing gets 1.
+pub const DEFAULT_DISTRIBUTION_SPP: u32 = 16;
 
 /// Parses and builds a scene file's text; see [`Scene::from_toml_str`].
 pub(crate) fn parse_scene(text: &str, path: &Path) -> Result<Scene> {
@@ -148,7 +155,7 @@ struct SceneSpec {
     #[serde(default)]
     materials: BTreeMap<String, Spanned<MaterialSpec>>,
     #[serde(default)]
-    light: Vec<LightSpec>,
+    light: Vec<Spanned<LightSpec>>,
     #[serde(default)]
     mesh: Vec<Spanned<MeshSpec>>,
     #[serde(default)]
@@ -185,6 +192,8 @@ struct ImageSpec {
 struct RenderSpec {
     max_depth: Option<Spanned<u32>>,
     cutoff: Option<Spanned<F>>,
+    light_samples: Option<Spanned<u32>>,
+    glossy_samples: Option<Spanned<u32>>,
 }
 
 #[derive(Deserialize)]
@@ -199,13 +208,25 @@ struct MaterialSpec {
     emission: Option<Rgb>,
     ior: Option<Spanned<F>>,
     tint: Option<Rgb>,
+    roughness: Option<Spanned<F>>,
 }
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct LightSpec {
-    position: V3,
-    intensity: Rgb,
+    #[serde(rename = "type")]
+    kind: Option<Spanned<String>>,
+    position: Option<V3>,
+    intensity: Option<Rgb>,
+    origin: Option<V3>,
+    u: Option<V3>,
+    v: Option<V3>,
+    corners: Option<[V3; 3]>,
+    center: Option<V3>,
+    radius: Option<Spanned<F>>,
+    subdivisions: Option<Spanned<u32>>,
+    radiance: Option<Rgb>,
+    transform: Option<TransformSpec>,
 }
 
 #[derive(Deserialize, Default)]
@@ -222,6 +243,7 @@ struct MeshSpec {
     path: Spanned<String>,
     material: Option<Spanned<String>>,
     smooth: Option<bool>,
+    reflection: Option<Spanned<String>>,
     transform: Option<TransformSpec>,
 }
 
@@ -376,33 +398,143 @@ impl<'a> Builder<'a> {
                 Item::Quad(q) => self.quad(q)?,
             }
         }
+        // Area lights are geometry too, added after every mesh and shape so that those keep their triangle numbers.
+        let mut lights = Vec::with_capacity(spec.light.len());
+        for (k, l) in spec.light.iter().enumerate() {
+            self.entry_line = self.line(l.span());
+            lights.push(self.light(k + 1, l)?);
+        }
         let Some((lo, hi)) = self.geometry.bounds() else {
             return Err(Error::invalid(self.path, "the scene has no triangles: add a [[mesh]] or a shape"));
         };
-        let image = self.image(spec.image.as_ref())?;
+        let (mut image, spp_given) = self.image(spec.image.as_ref())?;
         let tree = self.tree(spec.render.as_ref())?;
         let camera = match &spec.camera {
             Some(c) => self.camera(c)?,
             None => frame::checked_frame(lo, hi, image.aspect(), self.path)?.0,
         };
-        let lights: Vec<PointLight> =
-            spec.light.iter().map(|l| PointLight { position: l.position.0, intensity: l.intensity.0 }).collect();
-        if lights.is_empty() {
-            self.warnings.push(format!(
-                "{}: no [[light]]: only the background and emissive surfaces will be visible",
-                self.path.display()
-            ));
+        for NamedMaterial { name, material } in &self.materials {
+            if let Material::Glossy(g) = material {
+                let sum = g.kd + g.ks;
+                if sum.max_element() > 1.0 {
+                    self.warnings.push(format!(
+                        "{}: glossy material `{name}` has kd + ks = {sum} above 1 in some channel: it reflects more \
+                         light than it receives",
+                        self.path.display()
+                    ));
+                }
+            }
         }
-        Ok(Scene {
+        let mut scene = Scene {
             geometry: self.geometry,
             materials: self.materials,
             lights,
             camera,
-            image,
+            image: image.clone(),
             tree,
             background: spec.background.map_or(Vec3::ZERO, |c| c.0),
             warnings: self.warnings,
-        })
+        };
+        scene.add_emitters();
+        if scene.lights.is_empty() {
+            scene.warnings.push(format!(
+                "{}: no [[light]] and no emissive material: only the background will be visible",
+                self.path.display()
+            ));
+        }
+        if !spp_given && crate::plan::Effects::of(&scene).samples_anything() {
+            let fits = MAX_SAMPLES / (u64::from(image.width) * u64::from(image.height));
+            image.spp = DEFAULT_DISTRIBUTION_SPP.min(u32::try_from(fits).unwrap_or(u32::MAX)).max(1);
+            scene.image = image;
+        }
+        Ok(scene)
+    }
+
+    /// One `[[light]]` table: a point light, or an area light whose geometry and material are added to the scene.
+    fn light(&mut self, number: usize, l: &Spanned<LightSpec>) -> Result<Light> {
+        let s = l.get_ref();
+        let kind = s.kind.as_ref().map_or("point", |k| k.get_ref().as_str());
+        let given = [
+            ("position", s.position.is_some()),
+            ("intensity", s.intensity.is_some()),
+            ("origin", s.origin.is_some()),
+            ("u", s.u.is_some()),
+            ("v", s.v.is_some()),
+            ("corners", s.corners.is_some()),
+            ("center", s.center.is_some()),
+            ("radius", s.radius.is_some()),
+            ("subdivisions", s.subdivisions.is_some()),
+            ("radiance", s.radiance.is_some()),
+            ("transform", s.transform.is_some()),
+        ];
+        let (allowed, required): (&[&str], &[&str]) = match kind {
+            "point" => (&["position", "intensity"], &["position", "intensity"]),
+            "quad" => (&["origin", "u", "v", "radiance", "transform"], &["origin", "u", "v", "radiance"]),
+            "triangle" => (&["corners", "radiance", "transform"], &["corners", "radiance"]),
+            "sphere" => {
+                (&["center", "radius", "subdivisions", "radiance", "transform"], &["center", "radius", "radiance"])
+            }
+            _ => {
+                let msg = format!("unknown light type `{kind}`: expected point, quad, triangle or sphere");
+                return Err(self.at(s.kind.as_ref().expect("only a given type can be unknown"), msg));
+            }
+        };
+        if let Some((key, _)) = given.iter().find(|(key, set)| *set && !allowed.contains(key)) {
+            let line = self.key_line(l.span(), key);
+            return Err(Error::at_line(self.path, line, format!("key `{key}` does not apply to a `{kind}` light")));
+        }
+        if let Some((key, _)) = given.iter().find(|(key, set)| !*set && required.contains(key)) {
+            return Err(self.at(l, format!("a `{kind}` light needs `{key}`")));
+        }
+        let v3 = |v: Option<V3>| v.map_or(Vec3::ZERO, |v| v.0);
+        let piece = match kind {
+            "point" => {
+                let (position, intensity) = (v3(s.position), s.intensity.map_or(Vec3::ZERO, |c| c.0));
+                return Ok(Light::Point(PointLight { position, intensity }));
+            }
+            "quad" => {
+                let (u, v) = (v3(s.u), v3(s.v));
+                if u.cross(v).length_squared() == 0.0 {
+                    return Err(self.at(l, "light edges u and v are parallel or zero"));
+                }
+                shapes::quad(v3(s.origin), u, v)
+            }
+            "triangle" => {
+                let [a, b, c] = s.corners.map(|c| c.map(|p| p.0)).expect("required above");
+                if (b - a).cross(c - a).length_squared() == 0.0 {
+                    return Err(self.at(l, "light corners are collinear: the triangle has no area"));
+                }
+                Geometry {
+                    positions: vec![a, b, c],
+                    indices: vec![[0, 1, 2]],
+                    material_of: vec![0],
+                    ..Geometry::default()
+                }
+            }
+            _ => {
+                let radius = s.radius.as_ref().expect("required above");
+                if radius.get_ref().0 <= 0.0 {
+                    return Err(self.at(radius, "radius must be positive"));
+                }
+                let level = match &s.subdivisions {
+                    Some(l) if *l.get_ref() > MAX_SPHERE_LEVEL => {
+                        return Err(self.at(l, format!("subdivisions must be 0..={MAX_SPHERE_LEVEL}")))
+                    }
+                    Some(l) => *l.get_ref(),
+                    None => DEFAULT_SPHERE_LIGHT_LEVEL,
+                };
+                // Flat: the emitter is sampled by its triangles' area, and shading normals would only make its
+                // seen radiance disagree with the light it gives.
+                let mut sphere = shapes::icosphere(v3(s.center), radius.get_ref().0, level);
+                sphere.flatten();
+                sphere
+            }
+        };
+        let radiance = s.radiance.map_or(Vec3::ZERO, |c| c.0);
+        let material = self.materials.len() as u32;
+        self.materials.push(NamedMaterial { name: format!("light {number}"), material: Material::emitter(radiance) });
+        self.add(piece, &[material], s.transform.as_ref())?;
+        Ok(Light::Area(AreaLight { material }))
     }
 
     fn material(&self, m: &Spanned<MaterialSpec>) -> Result<Material> {
@@ -416,14 +548,17 @@ impl<'a> Builder<'a> {
             ("emission", s.emission.is_some()),
             ("ior", s.ior.is_some()),
             ("tint", s.tint.is_some()),
+            ("roughness", s.roughness.is_some()),
         ];
         let allowed: &[&str] = match kind {
             "phong" => &["kd", "ks", "ns", "kr", "emission"],
+            "glossy" => &["kd", "ks", "ns", "emission"],
             "diffuse" => &["kd", "emission"],
             "mirror" => &["kr"],
-            "dielectric" => &["ior", "tint"],
+            "dielectric" => &["ior", "tint", "roughness"],
             _ => {
-                let msg = format!("unknown material type `{kind}`: expected phong, diffuse, mirror or dielectric");
+                let msg =
+                    format!("unknown material type `{kind}`: expected phong, glossy, diffuse, mirror or dielectric");
                 return Err(self.at(&s.kind, msg));
             }
         };
@@ -438,16 +573,24 @@ impl<'a> Builder<'a> {
         if let Some(ior) = s.ior.as_ref().filter(|ior| ior.get_ref().0 <= 0.0) {
             return Err(self.at(ior, "ior must be positive"));
         }
+        if let Some(r) = s.roughness.as_ref().filter(|r| !(0.0..=1.0).contains(&r.get_ref().0)) {
+            return Err(self.at(r, format!("roughness {} is out of range: it must be in [0, 1]", r.get_ref().0)));
+        }
+        let ns = s.ns.as_ref().map_or(32.0, |v| v.get_ref().0);
         Ok(match kind {
             "mirror" => Material::Mirror(Mirror { kr: rgb(s.kr, 1.0) }),
             "dielectric" => Material::Dielectric(Dielectric {
                 ior: s.ior.as_ref().map_or(1.5, |v| v.get_ref().0),
                 tint: rgb(s.tint, 1.0),
+                roughness: s.roughness.as_ref().map_or(0.0, |v| v.get_ref().0),
             }),
+            "glossy" => {
+                Material::Glossy(Glossy { kd: rgb(s.kd, 0.0), ks: rgb(s.ks, 1.0), ns, emission: rgb(s.emission, 0.0) })
+            }
             _ => Material::Phong(Phong {
                 kd: rgb(s.kd, 0.7),
                 ks: rgb(s.ks, 0.0),
-                ns: s.ns.as_ref().map_or(32.0, |v| v.get_ref().0),
+                ns,
                 kr: rgb(s.kr, 0.0),
                 emission: rgb(s.emission, 0.0),
             }),
@@ -535,6 +678,17 @@ impl<'a> Builder<'a> {
         if m.smooth == Some(false) {
             obj.geometry.flatten();
         }
+        let reflection = match &m.reflection {
+            None => MtlReflection::Mirror,
+            Some(r) => match r.get_ref().as_str() {
+                "mirror" => MtlReflection::Mirror,
+                "glossy" => MtlReflection::Glossy,
+                other => return Err(self.at(r, format!("unknown reflection `{other}`: expected mirror or glossy"))),
+            },
+        };
+        if reflection == MtlReflection::Glossy {
+            make_glossy(&mut obj.materials);
+        }
         let slots: Vec<u32> = match &m.material {
             Some(name) => vec![self.material_id(Some(name))?; obj.materials.len()],
             None => {
@@ -616,9 +770,10 @@ impl<'a> Builder<'a> {
         Ok(Camera { eye, look_at, up, fov_y, aperture, focus_distance })
     }
 
-    fn image(&self, spec: Option<&Spanned<ImageSpec>>) -> Result<ImageSettings> {
+    /// The image settings, and whether the file gave `spp` (without it, [`Builder::build`] picks one).
+    fn image(&self, spec: Option<&Spanned<ImageSpec>>) -> Result<(ImageSettings, bool)> {
         let mut image = ImageSettings::default();
-        let Some(spec) = spec else { return Ok(image) };
+        let Some(spec) = spec else { return Ok((image, false)) };
         let s = spec.get_ref();
         for (value, slot, max, name) in [
             (&s.width, &mut image.width, MAX_IMAGE_SIDE, "width"),
@@ -633,7 +788,7 @@ impl<'a> Builder<'a> {
             }
         }
         image.validate().map_err(|m| self.at(spec, m))?;
-        Ok(image)
+        Ok((image, s.spp.is_some()))
     }
 
     fn tree(&self, spec: Option<&RenderSpec>) -> Result<TreeSettings> {
@@ -650,6 +805,18 @@ impl<'a> Builder<'a> {
                 return Err(self.at(c, format!("cutoff {} is out of range: it must be in [0, 1]", c.get_ref().0)));
             }
             tree.cutoff = c.get_ref().0;
+        }
+        for (value, slot, name) in [
+            (&s.light_samples, &mut tree.light_samples, "light_samples"),
+            (&s.glossy_samples, &mut tree.glossy_samples, "glossy_samples"),
+        ] {
+            if let Some(n) = value {
+                if !(1..=MAX_BRANCHING).contains(n.get_ref()) {
+                    let msg = format!("{name} {} is out of range: it must be 1..={MAX_BRANCHING}", n.get_ref());
+                    return Err(self.at(n, msg));
+                }
+                *slot = *n.get_ref();
+            }
         }
         Ok(tree)
     }

@@ -54,14 +54,16 @@ pub(crate) fn scene_around(mesh: ObjMesh, path: &Path) -> Result<Scene> {
     let image = ImageSettings::default();
     let (lo, hi) = mesh.geometry.bounds().ok_or_else(|| Error::invalid(path, "the mesh has no triangles"))?;
     let (camera, light) = checked_frame(lo, hi, image.aspect(), path)?;
-    Ok(Scene {
+    let mut scene = Scene {
         geometry: mesh.geometry,
         materials: mesh.materials,
-        lights: vec![light],
+        lights: vec![light.into()],
         camera,
         image,
         tree: TreeSettings::default(),
         background: Vec3::ZERO,
         warnings: mesh.warnings,
-    })
+    };
+    scene.add_emitters();
+    Ok(scene)
 }

@@ -8,11 +8,14 @@ use glam::Vec3;
 /// Materials, the closed set the shade stage dispatches on once per batch.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Material {
-    /// Lambertian diffuse plus a normalised Phong highlight, with an optional perfect-mirror term.
+    /// Whitted's model: Lambertian diffuse plus a normalised Phong highlight towards the lights, with an optional
+    /// perfect-mirror term.
     Phong(Phong),
+    /// Diffuse plus a normalised Phong lobe whose reflection is traced with glossy rays (distribution ray tracing).
+    Glossy(Glossy),
     /// A perfect mirror.
     Mirror(Mirror),
-    /// A smooth dielectric interface (glass, water) with exact unpolarised Fresnel.
+    /// A dielectric interface (glass, water) with exact unpolarised Fresnel, smooth or rough.
     Dielectric(Dielectric),
 }
 
@@ -27,8 +30,27 @@ pub struct Phong {
     pub ns: f32,
     /// Weight of a perfect-mirror reflection ray (MTL `illum 3` takes `Ks`). Zero spawns no reflection ray.
     pub kr: Vec3,
-    /// Emitted radiance (MTL `Ke`): what a camera, reflection or refraction ray that hits the surface sees of it,
-    /// times the ray's throughput. It lights nothing else: only point lights cast shadow rays.
+    /// Emitted radiance (MTL `Ke`), from the front of the triangles only. A scene loaded from a file makes every
+    /// emissive material an area light ([`Light::Area`], [`Scene::add_emitters`]); without one naming it, the
+    /// emission is only seen by the rays that hit it.
+    pub emission: Vec3,
+}
+
+/// Parameters of [`Material::Glossy`]: `f = kd / pi + ks (ns + 2) / (2 pi) cos^ns(alpha)`, `alpha` the angle between
+/// the outgoing direction and the mirror direction of the incoming one (the normalised modified Phong BRDF of
+/// Lafortune & Willems 1994).
+///
+/// The lobe is both sampled by glossy reflection rays and evaluated towards sampled lights, the two combined by
+/// multiple importance sampling; the diffuse part gets direct light only.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Glossy {
+    /// Diffuse albedo.
+    pub kd: Vec3,
+    /// Albedo of the lobe at normal incidence.
+    pub ks: Vec3,
+    /// Phong exponent of the lobe, at least 0: 256 in the paper's conference room.
+    pub ns: f32,
+    /// Emitted radiance, as for [`Phong::emission`].
     pub emission: Vec3,
 }
 
@@ -46,12 +68,47 @@ pub struct Dielectric {
     pub ior: f32,
     /// Colour multiplied into both the reflected and the transmitted ray (MTL `Kd`/`Tf`; white for clear glass).
     pub tint: Vec3,
+    /// Beckmann-equivalent roughness `alpha` in `[0, 1]`: 0 is a smooth interface (one reflected and one refracted
+    /// ray); above 0, Walter et al. 2007's rough dielectric with the Phong microfacet distribution of exponent
+    /// [`Dielectric::microfacet_exponent`] (frosted glass, glossy transmission).
+    pub roughness: f32,
+}
+
+impl Dielectric {
+    /// A smooth dielectric of index `ior` and tint `tint`.
+    pub fn smooth(ior: f32, tint: Vec3) -> Dielectric {
+        Dielectric { ior, tint, roughness: 0.0 }
+    }
+
+    /// The Phong microfacet exponent `2 / alpha^2 - 2` of the roughness (infinite when smooth).
+    pub fn microfacet_exponent(&self) -> f32 {
+        2.0 / (self.roughness * self.roughness) - 2.0
+    }
+
+    /// True when the interface is rough (glossy transmission).
+    pub fn is_rough(&self) -> bool {
+        self.roughness > 0.0
+    }
 }
 
 impl Material {
     /// A grey diffuse material: what faces without a material get.
     pub fn default_diffuse() -> Self {
         Material::Phong(Phong { kd: Vec3::splat(0.7), ks: Vec3::ZERO, ns: 1.0, kr: Vec3::ZERO, emission: Vec3::ZERO })
+    }
+
+    /// The radiance the material emits (zero for mirrors and dielectrics, which cannot emit).
+    pub fn emission(&self) -> Vec3 {
+        match self {
+            Material::Phong(p) => p.emission,
+            Material::Glossy(g) => g.emission,
+            Material::Mirror(_) | Material::Dielectric(_) => Vec3::ZERO,
+        }
+    }
+
+    /// A black surface emitting `radiance`: the material of an area light's own geometry.
+    pub fn emitter(radiance: Vec3) -> Self {
+        Material::Phong(Phong { kd: Vec3::ZERO, ks: Vec3::ZERO, ns: 1.0, kr: Vec3::ZERO, emission: radiance })
     }
 }
 
@@ -74,7 +131,47 @@ pub struct PointLight {
     pub intensity: Vec3,
 }
 
-/// A pinhole camera (thin lens once depth of field exists).
+/// An area light: every triangle whose material is `material`, emitting that material's
+/// [`Material::emission`] from its front side. Shadow rays go to points sampled uniformly by area over the
+/// triangles; rays that hit them see the emission.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct AreaLight {
+    /// Index into [`Scene::materials`] of the emissive material.
+    pub material: u32,
+}
+
+/// The lights of a scene, the closed set the shade and spawn stages dispatch on once per light.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Light {
+    /// A point light: one shadow ray per lit hit, never seen by rays.
+    Point(PointLight),
+    /// Emissive triangles: [`TreeSettings::light_samples`] shadow rays per lit hit (soft shadows), seen by rays.
+    Area(AreaLight),
+}
+
+impl Light {
+    /// The point light, if this is one.
+    pub fn as_point(&self) -> Option<&PointLight> {
+        match self {
+            Light::Point(p) => Some(p),
+            Light::Area(_) => None,
+        }
+    }
+}
+
+impl From<PointLight> for Light {
+    fn from(p: PointLight) -> Light {
+        Light::Point(p)
+    }
+}
+
+impl From<AreaLight> for Light {
+    fn from(a: AreaLight) -> Light {
+        Light::Area(a)
+    }
+}
+
+/// A pinhole camera, or a thin lens when `aperture > 0` (depth of field).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Camera {
     /// Eye position.
@@ -85,9 +182,9 @@ pub struct Camera {
     pub up: Vec3,
     /// Vertical field of view in degrees.
     pub fov_y: f32,
-    /// Lens aperture diameter, reserved for depth of field; 0 is a pinhole.
+    /// Diameter of the thin lens, in scene units; 0 is a pinhole.
     pub aperture: f32,
-    /// Distance to the plane in focus, reserved for depth of field.
+    /// Distance from the eye to the plane in focus, along the view direction.
     pub focus_distance: f32,
 }
 
@@ -102,18 +199,23 @@ pub struct ImageSettings {
     pub spp: u32,
 }
 
-/// Limits on the ray tree.
+/// The shape of the ray tree: how deep it goes, where it is pruned, and how much it branches.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TreeSettings {
     /// The deepest bounce traced: camera rays are depth 0, and nothing is spawned from depth `max_depth`.
     pub max_depth: u32,
     /// Ray-tree attenuation cutoff: a secondary ray whose largest throughput channel is below this is not spawned.
     pub cutoff: f32,
+    /// Shadow rays per area light at every hit it lights (point lights always get one). At least 1.
+    pub light_samples: u32,
+    /// Child rays per hit on a glossy material or a rough dielectric (mirrors and smooth glass always get one of
+    /// each kind). At least 1.
+    pub glossy_samples: u32,
 }
 
 impl Default for TreeSettings {
     fn default() -> Self {
-        TreeSettings { max_depth: DEFAULT_MAX_DEPTH, cutoff: DEFAULT_CUTOFF }
+        TreeSettings { max_depth: DEFAULT_MAX_DEPTH, cutoff: DEFAULT_CUTOFF, light_samples: 1, glossy_samples: 1 }
     }
 }
 
@@ -239,8 +341,8 @@ pub struct Scene {
     pub geometry: Geometry,
     /// Materials, indexed by [`Geometry::material_of`].
     pub materials: Vec<NamedMaterial>,
-    /// Point lights.
-    pub lights: Vec<PointLight>,
+    /// Point and area lights. Loaders add an [`Light::Area`] for every emissive material ([`Scene::add_emitters`]).
+    pub lights: Vec<Light>,
     /// The camera.
     pub camera: Camera,
     /// Image size and samples per pixel.
@@ -263,6 +365,7 @@ pub mod shapes;
 
 pub use builtin::{default_scene, DEFAULT_SCENE_TOML};
 pub use frame::frame_bounds;
+pub use mtl::MtlReflection;
 
 use std::path::Path;
 
@@ -276,6 +379,8 @@ pub const MAX_SAMPLES: u64 = 1 << 28;
 pub const MAX_SPP: u32 = 65536;
 /// Largest `max_depth` accepted.
 pub const MAX_DEPTH_LIMIT: u32 = 1000;
+/// Largest `light_samples` or `glossy_samples` accepted.
+pub const MAX_BRANCHING: u32 = 256;
 
 impl Default for ImageSettings {
     /// 640x480 at one sample per pixel.
@@ -315,7 +420,8 @@ impl ImageSettings {
 }
 
 impl TreeSettings {
-    /// Checks `max_depth <= MAX_DEPTH_LIMIT` and `cutoff` in `[0, 1]`; the error says what is wrong.
+    /// Checks `max_depth <= MAX_DEPTH_LIMIT`, `cutoff` in `[0, 1]` and the branching factors in
+    /// `1..=MAX_BRANCHING`; the error says what is wrong.
     pub fn validate(&self) -> std::result::Result<(), String> {
         if self.max_depth > MAX_DEPTH_LIMIT {
             return Err(format!("max_depth {} is more than the limit of {MAX_DEPTH_LIMIT}", self.max_depth));
@@ -323,11 +429,34 @@ impl TreeSettings {
         if !(0.0..=1.0).contains(&self.cutoff) {
             return Err(format!("cutoff {} is out of range: it must be in [0, 1]", self.cutoff));
         }
+        for (name, n) in [("light_samples", self.light_samples), ("glossy_samples", self.glossy_samples)] {
+            if !(1..=MAX_BRANCHING).contains(&n) {
+                return Err(format!("{name} {n} is out of range: it must be 1..={MAX_BRANCHING}"));
+            }
+        }
         Ok(())
     }
 }
 
 impl Scene {
+    /// Adds an [`Light::Area`] for every material with non-zero emission that some triangle uses and no light names
+    /// yet, in material order. The loaders call it, so emissive MTL (`Ke`) and TOML (`emission`) materials light the
+    /// scene; a scene built in code calls it to get the same.
+    pub fn add_emitters(&mut self) {
+        let mut used = vec![false; self.materials.len()];
+        for &m in &self.geometry.material_of {
+            if let Some(u) = used.get_mut(m as usize) {
+                *u = true;
+            }
+        }
+        for (m, material) in self.materials.iter().enumerate() {
+            let named = self.lights.iter().any(|l| matches!(l, Light::Area(a) if a.material as usize == m));
+            if used[m] && !named && material.material.emission() != Vec3::ZERO {
+                self.lights.push(Light::Area(AreaLight { material: m as u32 }));
+            }
+        }
+    }
+
     /// Parses a TOML scene file's text. `scene_path` names the file in errors, and its directory is the base of
     /// relative mesh paths (see `docs/scene-format.md`); the file itself is not read.
     pub fn from_toml_str(text: &str, scene_path: &Path) -> Result<Scene> {

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use glam::Vec3;
 
-use super::{lines, Dielectric, Material, NamedMaterial, Phong};
+use super::{lines, Dielectric, Glossy, Material, NamedMaterial, Phong};
 use crate::{Error, Result};
 
 /// Diffuse albedo of an MTL material without `Kd` (the grey of [`Material::default_diffuse`]).
@@ -82,6 +82,7 @@ pub(crate) fn to_named_material(m: &tobj::Material, obj: &Path, warnings: &mut V
         Material::Dielectric(Dielectric {
             ior: m.optical_density.unwrap_or(DEFAULT_IOR),
             tint: tf.map_or(Vec3::ONE, Vec3::from_array),
+            roughness: 0.0,
         })
     } else {
         if opacity < 1.0 {
@@ -102,6 +103,28 @@ pub(crate) fn to_named_material(m: &tobj::Material, obj: &Path, warnings: &mut V
         })
     };
     NamedMaterial { name: m.name.clone(), material }
+}
+
+/// How an OBJ's reflective MTL materials (`illum 3` and `5`) reflect: the `[[mesh]]` key `reflection`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum MtlReflection {
+    /// Whitted's: a Phong highlight plus a perfect-mirror ray weighted `Ks`.
+    #[default]
+    Mirror,
+    /// A [`Glossy`] lobe of exponent `Ns` and albedo `Ks`, traced with glossy rays.
+    Glossy,
+}
+
+/// Turns the materials [`to_named_material`] made from `illum 3` or `5` (the only ones with a mirror term) into
+/// [`Material::Glossy`] with the same `Kd`, `Ks`, `Ns` and `Ke`.
+pub(crate) fn make_glossy(materials: &mut [NamedMaterial]) {
+    for m in materials {
+        if let Material::Phong(p) = &m.material {
+            if p.kr != Vec3::ZERO {
+                m.material = Material::Glossy(Glossy { kd: p.kd, ks: p.ks, ns: p.ns, emission: p.emission });
+            }
+        }
+    }
 }
 
 fn tr(m: &tobj::Material) -> Option<f32> {

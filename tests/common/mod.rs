@@ -99,7 +99,7 @@ pub fn mirror(kr: f32) -> Material {
 }
 
 pub fn glass(ior: f32) -> Material {
-    Material::Dielectric(Dielectric { ior, tint: Vec3::ONE })
+    Material::Dielectric(Dielectric::smooth(ior, Vec3::ONE))
 }
 
 /// A small scene with every material kind: a glossy floor, a mirror box, a glass sphere with a glass sphere
@@ -124,8 +124,8 @@ pub fn mixed_scene(width: u32, height: u32) -> Scene {
     add_box(&mut s, Vec3::new(1.2, 0.0, -1.5), Vec3::new(2.2, 2.0, -0.5), mirror_m);
     add_sphere(&mut s, Vec3::new(-0.5, 1.0, 0.5), 1.0, outer, 12);
     add_sphere(&mut s, Vec3::new(-0.5, 1.0, 0.5), 0.5, inner, 8);
-    s.lights.push(PointLight { position: Vec3::new(2.0, 5.0, 3.0), intensity: Vec3::splat(30.0) });
-    s.lights.push(PointLight { position: Vec3::new(-3.0, 3.0, 1.0), intensity: Vec3::new(8.0, 6.0, 4.0) });
+    s.lights.push(PointLight { position: Vec3::new(2.0, 5.0, 3.0), intensity: Vec3::splat(30.0) }.into());
+    s.lights.push(PointLight { position: Vec3::new(-3.0, 3.0, 1.0), intensity: Vec3::new(8.0, 6.0, 4.0) }.into());
     s.background = Vec3::new(0.1, 0.15, 0.2);
     s
 }

@@ -1,0 +1,277 @@
+//! Lights as the renderer samples them: point lights as they are, area lights as emissive triangles sampled by
+//! area.
+//!
+//! An area light ([`crate::scene::AreaLight`]) is every triangle of one emissive material. A point on it is chosen
+//! uniformly by area: a triangle with probability proportional to its area (a binary search in the cumulative
+//! areas), then a point uniformly inside it (pbrt-v4's area-preserving map, which keeps stratified input
+//! stratified). The density is `1 / A` per unit area for a light of total area `A`, and
+//! `|x - y|^2 / (A |cos theta_y|)` per unit solid angle seen from `x` (Veach 1997, 8.2.2); the estimator of
+//! reflected radiance is `Le f |cos theta_x| |cos theta_y| / (|x - y|^2 pdf_A)`, times visibility.
+//!
+//! Emission is one-sided: a triangle emits from the side its geometric normal `(b - a) x (c - a)` points to.
+
+use glam::Vec3;
+
+use crate::scene::{Light, PointLight, Scene};
+use crate::{Error, Result};
+
+/// A point sampled on an area light.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LightPoint {
+    /// The point, on the triangle.
+    pub position: Vec3,
+    /// The triangle's unit front normal: the light emits into the hemisphere it points to.
+    pub normal: Vec3,
+    /// The largest coordinate magnitude of the triangle's corners: the scale of `position`'s rounding error.
+    pub extent: f32,
+}
+
+/// An area light prepared for sampling: its triangles' corners and front normals, and their cumulative areas.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AreaEmitter {
+    /// The emissive material.
+    pub material: u32,
+    /// Emitted radiance, from the front side.
+    pub radiance: Vec3,
+    /// Total area of the triangles.
+    pub area: f32,
+    corners: Vec<[Vec3; 3]>,
+    normals: Vec<Vec3>,
+    /// `cdf[k]`: the areas of triangles `0..=k` over the total; the last is exactly 1.
+    cdf: Vec<f32>,
+}
+
+impl AreaEmitter {
+    /// The emitter made of `triangles` (corner triples) emitting `radiance`, or `None` when they have no area.
+    pub fn new(material: u32, radiance: Vec3, triangles: &[[Vec3; 3]]) -> Option<AreaEmitter> {
+        let areas: Vec<f64> = triangles
+            .iter()
+            .map(|[a, b, c]| 0.5 * (b.as_dvec3() - a.as_dvec3()).cross(c.as_dvec3() - a.as_dvec3()).length())
+            .map(|a| if a.is_finite() { a } else { 0.0 })
+            .collect();
+        let total: f64 = areas.iter().sum();
+        // Also refuses a NaN total.
+        if total.is_nan() || total <= 0.0 || !(total as f32).is_normal() {
+            return None;
+        }
+        let mut running = 0.0;
+        let mut cdf: Vec<f32> = areas
+            .iter()
+            .map(|a| {
+                running += a;
+                (running / total) as f32
+            })
+            .collect();
+        // Rounding may leave the last a hair below 1; a sample of u close to 1 must still find a triangle.
+        if let Some(last) = cdf.last_mut() {
+            *last = 1.0;
+        }
+        let normals = triangles.iter().map(|[a, b, c]| (*b - *a).cross(*c - *a).normalize_or_zero()).collect();
+        Some(AreaEmitter { material, radiance, area: total as f32, corners: triangles.to_vec(), normals, cdf })
+    }
+
+    /// Number of triangles.
+    pub fn triangles(&self) -> usize {
+        self.corners.len()
+    }
+
+    /// The point for the sample `(u, v)` in `[0, 1)^2`, uniform by area over the light: `u` picks the triangle and
+    /// is then rescaled to the triangle's share, so the pair stays stratified.
+    #[inline]
+    pub fn sample(&self, u: f32, v: f32) -> LightPoint {
+        let k = self.cdf.partition_point(|&c| c <= u).min(self.cdf.len() - 1);
+        let lo = if k == 0 { 0.0 } else { self.cdf[k - 1] };
+        let width = self.cdf[k] - lo;
+        let u = if width > 0.0 { ((u - lo) / width).clamp(0.0, 1.0 - f32::EPSILON / 2.0) } else { 0.5 };
+        let [a, b, c] = self.corners[k];
+        let [b0, b1] = uniform_triangle(u, v);
+        LightPoint {
+            position: b0 * a + b1 * b + (1.0 - b0 - b1) * c,
+            normal: self.normals[k],
+            extent: a.abs().max(b.abs()).max(c.abs()).max_element(),
+        }
+    }
+
+    /// The density of [`AreaEmitter::sample`] per unit area: `1 / area`.
+    #[inline]
+    pub fn pdf_area(&self) -> f32 {
+        1.0 / self.area
+    }
+
+    /// The density per unit solid angle, seen from a point at `distance` from a light point whose normal makes
+    /// the cosine `cos_light` with the direction back to it, or 0 for a point behind the light.
+    #[inline]
+    pub fn pdf_solid_angle(&self, distance: f32, cos_light: f32) -> f32 {
+        if cos_light <= 0.0 {
+            0.0
+        } else {
+            distance * distance / (cos_light * self.area)
+        }
+    }
+}
+
+/// Barycentric weights `(b0, b1)` of the first two corners for a uniform point of a triangle, from `(u, v)` in
+/// `[0, 1)^2`: pbrt-v4's `SampleUniformTriangle`, an area-preserving map that keeps strata compact.
+#[inline]
+pub fn uniform_triangle(u: f32, v: f32) -> [f32; 2] {
+    if u < v {
+        let b0 = u / 2.0;
+        [b0, v - b0]
+    } else {
+        let b1 = v / 2.0;
+        [u - b1, b1]
+    }
+}
+
+/// A scene's lights as the renderer samples them.
+#[derive(Clone, Debug, PartialEq)]
+pub enum LightSource {
+    /// A point light.
+    Point(PointLight),
+    /// An area light.
+    Area(AreaEmitter),
+}
+
+/// The lights of a scene, in scene order, with the lookup from an emissive material to its area light.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Lights {
+    /// The lights, in [`Scene::lights`] order.
+    pub sources: Vec<LightSource>,
+    /// Per material: the index in `sources` of its area light, or [`Lights::NONE`].
+    pub emitter_of: Vec<u32>,
+}
+
+impl Lights {
+    /// No light for this material.
+    pub const NONE: u32 = u32::MAX;
+
+    /// Prepares `scene`'s lights.
+    ///
+    /// # Errors
+    /// [`Error::Setting`] for an area light naming a material the scene does not have, one that emits nothing,
+    /// one named by two lights, or one whose triangles have no area.
+    pub fn new(scene: &Scene) -> Result<Lights> {
+        let mut emitter_of = vec![Self::NONE; scene.materials.len()];
+        let mut sources = Vec::with_capacity(scene.lights.len());
+        for (l, light) in scene.lights.iter().enumerate() {
+            match light {
+                Light::Point(p) => sources.push(LightSource::Point(p.clone())),
+                Light::Area(a) => {
+                    let m = a.material as usize;
+                    let Some(material) = scene.materials.get(m) else {
+                        return Err(Error::Setting(format!("area light {l} names material {m}, which does not exist")));
+                    };
+                    let radiance = material.material.emission();
+                    if radiance == Vec3::ZERO {
+                        let msg = format!("area light {l}: material `{}` emits nothing", material.name);
+                        return Err(Error::Setting(msg));
+                    }
+                    if emitter_of[m] != Self::NONE {
+                        let msg = format!("area light {l}: material `{}` is already a light", material.name);
+                        return Err(Error::Setting(msg));
+                    }
+                    let g = &scene.geometry;
+                    let triangles: Vec<[Vec3; 3]> =
+                        (0..g.len()).filter(|&t| g.material_of[t] == a.material).map(|t| g.triangle(t)).collect();
+                    let Some(emitter) = AreaEmitter::new(a.material, radiance, &triangles) else {
+                        let msg =
+                            format!("area light {l}: material `{}` has no triangle of positive area", material.name);
+                        return Err(Error::Setting(msg));
+                    };
+                    emitter_of[m] = sources.len() as u32;
+                    sources.push(LightSource::Area(emitter));
+                }
+            }
+        }
+        Ok(Lights { sources, emitter_of })
+    }
+
+    /// Number of lights.
+    pub fn len(&self) -> usize {
+        self.sources.len()
+    }
+
+    /// True when there are none.
+    pub fn is_empty(&self) -> bool {
+        self.sources.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{sample_2d, Dimension, PathKey};
+
+    fn emitter() -> AreaEmitter {
+        // A unit square (two triangles) and a long thin triangle: areas 0.5, 0.5 and 1.5.
+        let tris = [
+            [Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0)],
+            [Vec3::ZERO, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
+            [Vec3::new(2.0, 0.0, 0.0), Vec3::new(5.0, 0.0, 0.0), Vec3::new(2.0, 1.0, 0.0)],
+        ];
+        AreaEmitter::new(0, Vec3::ONE, &tris).unwrap()
+    }
+
+    #[test]
+    fn points_are_uniform_by_area_over_all_triangles() {
+        let e = emitter();
+        assert_eq!(e.area, 2.5);
+        assert_eq!(e.pdf_area(), 0.4);
+        // Count samples in 1/4-unit cells of the plane: every cell fully inside the light gets area * n / A.
+        let n = 1u32 << 16;
+        let mut cells = std::collections::HashMap::<(i32, i32), u32>::new();
+        for i in 0..n {
+            let (u, v) = sample_2d(5, i, PathKey::ROOT, Dimension::Light(0));
+            let p = e.sample(u, v);
+            assert_eq!(p.position.z, 0.0);
+            assert_eq!(p.normal, Vec3::Z);
+            *cells.entry(((p.position.x * 4.0).floor() as i32, (p.position.y * 4.0).floor() as i32)).or_default() += 1;
+        }
+        let expected = f64::from(n) * (1.0 / 16.0) / 2.5;
+        for (cell, inside) in [((0, 0), true), ((3, 3), true), ((1, 2), true), ((8, 1), true), ((11, 3), false)] {
+            let got = f64::from(cells.get(&cell).copied().unwrap_or(0));
+            if inside {
+                // Stratified points: far tighter than the sqrt(n) of independent ones.
+                assert!((got - expected).abs() < 0.02 * expected, "cell {cell:?}: {got} against {expected}");
+            } else {
+                assert!(got < expected, "cell {cell:?} straddles the hypotenuse");
+            }
+        }
+        let total: u32 = cells.values().sum();
+        assert_eq!(total, n);
+    }
+
+    #[test]
+    fn the_solid_angle_density_integrates_to_the_solid_angle_sampled() {
+        // Seen from a point 2 above the square's centre, E[1 / pdf_omega] over light samples is the solid angle the
+        // light subtends: for the whole 2.5-unit light, integrate 1/pdf directly against Lambert's polygon formula
+        // for the unit square alone (the thin triangle contributes separately, so sample the square by itself).
+        let square = AreaEmitter::new(
+            0,
+            Vec3::ONE,
+            &[[Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0)], [Vec3::ZERO, Vec3::new(1.0, 1.0, 0.0), Vec3::Y]],
+        )
+        .unwrap();
+        let x = Vec3::new(0.5, 0.5, 2.0);
+        let n = 1u32 << 14;
+        let mut omega = 0.0f64;
+        for i in 0..n {
+            let (u, v) = sample_2d(9, i, PathKey::ROOT, Dimension::Light(0));
+            let p = square.sample(u, v);
+            let to = x - p.position;
+            let d = to.length();
+            omega += 1.0 / f64::from(square.pdf_solid_angle(d, p.normal.dot(to / d)));
+        }
+        omega /= f64::from(n);
+        // Solid angle of a square of side s at distance h over its centre: 4 asin(s^2 / (s^2 + 4 h^2)).
+        let exact = 4.0 * (1.0f64 / (1.0 + 16.0)).asin();
+        assert!((omega - exact).abs() < 1e-4 * exact, "{omega} against {exact}");
+        assert_eq!(square.pdf_solid_angle(1.0, -0.5), 0.0, "behind the light");
+    }
+
+    #[test]
+    fn a_light_without_area_is_refused() {
+        assert!(AreaEmitter::new(0, Vec3::ONE, &[[Vec3::ZERO, Vec3::X, Vec3::X * 2.0]]).is_none());
+        assert!(AreaEmitter::new(0, Vec3::ONE, &[]).is_none());
+    }
+}
