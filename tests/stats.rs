@@ -208,9 +208,16 @@ fn bench_quick_writes_tables_and_figures_that_hold_together() {
         assert_eq!(t1.iter().map(|r| r[0].as_str()).collect::<Vec<_>>(), ["2x2", "4x4", "8x8", "16x16"]);
         for r in &t1 {
             let v: Vec<f64> = r[1..].iter().map(|c| c.trim_end_matches('x').parse().unwrap()).collect();
-            assert!((v[4] - v[3] / v[0]).abs() <= 0.006 + 0.001 * v[4], "ray type / single rays: {r:?}");
-            assert!((v[5] - v[2] / v[0]).abs() <= 0.006 + 0.001 * v[5], "runs / single rays: {r:?}");
-            assert!((v[6] - v[3] / v[2]).abs() <= 0.006 + 0.001 * v[6], "ray type / runs: {r:?}");
+            // The speeds are printed to 3 decimals and the ratios to 2, and both are rounded: a ratio of printed
+            // speeds may differ from the printed ratio by the ratio's own rounding plus what the speeds' rounding
+            // does to their quotient, which is large when a loaded machine makes the speeds small.
+            let agrees = |ratio: f64, num: f64, den: f64| {
+                let q = num / den;
+                (ratio - q).abs() <= 0.005 + 1.01 * q * (0.0005 / num + 0.0005 / den) + 1e-9
+            };
+            assert!(agrees(v[4], v[3], v[0]), "ray type / single rays: {r:?}");
+            assert!(agrees(v[5], v[2], v[0]), "runs / single rays: {r:?}");
+            assert!(agrees(v[6], v[3], v[2]), "ray type / runs: {r:?}");
         }
     }
     let (_, t2) = markdown_table(&md, "## Table 2");
