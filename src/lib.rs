@@ -22,7 +22,8 @@
 //! The [`render`] loop drains the queues deepest first; the [`policy`] cuts each batch into packets
 //! ([`RayTypePolicy`](policy::RayTypePolicy), [`RunsPolicy`](policy::RunsPolicy),
 //! [`SinglePolicy`](policy::SinglePolicy), or one of your own). The image is the same, bit for bit, whatever the
-//! policy, packet size or thread count. [`trace`] traces a caller's own rays; [`output`] writes EXR and PNG.
+//! policy, packet size or thread count. [`trace`] traces a caller's own rays; [`output`] writes EXR and PNG; [`split`] renders and merges parts of a render
+//! exactly, for farms.
 //!
 //! # Example
 //!
@@ -62,6 +63,7 @@ pub mod rng;
 pub mod scene;
 pub mod shade;
 pub mod spawn;
+pub mod split;
 pub mod stats;
 pub mod stream;
 pub mod trace;

@@ -39,14 +39,35 @@ pub fn write_image(path: &Path, width: u32, height: u32, rgb: &[f32]) -> Result<
         return Err(Error::invalid(path, msg));
     }
     let bytes = match format {
-        ImageFormat::Exr => encode_exr(width as usize, height as usize, rgb),
+        ImageFormat::Exr => encode_exr(width as usize, height as usize, rgb, |_| {}),
         ImageFormat::Png => encode_png(width, height, rgb),
     }
     .map_err(|msg| Error::invalid(path, msg))?;
     write_atomic(path, &bytes)
 }
 
-fn encode_exr(width: usize, height: usize, rgb: &[f32]) -> std::result::Result<Vec<u8>, String> {
+/// Writes `rgb` to `path` as [`write_image`] writes an EXR, with `annotate` adding to the header's attributes
+/// first (for a partial merge, the note of what is missing). With `|_| {}` the bytes are `write_image`'s.
+pub(crate) fn write_exr_with(
+    path: &Path,
+    width: u32,
+    height: u32,
+    rgb: &[f32],
+    annotate: impl FnOnce(&mut exr::meta::header::LayerAttributes),
+) -> Result<()> {
+    if width as usize * height as usize * 3 != rgb.len() {
+        return Err(Error::invalid(path, format!("cannot write a {width}x{height} image from {} values", rgb.len())));
+    }
+    let bytes = encode_exr(width as usize, height as usize, rgb, annotate).map_err(|msg| Error::invalid(path, msg))?;
+    write_atomic(path, &bytes)
+}
+
+fn encode_exr(
+    width: usize,
+    height: usize,
+    rgb: &[f32],
+    annotate: impl FnOnce(&mut exr::meta::header::LayerAttributes),
+) -> std::result::Result<Vec<u8>, String> {
     use exr::prelude::*;
     let channels = SpecificChannels::rgb(|Vec2(x, y): Vec2<usize>| {
         let i = 3 * (y * width + x);
@@ -54,7 +75,8 @@ fn encode_exr(width: usize, height: usize, rgb: &[f32]) -> std::result::Result<V
     });
     // Scan lines in increasing order, ZIP: the most widely readable layout (OpenEXR's tools, Blender, GIMP).
     let encoding = Encoding::SMALL_LOSSLESS;
-    let image = Image::from_encoded_channels((width, height), encoding, channels);
+    let mut image = Image::from_encoded_channels((width, height), encoding, channels);
+    annotate(&mut image.layer_data.attributes);
     let mut out = Cursor::new(Vec::new());
     image.write().to_buffered(&mut out).map_err(|e| format!("encoding OpenEXR: {e}"))?;
     Ok(out.into_inner())

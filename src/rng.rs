@@ -3,6 +3,15 @@
 //! Every sample value is a hash of (pixel, sample, dimension). The dimension names the use (sub-pixel x, lens u,
 //! light sample, time, ...) and the bounce it belongs to, so the same scene gives the same image whatever the policy,
 //! packet size or thread count.
+//!
+//! Split renders rely on this too ([`crate::split`]): a sample's values may depend on the pixel, the sample index,
+//! the dimension, the bounce, the scene and its total spp, and on nothing else: never on the chunk, tile or
+//! sample range being rendered. Rendering samples `4..8` must give exactly the samples `4..8` of a full render.
+//! Whoever changes any sample value changes [`SAMPLER`] too, so parts of the two samplers refuse to merge.
+
+/// The name of the sampler, recorded in every part file ([`crate::split::part`]): parts merge only with parts of the
+/// same sampler. Change it with any change to the values this module (or the stratification built on it) gives.
+pub const SAMPLER: &str = "hash-jitter-1";
 
 /// A named use of random numbers; combined with a bounce depth it becomes a sample dimension.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
