@@ -78,11 +78,22 @@ impl<'a> TileFilm<'a> {
         }
     }
 
-    /// The tile's pixels as linear RGB averages over `spp` samples, row-major.
-    pub fn resolve(&self, spp: u32) -> Vec<[f32; 3]> {
-        let norm = 1.0 / (FIXED_SCALE * f64::from(spp.max(1)));
-        self.sums.iter().map(|s| s.map(|c| (c as f64 * norm) as f32)).collect()
+    /// The tile's fixed-point sums, row-major; [`resolve_pixel`] turns one into linear RGB.
+    pub fn sums(&self) -> &[[u64; 3]] {
+        &self.sums
     }
+}
+
+/// A pixel's linear RGB: its fixed-point `sums` averaged over the `count` samples they hold (black with none).
+///
+/// This is the one division from film to image: a single render ([`crate::render`]) and a merge of parts
+/// ([`crate::split`]) both resolve through it, so a merged image equals the single one bit for bit.
+pub fn resolve_pixel(sums: &[u64; 3], count: u32) -> [f32; 3] {
+    if count == 0 {
+        return [0.0; 3];
+    }
+    let norm = 1.0 / (FIXED_SCALE * f64::from(count));
+    sums.map(|c| (c as f64 * norm) as f32)
 }
 
 /// A rendered image: linear RGB floats, row-major, top row first.

@@ -1,5 +1,6 @@
 //! The `raystream` command line: `render` (an image from a scene), `trace` (answers for a ray file, to compare with
-//! another engine), `bench` (the assembly-policy benchmark) and `accuracy` (what each accuracy knob costs).
+//! another engine), `bench` (the assembly-policy benchmark), `accuracy` (what each accuracy knob costs) and `merge`
+//! (the parts of a split render into the image).
 //!
 //! Exit status: 0 on success, 1 when the work fails (a bad file, a setting out of range), 2 when the arguments
 //! cannot be parsed. Either way the error is one line on stderr, and no partial output file is left.
@@ -44,6 +45,9 @@ enum Command {
     #[command(override_usage = "raystream bench [--out OUT] [--scenes SCENES] [--width WIDTH] [--reps REPS] \
                                 [--threads THREADS] [--quick]")]
     Bench(cli::bench::BenchArgs),
+    /// Merge the part files of a split render (render --crop/--samples/--part) into the image, exactly.
+    #[command(override_usage = "raystream merge PARTS... -o FILE [--partial] [-q]")]
+    Merge(cli::merge::MergeArgs),
 }
 
 fn main() {
@@ -53,6 +57,7 @@ fn main() {
         Command::Trace(args) => cli::trace::run(args),
         Command::Accuracy(args) => cli::accuracy::run(args),
         Command::Bench(args) => cli::bench::run(args),
+        Command::Merge(args) => cli::merge::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err}");

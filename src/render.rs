@@ -7,6 +7,7 @@
 //! arena, reset per tile.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use bumpalo::collections::Vec as BVec;
@@ -16,6 +17,7 @@ use rayon::prelude::*;
 use crate::bvh::{BoxTest, Bvh, TriangleTest};
 use crate::error::{Error, Result};
 use crate::film::{Image, Tile, TileFilm};
+use crate::split::{Chunk, FilmSums, SampleRange};
 use crate::generate::{camera_rays, CameraFrame, PacketShape};
 use crate::policy::{AssemblyPolicy, Policy};
 use crate::queue::{QueueSet, RayQueue};
@@ -86,6 +88,17 @@ pub struct RenderOutput {
     pub elapsed: Duration,
 }
 
+/// The exact film of some chunks of a render, before the division by sample count: what a farm task returns.
+#[derive(Clone, Debug)]
+pub struct ChunksOutput {
+    /// Fixed-point sums and sample counts on the chunks' bounding rectangle.
+    pub sums: FilmSums,
+    /// What was traced, per depth and ray type.
+    pub stats: Stats,
+    /// Wall-clock time of the render itself.
+    pub elapsed: Duration,
+}
+
 /// A scene prepared for rendering: its BVH built and its shading data laid out.
 pub struct Renderer {
     bvh: Bvh,
@@ -138,6 +151,11 @@ impl Renderer {
         }
     }
 
+    /// The whole render as one chunk: every pixel, every sample.
+    pub fn whole(&self) -> Chunk {
+        Chunk::full(self.image.width, self.image.height, self.image.spp)
+    }
+
     /// How long building the BVH took.
     pub fn build_time(&self) -> Duration {
         self.build_time
@@ -155,10 +173,46 @@ impl Renderer {
         options: &RenderOptions,
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<RenderOutput> {
+        // The whole render is one chunk, so a split render and its merge go through this very code.
+        let out = self.render_chunks_with_progress(policy, options, &[self.whole()], progress)?;
+        Ok(RenderOutput { image: out.sums.resolve(), stats: out.stats, elapsed: out.elapsed })
+    }
+
+    /// Renders `chunks` (pixel rectangles times sample ranges, out of the scene's spp) and returns their exact
+    /// fixed-point sums with per-pixel sample counts, undivided, to merge with other parts of the same render
+    /// (see [`crate::split`]). Every sample comes out exactly as in a whole render. The chunks may not overlap;
+    /// together they may cover any part of the image, the BVH built once for all of them.
+    pub fn render_chunks<P: AssemblyPolicy>(
+        &self,
+        policy: &P,
+        options: &RenderOptions,
+        chunks: &[Chunk],
+    ) -> Result<ChunksOutput> {
+        self.render_chunks_with_progress(policy, options, chunks, &|_, _| {})
+    }
+
+    /// Renders like [`Renderer::render_chunks`], calling `progress(tiles_done, tiles_total)` after every tile.
+    pub fn render_chunks_with_progress<P: AssemblyPolicy>(
+        &self,
+        policy: &P,
+        options: &RenderOptions,
+        chunks: &[Chunk],
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<ChunksOutput> {
+        let ImageSettings { width, height, spp } = self.image;
+        let whole = Chunk::full(width, height, spp);
+        if let Some(c) = chunks.iter().find(|c| c.intersect(&whole) != Some(**c)) {
+            return Err(Error::Setting(format!("{c} reaches outside the {width}x{height} image at {spp} spp")));
+        }
+        for (i, a) in chunks.iter().enumerate() {
+            if let Some(both) = chunks[i + 1..].iter().find_map(|b| a.intersect(b)) {
+                return Err(Error::Setting(format!("the chunks overlap: {both} are in two of them")));
+            }
+        }
         if options.count_work {
-            self.render_impl::<P, true>(policy, options, progress)
+            self.render_impl::<P, true>(policy, options, chunks, progress)
         } else {
-            self.render_impl::<P, false>(policy, options, progress)
+            self.render_impl::<P, false>(policy, options, chunks, progress)
         }
     }
 
@@ -166,47 +220,53 @@ impl Renderer {
         &self,
         policy: &P,
         options: &RenderOptions,
+        chunks: &[Chunk],
         progress: &(dyn Fn(usize, usize) + Sync),
-    ) -> Result<RenderOutput> {
+    ) -> Result<ChunksOutput> {
         options.validate()?;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(options.threads)
             .build()
             .map_err(|e| Error::Setting(format!("cannot start {} worker threads: {e}", options.threads)))?;
-        let tiles = Tile::grid(self.image.width, self.image.height, options.tile_size);
+        let work: Vec<(Tile, SampleRange)> = chunks
+            .iter()
+            .flat_map(|c| c.region.tiles(options.tile_size).into_iter().map(move |tile| (tile, c.samples)))
+            .collect();
+        let window = chunks.iter().map(|c| c.region).reduce(|a, b| a.bounds(&b));
+        let window = window.ok_or_else(|| Error::Setting("no chunk to render".into()))?;
+        // Tiles add into one film as they finish: integer sums, so the order they finish in changes nothing.
+        let film = Mutex::new(FilmSums::new(self.image.width, self.image.height, window));
+        let stats = Mutex::new(Stats { work_counted: COUNT, ..Stats::default() });
         let done = AtomicUsize::new(0);
         self.bvh_for(options.box_test);
         let start = Instant::now();
-        let results: Vec<(Tile, Vec<[f32; 3]>, Stats)> = pool.install(|| {
-            tiles
-                .par_iter()
-                .map_init(Bump::new, |arena, &tile| {
-                    arena.reset();
-                    let (pixels, stats) = self.render_tile::<P, COUNT>(policy, options, tile, arena);
-                    progress(done.fetch_add(1, Ordering::Relaxed) + 1, tiles.len());
-                    (tile, pixels, stats)
-                })
-                .collect()
+        pool.install(|| {
+            work.par_iter().for_each_init(Bump::new, |arena, &(tile, samples)| {
+                arena.reset();
+                let (sums, tile_stats) = self.render_tile::<P, COUNT>(policy, options, tile, samples, arena);
+                film.lock().expect("no tile panics holding the film").add_tile(tile, sums.sums(), samples.len());
+                stats.lock().expect("no tile panics holding the stats").merge(&tile_stats);
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, work.len());
+            })
         });
         let elapsed = start.elapsed();
-        let mut image = Image::new(self.image.width, self.image.height);
-        let mut stats = Stats { work_counted: COUNT, ..Stats::default() };
-        for (tile, pixels, tile_stats) in &results {
-            image.put_tile(*tile, pixels);
-            stats.merge(tile_stats);
-        }
-        Ok(RenderOutput { image, stats, elapsed })
+        let sums = film.into_inner().expect("no tile panicked holding the film");
+        let stats = stats.into_inner().expect("no tile panicked holding the stats");
+        Ok(ChunksOutput { sums, stats, elapsed })
     }
 
-    fn render_tile<P: AssemblyPolicy, const COUNT: bool>(
+    fn render_tile<'a, P: AssemblyPolicy, const COUNT: bool>(
         &self,
         policy: &P,
         options: &RenderOptions,
         tile: Tile,
-        arena: &Bump,
-    ) -> (Vec<[f32; 3]>, Stats) {
+        samples: SampleRange,
+        arena: &'a Bump,
+    ) -> (TileFilm<'a>, Stats) {
         let mut work = TileWork::new_in(self, options, tile, arena);
-        for sample in 0..self.image.spp {
+        // Sample indices are the whole render's, and jitter is keyed by them and the scene's spp, so samples
+        // `a..b` here are exactly samples `a..b` of a whole render.
+        for sample in samples.start..samples.end {
             camera_rays(&self.frame, tile, sample, self.image.spp, options.packet, &mut work.batch, &mut work.packets);
             self.process_batch::<P, COUNT>(policy, options, 0, RayType::Primary, &mut work);
             while let Some((depth, kind)) = work.queues.deepest() {
@@ -223,7 +283,7 @@ impl Renderer {
         }
         work.shadow.stats.peak_rays_in_flight = work.queues.peak_in_flight() as u64;
         work.shadow.stats.rejected_contributions = work.shadow.film.rejected;
-        (work.shadow.film.resolve(self.image.spp), work.shadow.stats)
+        (work.shadow.film, work.shadow.stats)
     }
 
     /// Traverse, shade and spawn one batch, whose packets are already in `work.packets`.

@@ -12,6 +12,8 @@ macro_rules! say {
 
 pub mod accuracy;
 pub mod bench;
+pub mod merge;
+pub mod part;
 pub mod render;
 pub mod trace;
 

@@ -11,7 +11,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use raystream::generate::PacketShape;
 use raystream::output::{check_output_path, write_image, ImageFormat};
 use raystream::policy::{AssemblyPolicy, Policy};
-use raystream::render::{RenderOptions, RenderOutput, Renderer};
+use raystream::render::{ChunksOutput, RenderOptions, Renderer};
+use raystream::split::part::{write_part, PartHeader};
+use raystream::split::Chunk;
 use raystream::scene::{default_scene, load_scene, ImageSettings, MAX_IMAGE_SIDE, MAX_SPP};
 use raystream::stream::RayType;
 
@@ -57,6 +59,9 @@ pub struct RenderArgs {
     /// Print nothing but errors.
     #[arg(short, long)]
     quiet: bool,
+    /// A part of a split render: --crop, --samples, --part, --split.
+    #[command(flatten)]
+    part: super::part::PartArgs,
 }
 
 /// The rule `--packet` follows: [`PacketShape`]'s (at most [`raystream::ray::MAX_PACKET`] rays), and no side
@@ -75,6 +80,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     // Refuse bad output names before spending time on loading and rendering.
     check_output_path(&args.output)?;
     ImageFormat::from_path(&args.output)?;
+    args.part.check_output(&args.output)?;
     if let Some(stats) = &args.stats {
         check_output_path(stats)?;
         super::refuse_same_file("--stats", stats, &[("-o", &args.output)])?;
@@ -97,6 +103,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     scene.image.height = args.height.unwrap_or(scene.image.height);
     scene.image.spp = args.spp.unwrap_or(scene.image.spp);
     let load_time = load_start.elapsed();
+    let chunks = args.part.chunks(&scene.image)?;
     let scene_name = args.scene.as_ref().map_or("the default scene".to_string(), |p| p.display().to_string());
     if !args.quiet {
         for warning in &scene.warnings {
@@ -130,8 +137,14 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         count_work: args.count || args.stats.is_some(),
         ..RenderOptions::default()
     };
-    let output = render_with_bar(&renderer, &args, &options)?;
-    write_image(&args.output, output.image.width, output.image.height, &output.image.rgb)?;
+    let output = render_with_bar(&renderer, &args, &options, chunks.as_deref())?;
+    match &chunks {
+        None => {
+            let image = output.sums.resolve();
+            write_image(&args.output, image.width, image.height, &image.rgb)?;
+        }
+        Some(chunks) => write_part(&args.output, &PartHeader::new(&scene, &options, chunks.clone()), &output.sums)?,
+    }
     if let Some(path) = &args.stats {
         let report = raystream::stats::StatsFile {
             scene: args.scene.as_ref().map_or("default".to_string(), |p| p.display().to_string()),
@@ -148,13 +161,18 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         report.write(path)?;
     }
     if !args.quiet {
-        print_summary(&args, &options, &output);
+        print_summary(&args, &options, &output, chunks.as_deref());
     }
     Ok(())
 }
 
-/// Renders, with a progress bar on stderr when it is a terminal.
-fn render_with_bar(renderer: &Renderer, args: &RenderArgs, options: &RenderOptions) -> anyhow::Result<RenderOutput> {
+/// Renders `chunks` (the whole image when `None`), with a progress bar on stderr when it is a terminal.
+fn render_with_bar(
+    renderer: &Renderer,
+    args: &RenderArgs,
+    options: &RenderOptions,
+    chunks: Option<&[Chunk]>,
+) -> anyhow::Result<ChunksOutput> {
     let bar = (!args.quiet && std::io::stderr().is_terminal()).then(|| {
         let bar = ProgressBar::new(0);
         bar.set_style(
@@ -170,7 +188,8 @@ fn render_with_bar(renderer: &Renderer, args: &RenderArgs, options: &RenderOptio
             bar.set_position(done as u64);
         }
     };
-    let output = renderer.render_with_progress(&args.policy, options, &progress)?;
+    let whole = [renderer.whole()];
+    let output = renderer.render_chunks_with_progress(&args.policy, options, chunks.unwrap_or(&whole), &progress)?;
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
@@ -188,7 +207,7 @@ fn depths_reached(max: Option<u32>) -> String {
 
 /// The summary after the render: a line of timings, rays per type, and with `--verbose`, `--count` or `--stats` the
 /// full table per depth and type.
-fn print_summary(args: &RenderArgs, options: &RenderOptions, output: &RenderOutput) {
+fn print_summary(args: &RenderArgs, options: &RenderOptions, output: &ChunksOutput, chunks: Option<&[Chunk]>) {
     let stats = &output.stats;
     let seconds = output.elapsed.as_secs_f64();
     let total = stats.total_rays();
@@ -213,6 +232,10 @@ fn print_summary(args: &RenderArgs, options: &RenderOptions, output: &RenderOutp
     if args.verbose || args.count || args.stats.is_some() {
         say!("peak rays in flight in a tile: {}", stats.peak_rays_in_flight);
         say!("{}", stats.table().trim_end());
+    }
+    if let Some(chunks) = chunks {
+        let list: Vec<String> = chunks.iter().map(Chunk::to_string).collect();
+        say!("part   {}", list.join("; "));
     }
     say!("wrote {}", args.output.display());
     if let Some(path) = &args.stats {

@@ -21,7 +21,7 @@ pub mod part;
 use std::fmt;
 use std::str::FromStr;
 
-use crate::film::{Image, Tile, FIXED_SCALE};
+use crate::film::{resolve_pixel, Image, Tile};
 
 /// A rectangle of pixels in bounds form, `x0..x1` by `y0..y1` (half-open), as `--crop` and part files state it.
 ///
@@ -507,21 +507,10 @@ fn add_sum(dst: &mut [u64; 3], src: &[u64; 3]) {
     }
 }
 
-/// A pixel's average over `count` samples of its fixed-point `sums`; black with no samples.
-///
-/// The single-machine render divides by its spp in exactly these operations (`TileFilm::resolve`), so a merged
-/// film whose counts are the spp resolves to the same floats bit for bit; `tests/split.rs` holds both to it.
-pub fn resolve_pixel(sums: &[u64; 3], count: u32) -> [f32; 3] {
-    if count == 0 {
-        return [0.0; 3];
-    }
-    let norm = 1.0 / (FIXED_SCALE * f64::from(count));
-    sums.map(|c| (c as f64 * norm) as f32)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::film::FIXED_SCALE;
 
     fn chunk(x0: u32, y0: u32, x1: u32, y1: u32, s0: u32, s1: u32) -> Chunk {
         Chunk { region: Region::new(x0, y0, x1, y1).unwrap(), samples: SampleRange::new(s0, s1).unwrap() }
