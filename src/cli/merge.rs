@@ -52,7 +52,10 @@ pub fn run(args: MergeArgs) -> anyhow::Result<()> {
             anyhow::bail!("{gap}; give --partial to merge them anyway");
         }
         if format != ImageFormat::Exr {
-            anyhow::bail!("{}: {gap}; a partial merge must be written as .exr, whose header says so", args.output.display());
+            anyhow::bail!(
+                "{}: {gap}; a partial merge must be written as .exr, whose header says so",
+                args.output.display()
+            );
         }
         if !args.quiet {
             eprintln!("warning: {gap}; writing a partial image");

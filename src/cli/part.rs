@@ -77,7 +77,8 @@ impl PartArgs {
         if !self.part.is_empty() {
             let mut chunks = Vec::new();
             for spec in &self.part {
-                let parts = split(self.split, spec.n, width, height, spp).map_err(|e| anyhow::anyhow!("--part: {e}"))?;
+                let parts =
+                    split(self.split, spec.n, width, height, spp).map_err(|e| anyhow::anyhow!("--part: {e}"))?;
                 chunks.extend(spec.indices.iter().map(|&i| parts[i as usize - 1]));
             }
             return Ok(Some(chunks));
@@ -98,7 +99,9 @@ impl PartArgs {
         }
         let crops = if self.crop.is_empty() { vec![image_region] } else { self.crop.clone() };
         let ranges = if self.samples.is_empty() { vec![SampleRange::all(spp)] } else { self.samples.clone() };
-        Ok(Some(crops.iter().flat_map(|&region| ranges.iter().map(move |&samples| Chunk { region, samples })).collect()))
+        Ok(Some(
+            crops.iter().flat_map(|&region| ranges.iter().map(move |&samples| Chunk { region, samples })).collect(),
+        ))
     }
 }
 

@@ -12,9 +12,9 @@ use raystream::generate::PacketShape;
 use raystream::output::{check_output_path, write_image, ImageFormat};
 use raystream::policy::{AssemblyPolicy, Policy};
 use raystream::render::{ChunksOutput, RenderOptions, Renderer};
+use raystream::scene::{default_scene, load_scene, ImageSettings, MAX_IMAGE_SIDE, MAX_SPP};
 use raystream::split::part::{write_part, PartHeader};
 use raystream::split::Chunk;
-use raystream::scene::{default_scene, load_scene, ImageSettings, MAX_IMAGE_SIDE, MAX_SPP};
 use raystream::stream::RayType;
 
 /// Arguments of `raystream render`.

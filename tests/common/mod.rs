@@ -144,3 +144,33 @@ pub fn write(dir: &std::path::Path, name: &str, text: &str) -> std::path::PathBu
     std::fs::write(&path, text).unwrap();
     path
 }
+
+/// The environment variable that lets a machine without an external tool run the rest of the suite:
+/// `RAYSTREAM_SKIP_TOOLS=openjd,exrheader` (or `all`). Without it, a test that needs a missing tool fails.
+pub const SKIP_TOOLS: &str = "RAYSTREAM_SKIP_TOOLS";
+
+/// The path of the external program `name`: `$RAYSTREAM_<NAME>` when set (upper case, `-` as `_`), else `name`
+/// found on `PATH`. When it is missing the test fails with `install` (how to get it), unless `name` is listed in
+/// [`SKIP_TOOLS`]: then it returns `None` after saying so on stderr, and the test returns without checking anything.
+pub fn required_tool(name: &str, install: &str) -> Option<std::path::PathBuf> {
+    let var = format!("RAYSTREAM_{}", name.to_ascii_uppercase().replace('-', "_"));
+    if let Some(path) = std::env::var_os(&var) {
+        let path = std::path::PathBuf::from(path);
+        assert!(path.is_file(), "{var}={} is not a file", path.display());
+        return Some(path);
+    }
+    let found = std::env::var_os("PATH")
+        .and_then(|paths| std::env::split_paths(&paths).map(|dir| dir.join(name)).find(|p| p.is_file()));
+    if found.is_some() {
+        return found;
+    }
+    let skipped = std::env::var(SKIP_TOOLS).unwrap_or_default();
+    if skipped.split(',').any(|s| s.trim() == name || s.trim() == "all") {
+        eprintln!("SKIPPED: {name} is not installed and {SKIP_TOOLS}={skipped} opts out of the tests that need it");
+        return None;
+    }
+    panic!(
+        "this test needs `{name}`, which is neither on PATH nor given as {var}=/path/to/{name}. Install it: {install}. \
+         (To run the rest of the suite without it, set {SKIP_TOOLS}={name}.)"
+    );
+}
