@@ -517,12 +517,12 @@ fn help_of(command: &str) -> (String, Vec<HelpOption>) {
 
 #[test]
 fn readme_synopsis_is_the_help_usage_and_names_every_option() {
-    for command in ["render", "trace", "accuracy", "bench"] {
+    for command in ["render", "trace", "accuracy", "bench", "merge"] {
         let (usage, options) = help_of(command);
         assert_eq!(readme_synopsis(command), usage, "README and `{command} --help` differ");
         let tokens: Vec<&str> = usage
             .split_whitespace()
-            .map(|t| t.trim_matches(|c| c == '[' || c == ']'))
+            .map(|t| t.trim_end_matches("...").trim_matches(|c| c == '[' || c == ']'))
             .filter(|t| !t.is_empty())
             .collect();
         for (short, long, value) in &options {
