@@ -141,7 +141,7 @@ fn wait_for_render_writing(job: &Child, output: &Path) -> u32 {
             let Ok(cmdline) = std::fs::read(format!("/proc/{pid}/cmdline")) else { continue };
             let args: Vec<&[u8]> = cmdline.split(|&b| b == 0).collect();
             let is_render =
-                args.first().is_some_and(|a| a.ends_with(b"raystream")) && args.iter().any(|a| *a == wanted.as_bytes());
+                args.first().is_some_and(|a| a.ends_with(b"raystream")) && args.contains(&wanted.as_bytes());
             if is_render && descends_from(pid, job.id()) {
                 return pid;
             }
