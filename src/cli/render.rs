@@ -234,8 +234,7 @@ fn print_summary(args: &RenderArgs, options: &RenderOptions, output: &ChunksOutp
         say!("{}", stats.table().trim_end());
     }
     if let Some(chunks) = chunks {
-        let list: Vec<String> = chunks.iter().map(Chunk::to_string).collect();
-        say!("part   {}", list.join("; "));
+        say!("part   {}", raystream::split::describe(chunks, 4));
     }
     say!("wrote {}", args.output.display());
     if let Some(path) = &args.stats {

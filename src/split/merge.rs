@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::split::part::{read_header, read_part, PartHeader};
-use crate::split::{uncovered, Chunk, FilmSums, Region};
+use crate::split::{describe, uncovered, Chunk, FilmSums, Region};
 use crate::{Error, Result};
 
 /// Parts checked against each other, before any pixel is read.
@@ -72,12 +72,7 @@ impl MergePlan {
 
     /// One line on what is missing: the first few missing pieces, and how many more.
     pub fn describe_missing(&self) -> String {
-        const SHOWN: usize = 4;
-        let mut text: Vec<String> = self.missing.iter().take(SHOWN).map(Chunk::to_string).collect();
-        if self.missing.len() > SHOWN {
-            text.push(format!("and {} more pieces", self.missing.len() - SHOWN));
-        }
-        text.join("; ")
+        describe(&self.missing, 4)
     }
 
     /// Reads every part's pixels and adds them into one film of the whole image.
@@ -130,11 +125,10 @@ impl Merged {
         }
         let missing: u64 = self.missing.iter().map(Chunk::volume).sum();
         let total = Chunk::full(self.header.width, self.header.height, self.header.spp).volume();
-        let pieces: Vec<String> = self.missing.iter().map(Chunk::to_string).collect();
         let comments = format!(
             "partial render: {missing} of {total} pixel samples are missing ({}); pixels are averaged over the samples \
              they have",
-            pieces.join("; ")
+            describe(&self.missing, usize::MAX)
         );
         let list: String = self.missing.iter().map(|c| format!("chunk {} {}\n", c.region, c.samples)).collect();
         crate::output::write_exr_with(path, image.width, image.height, &image.rgb, |attributes| {

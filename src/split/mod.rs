@@ -259,6 +259,16 @@ impl fmt::Display for Chunk {
     }
 }
 
+/// `chunks` for people, in one line: the first `shown` of them (`pixels .. samples ..`, `; ` between), and how
+/// many more there are.
+pub fn describe(chunks: &[Chunk], shown: usize) -> String {
+    let mut text: Vec<String> = chunks.iter().take(shown).map(Chunk::to_string).collect();
+    if chunks.len() > shown {
+        text.push(format!("and {} more", chunks.len() - shown));
+    }
+    text.join("; ")
+}
+
 /// What is left of `whole` once every chunk of `chunks` is taken out, as few disjoint chunks as a greedy join
 /// finds: the gaps a set of parts leaves.
 pub fn uncovered(whole: Chunk, chunks: &[Chunk]) -> Vec<Chunk> {
