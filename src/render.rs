@@ -201,7 +201,7 @@ impl Renderer {
     ) -> Result<ChunksOutput> {
         let ImageSettings { width, height, spp } = self.image;
         let whole = Chunk::full(width, height, spp);
-        if let Some(c) = chunks.iter().find(|c| c.intersect(&whole) != Some(**c)) {
+        if let Some(c) = chunks.iter().find(|c| !c.within(&whole)) {
             return Err(Error::Setting(format!("{c} reaches outside the {width}x{height} image at {spp} spp")));
         }
         for (i, a) in chunks.iter().enumerate() {

@@ -200,6 +200,11 @@ impl Chunk {
         self.region.area() as u64 * u64::from(self.samples.len())
     }
 
+    /// True when every pixel sample of `self` is in `whole`.
+    pub fn within(&self, whole: &Chunk) -> bool {
+        self.intersect(whole) == Some(*self)
+    }
+
     /// The pixel samples in both, if any.
     pub fn intersect(&self, other: &Chunk) -> Option<Chunk> {
         Some(Chunk { region: self.region.intersect(&other.region)?, samples: self.samples.intersect(&other.samples)? })

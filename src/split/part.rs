@@ -156,7 +156,7 @@ impl PartHeader {
             return Err("it lists no chunk".into());
         }
         let whole = Chunk::full(width, height, spp);
-        if let Some(c) = chunks.iter().find(|c| c.intersect(&whole) != Some(**c)) {
+        if let Some(c) = chunks.iter().find(|c| !c.within(&whole)) {
             return Err(format!("its chunk {c} reaches outside the {width}x{height} image at {spp} spp"));
         }
         Ok(PartHeader {
