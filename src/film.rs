@@ -8,6 +8,8 @@ use bumpalo::collections::Vec as BVec;
 use bumpalo::Bump;
 use glam::Vec3;
 
+use crate::stream::RayStream;
+
 /// Fixed-point scale of the film: contributions are rounded to multiples of `1 / FIXED_SCALE`.
 ///
 /// 2^28 keeps 3.7e-9 absolute resolution and sums up to 6.8e10 per channel before saturating.
@@ -45,7 +47,7 @@ impl Tile {
     }
 }
 
-/// A tile's fixed-point sums, in the worker's arena.
+/// A tile's fixed-point sums, in the tile's arena.
 pub struct TileFilm<'a> {
     tile: Tile,
     image_width: u32,
@@ -76,6 +78,15 @@ impl<'a> TileFilm<'a> {
         for (s, c) in sum.iter_mut().zip(arr) {
             *s = s.saturating_add((f64::from(c) * FIXED_SCALE).round() as u64);
         }
+    }
+
+    /// Adds what ray `i` of `rays` brings back to its pixel: the `radiance` arriving along it, weighted by the
+    /// ray's throughput. The one place a ray's contribution is formed: the background a ray escapes to, the
+    /// emission it meets, the light an unoccluded shadow ray carries (`Vec3::ONE`: its weight is the whole
+    /// contribution).
+    #[inline]
+    pub fn add_ray(&mut self, rays: &RayStream<'_>, i: usize, radiance: Vec3) {
+        self.add(rays.pixel[i], rays.weight(i) * radiance);
     }
 
     /// The tile's fixed-point sums, row-major; [`resolve_pixel`] turns one into linear RGB.
@@ -111,17 +122,6 @@ impl Image {
     /// A black image.
     pub fn new(width: u32, height: u32) -> Self {
         Image { width, height, rgb: vec![0.0; width as usize * height as usize * 3] }
-    }
-
-    /// Copies a tile's resolved pixels into place.
-    pub fn put_tile(&mut self, tile: Tile, pixels: &[[f32; 3]]) {
-        for row in 0..tile.height {
-            for col in 0..tile.width {
-                let src = pixels[(row * tile.width + col) as usize];
-                let dst = (((tile.y0 + row) * self.width + tile.x0 + col) * 3) as usize;
-                self.rgb[dst..dst + 3].copy_from_slice(&src);
-            }
-        }
     }
 
     /// Pixel `(x, y)`.
