@@ -401,10 +401,9 @@ fn merge_refuses_parts_that_do_not_belong_together() {
     refused(&["merge", pa, pb, "-o", pa], &format!("{pa}: -o and a part name the same file"));
     // Not a part: an image render writes, a file that is no EXR, a file that is not there.
     let image = render_part(&dir, "image.exr", &[]);
-    check(
-        &[&a, &image],
-        &format!("{}: is not a raystream part (no raystreamPart attribute); parts come from `raystream render --crop/--samples/--part`", p(&image)),
-    );
+    let not_a_part = "is not a raystream part (no raystreamPart attribute); parts come from `raystream render \
+                      --crop/--samples/--part`";
+    check(&[&a, &image], &format!("{}: {not_a_part}", p(&image)));
     let text = common::write(&dir, "text.exr", "not an image\n");
     let err = raystream(&merge(&[&a, &text]).iter().map(String::as_str).collect::<Vec<_>>());
     let stderr = String::from_utf8_lossy(&err.stderr);

@@ -7,7 +7,7 @@
 //! |---|---|---|
 //! | `R`, `G`, `B` | half | a preview: the part's own average per pixel (not used by merging) |
 //! | `count` | uint | samples rendered in the pixel |
-//! | `sum.R.hi`, `sum.R.lo` (and `G`, `B`) | uint | the pixel's fixed-point sum (units of 2^-28), high and low 32 bits |
+//! | `sum.R.hi`, `sum.R.lo` (and `G`, `B`) | uint | the pixel's fixed-point sum (2^-28 units), high and low 32 bits |
 //!
 //! The header has one string attribute, `raystreamPart`, with one `key value` line each (all required):
 //!
@@ -288,11 +288,13 @@ fn describe(header: &PartHeader) -> String {
     )
 }
 
+/// Why a file without the attribute is refused.
+pub const NOT_A_PART: &str =
+    "is not a raystream part (no raystreamPart attribute); parts come from `raystream render --crop/--samples/--part`";
+
 /// The header text of `path`'s `raystreamPart` attribute, reading the file's header only.
 fn header_text(path: &Path, headers: &[exr::meta::header::Header]) -> Result<String> {
-    let not_part = || {
-        Error::invalid(path, "is not a raystream part (no raystreamPart attribute); parts come from `raystream render --crop/--samples/--part`")
-    };
+    let not_part = || Error::invalid(path, NOT_A_PART);
     let header = headers.first().ok_or_else(not_part)?;
     match header.own_attributes.other.get(&exr::meta::attribute::Text::from(ATTRIBUTE)) {
         Some(exr::meta::attribute::AttributeValue::Text(text)) => Ok(text.to_string()),
