@@ -190,11 +190,16 @@ pub fn scene_hash(scene: &Scene) -> u64 {
     // Destructured in full, so that a field added to `Scene` or `Geometry` fails to compile here until it is hashed
     // or excused.
     let Scene { geometry, materials, lights, camera, image: _, tree: _, background, warnings: _ } = scene;
-    let Geometry { positions, indices, material_of } = geometry;
+    let Geometry { positions, indices, material_of, normals, normal_indices } = geometry;
     let mut hash = Fnv1a(0xcbf2_9ce4_8422_2325);
-    hash.words(positions.len(), positions.iter().flat_map(|p| p.to_array().map(f32::to_bits)));
+    fn bits(v: &[glam::Vec3]) -> impl Iterator<Item = u32> + '_ {
+        v.iter().flat_map(|p| p.to_array().map(f32::to_bits))
+    }
+    hash.words(positions.len(), bits(positions));
     hash.words(indices.len(), indices.iter().flatten().copied());
     hash.words(material_of.len(), material_of.iter().copied());
+    hash.words(normals.len(), bits(normals));
+    hash.words(normal_indices.len(), normal_indices.iter().flatten().copied());
     let _ = write!(hash, "{materials:?}\n{lights:?}\n{camera:?}\n{background:?}");
     hash.0
 }
@@ -398,6 +403,7 @@ mod tests {
             hash
         );
         assert_ne!(changed(&|s| s.geometry.indices.swap(0, 1)), hash);
+        assert_ne!(changed(&|s| s.geometry.normals.push(glam::Vec3::Y)), hash);
         assert_ne!(changed(&|s| s.geometry.material_of[3] = (s.geometry.material_of[3] + 1) % 2), hash);
         assert_ne!(changed(&|s| s.materials[0].name.push('x')), hash);
         assert_ne!(changed(&|s| s.lights[0].intensity *= 2.0), hash);
