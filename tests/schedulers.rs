@@ -2,9 +2,10 @@
 //! (openjd-cli from PyPI), and the Slurm job array of `jobs/slurm/` on a real single-node Slurm. Each merged
 //! image must be the very file a single `raystream render` writes, also after a task is killed and retried.
 //!
-//! These tests need the tools: they fail, saying how to install them, when one is missing, unless
-//! `RAYSTREAM_SKIP_TOOLS` names it (`RAYSTREAM_SKIP_TOOLS=openjd,sbatch`). `openjd` is looked up on PATH or as
-//! `$RAYSTREAM_OPENJD`, else in `target/openjd-venv`, where `jobs/openjd/install.sh` installs it.
+//! These tests need the tools, so they are built only with the `tools` feature (`.ci/run` installs the tools and
+//! runs `cargo test --features tools`); with it, a missing tool fails the test, saying how to install it. `openjd`
+//! is looked up on PATH or as `$RAYSTREAM_OPENJD`, else in `target/openjd-venv`, where `jobs/openjd/install.sh`
+//! installs it.
 
 mod common;
 
@@ -18,11 +19,11 @@ const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 /// The default scene at a size whose parts take a few tenths of a second each: long enough to be killed mid-way.
 const RENDER: [&str; 6] = ["--width", "240", "--height", "180", "--spp", "16"];
 
-fn openjd() -> Option<PathBuf> {
+fn openjd() -> PathBuf {
     // Where jobs/openjd/install.sh puts it, when not named otherwise.
     let installed = PathBuf::from(format!("{ROOT}/target/openjd-venv/bin/openjd"));
     if std::env::var_os("RAYSTREAM_OPENJD").is_none() && installed.is_file() {
-        return Some(installed);
+        return installed;
     }
     common::required_tool(
         "openjd",
@@ -72,7 +73,7 @@ fn succeeded(output: &Output, what: &str) {
 
 #[test]
 fn openjd_templates_check() {
-    let Some(openjd) = openjd() else { return };
+    let openjd = openjd();
     for template in ["render.yaml", "render-chunked.yaml"] {
         let out = Command::new(&openjd).arg("check").arg(format!("{ROOT}/jobs/openjd/{template}")).output().unwrap();
         succeeded(&out, &format!("openjd check {template}"));
@@ -81,7 +82,7 @@ fn openjd_templates_check() {
 
 #[test]
 fn openjd_split_by_tiles_with_a_killed_task_merges_to_the_single_render() {
-    let Some(openjd) = openjd() else { return };
+    let openjd = openjd();
     let dir = common::temp_dir("schedulers", "openjd-kill");
     let single = single_render(&dir);
     let out = dir.join("out");
@@ -109,7 +110,7 @@ fn openjd_split_by_tiles_with_a_killed_task_merges_to_the_single_render() {
 
 #[test]
 fn openjd_split_by_samples_and_chunked_tasks_merge_to_the_single_render() {
-    let Some(openjd) = openjd() else { return };
+    let openjd = openjd();
     let dir = common::temp_dir("schedulers", "openjd");
     let single = single_render(&dir);
     let out = dir.join("samples");
@@ -176,7 +177,7 @@ fn kill(pid: u32) {
 fn slurm_job_array_with_a_killed_task_merges_to_the_single_render() {
     let install =
         "Debian's slurmctld, slurmd and munge: sudo jobs/slurm/local-cluster.sh install (check.sh starts them)";
-    let Some(_) = common::required_tool("sbatch", install) else { return };
+    common::required_tool("sbatch", install);
     // check.sh brings up the single-node cluster when none runs (and stops it after), renders the reference,
     // runs an 8-part array with part 3 killed mid-render and retried, then a 4-part tile split, comparing bytes.
     let out = Command::new(format!("{ROOT}/jobs/slurm/check.sh")).arg(RAYSTREAM).output().unwrap();

@@ -480,11 +480,11 @@ fn merge_refuses_a_gap_unless_partial_and_then_says_what_is_missing() {
 }
 
 /// OpenEXR's own `exrheader` reads part files and partial merges, and shows what they are.
+/// Built with the `tools` feature only (`.ci/run` installs OpenEXR's tools and turns it on).
+#[cfg(feature = "tools")]
 #[test]
 fn openexr_reads_part_files() {
-    let Some(exrheader) = common::required_tool("exrheader", "OpenEXR's tools: apt-get install openexr") else {
-        return;
-    };
+    let exrheader = common::required_tool("exrheader", "OpenEXR's tools: apt-get install openexr");
     let dir = common::temp_dir("split", "exrheader");
     let a = render_part(&dir, "a.exr", &["--crop", "2,3,20,15", "--samples", "1..3"]);
     let out = Command::new(&exrheader).arg(&a).output().unwrap();

@@ -145,32 +145,22 @@ pub fn write(dir: &std::path::Path, name: &str, text: &str) -> std::path::PathBu
     path
 }
 
-/// The environment variable that lets a machine without an external tool run the rest of the suite:
-/// `RAYSTREAM_SKIP_TOOLS=openjd,exrheader` (or `all`). Without it, a test that needs a missing tool fails.
-pub const SKIP_TOOLS: &str = "RAYSTREAM_SKIP_TOOLS";
-
 /// The path of the external program `name`: `$RAYSTREAM_<NAME>` when set (upper case, `-` as `_`), else `name`
-/// found on `PATH`. When it is missing the test fails with `install` (how to get it), unless `name` is listed in
-/// [`SKIP_TOOLS`]: then it returns `None` after saying so on stderr, and the test returns without checking anything.
-pub fn required_tool(name: &str, install: &str) -> Option<std::path::PathBuf> {
+/// found on `PATH`. A missing tool fails the test with `install` (how to get it): the tests that call this are
+/// built only with the `tools` feature, which says the tools are meant to be there.
+pub fn required_tool(name: &str, install: &str) -> std::path::PathBuf {
     let var = format!("RAYSTREAM_{}", name.to_ascii_uppercase().replace('-', "_"));
     if let Some(path) = std::env::var_os(&var) {
         let path = std::path::PathBuf::from(path);
         assert!(path.is_file(), "{var}={} is not a file", path.display());
-        return Some(path);
+        return path;
     }
     let found = std::env::var_os("PATH")
         .and_then(|paths| std::env::split_paths(&paths).map(|dir| dir.join(name)).find(|p| p.is_file()));
-    if found.is_some() {
-        return found;
-    }
-    let skipped = std::env::var(SKIP_TOOLS).unwrap_or_default();
-    if skipped.split(',').any(|s| s.trim() == name || s.trim() == "all") {
-        eprintln!("SKIPPED: {name} is not installed and {SKIP_TOOLS}={skipped} opts out of the tests that need it");
-        return None;
-    }
-    panic!(
-        "this test needs `{name}`, which is neither on PATH nor given as {var}=/path/to/{name}. Install it: {install}. \
-         (To run the rest of the suite without it, set {SKIP_TOOLS}={name}.)"
-    );
+    found.unwrap_or_else(|| {
+        panic!(
+            "this test needs `{name}`, which is neither on PATH nor given as {var}=/path/to/{name}. Install it: \
+             {install}; or build the tests without the `tools` feature."
+        )
+    })
 }
