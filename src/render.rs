@@ -69,6 +69,14 @@ impl Default for RenderOptions {
 
 impl RenderOptions {
     fn validate(&self) -> Result<()> {
+        // A shape built field by field bypasses `PacketShape::new`; a zero side would make no packets at all.
+        if PacketShape::new(self.packet.width, self.packet.height).is_none() {
+            return Err(Error::Setting(format!(
+                "packet {} must have sides of at least 1 and at most {} rays",
+                self.packet,
+                crate::ray::MAX_PACKET
+            )));
+        }
         let tile_rays = self.tile_size as usize * self.tile_size as usize;
         if self.tile_size == 0 || self.queue_capacity < tile_rays || self.queue_capacity < self.packet.rays() {
             return Err(Error::Setting(format!(

@@ -43,8 +43,9 @@ pub struct BounceStats {
     /// Wall-clock nanoseconds in traversal (timed per batch; not deterministic).
     #[serde(default)]
     pub traverse_ns: u64,
-    /// Wall-clock nanoseconds in shading, spawning and, for shadow rays, film accumulation (timed per batch; not
-    /// deterministic).
+    /// Wall-clock nanoseconds in shading and run numbering, or, for shadow rays, in adding unoccluded contributions
+    /// to the film (timed per batch; not deterministic). Spawning is left out: it may trace a full shadow queue,
+    /// which is timed as that queue's own work.
     #[serde(default)]
     pub shade_ns: u64,
 }

@@ -475,3 +475,21 @@ fn invalid_rays_are_misses_and_leave_their_packet_alone() {
         assert!(rays.iter().zip(&occluded).filter(|(r, _)| is_valid(r)).all(|(_, &o)| o), "{kernel:?} {packet}");
     }
 }
+
+/// A packet shape built field by field, bypassing `PacketShape::new`, is refused by the render rather than making
+/// no packets (a zero side) or overflowing a packet's lanes (more than 256 rays).
+#[test]
+fn hand_built_packet_shapes_out_of_range_are_errors() {
+    use raystream::generate::PacketShape;
+    use raystream::policy::Policy;
+    use raystream::render::{RenderOptions, Renderer};
+    let mut scene = raystream::scene::default_scene();
+    scene.image.width = 16;
+    scene.image.height = 16;
+    let renderer = Renderer::new(&scene).unwrap();
+    for (width, height) in [(0, 8), (8, 0), (300, 1), (17, 16)] {
+        let options = RenderOptions { packet: PacketShape { width, height }, ..RenderOptions::default() };
+        let err = renderer.render(&Policy::RayType, &options).unwrap_err().to_string();
+        assert!(err.contains(&format!("packet {width}x{height}")), "{width}x{height}: {err}");
+    }
+}
