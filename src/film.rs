@@ -89,11 +89,22 @@ impl<'a> TileFilm<'a> {
         self.add(rays.pixel()[i], rays.weight()[i] * radiance);
     }
 
-    /// The tile's pixels as linear RGB averages over `spp` samples, row-major.
-    pub fn resolve(&self, spp: u32) -> Vec<[f32; 3]> {
-        let norm = 1.0 / (FIXED_SCALE * f64::from(spp.max(1)));
-        self.sums.iter().map(|s| s.map(|c| (c as f64 * norm) as f32)).collect()
+    /// The tile's fixed-point sums, row-major; [`resolve_pixel`] turns one into linear RGB.
+    pub fn sums(&self) -> &[[u64; 3]] {
+        &self.sums
     }
+}
+
+/// A pixel's linear RGB: its fixed-point `sums` averaged over the `count` samples they hold (black with none).
+///
+/// This is the one division from film to image: a single render ([`crate::render`]) and a merge of parts
+/// ([`crate::split`]) both resolve through it, so a merged image equals the single one bit for bit.
+pub fn resolve_pixel(sums: &[u64; 3], count: u32) -> [f32; 3] {
+    if count == 0 {
+        return [0.0; 3];
+    }
+    let norm = 1.0 / (FIXED_SCALE * f64::from(count));
+    sums.map(|c| (c as f64 * norm) as f32)
 }
 
 /// A rendered image: linear RGB floats, row-major, top row first.
@@ -111,17 +122,6 @@ impl Image {
     /// A black image.
     pub fn new(width: u32, height: u32) -> Self {
         Image { width, height, rgb: vec![0.0; width as usize * height as usize * 3] }
-    }
-
-    /// Copies a tile's resolved pixels into place.
-    pub fn put_tile(&mut self, tile: Tile, pixels: &[[f32; 3]]) {
-        for row in 0..tile.height {
-            for col in 0..tile.width {
-                let src = pixels[(row * tile.width + col) as usize];
-                let dst = (((tile.y0 + row) * self.width + tile.x0 + col) * 3) as usize;
-                self.rgb[dst..dst + 3].copy_from_slice(&src);
-            }
-        }
     }
 
     /// Pixel `(x, y)`.
