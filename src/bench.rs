@@ -8,11 +8,13 @@
 
 use serde::Serialize;
 
+use glam::Vec3;
+
 use crate::error::{Error, Result};
-use crate::generate::PacketShape;
+use crate::generate::{PacketLayout, PacketShape};
 use crate::policy::{AssemblyPolicy, Policy};
 use crate::render::{RenderOptions, Renderer};
-use crate::scene::Scene;
+use crate::scene::{Dielectric, Geometry, Light, Material, Phong, PointLight, Scene};
 use crate::stats::{median, Stats};
 
 /// Rendering mode of the paper's Table 2.
@@ -22,6 +24,9 @@ pub enum Mode {
     Rcs,
     /// Whitted ray tracing to the scene's own `max_depth`.
     Wrt,
+    /// Distribution ray tracing: the scene's own effects (lens, area lights, glossy reflection and transmission)
+    /// at many samples per pixel.
+    Drt,
 }
 
 impl Mode {
@@ -30,6 +35,7 @@ impl Mode {
         match self {
             Mode::Rcs => "RCS",
             Mode::Wrt => "WRT",
+            Mode::Drt => "DRT",
         }
     }
 }
@@ -77,6 +83,13 @@ pub struct Measurement {
     pub packet: String,
     /// Rays in the packet shape.
     pub packet_rays: usize,
+    /// Samples per pixel.
+    pub spp: u32,
+    /// What a camera packet holds: `pixels` (a block of pixels at one sample) or `samples` (one pixel's samples).
+    pub layout: String,
+    /// Which table the measurement belongs to when a scene and mode appear more than once: empty for the main
+    /// tables, `paper` for the conference room at the paper's settings, `table3` for Table 3.
+    pub variant: String,
     /// Render seconds of every timed (uncounted) repetition.
     pub seconds: Vec<f64>,
     /// Median of `seconds`.
@@ -124,7 +137,8 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
     let mut out = Vec::new();
     for bs in scenes {
         for &mode in &settings.modes {
-            let mut scene = bs.scene.clone();
+            // A distribution scene's RCS and WRT are those of its Whitted version; a Whitted scene is its own.
+            let mut scene = if mode == Mode::Drt { bs.scene.clone() } else { whitted_version(&bs.scene) };
             let aspect = scene.image.height as f64 / scene.image.width.max(1) as f64;
             scene.image.width = settings.width;
             scene.image.height = ((settings.width as f64 * aspect).round() as u32).max(1);
@@ -163,6 +177,9 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
                     policy: policy.name().to_string(),
                     packet: packet.to_string(),
                     packet_rays: packet.rays(),
+                    spp: scene.image.spp,
+                    layout: PacketLayout::Pixels.name().to_string(),
+                    variant: String::new(),
                     seconds: seconds[k].clone(),
                     median_seconds: med,
                     rays,
@@ -184,4 +201,461 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
         }
     }
     Ok(out)
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Distribution ray tracing (issue 9 §7): the paper's Tables 2 and 3 and Figure 7.
+
+/// A configuration of one render: the assembly policy, the camera-packet shape and what a camera packet holds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Config {
+    /// Assembly policy of the secondary rays.
+    pub policy: Policy,
+    /// Camera-ray packet (pixels, or one pixel's samples) and the largest secondary packet.
+    pub packet: PacketShape,
+    /// Pixels at one sample each, or one pixel's samples.
+    pub layout: PacketLayout,
+}
+
+impl Config {
+    /// Every ray alone: the single-ray baseline.
+    pub const SINGLE: Config =
+        Config { policy: Policy::Single, packet: PacketShape { width: 1, height: 1 }, layout: PacketLayout::Pixels };
+
+    fn options(self, threads: usize, count_work: bool) -> RenderOptions {
+        RenderOptions { packet: self.packet, layout: self.layout, threads, count_work, ..RenderOptions::default() }
+    }
+}
+
+/// The scene with every distribution effect turned into its Whitted counterpart, for the RCS and WRT columns of
+/// the paper's Table 2 on a distribution scene: a pinhole, 1 spp, one ray per effect; each area light becomes a
+/// point light at its centroid with the emitter's on-axis intensity (radiance times area) and its triangles leave
+/// the scene (a point light on a surface would be shadowed by it); glossy materials become Whitted's Phong with a
+/// mirror ray weighted `ks`; rough glass becomes smooth. A scene without distribution effects is returned as it is.
+pub fn whitted_version(scene: &Scene) -> Scene {
+    let mut s = scene.clone();
+    s.camera.aperture = 0.0;
+    s.image.spp = 1;
+    s.tree.light_samples = 1;
+    s.tree.glossy_samples = 1;
+    for m in &mut s.materials {
+        match &m.material {
+            Material::Glossy(g) => {
+                m.material = Material::Phong(Phong { kd: g.kd, ks: g.ks, ns: g.ns, kr: g.ks, emission: g.emission });
+            }
+            Material::Dielectric(d) if d.is_rough() => {
+                m.material = Material::Dielectric(Dielectric { roughness: 0.0, ..d.clone() });
+            }
+            _ => {}
+        }
+    }
+    let mut emitters = vec![false; s.materials.len()];
+    let mut lights = Vec::new();
+    for light in &s.lights {
+        match light {
+            Light::Point(_) => lights.push(light.clone()),
+            Light::Area(a) => {
+                let (centroid, area) = emitter_centroid_and_area(&s, a.material);
+                if area > 0.0 {
+                    let radiance = s.materials[a.material as usize].material.emission();
+                    lights.push(Light::Point(PointLight { position: centroid, intensity: radiance * area }));
+                }
+                emitters[a.material as usize] = true;
+            }
+        }
+    }
+    s.lights = lights;
+    if !emitters.contains(&true) {
+        return s;
+    }
+    let g = &s.geometry;
+    let keep: Vec<usize> = (0..g.len()).filter(|&i| !emitters[g.material_of[i] as usize]).collect();
+    let mut geometry = Geometry { positions: g.positions.clone(), normals: g.normals.clone(), ..Geometry::default() };
+    for &i in &keep {
+        geometry.indices.push(g.indices[i]);
+        geometry.material_of.push(g.material_of[i]);
+        geometry.normal_indices.push(g.normal_indices.get(i).copied().unwrap_or(Geometry::FLAT));
+    }
+    s.geometry = geometry;
+    s
+}
+
+/// Area-weighted centroid and total area of the triangles of material `material`.
+fn emitter_centroid_and_area(scene: &Scene, material: u32) -> (Vec3, f32) {
+    let g = &scene.geometry;
+    let (mut sum, mut area) = (Vec3::ZERO, 0.0);
+    for i in (0..g.len()).filter(|&i| g.material_of[i] == material) {
+        let [a, b, c] = g.triangle(i);
+        let ai = 0.5 * (b - a).cross(c - a).length();
+        sum += ai * (a + b + c) / 3.0;
+        area += ai;
+    }
+    (if area > 0.0 { sum / area } else { Vec3::ZERO }, area)
+}
+
+/// Scales every area light's triangles about its centroid by `factor` (Figure 7's light size), keeping its
+/// radiance. Vertices shared with other triangles move too, so this is meant for emitters of their own (the
+/// `[[light]]` shapes of a scene file).
+pub fn scale_area_lights(scene: &mut Scene, factor: f32) {
+    for light in scene.lights.clone() {
+        let Light::Area(a) = light else { continue };
+        let (c, _) = emitter_centroid_and_area(scene, a.material);
+        let g = &mut scene.geometry;
+        let mut moved = vec![false; g.positions.len()];
+        for i in (0..g.len()).filter(|&i| g.material_of[i] == a.material) {
+            for v in g.indices[i] {
+                if !std::mem::replace(&mut moved[v as usize], true) {
+                    g.positions[v as usize] = c + factor * (g.positions[v as usize] - c);
+                }
+            }
+        }
+    }
+}
+
+/// Sets the exponent of every glossy material (Figure 7's glossy exponent).
+pub fn set_glossy_exponent(scene: &mut Scene, ns: f32) {
+    for m in &mut scene.materials {
+        if let Material::Glossy(g) = &mut m.material {
+            g.ns = ns;
+        }
+    }
+}
+
+/// What Figure 7 varies.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum Knob {
+    /// Lens aperture, as a multiple of the scene's own (0 is a pinhole).
+    Aperture,
+    /// Size of every area light, as a multiple of its own (same radiance).
+    LightSize,
+    /// The Phong exponent of every glossy material.
+    GlossyExponent,
+}
+
+impl Knob {
+    /// All three, in the paper's order.
+    pub const ALL: [Knob; 3] = [Knob::Aperture, Knob::LightSize, Knob::GlossyExponent];
+
+    /// Name in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Knob::Aperture => "lens aperture",
+            Knob::LightSize => "light size",
+            Knob::GlossyExponent => "glossy exponent",
+        }
+    }
+
+    /// The values swept: multiples of the scene's own aperture and light size from 0 (pinhole) or a quarter to
+    /// twice (the paper's "twice a reasonable size"), exponents from 16 to 4096.
+    pub fn values(self) -> &'static [f32] {
+        match self {
+            Knob::Aperture => &[0.0, 0.5, 1.0, 1.5, 2.0],
+            Knob::LightSize => &[0.25, 0.5, 1.0, 1.5, 2.0],
+            Knob::GlossyExponent => &[16.0, 64.0, 256.0, 1024.0, 4096.0],
+        }
+    }
+
+    /// `scene` with this knob at `value`.
+    pub fn apply(self, scene: &Scene, value: f32) -> Scene {
+        let mut s = scene.clone();
+        match self {
+            Knob::Aperture => s.camera.aperture = scene.camera.aperture * value,
+            Knob::LightSize => scale_area_lights(&mut s, value),
+            Knob::GlossyExponent => set_glossy_exponent(&mut s, value),
+        }
+        s
+    }
+}
+
+/// One point of Figure 7: the work counters of one counted render.
+#[derive(Clone, Debug, Serialize)]
+pub struct SweepPoint {
+    /// Scene name.
+    pub scene: String,
+    /// The knob turned.
+    pub knob: Knob,
+    /// Its value (a multiple of the scene's own for aperture and light size; the exponent itself).
+    pub value: f32,
+    /// Policy name.
+    pub policy: String,
+    /// Packet shape, `WxH`.
+    pub packet: String,
+    /// The counted render's statistics.
+    pub stats: Stats,
+}
+
+/// Everything the DRT benchmark varies and fixes.
+#[derive(Clone, Debug, Serialize)]
+pub struct DrtSettings {
+    /// Image width of the timed renders (every mode); the height keeps each scene's aspect.
+    pub width: u32,
+    /// Timed repetitions of every configuration (the median is reported).
+    pub reps: usize,
+    /// Worker threads.
+    pub threads: usize,
+    /// Samples per pixel of the DRT column of Table 2 (the paper's 64).
+    pub spp: u32,
+    /// The packet of Table 2 and of the layout comparison (the paper's 8x8).
+    #[serde(serialize_with = "packet_name")]
+    pub packet: PacketShape,
+    /// Table 3's sample counts; each is traced as a square packet of one pixel's samples (4 -> 2x2, ...).
+    pub table3_spp: Vec<u32>,
+    /// Image width of Figure 7's counted renders.
+    pub sweep_width: u32,
+    /// Samples per pixel of Figure 7's renders.
+    pub sweep_spp: u32,
+    /// Whether this is a `--quick` smoke run.
+    pub quick: bool,
+}
+
+fn packet_name<S: serde::Serializer>(p: &PacketShape, s: S) -> std::result::Result<S::Ok, S::Error> {
+    s.serialize_str(&p.to_string())
+}
+
+impl DrtSettings {
+    /// The defaults of `raystream bench --drt` (or of `--quick`).
+    pub fn new(quick: bool) -> DrtSettings {
+        DrtSettings {
+            width: if quick { 16 } else { 128 },
+            reps: if quick { 1 } else { 3 },
+            threads: 1,
+            spp: if quick { 16 } else { 64 },
+            packet: if quick { PacketShape { width: 4, height: 4 } } else { PacketShape { width: 8, height: 8 } },
+            table3_spp: if quick { vec![4, 16] } else { vec![4, 16, 64] },
+            sweep_width: if quick { 16 } else { 64 },
+            sweep_spp: if quick { 4 } else { 16 },
+            quick,
+        }
+    }
+}
+
+/// The results of [`run_drt`].
+#[derive(Clone, Debug, Serialize)]
+pub struct DrtResults {
+    /// Table 2 (modes RCS, WRT and DRT per scene), the paper-settings conference room, the packet-layout comparison
+    /// and Table 3, each a timed configuration. `variant` tells them apart.
+    pub measurements: Vec<Measurement>,
+    /// Figure 7.
+    pub sweeps: Vec<SweepPoint>,
+    /// Each scene's render plan, as printed at the start of a render.
+    pub plans: Vec<(String, String)>,
+}
+
+/// The scene at `width` pixels wide, its aspect kept.
+fn resized(scene: &Scene, width: u32) -> Scene {
+    let mut s = scene.clone();
+    let aspect = s.image.height as f64 / s.image.width.max(1) as f64;
+    s.image.width = width;
+    s.image.height = ((width as f64 * aspect).round() as u32).max(1);
+    s
+}
+
+/// Times `configs` on `renderer` (`reps` interleaved repetitions, each uncounted render followed by a counted
+/// one) and returns one [`Measurement`] per configuration.
+#[allow(clippy::too_many_arguments)] // the labels of one table row; a struct for them would be used once
+fn measure(
+    renderer: &Renderer,
+    scene: &Scene,
+    name: &str,
+    mode: Mode,
+    variant: &str,
+    configs: &[Config],
+    reps: usize,
+    threads: usize,
+    log: &mut dyn FnMut(&str),
+) -> Result<Vec<Measurement>> {
+    let mut seconds = vec![Vec::new(); configs.len()];
+    let mut counted_seconds = vec![Vec::new(); configs.len()];
+    let mut counted = Vec::new();
+    for rep in 0..reps {
+        for (k, c) in configs.iter().enumerate() {
+            seconds[k].push(renderer.render(&c.policy, &c.options(threads, false))?.elapsed.as_secs_f64());
+            let o = renderer.render(&c.policy, &c.options(threads, true))?;
+            counted_seconds[k].push(o.elapsed.as_secs_f64());
+            if rep == 0 {
+                counted.push(o);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    for (k, c) in configs.iter().enumerate() {
+        let rays = counted[k].stats.total_rays();
+        let med = median(&seconds[k]).expect("reps >= 1");
+        let m = Measurement {
+            scene: name.to_string(),
+            width: scene.image.width,
+            height: scene.image.height,
+            mode,
+            policy: c.policy.name().to_string(),
+            packet: c.packet.to_string(),
+            packet_rays: c.packet.rays(),
+            spp: scene.image.spp,
+            layout: c.layout.name().to_string(),
+            variant: variant.to_string(),
+            seconds: seconds[k].clone(),
+            median_seconds: med,
+            rays,
+            mrays_per_s: rays as f64 / med.max(1e-12) / 1e6,
+            counted_seconds: median(&counted_seconds[k]).expect("reps >= 1"),
+            stats: counted[k].stats.clone(),
+        };
+        log(&format!(
+            "{:<15} {} {:<8} {:>3} spp {:<9} {:>5} {:<7}: {:>7.3} Mrays/s",
+            m.scene,
+            m.mode.name(),
+            m.variant,
+            m.spp,
+            m.policy,
+            m.packet,
+            m.layout,
+            m.mrays_per_s
+        ));
+        out.push(m);
+    }
+    Ok(out)
+}
+
+/// The packet of `spp` samples of one pixel: the square of side `sqrt(spp)` when it is one (4 -> 2x2), else the
+/// widest `W x H` with `W * H = spp` and `W >= H`.
+pub fn pixel_packet(spp: u32) -> Option<PacketShape> {
+    let mut h = (spp as f64).sqrt() as u32;
+    while h > 1 && spp % h != 0 {
+        h -= 1;
+    }
+    PacketShape::new(spp / h.max(1), h.max(1))
+}
+
+/// Runs the DRT benchmark: for every scene, Table 2 (RCS and WRT on [`whitted_version`] of the scene at 1 spp,
+/// DRT on the scene itself at `settings.spp` with one pixel's samples per packet; single rays, runs and ray type);
+/// the packet-layout comparison (DRT, ray type: one pixel's samples against a block of pixels at one sample each);
+/// for the conference room, the paper's own settings (depth 5, no ray-tree attenuation) in WRT and DRT. Then, on
+/// `focus` (the conference room when present): Table 3 (DRT at each of `table3_spp`, one pixel per packet, single
+/// rays against runs and ray type) and Figure 7 (counted renders only: tests per ray against each [`Knob`], ray
+/// type against runs).
+pub fn run_drt(scenes: &[BenchScene], settings: &DrtSettings, log: &mut dyn FnMut(&str)) -> Result<DrtResults> {
+    if settings.reps == 0 || settings.width == 0 || settings.sweep_width == 0 {
+        return Err(Error::Setting("bench: repetitions and widths must be at least 1".into()));
+    }
+    if scenes.is_empty() {
+        return Err(Error::Setting("bench: no scene to measure".into()));
+    }
+    let (reps, threads) = (settings.reps, settings.threads);
+    let drt_packet = pixel_packet(settings.spp)
+        .filter(|p| p.rays() <= crate::ray::MAX_PACKET)
+        .ok_or_else(|| Error::Setting(format!("bench: {} spp is not one packet of one pixel", settings.spp)))?;
+    let pixels = |policy| Config { policy, packet: settings.packet, layout: PacketLayout::Pixels };
+    let samples = |policy, packet| Config { policy, packet, layout: PacketLayout::Samples };
+    let mut results = DrtResults { measurements: Vec::new(), sweeps: Vec::new(), plans: Vec::new() };
+    for bs in scenes {
+        let drt = {
+            let mut s = resized(&bs.scene, settings.width);
+            s.image.spp = settings.spp;
+            s
+        };
+        let renderer = Renderer::new(&drt)?;
+        results.plans.push((bs.name.clone(), renderer.plan().summary()));
+        let whitted = whitted_version(&drt);
+        let mut rcs = whitted.clone();
+        rcs.tree.max_depth = 0;
+        let whitted_configs = [Config::SINGLE, pixels(Policy::Runs), pixels(Policy::RayType)];
+        for (mode, s) in [(Mode::Rcs, &rcs), (Mode::Wrt, &whitted)] {
+            let r = Renderer::new(s)?;
+            results.measurements.extend(measure(&r, s, &bs.name, mode, "", &whitted_configs, reps, threads, log)?);
+        }
+        let drt_configs = [
+            Config::SINGLE,
+            samples(Policy::Runs, drt_packet),
+            samples(Policy::RayType, drt_packet),
+            pixels(Policy::RayType),
+        ];
+        results.measurements.extend(measure(
+            &renderer,
+            &drt,
+            &bs.name,
+            Mode::Drt,
+            "",
+            &drt_configs,
+            reps,
+            threads,
+            log,
+        )?);
+        if bs.name.starts_with("conference") {
+            // Table 1 of the paper: "all surfaces are reflective and we use a maximum bounce depth of 5 without ray
+            // tree attenuation".
+            let paper = |s: &Scene| {
+                let mut s = s.clone();
+                s.tree.max_depth = 5;
+                s.tree.cutoff = 0.0;
+                s
+            };
+            let (w, d) = (paper(&whitted), paper(&drt));
+            let rw = Renderer::new(&w)?;
+            results.measurements.extend(measure(
+                &rw,
+                &w,
+                &bs.name,
+                Mode::Wrt,
+                "paper",
+                &whitted_configs,
+                reps,
+                threads,
+                log,
+            )?);
+            let rd = Renderer::new(&d)?;
+            results.measurements.extend(measure(
+                &rd,
+                &d,
+                &bs.name,
+                Mode::Drt,
+                "paper",
+                &drt_configs[..3],
+                reps,
+                threads,
+                log,
+            )?);
+        }
+    }
+    let focus = scenes.iter().find(|s| s.name.starts_with("conference")).unwrap_or(&scenes[0]);
+    for &spp in &settings.table3_spp {
+        let Some(packet) = pixel_packet(spp).filter(|p| p.rays() <= crate::ray::MAX_PACKET) else { continue };
+        let mut s = resized(&focus.scene, settings.width);
+        s.image.spp = spp;
+        let r = Renderer::new(&s)?;
+        let configs = [Config::SINGLE, samples(Policy::Runs, packet), samples(Policy::RayType, packet)];
+        results.measurements.extend(measure(&r, &s, &focus.name, Mode::Drt, "table3", &configs, reps, threads, log)?);
+    }
+    let base = {
+        let mut s = resized(&focus.scene, settings.sweep_width);
+        s.image.spp = settings.sweep_spp;
+        s
+    };
+    let sweep_packet = pixel_packet(settings.sweep_spp).unwrap_or(PacketShape { width: 1, height: 1 });
+    for knob in Knob::ALL {
+        for &value in knob.values() {
+            let s = knob.apply(&base, value);
+            let r = Renderer::new(&s)?;
+            for policy in [Policy::RayType, Policy::Runs] {
+                let c = samples(policy, sweep_packet);
+                let o = r.render(&c.policy, &c.options(threads, true))?;
+                let t = o.stats.total();
+                log(&format!(
+                    "{:<15} fig. 7 {:<15} {value:>7}: {:<9} {:.1} box, {:.1} prim per ray",
+                    focus.name,
+                    knob.name(),
+                    policy.name(),
+                    t.box_tests_per_ray(),
+                    t.prim_tests_per_ray()
+                ));
+                results.sweeps.push(SweepPoint {
+                    scene: focus.name.clone(),
+                    knob,
+                    value,
+                    policy: policy.name().to_string(),
+                    packet: sweep_packet.to_string(),
+                    stats: o.stats,
+                });
+            }
+        }
+    }
+    Ok(results)
 }

@@ -2,13 +2,13 @@
 
 use std::path::{Path, PathBuf};
 
-use raystream::bench::{self, BenchScene, BenchSettings, Mode};
+use raystream::bench::{self, BenchScene, BenchSettings, DrtSettings, Mode};
 use raystream::generate::PacketShape;
 use raystream::scene::{default_scene, load_scene};
 use raystream::Error;
 
 use super::at_least_one;
-use crate::report::{self, bench::REPORT_FILES, machine::Machine};
+use crate::report::{self, bench::DRT_REPORT_FILES, bench::REPORT_FILES, machine::Machine};
 
 /// Arguments of `raystream bench`.
 #[derive(clap::Args)]
@@ -36,7 +36,17 @@ pub struct BenchArgs {
     /// can still be given).
     #[arg(long)]
     quick: bool,
+    /// Distribution ray tracing instead: the paper's Table 2 (RCS, WRT and DRT), Table 3 (DRT at 4, 16 and 64 spp,
+    /// one pixel's samples per packet) and Figure 7 (tests per ray against aperture, light size and glossy
+    /// exponent), written as drt-report.md, drt-results.json and fig7_*.svg [scenes default: conference-drt, rtrt
+    /// and poolhall from scenes/; width 128, 64 spp, 3 repetitions; with --quick: rtrt and poolhall, 16 pixels
+    /// wide, 16 spp, one repetition].
+    #[arg(long)]
+    drt: bool,
 }
+
+/// The distribution scenes of `raystream bench --drt`, in the order of the paper's Table 2.
+const DRT_SCENES: [&str; 3] = ["conference-drt", "rtrt", "poolhall"];
 
 /// Runs `raystream bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
@@ -45,6 +55,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
 }
 
 fn run_inner(args: BenchArgs) -> Result<(), Error> {
+    if args.drt {
+        return run_drt(args);
+    }
     // The report folder first: a bad --out should not cost a sweep to discover.
     report::check_folder(&args.out, REPORT_FILES)?;
     let mut notes = Vec::new();
@@ -65,6 +78,45 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
     eprintln!("bench on {} ({} cores), commit {}", machine.cpu, machine.cores, machine.commit);
     let ms = bench::run(&scenes, &settings, &mut |line| eprintln!("{line}"))?;
     let files = report::bench::report(&machine, &settings, &notes, &ms);
+    for path in report::write_files(&args.out, &files)? {
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// `raystream bench --drt`.
+fn run_drt(args: BenchArgs) -> Result<(), Error> {
+    report::check_folder(&args.out, DRT_REPORT_FILES)?;
+    let mut notes = Vec::new();
+    let scenes = match &args.scenes {
+        Some(dir) => load_folder(dir, &mut notes)?,
+        None => {
+            let names: &[&str] = if args.quick { &DRT_SCENES[1..] } else { &DRT_SCENES };
+            let mut scenes = Vec::new();
+            for name in names {
+                let path = Path::new("scenes").join(format!("{name}.toml"));
+                match load_scene(&path) {
+                    Ok(scene) => scenes.push(BenchScene { name: name.to_string(), scene }),
+                    Err(e) => {
+                        eprintln!("skipping {name}: {e}");
+                        notes.push(format!("skipped {name}: {e}"));
+                    }
+                }
+            }
+            if scenes.is_empty() {
+                return Err(Error::invalid(Path::new("scenes"), "none of the distribution scenes loads"));
+            }
+            scenes
+        }
+    };
+    let mut settings = DrtSettings::new(args.quick);
+    settings.width = args.width.unwrap_or(settings.width);
+    settings.reps = args.reps.unwrap_or(settings.reps);
+    settings.threads = super::resolve_threads(args.threads);
+    let machine = Machine::detect();
+    eprintln!("bench --drt on {} ({} cores), commit {}", machine.cpu, machine.cores, machine.commit);
+    let results = bench::run_drt(&scenes, &settings, &mut |line| eprintln!("{line}"))?;
+    let files = report::bench::drt_report(&machine, &settings, &notes, &results);
     for path in report::write_files(&args.out, &files)? {
         println!("wrote {}", path.display());
     }

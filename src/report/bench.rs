@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use serde::Serialize;
 
-use raystream::bench::{BenchSettings, Measurement, Mode};
+use raystream::bench::{BenchSettings, DrtResults, DrtSettings, Knob, Measurement, Mode, SweepPoint};
 use raystream::stats::{median, BounceStats};
 use raystream::stream::RayType;
 
@@ -157,9 +157,8 @@ pub fn report(
     let _ = writeln!(md, "\n## Table 3: DRT (distribution ray tracing)\n");
     let _ = writeln!(
         md,
-        "Not available until distribution effects exist: raystream traces Whitted ray trees only (no area lights, \
-         glossy sampling or depth of field yet), so the paper's Table 3 (DRT at 4/16/64 spp with one pixel's samples \
-         per packet) cannot be measured.\n"
+        "Measured by `raystream bench --drt` (its own report, `drt-report.md`): the paper's Table 3 at 4, 16 and 64 \
+         spp with one pixel's samples per packet, the DRT column of Table 2 and Figure 7.\n"
     );
 
     // Work counters.
@@ -330,6 +329,361 @@ fn coherence(ms: &[Measurement], scene: &str, packet: &str) -> String {
         x_label: "bounce depth".into(),
         y_label: "mean active lanes per node visit".into(),
         x_axis: XAxis::Categories(xs),
+        series,
+        ring_legend: None,
+    }
+    .render()
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// The DRT report (`raystream bench --drt`).
+
+/// The files a DRT report consists of.
+pub const DRT_REPORT_FILES: [&str; 5] =
+    ["drt-report.md", "drt-results.json", "fig7_aperture.svg", "fig7_light_size.svg", "fig7_glossy_exponent.svg"];
+
+/// The paper's Table 2 (M rays/s, one 2.4 GHz Opteron core): RCS, WRT, DRT.
+const PAPER_TABLE2: [(&str, [f64; 3]); 3] =
+    [("conference", [3.25, 1.79, 0.88]), ("rtrt", [3.30, 2.00, 1.53]), ("poolhall", [2.83, 0.83, 1.23])];
+
+/// The paper's Table 3 (conference room, DRT, M rays/s): packet, single ray, ray type.
+const PAPER_TABLE3: [(&str, f64, f64); 3] = [("2x2", 0.42, 0.73), ("4x4", 0.44, 0.88), ("8x8", 0.29, 0.88)];
+
+fn find_drt<'a>(
+    ms: &'a [Measurement],
+    scene: &str,
+    mode: Mode,
+    variant: &str,
+    policy: &str,
+    layout: Option<&str>,
+) -> Option<&'a Measurement> {
+    ms.iter().find(|m| {
+        m.scene == scene
+            && m.mode == mode
+            && m.variant == variant
+            && m.policy == policy
+            && layout.is_none_or(|l| m.layout == l || m.packet == "1x1")
+    })
+}
+
+/// The DRT report's files, named as in [`DRT_REPORT_FILES`] and in that order.
+pub fn drt_report(
+    machine: &Machine,
+    settings: &DrtSettings,
+    notes: &[String],
+    r: &DrtResults,
+) -> Vec<(&'static str, Vec<u8>)> {
+    let ms = &r.measurements;
+    let mut scenes: Vec<&str> = Vec::new();
+    for m in ms.iter().filter(|m| m.variant.is_empty()) {
+        if !scenes.contains(&m.scene.as_str()) {
+            scenes.push(&m.scene);
+        }
+    }
+    let mut md = String::new();
+    let _ = writeln!(md, "# raystream bench --drt report\n");
+    if settings.quick {
+        let _ =
+            writeln!(md, "**Quick smoke run (`--quick`): tiny images, one repetition; the numbers mean little.**\n");
+    }
+    let _ = writeln!(md, "- machine: {} ({} logical cores available)", machine.cpu, machine.cores);
+    let _ = writeln!(md, "- commit: `{}`", machine.commit);
+    let _ = writeln!(
+        md,
+        "- build: {} profile; target features compiled in: {}; RUSTFLAGS at build: {}",
+        machine.profile,
+        machine.target_features.join(", "),
+        machine.rustflags.unwrap_or("(not visible to the crate)")
+    );
+    let _ = writeln!(
+        md,
+        "- settings: width {} (height keeps each scene's aspect), {} thread(s), {} timed repetition(s) per \
+         configuration (medians, interleaved; one counted render after each for the work counters); DRT at {} spp \
+         traced as packets of one pixel's samples; packet {}; Figure 7 at width {}, {} spp",
+        settings.width,
+        settings.threads,
+        settings.reps,
+        settings.spp,
+        settings.packet,
+        settings.sweep_width,
+        settings.sweep_spp
+    );
+    let _ = writeln!(
+        md,
+        "- RCS and WRT render the scene's Whitted version (`raystream::bench::whitted_version`: pinhole, 1 spp, each \
+         area light a point light, glossy as Phong with a mirror ray, rough glass smooth); DRT renders the scene \
+         itself. Mrays/s counts every ray traced (camera, shadow, reflection, refraction, glossy) over the render's \
+         wall-clock time."
+    );
+    for n in notes {
+        let _ = writeln!(md, "- note: {n}");
+    }
+    for (scene, plan) in &r.plans {
+        let _ = writeln!(md, "- plan of {scene}: {}", plan.trim());
+    }
+
+    let _ = writeln!(md, "\n## Table 2: RCS, WRT and DRT, Mrays/s per scene\n");
+    let _ = writeln!(
+        md,
+        "Ray-type policy ({} packets; DRT: one pixel's {} samples per packet), single rays in brackets; the paper's \
+         figures (one 2.4 GHz Opteron 880 core, 2007) on the right.\n",
+        settings.packet, settings.spp
+    );
+    let _ = writeln!(
+        md,
+        "| scene | RCS | WRT | DRT | DRT / WRT | rays per frame (RCS / WRT / DRT) | paper RCS | paper WRT | paper DRT | paper DRT / WRT |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
+    for scene in &scenes {
+        let get = |mode, policy| {
+            find_drt(ms, scene, mode, "", policy, Some(if mode == Mode::Drt { "samples" } else { "pixels" }))
+        };
+        let cell = |mode| {
+            let rt = get(mode, "ray-type").map(|m| m.mrays_per_s);
+            let s = get(mode, "single").map(|m| m.mrays_per_s);
+            format!("{} ({})", fmt_opt(rt, 3), fmt_opt(s, 3))
+        };
+        let ratio =
+            get(Mode::Drt, "ray-type").zip(get(Mode::Wrt, "ray-type")).map(|(d, w)| d.mrays_per_s / w.mrays_per_s);
+        let rays: Vec<String> = [Mode::Rcs, Mode::Wrt, Mode::Drt]
+            .iter()
+            .map(|&m| get(m, "single").map_or("–".into(), |m| m.rays.to_string()))
+            .collect();
+        let paper = PAPER_TABLE2.iter().find(|(n, _)| scene.starts_with(n)).map(|(_, v)| *v);
+        let p = |i: usize| paper.map_or("–".into(), |v| format!("{:.2}", v[i]));
+        let _ = writeln!(
+            md,
+            "| {scene} | {} | {} | {} | {}x | {} | {} | {} | {} | {} |",
+            cell(Mode::Rcs),
+            cell(Mode::Wrt),
+            cell(Mode::Drt),
+            fmt_opt(ratio, 2),
+            rays.join(" / "),
+            p(0),
+            p(1),
+            p(2),
+            paper.map_or("–".into(), |v| format!("{:.2}x", v[2] / v[1]))
+        );
+    }
+
+    let paper_rows: Vec<&Measurement> = ms.iter().filter(|m| m.variant == "paper").collect();
+    if !paper_rows.is_empty() {
+        let _ = writeln!(md, "\n## The conference room at the paper's settings (depth 5, no ray-tree attenuation)\n");
+        let _ = writeln!(md, "| mode | policy | packet | layout | spp | rays | Mrays/s | box/ray | prim/ray |");
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+        for m in paper_rows {
+            let t = m.stats.total();
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} | {:.3} | {:.1} | {:.1} |",
+                m.mode.name(),
+                m.policy,
+                m.packet,
+                m.layout,
+                m.spp,
+                m.rays,
+                m.mrays_per_s,
+                t.box_tests_per_ray(),
+                t.prim_tests_per_ray()
+            );
+        }
+    }
+
+    let _ = writeln!(md, "\n## Packets under distribution: one pixel's samples against a block of pixels\n");
+    let _ = writeln!(
+        md,
+        "DRT, ray type, {} packets: *samples* = the {} samples of one pixel per camera packet; *pixels* = a block of \
+         pixels at one sample each, one pass per sample index.\n",
+        settings.packet, settings.spp
+    );
+    let _ = writeln!(md, "| scene | layout | Mrays/s | box/ray | prim/ray | lanes per node visit |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    for scene in &scenes {
+        for layout in ["samples", "pixels"] {
+            if let Some(m) = ms.iter().find(|m| {
+                m.scene == *scene
+                    && m.mode == Mode::Drt
+                    && m.variant.is_empty()
+                    && m.policy == "ray-type"
+                    && m.layout == layout
+            }) {
+                let t = m.stats.total();
+                let _ = writeln!(
+                    md,
+                    "| {scene} | {layout} | {:.3} | {:.1} | {:.1} | {:.2} |",
+                    m.mrays_per_s,
+                    t.box_tests_per_ray(),
+                    t.prim_tests_per_ray(),
+                    t.mean_active_lanes()
+                );
+            }
+        }
+    }
+
+    let t3: Vec<&Measurement> = ms.iter().filter(|m| m.variant == "table3").collect();
+    if let Some(first) = t3.first() {
+        let _ = writeln!(md, "\n## Table 3: DRT on {}, one pixel per packet, Mrays/s\n", first.scene);
+        let _ = writeln!(
+            md,
+            "| packet | spp | single rays | runs | ray type | ray type / single | paper single | paper ray type | paper speedup |"
+        );
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+        let mut spps: Vec<u32> = t3.iter().map(|m| m.spp).collect();
+        spps.dedup();
+        for spp in spps {
+            let get = |policy: &str| t3.iter().find(|m| m.spp == spp && m.policy == policy).map(|m| m.mrays_per_s);
+            let packet =
+                t3.iter().find(|m| m.spp == spp && m.policy == "ray-type").map_or("–".into(), |m| m.packet.clone());
+            let (s, ru, rt) = (get("single"), get("runs"), get("ray-type"));
+            let paper = PAPER_TABLE3.iter().find(|(p, _, _)| *p == packet);
+            let _ = writeln!(
+                md,
+                "| {packet} | {spp} | {} | {} | {} | {}x | {} | {} | {} |",
+                fmt_opt(s, 3),
+                fmt_opt(ru, 3),
+                fmt_opt(rt, 3),
+                fmt_opt(rt.zip(s).map(|(a, b)| a / b), 2),
+                paper.map_or("–".into(), |p| format!("{:.2}", p.1)),
+                paper.map_or("–".into(), |p| format!("{:.2}", p.2)),
+                paper.map_or("–".into(), |p| format!("{:.2}x", p.2 / p.1))
+            );
+        }
+    }
+
+    let _ = writeln!(md, "\n## Work per ray type, DRT (ray type, one pixel's samples per packet)\n");
+    let _ = writeln!(md, "| scene | ray type | rays | box/ray | prim/ray | rays/packet | lanes | occupancy |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+    for scene in &scenes {
+        let Some(m) = find_drt(ms, scene, Mode::Drt, "", "ray-type", Some("samples")) else { continue };
+        let by = m.stats.by_type();
+        for kind in RayType::ALL {
+            let b = by[kind.index()];
+            if b.rays == 0 {
+                continue;
+            }
+            let _ = writeln!(
+                md,
+                "| {scene} | {} | {} | {:.1} | {:.1} | {:.1} | {:.2} | {:.3} |",
+                kind.name(),
+                b.rays,
+                b.box_tests_per_ray(),
+                b.prim_tests_per_ray(),
+                b.rays_per_packet(),
+                b.mean_active_lanes(),
+                b.occupancy()
+            );
+        }
+    }
+
+    let _ = writeln!(md, "\n## Every configuration\n");
+    let _ = writeln!(
+        md,
+        "| scene | mode | variant | spp | policy | packet | layout | rays | Mrays/s | spread | box/ray | prim/ray |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for m in ms {
+        let t = m.stats.total();
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.2} | {:.1} | {:.1} |",
+            m.scene,
+            m.mode.name(),
+            if m.variant.is_empty() { "–" } else { &m.variant },
+            m.spp,
+            m.policy,
+            m.packet,
+            m.layout,
+            m.rays,
+            m.mrays_per_s,
+            spread(&m.seconds),
+            t.box_tests_per_ray(),
+            t.prim_tests_per_ray()
+        );
+    }
+
+    let _ = writeln!(md, "\n## Figure 7: tests per ray against the blur\n");
+    let _ = writeln!(md, "| knob | value | policy | box/ray | prim/ray | rays |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    for p in &r.sweeps {
+        let t = p.stats.total();
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {:.2} | {:.2} | {} |",
+            p.knob.name(),
+            p.value,
+            p.policy,
+            t.box_tests_per_ray(),
+            t.prim_tests_per_ray(),
+            t.rays
+        );
+    }
+    let _ = writeln!(md, "\n![aperture](fig7_aperture.svg)\n\n![light size](fig7_light_size.svg)\n");
+    let _ = writeln!(md, "![glossy exponent](fig7_glossy_exponent.svg)\n");
+
+    #[derive(Serialize)]
+    struct Json<'a> {
+        machine: &'a Machine,
+        settings: &'a DrtSettings,
+        notes: &'a [String],
+        results: &'a DrtResults,
+    }
+    // Plain data (strings, numbers, vectors): serialising it cannot fail.
+    let json =
+        serde_json::to_string_pretty(&Json { machine, settings, notes, results: r }).expect("the report serialises");
+    let fig = |knob| fig7(&r.sweeps, knob).into_bytes();
+    vec![
+        ("drt-report.md", md.into_bytes()),
+        ("drt-results.json", json.into_bytes()),
+        ("fig7_aperture.svg", fig(Knob::Aperture)),
+        ("fig7_light_size.svg", fig(Knob::LightSize)),
+        ("fig7_glossy_exponent.svg", fig(Knob::GlossyExponent)),
+    ]
+}
+
+/// Figure 7: box and primitive tests per ray (all rays) against one knob, ray type against runs.
+fn fig7(sweeps: &[SweepPoint], knob: Knob) -> String {
+    let points: Vec<&SweepPoint> = sweeps.iter().filter(|p| p.knob == knob).collect();
+    let mut values: Vec<f32> = Vec::new();
+    for p in &points {
+        if !values.contains(&p.value) {
+            values.push(p.value);
+        }
+    }
+    let label = |v: f32| match knob {
+        Knob::GlossyExponent => format!("{v}"),
+        _ => format!("{v}x"),
+    };
+    let mut series = Vec::new();
+    for (k, policy) in ["ray-type", "runs"].into_iter().enumerate() {
+        let get = |f: fn(&BounceStats) -> f64| -> Vec<Option<f64>> {
+            values
+                .iter()
+                .map(|v| points.iter().find(|p| p.value == *v && p.policy == policy).map(|p| f(&p.stats.total())))
+                .collect()
+        };
+        series.push(Series::categorical(
+            format!("{policy} box"),
+            &get(BounceStats::box_tests_per_ray),
+            PALETTE[k],
+            false,
+        ));
+        series.push(Series::categorical(
+            format!("{policy} prim"),
+            &get(BounceStats::prim_tests_per_ray),
+            PALETTE[k],
+            true,
+        ));
+    }
+    let scene = points.first().map_or("", |p| p.scene.as_str());
+    Chart {
+        title: format!("Fig. 7: tests per ray vs {} ({scene}, DRT)", knob.name()),
+        x_label: match knob {
+            Knob::Aperture => "aperture (multiple of the scene's)".into(),
+            Knob::LightSize => "area light size (multiple of the scene's)".into(),
+            Knob::GlossyExponent => "Phong exponent of every glossy material".into(),
+        },
+        y_label: "tests per ray (solid: box, dashed: primitive)".into(),
+        x_axis: XAxis::Categories(values.iter().map(|&v| label(v)).collect()),
         series,
         ring_legend: None,
     }
