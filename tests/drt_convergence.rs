@@ -50,10 +50,13 @@ fn mean_and_error(pixels: &[[f64; 3]], channel: usize) -> (f64, f64) {
 
 /// Asserts that the pixels (all seeing one point) average to `want` within `Z_CRIT` standard errors, and that the
 /// standard error is below `max_rel` of `want` (so the test has the power to see a bias of a few `max_rel`).
-fn assert_mean(pixels: &[[f64; 3]], want: f64, max_rel: f64, what: &str) {
+/// `known_bias` is a deterministic error the estimator is allowed (ray-tree attenuation's cut paths), added to the
+/// tolerance before dividing by the standard error.
+fn assert_mean(pixels: &[[f64; 3]], want: f64, known_bias: f64, max_rel: f64, what: &str) {
     for c in 0..3 {
         let (mean, se) = mean_and_error(pixels, c);
-        let z = (mean - want) / se.max(1e-12);
+        let off = mean - want;
+        let z = off.signum() * (off.abs() - known_bias).max(0.0) / se.max(1e-12);
         assert!(
             z.abs() < Z_CRIT,
             "{what}, channel {c}: mean {mean:.6} against {want:.6} is {z:.2} standard errors ({se:.2e}) off"
@@ -190,7 +193,7 @@ fn area_light_irradiance_converges_to_the_form_factor() {
         }
         // E = pi L F, and a diffuse surface of albedo KD reflects KD E / pi = KD L F.
         let pixels = render(&irradiance_scene(&toml, samples));
-        assert_mean(&pixels, KD * radiance * f, 4e-3, name);
+        assert_mean(&pixels, KD * radiance * f, 0.0, 4e-3, name);
     }
 }
 
@@ -225,7 +228,7 @@ fn sphere_light_irradiance_matches_its_facets() {
         (0.5 / c.length()).powi(2) * (c.y / c.length())
     };
     assert!(f < exact_sphere && f > 0.97 * exact_sphere, "facets {f} against the sphere {exact_sphere}");
-    assert_mean(&render(&s), KD * 3.0 * f, 6e-3, "sphere light");
+    assert_mean(&render(&s), KD * 3.0 * f, 0.0, 6e-3, "sphere light");
 }
 
 // ---------------------------------------------------------------------------------------------------------------
@@ -288,6 +291,17 @@ fn moments(pixels: &[[f64; 3]]) -> (f64, [f64; 2], f64) {
     (total, c, m2)
 }
 
+/// The second central moment, in pixels^2, of the pixel coverage of the interval `[edge, edge + side]` (pixel
+/// `i` covering `[i, i + 1]`, its value at its centre `i + 0.5`).
+fn coverage_moment(edge: f64, side: f64) -> f64 {
+    let cover: Vec<(f64, f64)> = (0..RES)
+        .map(|i| (f64::from(i) + 0.5, ((f64::from(i) + 1.0).min(edge + side) - f64::from(i).max(edge)).max(0.0)))
+        .collect();
+    let total: f64 = cover.iter().map(|c| c.1).sum();
+    let mean = cover.iter().map(|c| c.0 * c.1).sum::<f64>() / total;
+    cover.iter().map(|c| c.1 * (c.0 - mean).powi(2)).sum::<f64>() / total
+}
+
 #[test]
 fn thin_lens_blurs_into_the_circle_of_confusion() {
     // A square 3 pixels wide (in its pinhole image) at depth 10, the lens focused at 5: the circle of confusion on
@@ -298,8 +312,15 @@ fn thin_lens_blurs_into_the_circle_of_confusion() {
     let side_px = 3.0;
     let side = side_px * px * depth / FOCUS;
     let pinhole = moments(&render(&lens_scene(0.0, depth, side, 64)));
+    // The pinhole image is the square's pixel coverage; its second moment depends on where the edges fall in the
+    // pixels (from 4/3 to 11/6 for a 3-pixel square), so it is checked against the coverage itself. The square's
+    // left edge is at 40 - 1.5 + 0.039 pixels (the 1.3% offset of `lens_scene`), and the vertical moment equals
+    // the horizontal one by symmetry.
+    let coverage_m2 = 2.0 * coverage_moment(f64::from(RES) / 2.0 - side_px / 2.0 + 0.013 * side_px, side_px);
+    assert!((pinhole.2 - coverage_m2).abs() < 0.01 * coverage_m2, "pinhole m2 {} vs {coverage_m2}", pinhole.2);
+    // Blurred, the image is smooth at the pixel scale and its pixels' moment is the continuous one's plus the
+    // pixel box's 1/12 per axis.
     let want_pinhole = side_px * side_px / 6.0 + 1.0 / 6.0;
-    assert!((pinhole.2 - want_pinhole).abs() < 0.05 * want_pinhole, "pinhole m2 {} vs {want_pinhole}", pinhole.2);
     for aperture in [0.25, 0.5] {
         let r_px = aperture / 2.0 * (depth - FOCUS) / depth / px;
         let lens = moments(&render(&lens_scene(aperture, depth, side, 256)));
@@ -343,6 +364,11 @@ fn thin_lens_keeps_the_plane_of_focus_sharp() {
 /// normal: the lobe's integral of cos(theta_o) over the upper hemisphere (the part below is lost), by quadrature
 /// in the lobe's frame around the mirror direction.
 fn phong_albedo(n: f64, theta: f64) -> f64 {
+    phong_albedo_within(n, theta, |_| true)
+}
+
+/// The part of [`phong_albedo`] that leaves in the directions `inside` accepts.
+fn phong_albedo_within(n: f64, theta: f64, inside: impl Fn(DVec3) -> bool) -> f64 {
     let r = DVec3::new(theta.sin(), theta.cos(), 0.0); // the mirror direction, the normal being +y
     let (t, b) = (DVec3::new(theta.cos(), -theta.sin(), 0.0), DVec3::Z);
     let (na, np) = (4000, 400);
@@ -356,7 +382,9 @@ fn phong_albedo(n: f64, theta: f64) -> f64 {
         for j in 0..np {
             let phi = 2.0 * PI * (j as f64 + 0.5) / np as f64;
             let w = c * r + s * (phi.cos() * t + phi.sin() * b);
-            sum += w.y.max(0.0);
+            if inside(w) {
+                sum += w.y.max(0.0);
+            }
         }
     }
     // The lobe's density in u is (n + 2) / (n + 1) per unit u and 2 pi.
@@ -365,7 +393,8 @@ fn phong_albedo(n: f64, theta: f64) -> f64 {
 
 #[test]
 fn glossy_lobe_reflects_its_albedo() {
-    assert!((phong_albedo(10.0, 0.0) - 1.0).abs() < 1e-6, "{}", phong_albedo(10.0, 0.0));
+    // The quadrature's own error is a few 1e-6, three orders below the render's standard error.
+    assert!((phong_albedo(10.0, 0.0) - 1.0).abs() < 1e-5, "{}", phong_albedo(10.0, 0.0));
     let ks = 0.8;
     for (n, theta_deg) in [(1.0, 0.0), (10.0, 0.0), (256.0, 0.0), (10.0, 60.0), (256.0, 75.0), (1.0, 45.0)] {
         let theta = f64::to_radians(theta_deg);
@@ -378,6 +407,7 @@ fn glossy_lobe_reflects_its_albedo() {
             [camera]
             eye = [{}, {}, {}]
             look_at = [0, 0, 0]
+            up = [0, 0, 1]
             fov_y = 0.01
             [image]
             width = 48
@@ -398,9 +428,9 @@ fn glossy_lobe_reflects_its_albedo() {
         ));
         let want = ks * phong_albedo(n, theta);
         if theta_deg == 0.0 {
-            assert!((want - ks).abs() < 1e-6, "normal incidence albedo {want}");
+            assert!((want - ks).abs() < 1e-5, "normal incidence albedo {want}");
         }
-        assert_mean(&render(&s), want, 3e-3, &format!("glossy n = {n} at {theta_deg} degrees"));
+        assert_mean(&render(&s), want, 0.0, 3e-3, &format!("glossy n = {n} at {theta_deg} degrees"));
     }
 }
 
@@ -472,6 +502,57 @@ fn nearly_smooth_rough_glass_matches_fresnel() {
         let (smooth, _) = mean_and_error(&render(&glass_scene(0.0, 0.0, light)), 0);
         // Ray-tree attenuation drops the paths below 1e-3, here (1 - R)^2 R^3 = 6e-5 and less.
         assert!((smooth - want).abs() < 1e-4, "smooth {what}: {smooth}, exact {want}");
-        assert_mean(&render(&glass_scene(0.01, 0.0, light)), want, 3e-3, &format!("roughness 0.01, {what}"));
+        // The same cut paths, 1e-4 at most, are its known bias; a wrong Fresnel weight is off by percents.
+        let rough = render(&glass_scene(0.01, 0.0, light));
+        assert_mean(&rough, want, 1e-4, 3e-3, &format!("roughness 0.01, {what}"));
+    }
+}
+
+#[test]
+fn glossy_lobe_points_along_the_mirror_direction() {
+    // The same floor under an emitter of radiance 1 covering the quarter-space x > 0, y > 0 (a huge quad at y = 1
+    // from x = 0), black elsewhere: the pixel is ks times the lobe's albedo over x > 0. A lobe around the mirror
+    // direction at 60 degrees puts most of its mass there, one around the normal exactly half, one around the
+    // wrong mirror direction little; at normal incidence it is half whatever the exponent.
+    let ks = 0.8;
+    for (n, theta_deg) in [(10.0, 0.0), (10.0, 30.0), (256.0, 3.0), (64.0, 60.0)] {
+        let theta = f64::to_radians(theta_deg);
+        // Below the emitter, on the side it does not cover.
+        let eye = DVec3::new(-theta.sin(), theta.cos(), 0.0) * 0.3;
+        let s = scene(&format!(
+            r#"
+            [camera]
+            eye = [{}, {}, {}]
+            look_at = [0, 0, 0]
+            up = [0, 0, 1]
+            fov_y = 0.01
+            [image]
+            width = 48
+            height = 48
+            spp = 16
+            [materials.gloss]
+            type = "glossy"
+            kd = 0
+            ks = {ks}
+            ns = {n}
+            [[quad]]
+            origin = [-50, 0, -50]
+            u = [0, 0, 100]
+            v = [100, 0, 0]
+            material = "gloss"
+            [[light]]
+            type = "quad"
+            origin = [0, 1, -1000]
+            u = [1000, 0, 0]
+            v = [0, 0, 2000]
+            radiance = 1
+            "#,
+            eye.x, eye.y, eye.z
+        ));
+        let want = ks * phong_albedo_within(n, theta, |w| w.x > 0.0);
+        if theta_deg == 0.0 {
+            assert!((want - ks / 2.0).abs() < 1e-5, "normal incidence half albedo {want}");
+        }
+        assert_mean(&render(&s), want, 0.0, 3e-3, &format!("glossy n = {n} at {theta_deg} degrees, x > 0"));
     }
 }
