@@ -466,6 +466,41 @@ pub fn drt_report(
         );
     }
 
+    let _ = writeln!(md, "\n## How much coherence blur costs\n");
+    let _ = writeln!(
+        md,
+        "The paper's question: does distribution ray tracing destroy the coherence packets need? Per scene, the \
+         speed-up of ray-type packets over single rays in WRT and in DRT (same machine, same run), and the lanes a \
+         packet carries into each node it visits (of {} for WRT pixel packets and DRT sample packets alike).\n",
+        settings.packet.rays()
+    );
+    let _ = writeln!(
+        md,
+        "| scene | WRT speed-up | DRT speed-up | DRT / WRT speed-up | WRT lanes per visit | DRT lanes per visit | \
+         WRT box/ray | DRT box/ray |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+    for scene in &scenes {
+        let get = |mode, policy| {
+            find_drt(ms, scene, mode, "", policy, Some(if mode == Mode::Drt { "samples" } else { "pixels" }))
+        };
+        let speedup = |mode| get(mode, "ray-type").zip(get(mode, "single")).map(|(r, s)| r.mrays_per_s / s.mrays_per_s);
+        let (w, d) = (speedup(Mode::Wrt), speedup(Mode::Drt));
+        let total = |mode| get(mode, "ray-type").map(|m| m.stats.total());
+        let (tw, td) = (total(Mode::Wrt), total(Mode::Drt));
+        let _ = writeln!(
+            md,
+            "| {scene} | {}x | {}x | {} | {} | {} | {} | {} |",
+            fmt_opt(w, 2),
+            fmt_opt(d, 2),
+            fmt_opt(d.zip(w).map(|(d, w)| d / w), 2),
+            fmt_opt(tw.map(|t| t.mean_active_lanes()), 2),
+            fmt_opt(td.map(|t| t.mean_active_lanes()), 2),
+            fmt_opt(tw.map(|t| t.box_tests_per_ray()), 1),
+            fmt_opt(td.map(|t| t.box_tests_per_ray()), 1)
+        );
+    }
+
     let paper_rows: Vec<&Measurement> = ms.iter().filter(|m| m.variant == "paper").collect();
     if !paper_rows.is_empty() {
         let _ = writeln!(md, "\n## The conference room at the paper's settings (depth 5, no ray-tree attenuation)\n");
