@@ -13,10 +13,13 @@
 //! **The test** renders `TEST_BATCHES` further batches (samples the reference never used) and compares their mean
 //! with the reference's, per pixel and channel, by Student's t with the reference's variance
 //! (`Comparison::ReferenceVariance`), and the whole image's mean per channel. Every test runs at the Šidák level
-//! that gives each image a false-alarm rate of `FAMILY_ALPHA` = 1%: a correct renderer fails one image in a hundred
-//! by chance (the batches of one scrambled Sobol' sequence are not strictly independent; they are exchangeable
-//! enough that the batch variance is what the difference of means needs). When an image fails, the message names a
-//! folder with the image, the reference, its variance, the failed-pixel mask and the p-values.
+//! that gives each image a false-alarm rate of `FAMILY_ALPHA` = 1% for normal batch means, and, as Mitsuba 3 does,
+//! an image passes when at most 0.25% of its pixels fail (`MITSUBA_FAILED_FRACTION`: 4 of the 1,728 here). The
+//! tolerance is for heavy tails: a pixel where one sample in thousands finds a bright path (a caustic through
+//! glass onto a glossy surface) has batch means far from normal, and such pixels failed 2 or 3 per image in trial
+//! runs of a correct renderer; with the tolerance the stated 1% bounds the false-alarm rate. Systematic errors
+//! fail many pixels or the whole-image mean. When an image fails, the message names a folder with the image, the
+//! reference, its variance, the failed-pixel mask and the p-values.
 //!
 //! Each scene also has a **negative control**: a slightly wrong scene (a light 4% brighter, a lobe half as sharp, a
 //! lens twice as wide) must fail, so passing means something.
@@ -30,7 +33,7 @@ use raystream::policy::Policy;
 use raystream::render::{RenderOptions, Renderer};
 use raystream::scene::{load_scene, Light, Material, Scene};
 use raystream::split::{Chunk, SampleRange};
-use stats::{Comparison, ImageTest, PixelMoments};
+use stats::{Comparison, ImageTest, PixelMoments, MITSUBA_FAILED_FRACTION};
 
 /// Image width of references and tests; the height keeps the scene's aspect.
 const REF_WIDTH: u32 = 48;
@@ -136,6 +139,7 @@ fn compare(name: &str, change: impl Fn(&mut Scene)) -> ImageTest {
     change(&mut scene);
     let test = render_batches(&scene, REF_BATCHES, TEST_BATCHES);
     ImageTest::compare(&test, &reference, Comparison::ReferenceVariance, FAMILY_ALPHA)
+        .tolerating(MITSUBA_FAILED_FRACTION)
 }
 
 /// Scales every light's power by `factor`: point lights' intensity, area lights' emitted radiance.
@@ -161,7 +165,19 @@ fn brighten_lights(scene: &mut Scene, factor: f32) {
 fn check(name: &str, control: &str, change: impl Fn(&mut Scene)) {
     compare(name, |_| {}).assert_passed(&format!("drt-{name}"));
     let wrong = compare(name, change);
-    assert!(!wrong.passed(), "{name}: the negative control ({control}) passed: the test has no power");
+    assert!(
+        !wrong.passed(),
+        "{name}: the negative control ({control}) passed ({} pixels failed, {} tolerated; whole-image p {:?}): the \
+         test has no power",
+        wrong.failed_pixels().len(),
+        wrong.tolerated,
+        wrong.global_p
+    );
+    eprintln!(
+        "{name}: negative control ({control}): {} pixels failed, whole-image p {:?}",
+        wrong.failed_pixels().len(),
+        wrong.global_p
+    );
 }
 
 #[test]

@@ -419,7 +419,9 @@ pub fn drt_report(
         let _ = writeln!(md, "- note: {n}");
     }
     for (scene, plan) in &r.plans {
-        let _ = writeln!(md, "- plan of {scene}: {}", plan.trim());
+        // The plan prints as lines; one list item holds them joined.
+        let plan: Vec<&str> = plan.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+        let _ = writeln!(md, "- plan of {scene}: {}", plan.join("; "));
     }
 
     let _ = writeln!(md, "\n## Table 2: RCS, WRT and DRT, Mrays/s per scene\n");

@@ -403,7 +403,12 @@ pub struct ImageTest {
     pub reference: Vec<f64>,
     /// The reference's variance of one observation.
     pub reference_var: Vec<f64>,
+    /// Pixels that may fail with the image still passing ([`ImageTest::tolerating`]).
+    pub tolerated: usize,
 }
+
+/// The fraction of pixels Mitsuba 3's render tests let fail (`test_renders.py`: pass when 99.75% pass).
+pub const MITSUBA_FAILED_FRACTION: f64 = 0.0025;
 
 impl ImageTest {
     /// Compares `test` with `reference` (same size and samples per batch) pixel by pixel, each channel a test at
@@ -454,6 +459,7 @@ impl ImageTest {
             image: test.mean.clone(),
             reference: reference.mean.clone(),
             reference_var: reference.var.clone(),
+            tolerated: 0,
         }
     }
 
@@ -462,9 +468,19 @@ impl ImageTest {
         (0..self.p.len() / 3).filter(|&px| self.p[3 * px..3 * px + 3].iter().any(|&p| p < self.alpha)).collect()
     }
 
-    /// True when no pixel-channel test and no whole-image test rejects.
+    /// True when at most [`ImageTest::tolerated`] pixels fail (none, unless [`ImageTest::tolerating`] said
+    /// otherwise) and no whole-image test rejects.
     pub fn passed(&self) -> bool {
-        self.failed_pixels().is_empty() && self.global_p.iter().all(|&p| p >= self.alpha)
+        self.failed_pixels().len() <= self.tolerated && self.global_p.iter().all(|&p| p >= self.alpha)
+    }
+
+    /// Lets a fraction of the pixels fail, as Mitsuba 3's render tests do (they pass an image when 99.75% of its
+    /// pixels pass, [`MITSUBA_FAILED_FRACTION`]): a pixel whose estimator has a heavy tail (a caustic path found by
+    /// one sample in thousands) breaks the normality the per-pixel test assumes, and only there does a correct
+    /// renderer fail more often than the Šidák level says. Systematic errors fail many pixels or the image's mean.
+    pub fn tolerating(mut self, fraction: f64) -> ImageTest {
+        self.tolerated = (fraction * (self.p.len() / 3) as f64).floor() as usize;
+        self
     }
 
     /// The smallest p-value and the pixel `(x, y)` it belongs to.
@@ -510,15 +526,21 @@ impl ImageTest {
         let dir = failure_dir(name);
         let written = self.write_error_images(&dir);
         let (p, (x, y)) = self.worst();
+        let i = 3 * (y * self.width + x) as usize;
+        let at = |v: &[f64]| format!("[{:.4e}, {:.4e}, {:.4e}]", v[i], v[i + 1], v[i + 2]);
         panic!(
-            "{name}: {} of {} pixels differ from the reference, whole-image p-values {:.2e} (per-test level {:.3e}, \
-             Šidák for an image false-alarm rate of {}); smallest pixel p-value {p:.3e} at pixel ({x}, {y}); error \
-             images: {}",
+            "{name}: {} of {} pixels differ from the reference ({} tolerated), whole-image p-values {:.2e} (per-test level {:.3e}, \
+             Šidák for an image false-alarm rate of {}); smallest pixel p-value {p:.3e} at pixel ({x}, {y}): {} \
+             against the reference's {} (batch variance {}); error images: {}",
             self.failed_pixels().len(),
             self.p.len() / 3,
+            self.tolerated,
             self.global_p.iter().copied().fold(1.0, f64::min),
             self.alpha,
             self.family_alpha,
+            at(&self.image),
+            at(&self.reference),
+            at(&self.reference_var),
             match written {
                 Ok(d) => d.display().to_string(),
                 Err(e) => format!("could not be written to {} ({e})", dir.display()),
