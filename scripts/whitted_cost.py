@@ -12,7 +12,7 @@ distribution effects were not yet there) and with this tree's, and writes a Mark
 Both binaries are built in release mode with the default build (no RUSTFLAGS): the old one from `git archive OLD`
 into target/whitted-cost/ (kept, so reruns are quick), the new one as target/release/raystream.
 
-    python3 scripts/whitted_cost.py --old 021bdad --out docs/bench-drt/whitted-cost.md
+    python3 scripts/whitted_cost.py --old main --out docs/bench-drt/whitted-cost.md
 """
 
 import argparse
@@ -90,7 +90,7 @@ def loadavg():
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--old", default="021bdad", help="the revision to compare with (default: main before issue 9)")
+    ap.add_argument("--old", default="main", help="the revision to compare with (default: main)")
     ap.add_argument("--reps", type=int, default=7, help="timed pairs per scene (default 7)")
     ap.add_argument("--width", type=int, default=320, help="timed image width (height keeps 4:3)")
     ap.add_argument("--cg-width", type=int, default=96, help="callgrind image width (height keeps 4:3)")
