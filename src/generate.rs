@@ -343,7 +343,123 @@ pub fn camera_rays(
 
 #[cfg(test)]
 mod tests {
-    use super::PacketShape;
+    use super::*;
+    use bumpalo::Bump;
+
+    fn camera(aperture: f32, focus_distance: f32) -> Camera {
+        Camera {
+            eye: Vec3::new(0.5, 1.0, 3.0),
+            look_at: Vec3::new(0.0, 0.8, -1.0),
+            up: Vec3::Y,
+            fov_y: 40.0,
+            aperture,
+            focus_distance,
+        }
+    }
+
+    /// Every thin-lens ray passes through the point where its pinhole ray meets the plane of focus, starts inside
+    /// the lens disc, and at depth `z` lies within the blur radius `r |1 - z / z_f|` of the pinhole ray, reaching it:
+    /// the circle of confusion `r |z - z_f| / z` seen on the plane of focus.
+    #[test]
+    fn thin_lens_rays_meet_at_the_plane_of_focus_and_spread_by_the_circle_of_confusion() {
+        let (aperture, z_f) = (0.2f32, 4.0f32);
+        let frame = CameraFrame::new(&camera(aperture, z_f), 64, 48);
+        assert!(frame.has_lens() && !CameraFrame::new(&camera(0.0, z_f), 64, 48).has_lens());
+        let r = aperture / 2.0;
+        for (x, y) in [(32.0, 24.0), (3.5, 40.25), (60.0, 2.0)] {
+            let d = frame.direction(x, y);
+            let focus = frame.eye + d * (z_f / d.dot(frame.forward));
+            let mut widest = [0.0f32; 2];
+            for i in 0..1024 {
+                let (u, v) = sample_2d(7, i, PathKey::ROOT, Dimension::Lens);
+                let (o, dir) = frame.thin_lens(d, u, v);
+                assert!((dir.length() - 1.0).abs() < 1e-5);
+                let offset = o - frame.eye;
+                assert!(offset.dot(frame.forward).abs() < 1e-6 && offset.length() <= r * (1.0 + 1e-5), "{offset}");
+                // Through the focus point: the distance from it to the ray's line.
+                let to_focus = focus - o;
+                let miss = (to_focus - dir * to_focus.dot(dir)).length();
+                assert!(miss < 2e-5 * to_focus.length(), "pixel ({x}, {y}): misses the focus point by {miss}");
+                for (k, z) in [1.0f32, 10.0].into_iter().enumerate() {
+                    let at = o + dir * ((z - offset.dot(frame.forward)) / dir.dot(frame.forward));
+                    let pinhole = frame.eye + d * (z / d.dot(frame.forward));
+                    // Measured in the plane perpendicular to the view axis.
+                    let spread = (at - pinhole).length();
+                    widest[k] = widest[k].max(spread);
+                    assert!(spread <= r * (1.0 - z / z_f).abs() * 1.001 + 1e-5, "z {z}: {spread}");
+                }
+            }
+            for (k, z) in [1.0f32, 10.0].into_iter().enumerate() {
+                let blur = r * (1.0 - z / z_f).abs();
+                assert!(widest[k] > 0.97 * blur, "z {z}: the widest ray spreads {} of {blur}", widest[k]);
+            }
+        }
+    }
+
+    #[test]
+    fn the_concentric_map_is_uniform_over_the_disc() {
+        let n = 1 << 14;
+        // Rings of equal area hold equal numbers of points; so do the four quadrants.
+        let (mut rings, mut quadrants) = ([0u32; 4], [0u32; 4]);
+        for i in 0..n {
+            let (u, v) = sample_2d(1, i, PathKey::ROOT, Dimension::Lens);
+            let [x, y] = concentric_disk(u, v);
+            let r2 = x * x + y * y;
+            assert!(r2 <= 1.0 + 1e-6);
+            rings[((r2 * 4.0) as usize).min(3)] += 1;
+            quadrants[usize::from(x < 0.0) * 2 + usize::from(y < 0.0)] += 1;
+        }
+        for c in rings.iter().chain(&quadrants) {
+            assert!((f64::from(*c) - f64::from(n) / 4.0).abs() < 0.01 * f64::from(n) / 4.0, "{rings:?} {quadrants:?}");
+        }
+        assert_eq!(concentric_disk(0.5, 0.5), [0.0, 0.0]);
+    }
+
+    fn all_rays(layout: PacketLayout, samples: std::ops::Range<u32>, batch: usize, aperture: f32) -> Vec<RayRecord> {
+        let arena = Bump::new();
+        let frame = CameraFrame::new(&camera(aperture, 3.0), 20, 12);
+        let tile = Tile { x0: 4, y0: 2, width: 13, height: 7 };
+        let shape = PacketShape::new(4, 2).unwrap();
+        let mut batches = CameraBatches::new(tile, samples.clone(), 16, layout, shape, batch);
+        let (mut rays, mut packets) = (RayStream::with_capacity_in(batch, &arena), BVec::new_in(&arena));
+        let mut out = Vec::new();
+        while batches.next_batch(&frame, &mut rays, &mut packets) {
+            assert!(rays.len() <= batch.max(8));
+            let covered: u32 = packets.iter().map(|p| p.len).sum();
+            assert_eq!(covered as usize, rays.len());
+            for p in packets.iter() {
+                assert!(p.len as usize <= shape.rays());
+                let r = rays.get(p.start as usize);
+                // A samples-layout packet is one pixel's; a pixels-layout packet one sample's.
+                for i in p.range() {
+                    match layout {
+                        PacketLayout::Samples => assert_eq!(rays.pixel()[i], r.pixel),
+                        PacketLayout::Pixels => assert_eq!(rays.sample()[i], r.sample),
+                    }
+                }
+            }
+            // The run key numbers the packet within its batch: the one field that is about grouping.
+            out.extend((0..rays.len()).map(|i| RayRecord { run: 0, ..rays.get(i) }));
+        }
+        out.sort_by_key(|r| (r.pixel, r.sample));
+        assert_eq!(out.len(), 13 * 7 * samples.len());
+        out
+    }
+
+    /// A sample range `a..b` gives exactly the whole render's rays for those samples, in either layout and any
+    /// batch size: nothing about a camera ray depends on what else is generated.
+    #[test]
+    fn camera_rays_are_the_same_whatever_the_layout_batch_or_sample_range() {
+        for aperture in [0.0, 0.3] {
+            let whole = all_rays(PacketLayout::Pixels, 0..16, 1024, aperture);
+            assert!(whole == all_rays(PacketLayout::Samples, 0..16, 24, aperture), "layouts differ");
+            assert!(whole == all_rays(PacketLayout::Pixels, 0..16, 9, aperture), "batch sizes differ");
+            let part = all_rays(PacketLayout::Samples, 5..11, 64, aperture);
+            let expected: Vec<RayRecord> = whole.iter().filter(|r| (5..11).contains(&r.sample)).copied().collect();
+            assert!(part == expected, "a sample range differs from the whole render's samples");
+            assert!(whole.iter().all(|r| (r.origin == camera(0.0, 1.0).eye) == (aperture == 0.0)));
+        }
+    }
 
     #[test]
     fn packet_shapes_parse_exactly_as_documented() {

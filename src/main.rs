@@ -29,7 +29,8 @@ struct Cli {
 enum Command {
     /// Render a scene (the embedded default scene when none is given).
     #[command(override_usage = "raystream render [SCENE] [-o FILE] [--width W] [--height H] [--spp N] [--packet WxH]
-                        [--policy ray-type|runs|single] [--threads N] [--stats FILE] [--count] [-v | -q]")]
+                        [--layout pixels|samples] [--policy ray-type|runs|single] [--threads N] [--stats FILE]
+                        [--count] [-v | -q]")]
     Render(cli::render::RenderArgs),
     /// Trace an externally given ray set through raystream's BVH and write the answers.
     #[command(override_usage = "raystream trace SCENE --rays FILE --hits FILE [--occluded] [--kernel single|packet]

@@ -173,7 +173,9 @@ impl RenderPlan {
             dimensions.push("lens".to_string());
         }
         if effects.soft_shadows {
-            dimensions.extend((0..area_lights).map(|l| format!("light {l}")));
+            // Named by the light's index in the scene, the index its samples are keyed by.
+            let area = scene.lights.iter().enumerate().filter(|(_, l)| matches!(l, Light::Area(_)));
+            dimensions.extend(area.map(|(l, _)| format!("light {l}")));
         }
         if glossy {
             dimensions.push("bounce".to_string());
@@ -279,7 +281,7 @@ mod tests {
         scene.lights.push(Light::Area(AreaLight { material: lamp }));
         let plan = RenderPlan::new(&scene);
         assert_eq!(plan.queues, ["shadow", "area-shadow", "glossy-reflection", "glossy-refraction"]);
-        assert_eq!(plan.dimensions, ["pixel", "lens", "light 0", "bounce"]);
+        assert_eq!(plan.dimensions, ["pixel", "lens", "light 1", "bounce"]);
         assert_eq!((plan.light_samples, plan.glossy_samples, plan.branching), (4, 2, 2));
         assert!(plan.summary().starts_with(
             "effects on: depth of field, soft shadows, glossy reflection, glossy refraction, antialiasing; off: \

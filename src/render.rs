@@ -28,7 +28,7 @@ use crate::light::LightSource;
 use crate::plan::RenderPlan;
 use crate::policy::{assemble_checked, AssemblyPolicy};
 use crate::queue::{QueueSet, RayQueue};
-use crate::scene::{ImageSettings, Scene, TreeSettings};
+use crate::scene::{ImageSettings, Material, Scene, TreeSettings};
 use crate::shade::{scatter, shade, shade_light, MaterialGroups, Shaded, ShadingScene};
 use crate::spawn::{number_runs, spawn_children, spawn_shadows, SpawnLimits};
 use crate::stats::Stats;
@@ -126,6 +126,19 @@ impl Renderer {
         if g.material_of.len() != g.len() || g.material_of.iter().any(|&m| m as usize >= scene.materials.len()) {
             return Err(Error::Setting("a triangle names a material the scene does not have".into()));
         }
+        for m in &scene.materials {
+            match &m.material {
+                Material::Dielectric(d) if !(0.0..=1.0).contains(&d.roughness) => {
+                    let msg = format!("material `{}`: roughness {} is outside [0, 1]", m.name, d.roughness);
+                    return Err(Error::Setting(msg));
+                }
+                Material::Glossy(g) if !(g.ns >= 0.0 && g.ns.is_finite()) => {
+                    let msg = format!("material `{}`: ns {} is not a finite number of at least 0", m.name, g.ns);
+                    return Err(Error::Setting(msg));
+                }
+                _ => {}
+            }
+        }
         if g.indices.iter().flatten().any(|&v| v as usize >= g.positions.len()) {
             return Err(Error::Setting("a triangle names a vertex the scene does not have".into()));
         }
@@ -152,6 +165,13 @@ impl Renderer {
     /// What the render does: the effects the scene calls for, the sample dimensions, branching and queues.
     pub fn plan(&self) -> &RenderPlan {
         &self.plan
+    }
+
+    /// The most rays a tile can have in flight with `options` (the stated bound, which
+    /// [`Stats::peak_rays_in_flight`] never exceeds): `(max_depth + 1) * queues * queue_capacity` waiting, where
+    /// `queues` counts the plan's queued ray types, plus one batch in hand (at most `queue_capacity` rays).
+    pub fn in_flight_bound(&self, options: &RenderOptions) -> usize {
+        QueueSet::bound(self.tree.max_depth, self.plan.queues.len(), options.queue_capacity)
     }
 
     /// How long building the BVH took.

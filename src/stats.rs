@@ -226,7 +226,7 @@ impl Stats {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "{:>5} {:<10} {:>11} {:>11} {:>8} {:>9} {:>9} {:>8} {:>9} {:>10} {:>10}",
+            "{:>5} {:<17} {:>11} {:>11} {:>8} {:>9} {:>9} {:>8} {:>9} {:>10} {:>10}",
             "depth",
             "type",
             "rays",
@@ -240,7 +240,7 @@ impl Stats {
             "shade ms"
         );
         let mut line = |depth: &str, kind: &str, b: &BounceStats| {
-            let _ = write!(s, "{depth:>5} {kind:<10} {:>11} {:>11} {:>8}", b.rays, b.hits, b.packets);
+            let _ = write!(s, "{depth:>5} {kind:<17} {:>11} {:>11} {:>8}", b.rays, b.hits, b.packets);
             if self.work_counted {
                 let _ = writeln!(
                     s,
@@ -368,6 +368,9 @@ pub struct StatsFile {
     pub policy: String,
     /// Packet shape, `WxH`.
     pub packet: String,
+    /// What a camera packet holds: `pixels` (a block at one sample) or `samples` (one pixel's samples).
+    #[serde(default)]
+    pub layout: String,
     /// Worker threads the render ran on (the number used, never the 0 that asks for one per core).
     pub threads: usize,
     /// Wall-clock seconds of the render itself.
@@ -375,6 +378,10 @@ pub struct StatsFile {
     /// The ray type names a record's `ray_type` takes, in [`RayType::ALL`] order (the order of each depth's
     /// records in `stats.records`).
     pub ray_types: Vec<String>,
+    /// The render plan: the effects on and off, the sample dimensions drawn, the branching and the queues
+    /// ([`crate::plan::RenderPlan`]); absent in files from before it existed.
+    #[serde(default)]
+    pub plan: Option<crate::plan::RenderPlan>,
     /// The statistics, as [`RenderOutput::stats`](crate::render::RenderOutput::stats) returns them.
     pub stats: Stats,
 }

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
-use raystream::generate::PacketShape;
+use raystream::generate::{PacketLayout, PacketShape};
 use raystream::output::{check_output_path, write_image, ImageFormat};
 use raystream::policy::{AssemblyPolicy, Policy};
 use raystream::render::{RenderOptions, RenderOutput, Renderer};
@@ -36,6 +36,10 @@ pub struct RenderArgs {
     /// sides of at most 32 (a tile's side), e.g. 1x1, 4x4, 8x8, 16x16, 32x8.
     #[arg(long, value_name = "WxH", default_value = "8x8", value_parser = parse_packet)]
     packet: PacketShape,
+    /// What a camera-ray packet holds: pixels (a WxH block of pixels at one sample each) or samples (up to W*H
+    /// samples of one pixel, the paper's Table 3: 4, 16, 64 spp as 2x2, 4x4, 8x8 packets).
+    #[arg(long, value_name = "pixels|samples", default_value = "pixels")]
+    layout: PacketLayout,
     /// How secondary rays are grouped into packets: ray-type, runs or single.
     #[arg(long, value_name = "ray-type|runs|single", default_value = "ray-type")]
     policy: Policy,
@@ -123,9 +127,13 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         let left_out =
             if s.degenerate > 0 { format!(", {} degenerate triangles left out", s.degenerate) } else { String::new() };
         say!("build  {:>8.3} s  BVH of {} nodes, depth {}{left_out}", s.build_time.as_secs_f64(), s.nodes, s.max_depth);
+        for line in renderer.plan().summary().lines() {
+            say!("plan   {line}");
+        }
     }
     let options = RenderOptions {
         packet: args.packet,
+        layout: args.layout,
         threads,
         count_work: args.count || args.stats.is_some(),
         ..RenderOptions::default()
@@ -140,9 +148,11 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             spp: scene.image.spp,
             policy: args.policy.name().to_string(),
             packet: args.packet.to_string(),
+            layout: args.layout.to_string(),
             threads: options.threads,
             render_seconds: output.elapsed.as_secs_f64(),
             ray_types: RayType::ALL.map(|k| k.name().to_string()).to_vec(),
+            plan: Some(renderer.plan().clone()),
             stats: output.stats.clone(),
         };
         report.write(path)?;
@@ -193,18 +203,19 @@ fn print_summary(args: &RenderArgs, options: &RenderOptions, output: &RenderOutp
     let seconds = output.elapsed.as_secs_f64();
     let total = stats.total_rays();
     say!(
-        "render {seconds:>8.3} s  policy {}, packet {}, {}: {total} rays, {:.2} Mrays/s, {}",
+        "render {seconds:>8.3} s  policy {}, packet {} {}, {}: {total} rays, {:.2} Mrays/s, {}",
         args.policy.name(),
         options.packet,
+        options.layout,
         super::threads_label(options.threads),
         total as f64 / seconds.max(1e-9) / 1e6,
         depths_reached(stats.max_depth_reached())
     );
-    say!("{:<12} {:>12} {:>12} {:>10}", "rays", "traced", "hit", "per packet");
+    say!("{:<17} {:>12} {:>12} {:>10}", "rays", "traced", "hit", "per packet");
     for kind in RayType::ALL {
         let b = stats.by_type()[kind.index()];
         if b.rays > 0 {
-            say!("{:<12} {:>12} {:>12} {:>10.1}", kind.name(), b.rays, b.hits, b.rays_per_packet());
+            say!("{:<17} {:>12} {:>12} {:>10.1}", kind.name(), b.rays, b.hits, b.rays_per_packet());
         }
     }
     if stats.rejected_contributions > 0 {
