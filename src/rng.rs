@@ -14,6 +14,11 @@
 //! rays of one kind (several light samples, several glossy children), ray `j` of pixel sample `s` takes index
 //! `s * N + j`, and all `spp * N` are stratified together.
 //!
+//! Split renders rely on this too ([`crate::split`]): a sample's values may depend on the pixel, the sample index,
+//! the dimension, the path key, the scene and its total spp, and on nothing else: never on the chunk, tile or
+//! sample range being rendered. Whoever changes any sample value changes [`SAMPLER`] too, so parts of the two
+//! samplers refuse to merge.
+//!
 //! Test data (random triangle soups, ray sets for benchmarks and peer comparisons) is different: it is made once, in
 //! order, on one thread, and only has to be the same on every run. [`Pcg32`] is that generator, so no test, bench or
 //! example carries its own and none needs the `rand` crate.
@@ -22,8 +27,8 @@ use glam::Vec3;
 
 use crate::stream::RayType;
 
-/// The name of the sampler: whoever changes any sample value [`sample_2d`] gives changes this too, so that results
-/// made with the two samplers (for instance parts of a split render) can tell they do not belong together.
+/// The name of the sampler, recorded in every part file ([`crate::split::part`]): parts merge only with parts of the
+/// same sampler. Change it with any change to the values [`sample_2d`] (or a stratification built on it) gives.
 pub const SAMPLER: &str = "owen-sobol-1";
 
 /// A named use of random numbers at one ray: with the ray's [`PathKey`] it selects one independent sequence.
