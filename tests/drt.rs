@@ -451,3 +451,131 @@ fn the_command_line_prints_and_records_the_plan() {
     assert!(rays("area-shadow") > 0 && rays("glossy-reflection") > 0);
     assert_eq!(rays("shadow") + rays("reflection") + rays("refraction"), 0);
 }
+
+/// The mixed scene with every distribution effect on: a thin lens, a quad area light beside the point lights, the
+/// wall glossy (Phong lobe, exponent 64), the inner glass sphere frosted, two light samples and two glossy
+/// children per hit.
+fn drt_scene(width: u32, height: u32, spp: u32) -> Scene {
+    let mut s = mixed_scene(width, height);
+    s.camera.aperture = 0.25;
+    s.camera.focus_distance = 6.0;
+    s.image.spp = spp;
+    s.tree.max_depth = 5;
+    s.tree.light_samples = 2;
+    s.tree.glossy_samples = 2;
+    let wall = s.materials.iter().position(|m| m.name == "wall").unwrap();
+    s.materials[wall].material =
+        Material::Glossy(Glossy { kd: Vec3::splat(0.3), ks: Vec3::splat(0.5), ns: 64.0, emission: Vec3::ZERO });
+    let inner = s.materials.iter().position(|m| m.name == "inner glass").unwrap();
+    s.materials[inner].material =
+        Material::Dielectric(Dielectric { roughness: 0.3, ..Dielectric::smooth(1.9, Vec3::ONE) });
+    let panel =
+        [Vec3::new(-1.0, 3.5, -1.0), Vec3::new(1.0, 3.5, -1.0), Vec3::new(1.0, 3.5, 1.0), Vec3::new(-1.0, 3.5, 1.0)];
+    add_quad_light(&mut s, panel, 4.0);
+    s
+}
+
+fn bits(rgb: &[f32]) -> Vec<u32> {
+    rgb.iter().map(|v| v.to_bits()).collect()
+}
+
+/// With every distribution effect on, the image is the same bit for bit whatever the policy, packet size and
+/// layout, thread count, tile size and queue capacity, and the rays in flight stay within the stated bound.
+#[test]
+fn distribution_images_are_identical_across_policies_packets_layouts_threads_and_tiles() {
+    use raystream::generate::PacketLayout;
+    let scene = drt_scene(24, 20, 4);
+    let renderer = Renderer::new(&scene).unwrap();
+    let plan = renderer.plan();
+    assert_eq!(
+        plan.queues,
+        ["shadow", "area-shadow", "reflection", "glossy-reflection", "refraction", "glossy-refraction"]
+    );
+    assert_eq!(plan.dimensions, ["pixel", "lens", "light 2", "bounce"]);
+    let one =
+        |packet: u32, threads: usize, layout: PacketLayout, tile_size: u32, queue_capacity: usize| RenderOptions {
+            packet: PacketShape::new(packet, packet).unwrap(),
+            threads,
+            layout,
+            tile_size,
+            queue_capacity,
+            ..RenderOptions::default()
+        };
+    let reference = renderer.render(&Policy::Single, &one(1, 1, PacketLayout::Pixels, 32, 1024)).unwrap();
+    for kind in [RayType::AreaShadow, RayType::GlossyReflection, RayType::GlossyRefraction, RayType::Refraction] {
+        assert!(reference.stats.by_type()[kind.index()].rays > 0, "no {} rays", kind.name());
+    }
+    let mut cases = Vec::new();
+    for policy in Policy::ALL {
+        for (packet, threads) in [(1, 2), (2, 1), (4, 2), (8, 1)] {
+            for layout in [PacketLayout::Pixels, PacketLayout::Samples] {
+                cases.push((policy, one(packet, threads, layout, 32, 1024)));
+            }
+        }
+    }
+    // Ragged tiles and small queues: batches cut mid-bounce, children of one ray split across batches.
+    for (tile_size, queue_capacity) in [(7, 64), (13, 300), (24, 4096)] {
+        cases.push((Policy::Runs, one(4, 2, PacketLayout::Samples, tile_size, queue_capacity)));
+        cases.push((Policy::RayType, one(2, 1, PacketLayout::Pixels, tile_size, queue_capacity)));
+    }
+    for (policy, opts) in &cases {
+        let out = renderer.render(policy, opts).unwrap();
+        assert!(bits(&out.image.rgb) == bits(&reference.image.rgb), "image differs: {policy:?}, {opts:?}");
+        assert_eq!(out.stats.total_rays(), reference.stats.total_rays(), "{policy:?}, {opts:?}");
+        let bound = renderer.in_flight_bound(opts) as u64;
+        assert!(out.stats.peak_rays_in_flight <= bound, "{} > {bound}: {opts:?}", out.stats.peak_rays_in_flight);
+    }
+}
+
+/// Rendering sample ranges on their own and merging them gives the whole render bit for bit with every
+/// distribution effect on: no sample value depends on which samples a part renders.
+#[test]
+fn distribution_sample_ranges_merge_to_the_whole_render() {
+    use raystream::split::{Chunk, FilmSums, Region, SampleRange};
+    let scene = drt_scene(20, 14, 6);
+    let renderer = Renderer::new(&scene).unwrap();
+    let opts = RenderOptions { threads: 2, ..RenderOptions::default() };
+    let whole = renderer.render(&Policy::RayType, &opts).unwrap().image;
+    let mut merged = FilmSums::new(20, 14, Region::full(20, 14));
+    for (s0, s1) in [(3, 6), (0, 1), (1, 3)] {
+        let chunk = Chunk { region: Region::full(20, 14), samples: SampleRange::new(s0, s1).unwrap() };
+        merged.add(&renderer.render_chunks(&Policy::Runs, &opts, &[chunk]).unwrap().sums).unwrap();
+    }
+    assert_eq!(bits(&merged.resolve().rgb), bits(&whole.rgb));
+}
+
+/// The bound on rays in flight counts the branching: a deep scene whose every hit sends `glossy_samples`
+/// glossy children (and `light_samples` shadow rays per light, traced whenever their queue fills) stays within `(max_depth + 1) * queues * capacity`
+/// while filling it well beyond what one queue per depth could hold.
+#[test]
+fn rays_in_flight_stay_within_the_bound_with_branching() {
+    let mut s = empty_scene(Vec3::new(0.3, 0.2, 0.0), Vec3::new(0.0, 0.0, -1.0), 16, 16);
+    let lobe =
+        Material::Glossy(Glossy { kd: Vec3::splat(0.1), ks: Vec3::splat(0.85), ns: 2000.0, emission: Vec3::ZERO });
+    let m = add_material(&mut s, "brushed", lobe);
+    let wall =
+        |z: f32| [Vec3::new(-9.0, -9.0, z), Vec3::new(9.0, -9.0, z), Vec3::new(9.0, 9.0, z), Vec3::new(-9.0, 9.0, z)];
+    add_quad(&mut s, wall(-2.0), m);
+    let mut back = wall(2.0);
+    back.reverse();
+    add_quad(&mut s, back, m);
+    let panel =
+        [Vec3::new(-0.5, 1.5, -0.5), Vec3::new(0.5, 1.5, -0.5), Vec3::new(0.5, 1.5, 0.5), Vec3::new(-0.5, 1.5, 0.5)];
+    add_quad_light(&mut s, panel, 2.0);
+    s.tree.max_depth = 6;
+    s.tree.cutoff = 0.0;
+    s.tree.glossy_samples = 3;
+    s.tree.light_samples = 4;
+    let renderer = Renderer::new(&s).unwrap();
+    assert_eq!(renderer.plan().branching, 3, "glossy children per hit (shadow queues are traced when full)");
+    for queue_capacity in [64, 256] {
+        let packet = PacketShape::new(4, 4).unwrap();
+        let opts = RenderOptions { queue_capacity, packet, tile_size: 16, threads: 1, ..RenderOptions::default() };
+        let out = renderer.render(&Policy::RayType, &opts).unwrap();
+        assert_eq!(out.stats.max_depth_reached(), Some(6));
+        let bound = renderer.in_flight_bound(&opts);
+        assert_eq!(bound, raystream::queue::QueueSet::bound(6, 2, queue_capacity));
+        let peak = out.stats.peak_rays_in_flight as usize;
+        assert!(peak <= bound && peak > 2 * queue_capacity, "peak {peak}, bound {bound}");
+    }
+}
