@@ -133,6 +133,20 @@ pub struct RenderPlan {
     pub branching: u32,
     /// Deepest bounce.
     pub max_depth: u32,
+    /// Where the rays of a packet are known to share a point, which is what a common-origin shortcut of a kernel
+    /// (one origin for the whole packet's slab and triangle setup) needs.
+    pub shared_points: SharedPoints,
+}
+
+/// Which ray kinds share a point across any packet of them: only then may a kernel take a common-origin shortcut.
+/// A lens, or any area light, takes the shortcut away from the rays it concerns.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SharedPoints {
+    /// Camera rays all start at the eye: a pinhole camera (`aperture` 0).
+    pub camera_origin: bool,
+    /// Shadow rays all end at one point: the scene's lights are exactly one point light (traced from the light,
+    /// they would share their origin).
+    pub shadow_endpoint: bool,
 }
 
 impl RenderPlan {
@@ -191,6 +205,10 @@ impl RenderPlan {
             queues: queues.iter().map(|k| k.name().to_string()).collect(),
             branching: glossy_samples,
             max_depth: scene.tree.max_depth,
+            shared_points: SharedPoints {
+                camera_origin: !effects.depth_of_field,
+                shadow_endpoint: point_lights == 1 && area_lights == 0,
+            },
         }
     }
 
@@ -249,6 +267,7 @@ mod tests {
         assert!(plan.dimensions.is_empty());
         assert_eq!((plan.light_samples, plan.glossy_samples, plan.branching), (1, 1, 1));
         assert!(!plan.effects.samples_anything());
+        assert_eq!(plan.shared_points, SharedPoints { camera_origin: true, shadow_endpoint: true });
         assert_eq!(
             plan.summary().lines().next().unwrap(),
             "effects on: mirror reflection, refraction; off: depth of field, soft shadows, glossy reflection, \
@@ -283,6 +302,8 @@ mod tests {
         assert_eq!(plan.queues, ["shadow", "area-shadow", "glossy-reflection", "glossy-refraction"]);
         assert_eq!(plan.dimensions, ["pixel", "lens", "light 1", "bounce"]);
         assert_eq!((plan.light_samples, plan.glossy_samples, plan.branching), (4, 2, 2));
+        // A lens spreads the camera rays' origins; an area light the shadow rays' ends.
+        assert_eq!(plan.shared_points, SharedPoints { camera_origin: false, shadow_endpoint: false });
         assert!(plan.summary().starts_with(
             "effects on: depth of field, soft shadows, glossy reflection, glossy refraction, antialiasing; off: \
              mirror reflection, refraction"
