@@ -242,10 +242,12 @@ impl RenderPlan {
             let _ = write!(s, ", dimensions {}", self.dimensions.join(", "));
         }
         if self.area_lights > 0 && self.effects.soft_shadows {
-            let _ = write!(s, "; {} shadow rays per area light", self.light_samples);
+            let n = self.light_samples;
+            let _ = write!(s, "; {n} shadow {} per area light", if n == 1 { "ray" } else { "rays" });
         }
         if self.effects.glossy_reflection || self.effects.glossy_refraction {
-            let _ = write!(s, "; {} glossy children per hit", self.glossy_samples);
+            let n = self.glossy_samples;
+            let _ = write!(s, "; {n} glossy {} per hit", if n == 1 { "child" } else { "children" });
         }
         let queues = if self.queues.is_empty() { "none".to_string() } else { self.queues.join(", ") };
         let _ = write!(s, "; queues: {queues}");

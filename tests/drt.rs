@@ -579,3 +579,38 @@ fn rays_in_flight_stay_within_the_bound_with_branching() {
         assert!(peak <= bound && peak > 2 * queue_capacity, "peak {peak}, bound {bound}");
     }
 }
+
+/// The shipped distribution scenes, small: identical images whatever the policy, packet size and layout, and
+/// thread count, with the effects their files describe on.
+#[test]
+fn shipped_distribution_scenes_are_identical_across_policies_packets_layouts_and_threads() {
+    use raystream::generate::PacketLayout;
+    for (file, on) in [
+        ("poolhall.toml", &["depth of field", "soft shadows", "glossy reflection", "glossy refraction"][..]),
+        ("rtrt.toml", &["soft shadows", "glossy reflection", "glossy refraction", "mirror reflection", "refraction"]),
+    ] {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(file);
+        let mut scene = raystream::scene::load_scene(&path).unwrap();
+        (scene.image.width, scene.image.height, scene.image.spp) = (20, 15, 4);
+        let renderer = Renderer::new(&scene).unwrap();
+        let effects = renderer.plan().effects.named();
+        for name in on {
+            assert!(effects.iter().any(|(n, o)| n == name && *o), "{file}: {name} is off");
+        }
+        let opts = |packet: u32, threads: usize, layout: PacketLayout| RenderOptions {
+            packet: PacketShape::new(packet, packet).unwrap(),
+            threads,
+            layout,
+            ..RenderOptions::default()
+        };
+        let reference = renderer.render(&Policy::Single, &opts(1, 1, PacketLayout::Pixels)).unwrap();
+        for (policy, packet, threads, layout) in [
+            (Policy::RayType, 8, 2, PacketLayout::Samples),
+            (Policy::Runs, 4, 1, PacketLayout::Pixels),
+            (Policy::RayType, 2, 2, PacketLayout::Pixels),
+        ] {
+            let out = renderer.render(&policy, &opts(packet, threads, layout)).unwrap();
+            assert!(bits(&out.image.rgb) == bits(&reference.image.rgb), "{file}: {policy:?} {packet} {layout}");
+        }
+    }
+}
