@@ -614,3 +614,31 @@ fn shipped_distribution_scenes_are_identical_across_policies_packets_layouts_and
         }
     }
 }
+
+/// An emitter seen in a perfect mirror has the mirror's `kr` times its radiance, and a perfect mirror sends one
+/// reflection ray per hit however many glossy children the scene asks for.
+#[test]
+fn mirrors_reflect_emitters_with_one_ray_each() {
+    let mut s = empty_scene(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, 3, 3);
+    s.camera.fov_y = 5.0;
+    let m = add_material(&mut s, "mirror", mirror(0.5));
+    add_quad(
+        &mut s,
+        [Vec3::new(-2.0, -2.0, 0.0), Vec3::new(2.0, -2.0, 0.0), Vec3::new(2.0, 2.0, 0.0), Vec3::new(-2.0, 2.0, 0.0)],
+        m,
+    );
+    // Behind the camera, facing the mirror.
+    add_quad_light(
+        &mut s,
+        [Vec3::new(-2.0, -2.0, 5.0), Vec3::new(-2.0, 2.0, 5.0), Vec3::new(2.0, 2.0, 5.0), Vec3::new(2.0, -2.0, 5.0)],
+        2.0,
+    );
+    s.tree.glossy_samples = 4;
+    let renderer = Renderer::new(&s).unwrap();
+    assert_eq!(renderer.plan().branching, 1);
+    assert_eq!(renderer.plan().queues, ["reflection"], "a mirror takes no direct light: no shadow queue");
+    let out = render(&s);
+    assert!(out.image.rgb.chunks(3).all(|p| p == [1.0, 1.0, 1.0]), "{:?}", out.image.rgb);
+    let reflections = out.stats.by_type()[RayType::Reflection.index()];
+    assert_eq!((reflections.rays, reflections.hits), (9, 9));
+}
