@@ -205,7 +205,12 @@ fn ray_sets(scene: &raystream::scene::Scene, bvh: &Bvh, w: u32, h: u32) -> Vec<(
         reflection.push(segment(raystream::shade::reflect(ray.direction, n), f32::INFINITY));
         let d = rng.direction();
         diffuse.push(segment(if d.dot(n) < 0.0 { -d } else { d }, f32::INFINITY));
-        shadow.extend(scene.lights.iter().map(|l| segment(l.position - p, raystream::spawn::SHADOW_TFAR)));
+        // The shipped scenes' lights are point lights; an area light has no one position to aim at.
+        let points = scene.lights.iter().filter_map(|l| match l {
+            raystream::scene::Light::Point(l) => Some(l.position),
+            raystream::scene::Light::Area(_) => None,
+        });
+        shadow.extend(points.map(|q| segment(q - p, raystream::spawn::SHADOW_TFAR)));
     }
     let (lo, hi) = scene.geometry.bounds().expect("the scene has triangles");
     let random: Vec<Ray> = (0..100_000)
