@@ -133,6 +133,20 @@ pub struct RenderPlan {
     pub branching: u32,
     /// Deepest bounce.
     pub max_depth: u32,
+    /// Where the rays of a packet are known to share a point, which is what a common-origin shortcut of a kernel
+    /// (one origin for the whole packet's slab and triangle setup) needs.
+    pub shared_points: SharedPoints,
+}
+
+/// Which ray kinds share a point across any packet of them: only then may a kernel take a common-origin shortcut.
+/// A lens, or any area light, takes the shortcut away from the rays it concerns.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SharedPoints {
+    /// Camera rays all start at the eye: a pinhole camera (`aperture` 0).
+    pub camera_origin: bool,
+    /// Shadow rays all end at one point: the scene's lights are exactly one point light (traced from the light,
+    /// they would share their origin).
+    pub shadow_endpoint: bool,
 }
 
 impl RenderPlan {
@@ -173,7 +187,9 @@ impl RenderPlan {
             dimensions.push("lens".to_string());
         }
         if effects.soft_shadows {
-            dimensions.extend((0..area_lights).map(|l| format!("light {l}")));
+            // Named by the light's index in the scene, the index its samples are keyed by.
+            let area = scene.lights.iter().enumerate().filter(|(_, l)| matches!(l, Light::Area(_)));
+            dimensions.extend(area.map(|(l, _)| format!("light {l}")));
         }
         if glossy {
             dimensions.push("bounce".to_string());
@@ -189,6 +205,10 @@ impl RenderPlan {
             queues: queues.iter().map(|k| k.name().to_string()).collect(),
             branching: glossy_samples,
             max_depth: scene.tree.max_depth,
+            shared_points: SharedPoints {
+                camera_origin: !effects.depth_of_field,
+                shadow_endpoint: point_lights == 1 && area_lights == 0,
+            },
         }
     }
 
@@ -222,10 +242,12 @@ impl RenderPlan {
             let _ = write!(s, ", dimensions {}", self.dimensions.join(", "));
         }
         if self.area_lights > 0 && self.effects.soft_shadows {
-            let _ = write!(s, "; {} shadow rays per area light", self.light_samples);
+            let n = self.light_samples;
+            let _ = write!(s, "; {n} shadow {} per area light", if n == 1 { "ray" } else { "rays" });
         }
         if self.effects.glossy_reflection || self.effects.glossy_refraction {
-            let _ = write!(s, "; {} glossy children per hit", self.glossy_samples);
+            let n = self.glossy_samples;
+            let _ = write!(s, "; {n} glossy {} per hit", if n == 1 { "child" } else { "children" });
         }
         let queues = if self.queues.is_empty() { "none".to_string() } else { self.queues.join(", ") };
         let _ = write!(s, "; queues: {queues}");
@@ -247,6 +269,7 @@ mod tests {
         assert!(plan.dimensions.is_empty());
         assert_eq!((plan.light_samples, plan.glossy_samples, plan.branching), (1, 1, 1));
         assert!(!plan.effects.samples_anything());
+        assert_eq!(plan.shared_points, SharedPoints { camera_origin: true, shadow_endpoint: true });
         assert_eq!(
             plan.summary().lines().next().unwrap(),
             "effects on: mirror reflection, refraction; off: depth of field, soft shadows, glossy reflection, \
@@ -279,8 +302,10 @@ mod tests {
         scene.lights.push(Light::Area(AreaLight { material: lamp }));
         let plan = RenderPlan::new(&scene);
         assert_eq!(plan.queues, ["shadow", "area-shadow", "glossy-reflection", "glossy-refraction"]);
-        assert_eq!(plan.dimensions, ["pixel", "lens", "light 0", "bounce"]);
+        assert_eq!(plan.dimensions, ["pixel", "lens", "light 1", "bounce"]);
         assert_eq!((plan.light_samples, plan.glossy_samples, plan.branching), (4, 2, 2));
+        // A lens spreads the camera rays' origins; an area light the shadow rays' ends.
+        assert_eq!(plan.shared_points, SharedPoints { camera_origin: false, shadow_endpoint: false });
         assert!(plan.summary().starts_with(
             "effects on: depth of field, soft shadows, glossy reflection, glossy refraction, antialiasing; off: \
              mirror reflection, refraction"

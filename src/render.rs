@@ -29,7 +29,7 @@ use crate::light::LightSource;
 use crate::plan::RenderPlan;
 use crate::policy::{assemble_checked, AssemblyPolicy};
 use crate::queue::{QueueSet, RayQueue};
-use crate::scene::{ImageSettings, Scene, TreeSettings};
+use crate::scene::{ImageSettings, Material, Scene, TreeSettings};
 use crate::shade::{scatter, shade, shade_light, MaterialGroups, Shaded, ShadingScene};
 use crate::spawn::{number_runs, spawn_children, spawn_shadows, SpawnLimits};
 use crate::split::{Chunk, FilmSums, SampleRange};
@@ -147,6 +147,19 @@ impl Renderer {
         if g.material_of.len() != g.len() || g.material_of.iter().any(|&m| m as usize >= scene.materials.len()) {
             return Err(Error::Setting("a triangle names a material the scene does not have".into()));
         }
+        for m in &scene.materials {
+            match &m.material {
+                Material::Dielectric(d) if !(0.0..=1.0).contains(&d.roughness) => {
+                    let msg = format!("material `{}`: roughness {} is outside [0, 1]", m.name, d.roughness);
+                    return Err(Error::Setting(msg));
+                }
+                Material::Glossy(g) if !(g.ns >= 0.0 && g.ns.is_finite()) => {
+                    let msg = format!("material `{}`: ns {} is not a finite number of at least 0", m.name, g.ns);
+                    return Err(Error::Setting(msg));
+                }
+                _ => {}
+            }
+        }
         if g.indices.iter().flatten().any(|&v| v as usize >= g.positions.len()) {
             return Err(Error::Setting("a triangle names a vertex the scene does not have".into()));
         }
@@ -173,6 +186,13 @@ impl Renderer {
     /// What the render does: the effects the scene calls for, the sample dimensions, branching and queues.
     pub fn plan(&self) -> &RenderPlan {
         &self.plan
+    }
+
+    /// The most rays a tile can have in flight with `options` (the stated bound, which
+    /// [`Stats::peak_rays_in_flight`] never exceeds): `(max_depth + 1) * queues * queue_capacity` waiting, where
+    /// `queues` counts the plan's queued ray types, plus one batch in hand (at most `queue_capacity` rays).
+    pub fn in_flight_bound(&self, options: &RenderOptions) -> usize {
+        QueueSet::bound(self.tree.max_depth, self.plan.queues.len(), options.queue_capacity)
     }
 
     /// The whole render as one chunk: every pixel, every sample.
@@ -294,10 +314,11 @@ impl Renderer {
     ) -> Result<(TileFilm<'a>, Stats)> {
         let mut work = TileWork::new_in(self, options, tile, arena);
         let batch = QueueSet::batch_size(options.queue_capacity, self.plan.branching);
-        // Sample indices are the whole render's, and every sample value is keyed by them (and the scene's spp),
-        // so samples `a..b` here are exactly samples `a..b` of a whole render.
+        // Sample indices are the whole render's, and every sample value is keyed by them, the pixel and the path
+        // key, so samples `a..b` here are exactly samples `a..b` of a whole render.
+        let spp = self.image.spp;
         let mut camera =
-            CameraBatches::new(tile, samples.start..samples.end, self.image.spp, options.layout, options.packet, batch);
+            CameraBatches::new(tile, samples.start..samples.end, spp, options.layout, options.packet, batch);
         while camera.next_batch(&self.frame, &mut work.batch, &mut work.packets) {
             self.process_batch::<P, COUNT>(policy, options, 0, RayType::Primary, &mut work)?;
             while let Some((depth, kind)) = work.queues.deepest() {

@@ -16,8 +16,8 @@
 //!
 //! Split renders rely on this too ([`crate::split`]): a sample's values may depend on the pixel, the sample index,
 //! the dimension, the path key, the scene and its total spp, and on nothing else: never on the chunk, tile or
-//! sample range being rendered. Rendering samples `4..8` must give exactly the samples `4..8` of a full render.
-//! Whoever changes any sample value changes [`SAMPLER`] too, so parts of the two samplers refuse to merge.
+//! sample range being rendered. Whoever changes any sample value changes [`SAMPLER`] too, so parts of the two
+//! samplers refuse to merge.
 //!
 //! Test data (random triangle soups, ray sets for benchmarks and peer comparisons) is different: it is made once, in
 //! order, on one thread, and only has to be the same on every run. [`Pcg32`] is that generator, so no test, bench or

@@ -376,12 +376,12 @@ fn merge_refuses_parts_that_do_not_belong_together() {
         (
             "version.exr",
             PartHeader { version: "0.0.9".into(), ..part.header.clone() },
-            "made by raystream 0.0.9, not 0.1.0",
+            "made by raystream 0.0.9, not 0.1.0".to_string(),
         ),
         (
             "sampler.exr",
-            PartHeader { sampler: "hash-jitter-1".into(), ..part.header.clone() },
-            "sampled by hash-jitter-1, not owen-sobol-1",
+            PartHeader { sampler: "sobol-1".into(), ..part.header.clone() },
+            format!("sampled by sobol-1, not {}", raystream::rng::SAMPLER),
         ),
     ] {
         let path = dir.join(name);
