@@ -15,10 +15,6 @@
 //! the whole file). Each test also requires the standard error to be small (a fraction of a percent), so that
 //! passing means agreement, not noise.
 
-#[path = "common/stats.rs"]
-#[allow(dead_code)] // this file uses the special functions only
-mod stats;
-
 use std::f64::consts::PI;
 use std::path::Path;
 

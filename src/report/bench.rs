@@ -362,7 +362,7 @@ fn find_drt<'a>(
             && m.mode == mode
             && m.variant == variant
             && m.policy == policy
-            && layout.is_none_or(|l| m.layout == l || m.packet == "1x1")
+            && layout.map_or(true, |l| m.layout == l || m.packet == "1x1")
     })
 }
 
