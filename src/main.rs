@@ -44,9 +44,10 @@ enum Command {
                           [--reference-spp REFERENCE_SPP] [--repeats REPEATS] [--threads THREADS]"
     )]
     Accuracy(cli::accuracy::AccuracyArgs),
-    /// Benchmark the assembly policies over packet sizes, scenes and modes; write a report folder.
+    /// Benchmark the assembly policies over packet sizes, scenes and modes (or, with --drt, distribution ray
+    /// tracing); write a report folder.
     #[command(override_usage = "raystream bench [--out OUT] [--scenes SCENES] [--width WIDTH] [--reps REPS] \
-                                [--threads THREADS] [--quick]")]
+                                [--threads THREADS] [--quick] [--drt]")]
     Bench(cli::bench::BenchArgs),
     /// Merge the part files of a split render (render --crop/--samples/--part) into the image, exactly.
     #[command(override_usage = "raystream merge PARTS... -o FILE [--partial] [-q]")]
