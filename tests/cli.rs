@@ -424,18 +424,21 @@ fn the_default_summary_is_compact_and_verbose_adds_the_table() {
     };
     let plain = run(&[]);
     let lines: Vec<&str> = plain.lines().collect();
-    // load, build, render, the header, one line per ray type with rays (all four in the default scene), wrote.
-    assert_eq!(lines.len(), 9, "{plain}");
+    // load, build, the render plan's two lines, render, the header, one line per ray type with rays (all four in
+    // the default scene), wrote.
+    assert_eq!(lines.len(), 11, "{plain}");
     assert!(
-        lines[0].starts_with("load ") && lines[1].starts_with("build ") && lines[2].starts_with("render "),
+        lines[0].starts_with("load ") && lines[1].starts_with("build ") && lines[4].starts_with("render "),
         "{plain}"
     );
+    assert!(lines[2].starts_with("plan   effects on: mirror reflection, refraction; off: "), "{plain}");
+    assert!(lines[3].starts_with("plan   sampled: 1 spp, nothing else"), "{plain}");
     // The deepest bounce, which the per-depth table below must agree with.
-    let deepest: u32 = lines[2].rsplit_once("Mrays/s, depths 0-").expect("depths reached").1.parse().unwrap();
-    for (line, kind) in lines[4..8].iter().zip(["primary", "shadow", "reflection", "refraction"]) {
+    let deepest: u32 = lines[4].rsplit_once("Mrays/s, depths 0-").expect("depths reached").1.parse().unwrap();
+    for (line, kind) in lines[6..10].iter().zip(["primary", "shadow", "reflection", "refraction"]) {
         assert!(line.starts_with(kind), "{plain}");
     }
-    assert_eq!(lines[8], format!("wrote {}", image.display()));
+    assert_eq!(lines[10], format!("wrote {}", image.display()));
     assert!(!plain.contains("depth type"), "the per-depth table is for -v: {plain}");
 
     for flag in ["-v", "--verbose", "--count"] {
