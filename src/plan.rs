@@ -135,6 +135,7 @@ pub struct RenderPlan {
     pub max_depth: u32,
     /// Where the rays of a packet are known to share a point, which is what a common-origin shortcut of a kernel
     /// (one origin for the whole packet's slab and triangle setup) needs.
+    #[serde(default)]
     pub shared_points: SharedPoints,
 }
 

@@ -49,6 +49,10 @@ fn shipped_scenes_parse() {
     let shared = repo().join("../shared/scenes");
     for entry in std::fs::read_dir(repo().join("scenes")).unwrap() {
         let path = entry.unwrap().path();
+        // Scene files; folders beside them (scenes/poolhall/) hold their meshes.
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
         let text = std::fs::read_to_string(&path).unwrap();
         if text.contains("../shared/") && !shared.exists() {
             println!("skipping {}: ../shared/scenes is absent", path.display());
