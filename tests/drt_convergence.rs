@@ -387,6 +387,38 @@ fn phong_albedo_within(n: f64, theta: f64, inside: impl Fn(DVec3) -> bool) -> f6
     (n + 2.0) / (n + 1.0) * sum / (na * np) as f64
 }
 
+/// A camera at `eye` looking at the origin of a large glossy floor (the plane y = 0, albedo `ks`, exponent `n`,
+/// no diffuse part) with a field of view so narrow that every pixel sees the origin; `before` and `after` are TOML
+/// put before the tables (a background) and after them (a light).
+fn glossy_floor(eye: DVec3, ks: f64, n: f64, before: &str, after: &str) -> Scene {
+    scene(&format!(
+        r#"
+        {before}
+        [camera]
+        eye = [{}, {}, {}]
+        look_at = [0, 0, 0]
+        up = [0, 0, 1]
+        fov_y = 0.01
+        [image]
+        width = 48
+        height = 48
+        spp = 16
+        [materials.gloss]
+        type = "glossy"
+        kd = 0
+        ks = {ks}
+        ns = {n}
+        [[quad]]
+        origin = [-50, 0, -50]
+        u = [0, 0, 100]
+        v = [100, 0, 0]
+        material = "gloss"
+        {after}
+        "#,
+        eye.x, eye.y, eye.z
+    ))
+}
+
 #[test]
 fn glossy_lobe_reflects_its_albedo() {
     // The quadrature's own error is a few 1e-6, three orders below the render's standard error.
@@ -397,31 +429,7 @@ fn glossy_lobe_reflects_its_albedo() {
         // A camera looking at the origin of a glossy floor from `theta`, in a uniform background of 1: the pixel is
         // the reflected background, ks times the lobe's albedo.
         let eye = DVec3::new(-theta.sin(), theta.cos(), 0.0) * 3.0;
-        let s = scene(&format!(
-            r#"
-            background = 1
-            [camera]
-            eye = [{}, {}, {}]
-            look_at = [0, 0, 0]
-            up = [0, 0, 1]
-            fov_y = 0.01
-            [image]
-            width = 48
-            height = 48
-            spp = 16
-            [materials.gloss]
-            type = "glossy"
-            kd = 0
-            ks = {ks}
-            ns = {n}
-            [[quad]]
-            origin = [-50, 0, -50]
-            u = [0, 0, 100]
-            v = [100, 0, 0]
-            material = "gloss"
-            "#,
-            eye.x, eye.y, eye.z
-        ));
+        let s = glossy_floor(eye, ks, n, "background = 1", "");
         let want = ks * phong_albedo(n, theta);
         if theta_deg == 0.0 {
             assert!((want - ks).abs() < 1e-5, "normal incidence albedo {want}");
@@ -515,36 +523,9 @@ fn glossy_lobe_points_along_the_mirror_direction() {
         let theta = f64::to_radians(theta_deg);
         // Below the emitter, on the side it does not cover.
         let eye = DVec3::new(-theta.sin(), theta.cos(), 0.0) * 0.3;
-        let s = scene(&format!(
-            r#"
-            [camera]
-            eye = [{}, {}, {}]
-            look_at = [0, 0, 0]
-            up = [0, 0, 1]
-            fov_y = 0.01
-            [image]
-            width = 48
-            height = 48
-            spp = 16
-            [materials.gloss]
-            type = "glossy"
-            kd = 0
-            ks = {ks}
-            ns = {n}
-            [[quad]]
-            origin = [-50, 0, -50]
-            u = [0, 0, 100]
-            v = [100, 0, 0]
-            material = "gloss"
-            [[light]]
-            type = "quad"
-            origin = [0, 1, -1000]
-            u = [1000, 0, 0]
-            v = [0, 0, 2000]
-            radiance = 1
-            "#,
-            eye.x, eye.y, eye.z
-        ));
+        let light =
+            "[[light]]\ntype = \"quad\"\norigin = [0, 1, -1000]\nu = [1000, 0, 0]\nv = [0, 0, 2000]\nradiance = 1";
+        let s = glossy_floor(eye, ks, n, "", light);
         let want = ks * phong_albedo_within(n, theta, |w| w.x > 0.0);
         if theta_deg == 0.0 {
             assert!((want - ks / 2.0).abs() < 1e-5, "normal incidence half albedo {want}");

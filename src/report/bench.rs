@@ -31,6 +31,26 @@ fn fmt_opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("–".into(), |v| format!("{v:.digits$}"))
 }
 
+/// A report's title and its lines on the run: whether it was a quick one, the machine, commit and build.
+fn header(title: &str, quick: bool, machine: &Machine) -> String {
+    let mut md = String::new();
+    let _ = writeln!(md, "# {title}\n");
+    if quick {
+        let _ =
+            writeln!(md, "**Quick smoke run (`--quick`): tiny images, one repetition; the numbers mean little.**\n");
+    }
+    let _ = writeln!(md, "- machine: {} ({} logical cores available)", machine.cpu, machine.cores);
+    let _ = writeln!(md, "- commit: `{}`", machine.commit);
+    let _ = writeln!(
+        md,
+        "- build: {} profile; target features compiled in: {}; RUSTFLAGS at build: {}",
+        machine.profile,
+        machine.target_features.join(", "),
+        machine.rustflags.unwrap_or("(not visible to the crate)")
+    );
+    md
+}
+
 /// The files a report consists of.
 pub const REPORT_FILES: [&str; 5] =
     ["report.md", "results.json", "fig6_tests_vs_packet.svg", "fig8_tests_vs_depth.svg", "coherence.svg"];
@@ -54,21 +74,7 @@ pub fn report(
     let packets: Vec<String> = settings.packets.iter().filter(|p| p.rays() > 1).map(|p| p.to_string()).collect();
     let fig_packet = packets.iter().find(|p| *p == "8x8").or(packets.last()).cloned().unwrap_or_default();
 
-    let mut md = String::new();
-    let _ = writeln!(md, "# raystream bench report\n");
-    if settings.quick {
-        let _ =
-            writeln!(md, "**Quick smoke run (`--quick`): tiny images, one repetition; the numbers mean little.**\n");
-    }
-    let _ = writeln!(md, "- machine: {} ({} logical cores available)", machine.cpu, machine.cores);
-    let _ = writeln!(md, "- commit: `{}`", machine.commit);
-    let _ = writeln!(
-        md,
-        "- build: {} profile; target features compiled in: {}; RUSTFLAGS at build: {}",
-        machine.profile,
-        machine.target_features.join(", "),
-        machine.rustflags.unwrap_or("(not visible to the crate)")
-    );
+    let mut md = header("raystream bench report", settings.quick, machine);
     let _ = writeln!(
         md,
         "- settings: width {} (height keeps each scene's aspect), {} thread(s), {} timed repetition(s) per \
@@ -380,21 +386,7 @@ pub fn drt_report(
             scenes.push(&m.scene);
         }
     }
-    let mut md = String::new();
-    let _ = writeln!(md, "# raystream bench --drt report\n");
-    if settings.quick {
-        let _ =
-            writeln!(md, "**Quick smoke run (`--quick`): tiny images, one repetition; the numbers mean little.**\n");
-    }
-    let _ = writeln!(md, "- machine: {} ({} logical cores available)", machine.cpu, machine.cores);
-    let _ = writeln!(md, "- commit: `{}`", machine.commit);
-    let _ = writeln!(
-        md,
-        "- build: {} profile; target features compiled in: {}; RUSTFLAGS at build: {}",
-        machine.profile,
-        machine.target_features.join(", "),
-        machine.rustflags.unwrap_or("(not visible to the crate)")
-    );
+    let mut md = header("raystream bench --drt report", settings.quick, machine);
     let _ = writeln!(
         md,
         "- settings: width {} (height keeps each scene's aspect), {} thread(s), {} timed repetition(s) per \
