@@ -37,6 +37,9 @@ use stats::{Comparison, ImageTest, PixelMoments, MITSUBA_FAILED_FRACTION};
 
 /// Image width of references and tests; the height keeps the scene's aspect.
 const REF_WIDTH: u32 = 48;
+/// The pool hall's width: its depth of field blurs by a fraction of a pixel at 48 pixels wide, too little for the
+/// per-pixel test to see a lens sampler gone wrong.
+const POOLHALL_WIDTH: u32 = 96;
 /// Samples per pixel of one batch.
 const SPP_PER_BATCH: u32 = 16;
 /// Batches in a reference.
@@ -67,11 +70,12 @@ fn scene_hash(path: &Path) -> String {
     format!("{h:016x}")
 }
 
-/// The scene at the references' size.
-fn small(mut scene: Scene) -> Scene {
+/// scenes/NAME's scene at its reference's size.
+fn small(name: &str, mut scene: Scene) -> Scene {
+    let width = if name == "poolhall" { POOLHALL_WIDTH } else { REF_WIDTH };
     let aspect = scene.image.height as f64 / scene.image.width as f64;
-    scene.image.width = REF_WIDTH;
-    scene.image.height = ((REF_WIDTH as f64 * aspect).round() as u32).max(1);
+    scene.image.width = width;
+    scene.image.height = ((width as f64 * aspect).round() as u32).max(1);
     scene
 }
 
@@ -99,7 +103,7 @@ fn render_samples(renderer: &Renderer, samples: SampleRange) -> Vec<f32> {
 fn sample_ranges_add_up_to_the_full_render() {
     // The batches are slices of one render, distribution effects and all: rendering samples 0..8 and 8..16
     // separately and averaging gives the 16-sample render, to the film's rounding (2^-28 fixed point, then f32).
-    let mut scene = small(load("rtrt").unwrap());
+    let mut scene = small("rtrt", load("rtrt").unwrap());
     scene.image.width = 24;
     scene.image.height = 18;
     scene.image.spp = 16;
@@ -135,7 +139,7 @@ fn compare(name: &str, change: impl Fn(&mut Scene)) -> ImageTest {
         "scenes/{name}.toml changed since its reference was made: check the change, then remake the references \
          (`cargo test --release --test drt_statistical -- --ignored make_references`)"
     );
-    let mut scene = small(load(name).unwrap());
+    let mut scene = small(name, load(name).unwrap());
     change(&mut scene);
     let test = render_batches(&scene, REF_BATCHES, TEST_BATCHES);
     ImageTest::compare(&test, &reference, Comparison::ReferenceVariance, FAMILY_ALPHA)
@@ -215,13 +219,15 @@ fn make_references() {
         .output()
         .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
         .unwrap_or_default();
-    for name in SCENES {
+    // RAYSTREAM_REFS=poolhall,rtrt remakes only those.
+    let only = std::env::var("RAYSTREAM_REFS").ok();
+    for name in SCENES.into_iter().filter(|n| only.as_deref().map_or(true, |o| o.split(',').any(|x| x == *n))) {
         let Ok(scene) = load(name) else {
             eprintln!("skipping {name}: it does not load here");
             continue;
         };
         let start = std::time::Instant::now();
-        let m = render_batches(&small(scene), 0, REF_BATCHES);
+        let m = render_batches(&small(name, scene), 0, REF_BATCHES);
         let made = serde_json::json!({
             "by": "cargo test --release --test drt_statistical -- --ignored make_references",
             "scene": format!("scenes/{name}.toml"),
