@@ -1,14 +1,22 @@
 //! The distribution scenes against high-spp references, pixel by pixel, as Mitsuba 3 tests its renders (issue 9
 //! §6; ../shared/docs/drt-notes.md §5), with the machinery of `tests/common/stats.rs`.
 //!
-//! **The references** (`tests/data/refs/`): each scene at `REF_WIDTH` pixels wide, rendered as `REF_BATCHES`
-//! batches of `SPP_PER_BATCH` samples (samples `k * SPP_PER_BATCH ..` of one long render, so 2,048 spp in all); per
-//! pixel and channel the batches' mean and variance, as EXRs, and a JSON file saying how they were made. They take
-//! minutes, so they are made by a command and committed (about 40 KB per scene):
+//! **The references** (`tests/data/refs/`): each scene at `REF_WIDTH` pixels wide (the pool hall at
+//! `POOLHALL_WIDTH`), rendered as `REF_BATCHES` batches of `SPP_PER_BATCH` samples (samples `k * SPP_PER_BATCH ..` of
+//! one long render, so 2,048 spp in all); per pixel and channel the batches' mean and variance, as EXRs, and a JSON
+//! file saying how they were made. They take minutes (a release build on the loaded 2-vCPU machine: conference-drt
+//! 135 s, rtrt 41 s, poolhall 68 s), so they are made by a command and committed (40 KB per scene, 165 KB for the
+//! pool hall); `RAYSTREAM_REFS=poolhall,rtrt` before it remakes only those:
 //!
 //! ```sh
 //! cargo test --release --test drt_statistical -- --ignored make_references
 //! ```
+//!
+//! **What it catches, and what it does not.** Each scene's negative control fails by hundreds of pixels or the
+//! whole-image mean; an area-light sampler that is not uniform fails all three scenes (hundreds of pixels each). A
+//! lens sampler that bunches points towards the lens centre (circle of confusion 0.82 times the right one) and a
+//! Phong lobe drawn one exponent too sharp pass here: those are caught by the analytic tests of
+//! `tests/drt_convergence.rs`, which are the ones to trust for a single effect.
 //!
 //! **The test** renders `TEST_BATCHES` further batches (samples the reference never used) and compares their mean
 //! with the reference's, per pixel and channel, by Student's t with the reference's variance
