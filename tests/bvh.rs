@@ -1,8 +1,10 @@
-//! BVH kernels against brute force, and against each other, on random soups and the bunny.
+//! BVH kernels against brute force, and against each other, on random soups and the bunny, on trees of every
+//! build quality; what the build makes (determinism, references, SAH cost).
 
 use glam::Vec3;
 use raystream::bvh::{
-    brute_force_intersect, brute_force_occluded, is_degenerate, Bvh, TraversalCounters, TriangleTest,
+    brute_force_intersect, brute_force_occluded, is_degenerate, BuildQuality, Bvh, Node, TraversalCounters,
+    TriangleTest,
 };
 use raystream::ray::{Hit, Ray, RaySoa, MAX_PACKET};
 use raystream::rng::Pcg32;
@@ -144,18 +146,20 @@ fn soups_agree_with_brute_force() {
     let mut rng = Pcg32::new(1);
     for (n, degenerate) in [(1, false), (2, false), (7, true), (50, false), (300, true), (3000, true)] {
         let tris = soup(&mut rng, n, degenerate);
-        let bvh = Bvh::build(&tris);
-        let st = bvh.stats();
-        assert_eq!(st.triangles, n);
-        assert_eq!(st.degenerate, tris.iter().filter(|t| is_degenerate(t)).count());
-        if degenerate && n >= 7 {
-            assert!(st.degenerate > 0);
-        }
         let rays = random_rays(&mut rng, 600, 1.0);
-        for test in [TriangleTest::Watertight, TriangleTest::MollerTrumbore] {
-            let hits = check_brute_force(&tris, &bvh, &rays, test);
-            // The larger soups are dense enough that a kernel hitting nothing would not pass silently.
-            assert!(n < 300 || hits > rays.len() / 10, "{n} triangles: only {hits} hits");
+        for quality in BuildQuality::ALL {
+            let bvh = Bvh::build_with(&tris, quality);
+            let st = bvh.stats();
+            assert_eq!((st.triangles, st.quality), (n, quality));
+            assert_eq!(st.degenerate, tris.iter().filter(|t| is_degenerate(t)).count());
+            if degenerate && n >= 7 {
+                assert!(st.degenerate > 0);
+            }
+            for test in [TriangleTest::Watertight, TriangleTest::MollerTrumbore] {
+                let hits = check_brute_force(&tris, &bvh, &rays, test);
+                // The larger soups are dense enough that a kernel hitting nothing would not pass silently.
+                assert!(n < 300 || hits > rays.len() / 10, "{n} triangles, {quality}: only {hits} hits");
+            }
         }
     }
 }
@@ -164,7 +168,6 @@ fn soups_agree_with_brute_force() {
 fn packets_agree_with_single_rays() {
     let mut rng = Pcg32::new(2);
     let tris = soup(&mut rng, 4000, true);
-    let bvh = Bvh::build(&tris);
     let mut rays = Vec::new();
     for k in 0..4 {
         let eye = rng.direction() * 3.0;
@@ -174,17 +177,19 @@ fn packets_agree_with_single_rays() {
     // Incoherent and coherent rays interleaved: packets that mix both.
     let mixed: Vec<Ray> = (0..512).map(|i| if i % 2 == 0 { rays[i / 2] } else { rays[1024 + i / 2] }).collect();
     rays.extend(mixed);
-    for test in [TriangleTest::Watertight, TriangleTest::MollerTrumbore] {
-        check_packets(&bvh, &rays, test);
+    for quality in BuildQuality::ALL {
+        let bvh = Bvh::build_with(&tris, quality);
+        for test in [TriangleTest::Watertight, TriangleTest::MollerTrumbore] {
+            check_packets(&bvh, &rays, test);
+        }
+        // A sample against brute force too, so packet == single is not agreement in a shared mistake.
+        check_brute_force(&tris, &bvh, &rays[..1024], TriangleTest::Watertight);
     }
-    // A sample against brute force too, so packet == single is not agreement in a shared mistake.
-    check_brute_force(&tris, &bvh, &rays[..1024], TriangleTest::Watertight);
 }
 
 #[test]
 fn axis_parallel_rays_and_signed_zeros() {
     let tris = grid_boxes();
-    let bvh = Bvh::build(&tris);
     let mut rays = Vec::new();
     let coords = [-1.0, -0.75, -0.5, 0.0, 0.25, 0.5, 1.0];
     for &a in &coords {
@@ -209,12 +214,16 @@ fn axis_parallel_rays_and_signed_zeros() {
             }
         }
     }
-    check_brute_force(&tris, &bvh, &rays, TriangleTest::Watertight);
-    check_packets(&bvh, &rays, TriangleTest::Watertight);
-    // A ray straight down onto the floor through a grid vertex shared by up to six triangles must hit.
-    for &a in &coords[..6] {
-        let r = Ray { origin: Vec3::new(a, 1.0, a), direction: Vec3::new(-0.0, -1.0, 0.0), tnear: 0.0, tfar: 5.0 };
-        assert!(bvh.intersect(&r).is_hit(), "{r:?} slipped through the floor");
+    // Spatial splits cut the grid's faces exactly on its own lines: the clipped boxes must still hold them.
+    for quality in BuildQuality::ALL {
+        let bvh = Bvh::build_with(&tris, quality);
+        check_brute_force(&tris, &bvh, &rays, TriangleTest::Watertight);
+        check_packets(&bvh, &rays, TriangleTest::Watertight);
+        // A ray straight down onto the floor through a grid vertex shared by up to six triangles must hit.
+        for &a in &coords[..6] {
+            let r = Ray { origin: Vec3::new(a, 1.0, a), direction: Vec3::new(-0.0, -1.0, 0.0), tnear: 0.0, tfar: 5.0 };
+            assert!(bvh.intersect(&r).is_hit(), "{quality}: {r:?} slipped through the floor");
+        }
     }
 }
 
@@ -246,7 +255,6 @@ fn watertight_on_a_closed_mesh() {
             verts.push(a);
         }
     }
-    let bvh = Bvh::build(&tris);
     let mut rng = Pcg32::new(3);
     let mut rays = Vec::new();
     for k in 0..20_000 {
@@ -254,11 +262,15 @@ fn watertight_on_a_closed_mesh() {
         let target = if k % 4 == 0 { verts[rng.below(verts.len() as u32) as usize] } else { rng.direction() };
         rays.push(Ray { origin, direction: target - origin, tnear: 0.0, tfar: f32::INFINITY });
     }
-    for r in &rays {
-        assert!(bvh.intersect(r).is_hit(), "{r:?} escaped the closed sphere");
-        assert!(bvh.occluded(r), "{r:?} escaped the closed sphere (any hit)");
+    // Spatial splits must not open a crack between the clipped parts of one triangle.
+    for quality in BuildQuality::ALL {
+        let bvh = Bvh::build_with(&tris, quality);
+        for r in &rays {
+            assert!(bvh.intersect(r).is_hit(), "{quality}: {r:?} escaped the closed sphere");
+            assert!(bvh.occluded(r), "{quality}: {r:?} escaped the closed sphere (any hit)");
+        }
+        check_packets(&bvh, &rays[..4096], TriangleTest::Watertight);
     }
-    check_packets(&bvh, &rays[..4096], TriangleTest::Watertight);
 }
 
 #[test]
@@ -331,22 +343,52 @@ fn packets_longer_than_max_are_split() {
     }
 }
 
+/// Everything the build makes except its time: nodes, the triangles of every leaf, and the statistics.
+fn same_tree(a: &Bvh, b: &Bvh) -> Result<(), String> {
+    let (sa, sb) = (a.stats(), b.stats());
+    let strip = |s: &raystream::bvh::BuildStats| raystream::bvh::BuildStats { build_time: Default::default(), ..*s };
+    if strip(sa) != strip(sb) {
+        return Err(format!("stats differ: {sa:?} / {sb:?}"));
+    }
+    for i in 0..=sa.nodes as u32 {
+        let (na, nb) = (a.node(i), b.node(i));
+        if na != nb {
+            return Err(format!("node {i}: {na:?} / {nb:?}"));
+        }
+        if !a.leaf_triangles(na).eq(b.leaf_triangles(nb)) {
+            return Err(format!("node {i}: the leaf's triangles differ"));
+        }
+    }
+    Ok(())
+}
+
 #[test]
 fn build_is_deterministic_across_thread_counts() {
     let mut rng = Pcg32::new(6);
-    // Large enough for the parallel paths (subtrees and top-level reductions).
+    // Large enough for the parallel paths (subtrees and top-level reductions, spatial binning included).
     let tris = soup(&mut rng, 150_000, true);
-    let build =
-        |threads| rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| Bvh::build(&tris));
-    let (a, b) = (build(1), build(3));
-    let (sa, sb) = (a.stats(), b.stats());
-    assert_eq!((sa.nodes, sa.leaves, sa.max_depth, sa.degenerate), (sb.nodes, sb.leaves, sb.max_depth, sb.degenerate));
-    for i in 0..=sa.nodes as u32 {
-        assert_eq!(a.node(i), b.node(i), "node {i}");
-    }
     let rays = random_rays(&mut rng, 2000, 1.0);
-    for r in &rays {
-        assert!(same(a.intersect(r), b.intersect(r)));
+    for quality in BuildQuality::ALL {
+        let build = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| Bvh::build_with(&tris, quality))
+        };
+        let one = build(1);
+        if quality == BuildQuality::High {
+            assert!(one.stats().references > one.stats().triangles - one.stats().degenerate, "no spatial split made");
+        }
+        for threads in [2, 4] {
+            let other = build(threads);
+            if let Err(e) = same_tree(&one, &other) {
+                panic!("{quality}, 1 and {threads} threads: {e}");
+            }
+            for r in &rays {
+                assert!(same(one.intersect(r), other.intersect(r)));
+            }
+        }
     }
 }
 
@@ -358,15 +400,18 @@ fn many_coincident_triangles_stay_within_the_depth_limit() {
         let s = 0.9f32.powi(k);
         tris.push([Vec3::splat(s), Vec3::splat(s) + Vec3::X * s * 0.1, Vec3::splat(s) + Vec3::Z * s * 0.1]);
     }
-    let bvh = Bvh::build(&tris);
-    assert!(bvh.stats().max_depth < 64);
-    let ray = Ray { origin: Vec3::new(0.2, 0.2, -1.0), direction: Vec3::Z, tnear: 0.0, tfar: f32::INFINITY };
-    let h = bvh.intersect(&ray);
-    // All 1000 copies tie at the same t: the lowest index wins.
-    assert_eq!(h.prim, 0);
-    assert!(same(h, brute_force_intersect(&tris, &ray, TriangleTest::Watertight)));
     let mut rng = Pcg32::new(7);
-    check_brute_force(&tris, &bvh, &random_rays(&mut rng, 300, 1.0), TriangleTest::Watertight);
+    let rays = random_rays(&mut rng, 300, 1.0);
+    for quality in BuildQuality::ALL {
+        let bvh = Bvh::build_with(&tris, quality);
+        assert!(bvh.stats().max_depth < 64, "{quality}");
+        let ray = Ray { origin: Vec3::new(0.2, 0.2, -1.0), direction: Vec3::Z, tnear: 0.0, tfar: f32::INFINITY };
+        let h = bvh.intersect(&ray);
+        // All 1000 copies tie at the same t: the lowest index wins.
+        assert_eq!(h.prim, 0, "{quality}");
+        assert!(same(h, brute_force_intersect(&tris, &ray, TriangleTest::Watertight)));
+        check_brute_force(&tris, &bvh, &rays, TriangleTest::Watertight);
+    }
 }
 
 #[test]
@@ -392,10 +437,11 @@ fn counted_kernels_give_the_same_answers() {
 }
 
 /// A hand-countable tree: two coincident copies of a triangle at z = 0 (one leaf: identical boxes and centroids
-/// cannot be split) and a third triangle under them at z = -5 (the other leaf). Root, two leaves.
+/// cannot be split) and a third triangle under them at z = -5 (the other leaf). Root, two leaves. Built at
+/// `Fast`, whose SAH counts every triangle: counted in blocks of four, the three would make one leaf.
 fn stacked_leaves() -> Bvh {
     let tri = |z: f32| [Vec3::new(0.0, 0.0, z), Vec3::new(1.0, 0.0, z), Vec3::new(0.0, 1.0, z)];
-    let bvh = Bvh::build(&[tri(0.0), tri(0.0), tri(-5.0)]);
+    let bvh = Bvh::build_with(&[tri(0.0), tri(0.0), tri(-5.0)], BuildQuality::Fast);
     let st = bvh.stats();
     assert_eq!((st.nodes, st.leaves, st.max_depth), (3, 2, 1), "the tree the counts below assume");
     bvh
@@ -543,7 +589,6 @@ fn bunny_agrees_with_brute_force() {
         return;
     }
     let tris = load_obj(&path);
-    let bvh = Bvh::build(&tris);
     let (lo, hi) = tris.iter().flatten().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(l, h), v| (l.min(*v), h.max(*v)));
     let (c, r) = ((lo + hi) * 0.5, (hi - lo).max_element());
     let mut rng = Pcg32::new(9);
@@ -573,6 +618,217 @@ fn bunny_agrees_with_brute_force() {
         });
     }
     let sample: Vec<Ray> = rays.iter().step_by(2).copied().collect();
-    check_brute_force(&tris, &bvh, &sample, TriangleTest::Watertight);
-    check_packets(&bvh, &rays, TriangleTest::Watertight);
+    for quality in BuildQuality::ALL {
+        let bvh = Bvh::build_with(&tris, quality);
+        check_brute_force(&tris, &bvh, &sample, TriangleTest::Watertight);
+        check_packets(&bvh, &rays, TriangleTest::Watertight);
+    }
+}
+
+/// Every node of `bvh` with its depth, root first.
+fn nodes(bvh: &Bvh) -> Vec<(Node, usize)> {
+    let mut out = Vec::new();
+    if bvh.is_empty() {
+        return out;
+    }
+    let mut stack = vec![(0u32, 0usize)];
+    while let Some((i, d)) = stack.pop() {
+        let n = *bvh.node(i);
+        if !n.is_leaf() {
+            stack.push((n.index, d + 1));
+            stack.push((n.index + 1, d + 1));
+        }
+        out.push((n, d));
+    }
+    out
+}
+
+fn contains(outer: &Node, inner: &Node) -> bool {
+    (0..3).all(|a| outer.min[a] <= inner.min[a] && inner.max[a] <= outer.max[a])
+}
+
+/// Long thin triangles across the whole box, the case spatial splits are for: their boxes overlap everything.
+fn long_slivers(rng: &mut Pcg32, n: usize) -> Vec<[Vec3; 3]> {
+    (0..n)
+        .map(|_| {
+            let (a, b) = (rng.vec3(-1.0, 1.0), rng.vec3(-1.0, 1.0));
+            [a, b, b + rng.direction() * 0.01]
+        })
+        .collect()
+}
+
+/// What the tree references: every triangle that can be hit at least once, no other; exactly once without
+/// spatial splits, and with them no more than 1.2 references per triangle over the tree. Boxes nest, and the
+/// statistics count what is there.
+#[test]
+fn leaves_reference_every_triangle_within_the_replication_bound() {
+    let mut rng = Pcg32::new(10);
+    let mut tris = long_slivers(&mut rng, 3000);
+    tris.extend(soup(&mut rng, 3000, true));
+    let valid = tris.iter().filter(|t| !is_degenerate(t)).count();
+    let rays = random_rays(&mut rng, 400, 1.0);
+    for quality in BuildQuality::ALL {
+        let bvh = Bvh::build_with(&tris, quality);
+        let st = *bvh.stats();
+        let all = nodes(&bvh);
+        let mut refs = vec![0usize; tris.len()];
+        for (n, _) in all.iter().filter(|(n, _)| n.is_leaf()) {
+            for id in bvh.leaf_triangles(n) {
+                refs[id as usize] += 1;
+            }
+        }
+        for (i, t) in tris.iter().enumerate() {
+            assert_eq!(refs[i] == 0, is_degenerate(t), "{quality}: triangle {i} referenced {} times", refs[i]);
+        }
+        let total: usize = refs.iter().sum();
+        assert_eq!(total, st.references, "{quality}");
+        assert_eq!(st.triangles - st.degenerate, valid);
+        if quality == BuildQuality::High {
+            assert!(total > valid, "{quality}: slivers across the whole box, and no spatial split");
+            assert!(total <= valid * 6 / 5, "{quality}: {total} references for {valid} triangles");
+            assert!(st.replication() > 1.0 && st.replication() <= 1.2);
+        } else {
+            assert!(refs.iter().all(|&r| r <= 1), "{quality}: a triangle referenced twice");
+            assert_eq!(st.replication(), 1.0);
+        }
+        assert_eq!(st.nodes, all.len(), "{quality}");
+        assert_eq!(st.leaves, all.iter().filter(|(n, _)| n.is_leaf()).count(), "{quality}");
+        assert_eq!(st.max_depth, all.iter().map(|&(_, d)| d).max().unwrap(), "{quality}");
+        for (n, _) in all.iter().filter(|(n, _)| !n.is_leaf()) {
+            let (a, b) = (bvh.node(n.index), bvh.node(n.index + 1));
+            assert!(contains(n, a) && contains(n, b), "{quality}: a child's box sticks out of its parent's");
+        }
+        check_brute_force(&tris, &bvh, &rays, TriangleTest::Watertight);
+        check_packets(&bvh, &rays, TriangleTest::Watertight);
+    }
+}
+
+/// What the conference room is full of: zero-area triangles (16% of its triangles), needles whose area is
+/// tiny but not zero, axis-aligned faces lying exactly on the planes spatial splits cut at (multiples of 1/8 in
+/// a box 2 wide), and long slivers crossing all of it.
+#[test]
+fn slivers_and_degenerate_triangles_at_every_quality() {
+    let mut rng = Pcg32::new(11);
+    let mut tris = Vec::new();
+    for i in 0..2400 {
+        let a = rng.vec3(-1.0, 1.0);
+        let t = match i % 6 {
+            // Zero area: a repeated corner, or three points on a line.
+            0 => [a, a, rng.vec3(-1.0, 1.0)],
+            1 => {
+                let d = rng.direction();
+                [a, a + d * 0.3, a + d * 0.7]
+            }
+            // A needle: two corners one ulp-scale step apart.
+            2 => [a, a + Vec3::new(1e-6, 0.0, 0.0), a + rng.direction() * 0.5],
+            // Axis-aligned faces on the 1/8 grid, in all three orientations.
+            3 => {
+                let q = |v: f32| (v * 8.0).round() / 8.0;
+                let (x, y, z) = (q(a.x), q(a.y), q(a.z));
+                match rng.below(3) {
+                    0 => [Vec3::new(x, y, z), Vec3::new(x + 0.25, y, z), Vec3::new(x, y + 0.375, z)],
+                    1 => [Vec3::new(x, y, z), Vec3::new(x, y + 0.25, z), Vec3::new(x, y, z + 0.5)],
+                    _ => [Vec3::new(x, y, z), Vec3::new(x + 0.625, y, z), Vec3::new(x, y, z + 0.125)],
+                }
+            }
+            // Long slivers.
+            4 => {
+                let b = rng.vec3(-1.0, 1.0);
+                [a, b, b + rng.direction() * 0.002]
+            }
+            _ => [a, a + rng.direction() * 0.1, a + rng.direction() * 0.1],
+        };
+        tris.push(t);
+    }
+    let degenerate = tris.iter().filter(|t| is_degenerate(t)).count();
+    assert!(degenerate * 100 >= 16 * tris.len(), "{degenerate} of {} degenerate", tris.len());
+    let mut rays = random_rays(&mut rng, 1500, 1.0);
+    // Axis-parallel rays along the grid planes the faces lie in.
+    for k in 0..300 {
+        let q = |v: f32| (v * 8.0).round() / 8.0;
+        let o = rng.vec3(-1.0, 1.0);
+        let (o, d) = match k % 3 {
+            0 => (Vec3::new(q(o.x), q(o.y), -2.0), Vec3::Z),
+            1 => (Vec3::new(-2.0, q(o.y), o.z), Vec3::X),
+            _ => (Vec3::new(o.x, 2.0, q(o.z)), -Vec3::Y),
+        };
+        rays.push(Ray { origin: o, direction: d, tnear: 0.0, tfar: f32::INFINITY });
+    }
+    for quality in BuildQuality::ALL {
+        let bvh = Bvh::build_with(&tris, quality);
+        assert_eq!(bvh.stats().degenerate, degenerate);
+        for test in [TriangleTest::Watertight, TriangleTest::MollerTrumbore] {
+            let hits = check_brute_force(&tris, &bvh, &rays, test);
+            assert!(hits > rays.len() / 4, "{quality}: only {hits} hits");
+            check_packets(&bvh, &rays, test);
+        }
+    }
+}
+
+/// The SAH costs of trees small enough to cost by hand: two unit right triangles in the plane z = 0, ten apart
+/// along x. The root box is 11 x 1 x 0 (half area 11), each triangle's 1 x 1 x 0 (half area 1).
+#[test]
+fn sah_cost_of_a_hand_made_tree() {
+    let tri = |x: f32| [Vec3::new(x, 0.0, 0.0), Vec3::new(x + 1.0, 0.0, 0.0), Vec3::new(x, 1.0, 0.0)];
+    let tris = [tri(0.0), tri(10.0)];
+    let close = |a: f32, b: f64| (a as f64 - b).abs() < 1e-6;
+    // Counted per triangle, a leaf of both costs 11 * 2 = 22 and the split 11 * 1 + 1 * 1 + 1 * 1 = 13: split.
+    let fast = Bvh::build_with(&tris, BuildQuality::Fast);
+    let s = fast.stats();
+    assert_eq!((s.nodes, s.leaves), (3, 2));
+    assert!(close(s.sah_cost, 13.0 / 11.0) && close(s.sah_block_cost, 13.0 / 11.0), "{s:?}");
+    // Counted in blocks of four, the leaf of both costs 11 * 1 and the split still 13: one leaf, whose cost per
+    // triangle is 11 * 2 / 11.
+    for quality in [BuildQuality::Medium, BuildQuality::High] {
+        let s = Bvh::build_with(&tris, quality).stats().to_owned();
+        assert_eq!((s.nodes, s.leaves, s.references), (1, 1, 2), "{quality}");
+        assert!(close(s.sah_cost, 2.0) && close(s.sah_block_cost, 1.0), "{quality}: {s:?}");
+    }
+    // Nothing to cost: no triangle, no tree.
+    let empty = Bvh::build_with(&[], BuildQuality::High);
+    assert_eq!((empty.stats().sah_cost, empty.stats().replication()), (0.0, 1.0));
+}
+
+/// The conference room (331,179 triangles, 16% of zero area) at every quality: the same answers as brute force
+/// on a sample, and as each other on many camera and random rays.
+#[test]
+fn conference_room_at_every_quality() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/scenes/conference/conference.obj");
+    if !path.exists() {
+        eprintln!("skipping: {} not present", path.display());
+        return;
+    }
+    let tris = load_obj(&path);
+    let (lo, hi) = tris.iter().flatten().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(l, h), v| (l.min(*v), h.max(*v)));
+    let mut rng = Pcg32::new(12);
+    // The view of ../shared/anchors/embree-rays, and rays between random points of the room.
+    let (eye, at) = (Vec3::new(1500.0, 450.0, 500.0), Vec3::new(0.0, 100.0, -400.0));
+    let fwd = (at - eye).normalize();
+    let right = fwd.cross(Vec3::Y).normalize();
+    let up = right.cross(fwd);
+    let mut rays: Vec<Ray> = (0..8192)
+        .map(|i| {
+            let (x, y) = ((i % 128) as f32 / 128.0 - 0.5, (i / 128) as f32 / 64.0 - 0.5);
+            Ray { origin: eye, direction: fwd + (right * x + up * y * 0.75) * 1.15, tnear: 0.0, tfar: f32::INFINITY }
+        })
+        .collect();
+    for _ in 0..4096 {
+        let a = lo + (hi - lo) * Vec3::new(rng.range(0.0, 1.0), rng.range(0.0, 1.0), rng.range(0.0, 1.0));
+        rays.push(Ray { origin: a, direction: rng.direction(), tnear: 0.0, tfar: f32::INFINITY });
+    }
+    let reference = Bvh::build_with(&tris, BuildQuality::Fast);
+    let want: Vec<Hit> = rays.iter().map(|r| reference.intersect(r)).collect();
+    assert!(want.iter().filter(|h| h.is_hit()).count() > rays.len() * 3 / 4);
+    for (i, r) in rays.iter().enumerate().step_by(256) {
+        assert!(same(want[i], brute_force_intersect(&tris, r, TriangleTest::Watertight)), "ray {i}");
+    }
+    for quality in [BuildQuality::Medium, BuildQuality::High] {
+        let bvh = Bvh::build_with(&tris, quality);
+        assert_eq!(bvh.stats().degenerate, reference.stats().degenerate);
+        for (i, r) in rays.iter().enumerate() {
+            assert!(same(bvh.intersect(r), want[i]), "{quality}: ray {i} {r:?}");
+            assert_eq!(bvh.occluded(r), want[i].is_hit(), "{quality}: ray {i} {r:?}");
+        }
+        check_packets(&bvh, &rays[..4096], TriangleTest::Watertight);
+    }
 }

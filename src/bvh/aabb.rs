@@ -4,13 +4,15 @@ use super::node::Node;
 use super::triangle::RayPre;
 use glam::{Vec3, Vec3A};
 
-/// A box during the build. Empty boxes have `min = +inf`, `max = -inf`, so growing them needs no special case.
+/// A box of the tree as stored (the build itself works on SIMD boxes). Empty boxes have `min = +inf`, `max = -inf`, so growing them needs no special case.
+#[allow(dead_code)] // the wide collapse (src/bvh/wide, branch h-simd) measures the binary tree's boxes with it
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Aabb {
     pub(crate) min: Vec3,
     pub(crate) max: Vec3,
 }
 
+#[allow(dead_code)] // as above
 impl Aabb {
     pub(crate) const EMPTY: Aabb = Aabb { min: Vec3::INFINITY, max: Vec3::NEG_INFINITY };
 

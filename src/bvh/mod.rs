@@ -29,6 +29,7 @@ mod build;
 mod node;
 mod packet;
 mod single;
+mod spatial;
 mod triangle;
 
 pub use node::Node;
@@ -115,21 +116,91 @@ impl std::ops::AddAssign for TraversalCounters {
     }
 }
 
+/// How much work the BVH build puts into the tree. Every quality gives a tree on which every kernel returns the
+/// same `(t, triangle)` as brute force, and the same tree whatever the thread count; they differ in build time and
+/// in how much traversal the tree costs (see `docs/benchmarks.md`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum BuildQuality {
+    /// Binned SAH counting each triangle of a leaf as one test.
+    Fast,
+    /// Binned SAH counting leaf tests in blocks of four triangles, the width of the wide BVH's leaf test (Embree's
+    /// `sahBlockSize = 4`): a leaf of three costs what a leaf of four does, so the build stops splitting small
+    /// sets the wide kernels test in one step anyway.
+    #[default]
+    Medium,
+    /// Medium plus spatial splits (Stich et al. 2009, with Embree's high-quality limits): a node whose object-split
+    /// children overlap may instead be cut by a plane, triangles crossing it referenced on both sides, at most
+    /// 1.2 references per triangle over the tree.
+    High,
+}
+
+impl BuildQuality {
+    /// Every quality, fastest build first.
+    pub const ALL: [BuildQuality; 3] = [BuildQuality::Fast, BuildQuality::Medium, BuildQuality::High];
+
+    /// The name scene files and the command line use: `fast`, `medium` or `high`.
+    pub fn name(self) -> &'static str {
+        match self {
+            BuildQuality::Fast => "fast",
+            BuildQuality::Medium => "medium",
+            BuildQuality::High => "high",
+        }
+    }
+
+    /// The quality called `name` (see [`BuildQuality::name`]).
+    pub fn from_name(name: &str) -> Option<BuildQuality> {
+        BuildQuality::ALL.into_iter().find(|q| q.name() == name)
+    }
+}
+
+impl std::fmt::Display for BuildQuality {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// What the build made and how long it took.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+///
+/// The SAH costs are the expected cost of a random ray that hits the root box, in units of one triangle test:
+/// `(sum over interior nodes n of A(n) * C_trav + sum over leaves l of A(l) * C_tri(l)) / A(root)`, with `A` the
+/// surface area, `C_trav = 1` (testing a node's two children), and `C_tri(l)` the number of triangles of leaf
+/// `l` ([`BuildStats::sah_cost`], the binary kernels' cost) or of blocks of four ([`BuildStats::sah_block_cost`],
+/// the wide kernels' leaf test). A root of zero area gives 0.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BuildStats {
     /// Triangles given to the build.
     pub triangles: usize,
     /// Of those, left out of the tree: zero area or a non-finite coordinate.
     pub degenerate: usize,
+    /// Triangle references in the leaves: `triangles - degenerate` plus those spatial splits added.
+    pub references: usize,
     /// Nodes in the tree (interior and leaves).
     pub nodes: usize,
     /// Leaves.
     pub leaves: usize,
     /// Depth of the deepest leaf (the root has depth 0).
     pub max_depth: usize,
+    /// SAH cost, leaves counted per triangle (see above).
+    pub sah_cost: f32,
+    /// SAH cost, leaves counted per block of four triangles (see above).
+    pub sah_block_cost: f32,
+    /// The quality built at.
+    pub quality: BuildQuality,
     /// Wall-clock build time.
     pub build_time: Duration,
+}
+
+impl BuildStats {
+    /// References per triangle in the tree: 1 without spatial splits, at most 1.2 with them (1 for a tree
+    /// without triangles).
+    pub fn replication(&self) -> f64 {
+        let tris = self.triangles - self.degenerate;
+        if tris == 0 {
+            1.0
+        } else {
+            self.references as f64 / tris as f64
+        }
+    }
 }
 
 /// True when a triangle can never be hit and is left out of the BVH: a non-finite coordinate, or zero area
@@ -156,11 +227,16 @@ pub struct Bvh {
 }
 
 impl Bvh {
-    /// Builds a BVH over `triangles` (binned SAH, in parallel on the current rayon pool). The tree is the same
-    /// whatever the number of threads. An empty list (or one of degenerate triangles only) gives a BVH that hits
-    /// nothing.
+    /// Builds a BVH over `triangles` at the default [`BuildQuality`]; see [`Bvh::build_with`].
     pub fn build(triangles: &[[Vec3; 3]]) -> Bvh {
-        let b = build::build(triangles);
+        Bvh::build_with(triangles, BuildQuality::default())
+    }
+
+    /// Builds a BVH over `triangles` at `quality` (binned SAH, in parallel on the current rayon pool). The tree is
+    /// the same whatever the number of threads. An empty list (or one of degenerate triangles only) gives a BVH
+    /// that hits nothing.
+    pub fn build_with(triangles: &[[Vec3; 3]], quality: BuildQuality) -> Bvh {
+        let b = build::build(triangles, quality);
         Bvh { pairs: b.pairs, tris: b.tris, scale: b.scale, stats: b.stats }
     }
 
@@ -188,6 +264,17 @@ impl Bvh {
     #[inline(always)]
     pub(crate) fn children(&self, first: u32) -> &[Node; 2] {
         &self.pairs[first as usize >> 1].0
+    }
+
+    /// The indices (into the list given to the build) of the triangles leaf `leaf` references, in leaf order; empty
+    /// for an interior node. With spatial splits a triangle may be referenced by several leaves.
+    ///
+    /// # Panics
+    /// If `leaf` is not a node of this tree.
+    pub fn leaf_triangles(&self, leaf: &Node) -> impl Iterator<Item = u32> + '_ {
+        let first = leaf.index as usize;
+        let count = leaf.count() as usize;
+        self.tris.get(first..first + count).unwrap_or(&[]).iter().map(|t| t.id)
     }
 
     /// True when the tree holds no triangle.
