@@ -1,16 +1,23 @@
-//! BVH build time and tree quality, per build quality, on one thread and on all: medians of interleaved rounds.
+//! BVH build time and tree quality, per build quality, on one thread and on all: medians of interleaved rounds;
+//! then, with `--rays DIR`, what each tree costs the binary kernels on ray files.
 //!
 //! ```text
-//! cargo run --release --example build_quality [--features embree] -- SCENE [--rounds N]
+//! cargo run --release --example build_quality [--features embree] -- SCENE [--rounds N] [--rays DIR]
 //! ```
 //!
 //! SCENE is a scene file or a bare OBJ. Times are wall clock and, on one thread, the building thread's CPU time
 //! (from `/proc/thread-self/schedstat`, which counts only time spent on a CPU, so it stays meaningful on a loaded
 //! machine). With `--features embree`, Embree 3's own builds (one thread, medium and high quality) are timed the
 //! same way in the same rounds.
+//!
+//! DIR holds ray files in `raystream trace`'s format named `primary.rays`, `reflection.rays`, `diffuse.rays`
+//! (closest hit) and `shadow.rays` (any hit), as `../shared/anchors/embree-rays` writes them; those present are
+//! traced on this thread through every tree with the single-ray kernel and packets of 16, the qualities
+//! interleaved in each round (thread CPU time, fastest of the rounds), then once with the counted kernels.
 
-use raystream::bvh::{BuildQuality, Bvh};
-use std::path::PathBuf;
+use raystream::bvh::{BuildQuality, Bvh, TraversalCounters};
+use raystream::ray::{Hit, Ray, RaySoa};
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// This thread's CPU time in seconds; `None` where `/proc/thread-self/schedstat` does not exist.
@@ -101,9 +108,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let mut scene = None;
     let mut rounds = 5usize;
+    let mut rays_dir = None;
     while let Some(a) = args.next() {
         match a.as_str() {
             "--rounds" => rounds = args.next().ok_or("--rounds needs a number")?.parse()?,
+            "--rays" => rays_dir = Some(PathBuf::from(args.next().ok_or("--rays needs a folder")?)),
             _ => scene = Some(PathBuf::from(a)),
         }
     }
@@ -165,5 +174,84 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("{:<18} {:>9.3} {:>9.3}", format!("Embree 3 {name}"), median(&mut t.wall1), median(&mut t.cpu1));
     }
     println!("medians of {rounds} interleaved rounds; seconds; SAH costs as defined in raystream::bvh::BuildStats");
+    if let Some(dir) = rays_dir {
+        let trees: Vec<Bvh> = qualities.iter().map(|&q| Bvh::build_with(&tris, q)).collect();
+        one.install(|| trace_sets(&dir, &qualities, &trees, rounds))?;
+    }
     Ok(())
+}
+
+/// The binary kernels over the ray sets in `dir`, through each tree.
+fn trace_sets(dir: &Path, qualities: &[BuildQuality], trees: &[Bvh], rounds: usize) -> Result<(), raystream::Error> {
+    const PACKET: usize = 16;
+    println!(
+        "{:<11} {:<7} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "rays", "tree", "single", "ratio", "packet16", "ratio", "box, tri tests per ray (single)"
+    );
+    for (name, any) in [("primary", false), ("reflection", false), ("diffuse", false), ("shadow", true)] {
+        let path = dir.join(format!("{name}.rays"));
+        if !path.exists() {
+            continue;
+        }
+        let rays = raystream::trace::read_rays(&path)?;
+        let soa = RaySoa::new(&rays);
+        let mut best = vec![[f64::INFINITY; 2]; trees.len()];
+        for _ in 0..rounds {
+            for (k, bvh) in trees.iter().enumerate() {
+                let (_, single, ()) = timed(|| trace(bvh, &rays, &soa, 1, any));
+                let (_, packet, ()) = timed(|| trace(bvh, &rays, &soa, PACKET, any));
+                best[k][0] = best[k][0].min(single);
+                best[k][1] = best[k][1].min(packet);
+            }
+        }
+        let n = rays.len() as f64;
+        for (k, bvh) in trees.iter().enumerate() {
+            let mut c = TraversalCounters::default();
+            for r in &rays {
+                if any {
+                    bvh.occluded_counted(r, &mut c);
+                } else {
+                    bvh.intersect_counted(r, &mut c);
+                }
+            }
+            println!(
+                "{:<11} {:<7} {:>9.2} {:>9.3} {:>9.2} {:>9.3} {:>9.1} {:>9.1}",
+                name,
+                qualities[k].name(),
+                n / best[k][0] / 1e6,
+                best[0][0] / best[k][0],
+                n / best[k][1] / 1e6,
+                best[0][1] / best[k][1],
+                c.box_tests as f64 / n,
+                c.prim_tests as f64 / n
+            );
+        }
+    }
+    println!("Mrays/s, one thread (CPU time, fastest of {rounds}); ratios are speed over the first tree's");
+    Ok(())
+}
+
+/// Traces every ray of `rays` through `bvh`: one at a time (`packet == 1`) or in packets of `packet`.
+fn trace(bvh: &Bvh, rays: &[Ray], soa: &RaySoa, packet: usize, any: bool) {
+    if packet == 1 {
+        for r in rays {
+            if any {
+                std::hint::black_box(bvh.occluded(r));
+            } else {
+                std::hint::black_box(bvh.intersect(r));
+            }
+        }
+        return;
+    }
+    let (mut t, mut p, mut o) = (vec![0.0; packet], vec![Hit::MISS; packet], vec![false; packet]);
+    for s in (0..rays.len()).step_by(packet) {
+        let e = (s + packet).min(rays.len());
+        let m = e - s;
+        if any {
+            bvh.occluded_packet(soa.packet(s..e), &mut o[..m]);
+        } else {
+            bvh.intersect_packet(soa.packet(s..e), &mut t[..m], &mut p[..m]);
+        }
+        std::hint::black_box((&t, &p, &o));
+    }
 }

@@ -16,7 +16,7 @@ use bumpalo::collections::Vec as BVec;
 use bumpalo::Bump;
 use rayon::prelude::*;
 
-use crate::bvh::{BoxTest, Bvh, IntersectionTests, TriangleTest};
+use crate::bvh::{BoxTest, BuildQuality, Bvh, IntersectionTests, TriangleTest};
 use crate::error::{Error, Result};
 use crate::film::{Image, Tile, TileFilm};
 use crate::generate::{camera_rays, CameraFrame, PacketShape};
@@ -105,8 +105,14 @@ pub struct Renderer {
 }
 
 impl Renderer {
-    /// Builds the BVH and shading tables for `scene`, after checking its settings.
+    /// Builds the BVH (at the default [`BuildQuality`]) and shading tables for `scene`, after checking its
+    /// settings.
     pub fn new(scene: &Scene) -> Result<Renderer> {
+        Renderer::with_build_quality(scene, BuildQuality::default())
+    }
+
+    /// [`Renderer::new`] with the BVH built at `quality`.
+    pub fn with_build_quality(scene: &Scene, quality: BuildQuality) -> Result<Renderer> {
         scene.image.validate().map_err(Error::Setting)?;
         scene.tree.validate().map_err(Error::Setting)?;
         let ImageSettings { width, height, .. } = scene.image;
@@ -118,7 +124,7 @@ impl Renderer {
             return Err(Error::Setting("a triangle names a vertex the scene does not have".into()));
         }
         let start = Instant::now();
-        let bvh = Bvh::build(&g.triangles());
+        let bvh = Bvh::build_with(&g.triangles(), quality);
         let build_time = start.elapsed();
         Ok(Renderer {
             bvh,

@@ -31,6 +31,11 @@ where
     Ok(n)
 }
 
+/// Parses `--bvh-quality`: a [`raystream::bvh::BuildQuality`] by name.
+pub(crate) fn parse_quality(s: &str) -> Result<raystream::bvh::BuildQuality, String> {
+    raystream::bvh::BuildQuality::from_name(s.trim()).ok_or_else(|| "must be fast, medium or high".to_string())
+}
+
 /// A parser for a `u32` in `1..=max`, for options whose upper limit is the library's (image sides, spp).
 pub(crate) fn u32_in_1_to(max: u32) -> impl Fn(&str) -> Result<u32, String> + Clone + Send + Sync + 'static {
     move |s| {

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
+use raystream::bvh::BuildQuality;
 use raystream::generate::PacketShape;
 use raystream::output::{check_output_path, write_image, ImageFormat};
 use raystream::policy::{AssemblyPolicy, Policy};
@@ -43,6 +44,9 @@ pub struct RenderArgs {
     /// threads could not run at once and would only add scheduling. A larger number is lowered, with a warning.
     #[arg(long, value_name = "N", default_value_t = 0)]
     threads: usize,
+    /// BVH build quality: fast, medium or high (spatial splits); see docs/benchmarks.md for what each costs.
+    #[arg(long, value_name = "fast|medium|high", default_value_t = BuildQuality::default(), value_parser = super::parse_quality)]
+    bvh_quality: BuildQuality,
     /// Count the work (box and primitive tests, packet occupancy, stage times) and write every statistic to FILE
     /// as JSON. Implies --count.
     #[arg(long, value_name = "FILE")]
@@ -117,12 +121,19 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         .num_threads(threads)
         .build()
         .map_err(|e| anyhow::anyhow!("cannot start {threads} worker threads: {e}"))?;
-    let renderer = pool.install(|| Renderer::new(&scene))?;
+    let renderer = pool.install(|| Renderer::with_build_quality(&scene, args.bvh_quality))?;
     if !args.quiet {
         let s = renderer.bvh().stats();
         let left_out =
             if s.degenerate > 0 { format!(", {} degenerate triangles left out", s.degenerate) } else { String::new() };
-        say!("build  {:>8.3} s  BVH of {} nodes, depth {}{left_out}", s.build_time.as_secs_f64(), s.nodes, s.max_depth);
+        say!(
+            "build  {:>8.3} s  BVH ({}) of {} nodes, depth {}, SAH cost {:.1}{left_out}",
+            s.build_time.as_secs_f64(),
+            s.quality,
+            s.nodes,
+            s.max_depth,
+            s.sah_cost
+        );
     }
     let options = RenderOptions {
         packet: args.packet,

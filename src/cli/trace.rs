@@ -5,7 +5,7 @@
 //! its BVH built; the thread pool is started before the timed trace, so the time is the trace's alone.
 
 use clap::ValueEnum;
-use raystream::bvh::{Bvh, TraversalCounters};
+use raystream::bvh::{BuildQuality, Bvh, TraversalCounters};
 use raystream::output::check_output_path;
 use raystream::ray::{Ray, RaySoa, MAX_PACKET};
 use raystream::trace::{self, Kernel};
@@ -47,6 +47,9 @@ pub struct TraceArgs {
     /// After the timed run, trace again with the counted kernels and print box and triangle tests per ray.
     #[arg(long)]
     counters: bool,
+    /// BVH build quality: fast, medium or high (spatial splits); see docs/benchmarks.md for what each costs.
+    #[arg(long, value_name = "fast|medium|high", default_value_t = BuildQuality::default(), value_parser = super::parse_quality)]
+    bvh_quality: BuildQuality,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -102,14 +105,18 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     let load = t0.elapsed();
     say!("load  {:>9.3} s  {} triangles from {}", load.as_secs_f64(), tris.len(), args.scene.display());
 
-    let bvh = pool.install(|| Bvh::build(&tris));
+    let bvh = pool.install(|| Bvh::build_with(&tris, args.bvh_quality));
     let s = bvh.stats();
     say!(
-        "build {:>9.3} s  {} nodes, {} leaves, depth {}, {} degenerate triangles left out ({on_threads})",
+        "build {:>9.3} s  {}: {} nodes, {} leaves, depth {}, SAH cost {:.2}, {:.3} references per triangle, {} \
+         degenerate triangles left out ({on_threads})",
         s.build_time.as_secs_f64(),
+        s.quality,
         s.nodes,
         s.leaves,
         s.max_depth,
+        s.sah_cost,
+        s.replication(),
         s.degenerate
     );
 
