@@ -22,7 +22,8 @@
 //! The [`render`] loop drains the queues deepest first; the [`policy`] cuts each batch into packets
 //! ([`RayTypePolicy`](policy::RayTypePolicy), [`RunsPolicy`](policy::RunsPolicy),
 //! [`SinglePolicy`](policy::SinglePolicy), or one of your own). The image is the same, bit for bit, whatever the
-//! policy, packet size or thread count. [`trace`] traces a caller's own rays; [`output`] writes EXR and PNG.
+//! policy, packet size or thread count. [`trace`] traces a caller's own rays; [`output`] writes EXR and PNG; [`split`] renders and merges parts of a render
+//! exactly, for farms.
 //!
 //! Two measurements sit on top of the pipeline: [`bench`](mod@bench) sweeps policies and packet sizes, [`accuracy`] sweeps the
 //! accuracy knobs against a reference render. Both return data (with [`stats::Stats`] per render); the `raystream`
@@ -67,6 +68,7 @@ pub mod rng;
 pub mod scene;
 pub mod shade;
 pub mod spawn;
+pub mod split;
 pub mod stats;
 pub mod stream;
 pub mod trace;

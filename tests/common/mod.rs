@@ -144,3 +144,23 @@ pub fn write(dir: &std::path::Path, name: &str, text: &str) -> std::path::PathBu
     std::fs::write(&path, text).unwrap();
     path
 }
+
+/// The path of the external program `name`: `$RAYSTREAM_<NAME>` when set (upper case, `-` as `_`), else `name`
+/// found on `PATH`. A missing tool fails the test with `install` (how to get it): the tests that call this are
+/// built only with the `tools` feature, which says the tools are meant to be there.
+pub fn required_tool(name: &str, install: &str) -> std::path::PathBuf {
+    let var = format!("RAYSTREAM_{}", name.to_ascii_uppercase().replace('-', "_"));
+    if let Some(path) = std::env::var_os(&var) {
+        let path = std::path::PathBuf::from(path);
+        assert!(path.is_file(), "{var}={} is not a file", path.display());
+        return path;
+    }
+    let found = std::env::var_os("PATH")
+        .and_then(|paths| std::env::split_paths(&paths).map(|dir| dir.join(name)).find(|p| p.is_file()));
+    found.unwrap_or_else(|| {
+        panic!(
+            "this test needs `{name}`, which is neither on PATH nor given as {var}=/path/to/{name}. Install it: \
+             {install}; or build the tests without the `tools` feature."
+        )
+    })
+}
