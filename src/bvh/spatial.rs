@@ -23,7 +23,7 @@
 //! construction, and the split decisions do not depend on the thread count.
 
 use super::build::{Box3, Builder, Extent, PrimRef, Split, PARALLEL_REDUCE, REDUCE_CHUNK};
-use glam::Vec3A;
+use glam::{BVec3A, Vec3A};
 use rayon::prelude::*;
 
 /// Most references per triangle, over the whole tree (Embree's `max_spatial_split_replications`).
@@ -120,6 +120,16 @@ fn center(lo: f32, hi: f32) -> f32 {
     0.5 * (lo + hi)
 }
 
+/// `v` with its `axis` coordinate replaced by `x`. A lane select, not a store into the vector's lane: a scalar
+/// store followed by a vector load of the same corner cannot be forwarded and stalls the chopped binning's inner
+/// loop (a third of its time on the conference room, measured with `perf annotate`).
+#[inline(always)]
+fn on_axis(axis: usize, x: f32, v: Vec3A) -> Vec3A {
+    const LANES: [BVec3A; 3] =
+        [BVec3A::new(true, false, false), BVec3A::new(false, true, false), BVec3A::new(false, false, true)];
+    Vec3A::select(LANES[axis], Vec3A::splat(x), v)
+}
+
 /// The boxes of the parts of triangle `tri` on either side of the plane `axis = pos` (`<=` and `>=`), within
 /// `bounds`; either may be empty. Rounded outwards: each contains the exact part.
 fn clip(tri: &[Vec3A; 3], bounds: &Box3, axis: usize, pos: f32) -> (Box3, Box3) {
@@ -138,9 +148,8 @@ fn clip(tri: &[Vec3A; 3], bounds: &Box3, axis: usize, pos: f32) -> (Box3, Box3) 
             let c = v + (w - v) * t;
             let pad = v.abs().max(w.abs()) * CLIP_PAD;
             // The exact crossing lies on the segment and within `pad` of `c`; on the split axis it is `pos`.
-            let mut p = Box3 { lo: c - pad, hi: c + pad }.intersect(Box3 { lo: v.min(w), hi: v.max(w) });
-            p.lo[axis] = pos;
-            p.hi[axis] = pos;
+            let p = Box3 { lo: c - pad, hi: c + pad }.intersect(Box3 { lo: v.min(w), hi: v.max(w) });
+            let p = Box3 { lo: on_axis(axis, pos, p.lo), hi: on_axis(axis, pos, p.hi) };
             l = l.union(p);
             r = r.union(p);
         }
@@ -156,12 +165,10 @@ fn split_ref(triangles: &[glam::Vec3; 3], r: &PrimRef, axis: usize, pos: f32) ->
     let b = r.bounds();
     let (mut l, mut rr) = clip(&tri, &b, axis, pos);
     if l.is_empty() {
-        l = b;
-        l.hi[axis] = pos;
+        l = Box3 { lo: b.lo, hi: on_axis(axis, pos, b.hi) };
     }
     if rr.is_empty() {
-        rr = b;
-        rr.lo[axis] = pos;
+        rr = Box3 { lo: on_axis(axis, pos, b.lo), hi: b.hi };
     }
     let splits = r.splits() - 1;
     (PrimRef::new(l, r.id(), splits), PrimRef::new(rr, r.id(), splits))
