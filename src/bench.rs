@@ -8,12 +8,13 @@
 
 use serde::Serialize;
 
+use crate::bvh::BuildQuality;
 use crate::error::{Error, Result};
 use crate::generate::PacketShape;
 use crate::policy::{AssemblyPolicy, Policy};
 use crate::render::{RenderOptions, Renderer};
 use crate::scene::Scene;
-use crate::stats::{median, Stats};
+use crate::stats::{median, BvhSummary, Stats};
 
 /// Rendering mode of the paper's Table 2.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -58,6 +59,8 @@ pub struct BenchSettings {
     pub modes: Vec<Mode>,
     /// Whether this is a `--quick` smoke run (its numbers mean little).
     pub quick: bool,
+    /// The quality every scene's BVH is built at.
+    pub bvh_quality: BuildQuality,
 }
 
 /// One configuration's results.
@@ -89,6 +92,8 @@ pub struct Measurement {
     pub counted_seconds: f64,
     /// Statistics of the first counted render (every counted render gives the same counters).
     pub stats: Stats,
+    /// The BVH traced (built once per scene and mode).
+    pub bvh: BvhSummary,
 }
 
 fn packet_names<S: serde::Serializer>(p: &[PacketShape], s: S) -> std::result::Result<S::Ok, S::Error> {
@@ -131,7 +136,7 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
             if mode == Mode::Rcs {
                 scene.tree.max_depth = 0;
             }
-            let renderer = Renderer::new(&scene)?;
+            let renderer = Renderer::with_build_quality(&scene, settings.bvh_quality)?;
             let configs = configs(settings);
             let base = |packet| RenderOptions { packet, threads: settings.threads, ..RenderOptions::default() };
             // Repetitions interleave the configurations, and each uncounted render is followed by a counted one, so
@@ -169,6 +174,7 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
                     mrays_per_s: rays as f64 / med.max(1e-12) / 1e6,
                     counted_seconds: median(&counted_seconds[k]).expect("reps >= 1"),
                     stats: c.stats.clone(),
+                    bvh: renderer.bvh().stats().into(),
                 };
                 log(&format!(
                     "{:<16} {} {:<9} {:>5}: {:>7.3} Mrays/s (median of {})",

@@ -14,7 +14,54 @@ use std::fmt::Write as _;
 
 use serde::{Deserialize, Serialize};
 
+use crate::bvh::{BuildQuality, BuildStats};
 use crate::stream::RayType;
+
+/// What the BVH build made, as the JSON files (`render --stats`, `bench`) report it: [`BuildStats`] with the
+/// time in seconds and the replication worked out.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct BvhSummary {
+    /// The build quality.
+    pub quality: BuildQuality,
+    /// Wall-clock seconds of the build (on the render's worker threads).
+    pub build_seconds: f64,
+    /// Triangles given to the build.
+    pub triangles: usize,
+    /// Of those, left out of the tree (zero area or a non-finite coordinate).
+    pub degenerate: usize,
+    /// Triangle references in the leaves (more than the triangles kept when spatial splits cut some).
+    pub references: usize,
+    /// References per triangle kept ([`BuildStats::replication`]).
+    pub replication: f64,
+    /// Nodes, interior and leaves.
+    pub nodes: usize,
+    /// Leaves.
+    pub leaves: usize,
+    /// Depth of the deepest leaf.
+    pub max_depth: usize,
+    /// SAH cost, leaves counted per triangle ([`BuildStats::sah_cost`]).
+    pub sah_cost: f32,
+    /// SAH cost, leaves counted per block of four ([`BuildStats::sah_block_cost`]).
+    pub sah_block_cost: f32,
+}
+
+impl From<&BuildStats> for BvhSummary {
+    fn from(s: &BuildStats) -> BvhSummary {
+        BvhSummary {
+            quality: s.quality,
+            build_seconds: s.build_time.as_secs_f64(),
+            triangles: s.triangles,
+            degenerate: s.degenerate,
+            references: s.references,
+            replication: s.replication(),
+            nodes: s.nodes,
+            leaves: s.leaves,
+            max_depth: s.max_depth,
+            sah_cost: s.sah_cost,
+            sah_block_cost: s.sah_block_cost,
+        }
+    }
+}
 
 /// Counters for the rays of one depth and one type.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -373,6 +420,9 @@ pub struct StatsFile {
     pub threads: usize,
     /// Wall-clock seconds of the render itself.
     pub render_seconds: f64,
+    /// The BVH the render traced (absent from files written before it was recorded).
+    #[serde(default)]
+    pub bvh: BvhSummary,
     /// The ray type names a record's `ray_type` takes, in [`RayType::ALL`] order (the order of each depth's
     /// records in `stats.records`).
     pub ray_types: Vec<String>,

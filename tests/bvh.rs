@@ -659,7 +659,7 @@ fn long_slivers(rng: &mut Pcg32, n: usize) -> Vec<[Vec3; 3]> {
 
 /// What the tree references: every triangle that can be hit at least once, no other; exactly once without
 /// spatial splits, and with them no more than 1.2 references per triangle over the tree. Boxes nest, and the
-/// statistics count what is there.
+/// statistics count what is there, and every interior box is exactly its children's union.
 #[test]
 fn leaves_reference_every_triangle_within_the_replication_bound() {
     let mut rng = Pcg32::new(10);
@@ -697,6 +697,17 @@ fn leaves_reference_every_triangle_within_the_replication_bound() {
         for (n, _) in all.iter().filter(|(n, _)| !n.is_leaf()) {
             let (a, b) = (bvh.node(n.index), bvh.node(n.index + 1));
             assert!(contains(n, a) && contains(n, b), "{quality}: a child's box sticks out of its parent's");
+            // Tight, not only nested: a parent's box is its children's union bit for bit, spatial splits too (a
+            // box wider than its contents would cost box tests the SAH does not see).
+            let union = (
+                (0..3).map(|k| a.min[k].min(b.min[k])).collect::<Vec<_>>(),
+                (0..3).map(|k| a.max[k].max(b.max[k])).collect::<Vec<_>>(),
+            );
+            assert_eq!(
+                (n.min.to_vec(), n.max.to_vec()),
+                union,
+                "{quality}: a parent's box is wider than its children's"
+            );
         }
         check_brute_force(&tris, &bvh, &rays, TriangleTest::Watertight);
         check_packets(&bvh, &rays, TriangleTest::Watertight);

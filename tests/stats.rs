@@ -9,6 +9,7 @@ use std::path::Path;
 use std::process::Command;
 
 use raystream::bench::{self, BenchScene, BenchSettings, Mode};
+use raystream::bvh::BuildQuality;
 use report::{markdown_table, svg_series};
 
 use raystream::generate::PacketShape;
@@ -345,6 +346,7 @@ fn the_library_bench_refuses_what_the_cli_guards() {
         packets: vec![PacketShape::new(2, 2).unwrap()],
         modes: vec![Mode::Rcs],
         quick: true,
+        bvh_quality: BuildQuality::default(),
     };
     let err = bench::run(std::slice::from_ref(&scene), &settings, &mut |_| {}).unwrap_err().to_string();
     assert!(err.contains("repetition count must be at least 1"), "{err}");

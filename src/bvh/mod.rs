@@ -119,7 +119,8 @@ impl std::ops::AddAssign for TraversalCounters {
 /// How much work the BVH build puts into the tree. Every quality gives a tree on which every kernel returns the
 /// same `(t, triangle)` as brute force, and the same tree whatever the thread count; they differ in build time and
 /// in how much traversal the tree costs (see `docs/benchmarks.md`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum BuildQuality {
     /// Binned SAH counting each triangle of a leaf as one test.
     Fast,

@@ -181,7 +181,7 @@ pub(super) fn set_split_budgets(refs: &mut [PrimRef]) {
     let area = |r: &PrimRef| r.bounds().half_area() as f64;
     let sums: Vec<f64> = refs.par_chunks(REDUCE_CHUNK).map(|c| c.iter().map(area).sum()).collect();
     let total: f64 = sums.iter().sum();
-    if !(total > 0.0) {
+    if total.is_nan() || total <= 0.0 {
         return;
     }
     let per = SPLITS_PER_AREA * refs.len() as f64 / total;
@@ -294,7 +294,7 @@ pub(super) fn try_split(
                 continue;
             }
             let cost = acc.half_area() * b.config.blocks(cnt) + right_box[k].half_area() * b.config.blocks(rc);
-            if best.is_none_or(|s| cost < s.cost) {
+            if best.map_or(true, |s| cost < s.cost) {
                 best = Some(SpatialSplit { axis, pos: p.plane[k], cost, left: cnt, right: rc });
             }
         }

@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use raystream::bench::{self, BenchScene, BenchSettings, Mode};
+use raystream::bvh::BuildQuality;
 use raystream::generate::PacketShape;
 use raystream::scene::{default_scene, load_scene};
 use raystream::Error;
@@ -36,6 +37,10 @@ pub struct BenchArgs {
     /// can still be given).
     #[arg(long)]
     quick: bool,
+    /// BVH build quality: fast, medium or high (spatial splits); docs/bvh.md measures what each costs and gives.
+    #[arg(long, alias = "bvh", value_name = "fast|medium|high", default_value_t = BuildQuality::default(),
+          value_parser = super::parse_quality)]
+    bvh_quality: BuildQuality,
 }
 
 /// Runs `raystream bench`.
@@ -60,6 +65,7 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
         packets: PacketShape::SQUARES.to_vec(),
         modes: vec![Mode::Rcs, Mode::Wrt],
         quick: args.quick,
+        bvh_quality: args.bvh_quality,
     };
     let machine = Machine::detect();
     eprintln!("bench on {} ({} cores), commit {}", machine.cpu, machine.cores, machine.commit);

@@ -46,8 +46,9 @@ pub struct RenderArgs {
     /// threads could not run at once and would only add scheduling. A larger number is lowered, with a warning.
     #[arg(long, value_name = "N", default_value_t = 0)]
     threads: usize,
-    /// BVH build quality: fast, medium or high (spatial splits); see docs/benchmarks.md for what each costs.
-    #[arg(long, value_name = "fast|medium|high", default_value_t = BuildQuality::default(), value_parser = super::parse_quality)]
+    /// BVH build quality: fast, medium or high (spatial splits); docs/bvh.md measures what each costs and gives.
+    #[arg(long, alias = "bvh", value_name = "fast|medium|high", default_value_t = BuildQuality::default(),
+          value_parser = super::parse_quality)]
     bvh_quality: BuildQuality,
     /// Count the work (box and primitive tests, packet occupancy, stage times) and write every statistic to FILE
     /// as JSON. Implies --count.
@@ -166,6 +167,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             packet: args.packet.to_string(),
             threads: options.threads,
             render_seconds: output.elapsed.as_secs_f64(),
+            bvh: renderer.bvh().stats().into(),
             ray_types: RayType::ALL.map(|k| k.name().to_string()).to_vec(),
             stats: output.stats.clone(),
         };

@@ -47,8 +47,9 @@ pub struct TraceArgs {
     /// After the timed run, trace again with the counted kernels and print box and triangle tests per ray.
     #[arg(long)]
     counters: bool,
-    /// BVH build quality: fast, medium or high (spatial splits); see docs/benchmarks.md for what each costs.
-    #[arg(long, value_name = "fast|medium|high", default_value_t = BuildQuality::default(), value_parser = super::parse_quality)]
+    /// BVH build quality: fast, medium or high (spatial splits); docs/bvh.md measures what each costs and gives.
+    #[arg(long, alias = "bvh", value_name = "fast|medium|high", default_value_t = BuildQuality::default(),
+          value_parser = super::parse_quality)]
     bvh_quality: BuildQuality,
 }
 
