@@ -147,6 +147,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             embree_times[k].cpu1.push(cpu);
         }
     }
+    // Per-round ratios to Embree's high-quality build (thread CPU time), before the medians sort the rounds.
+    #[cfg(feature = "embree")]
+    let mut to_embree_high: Vec<Vec<f64>> =
+        times.iter().map(|t| t.cpu1.iter().zip(&embree_times[1].cpu1).map(|(a, b)| a / b).collect()).collect();
     println!(
         "{:<18} {:>9} {:>9} {:>9} {:>8} {:>8} {:>7} {:>8} {:>8} {:>5}",
         "build", "1t wall", "1t CPU", "all wall", "SAH", "SAH/4", "refs", "nodes", "leaves", "depth"
@@ -172,6 +176,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for (k, name) in ["medium", "high"].into_iter().enumerate() {
         let t = &mut embree_times[k];
         println!("{:<18} {:>9.3} {:>9.3}", format!("Embree 3 {name}"), median(&mut t.wall1), median(&mut t.cpu1));
+    }
+    #[cfg(feature = "embree")]
+    for (k, q) in qualities.iter().enumerate() {
+        println!(
+            "raystream {q} / Embree 3 high, 1t CPU: {:.3} (median of per-round ratios)",
+            median(&mut to_embree_high[k])
+        );
     }
     println!("medians of {rounds} interleaved rounds; seconds; SAH costs as defined in raystream::bvh::BuildStats");
     if let Some(dir) = rays_dir {

@@ -278,16 +278,17 @@ impl BinMap {
         BinMap { min: centers.lo, scale, bins }
     }
 
+    /// Clamped as floats, in one vector step, then truncated through `i32`: what `(x as usize).min(last)` gives,
+    /// without the long saturating float-to-`u64` sequence per lane (13% of the object binning's time).
     #[inline(always)]
     fn of(&self, c: Vec3A) -> [usize; 3] {
-        let b = (c - self.min) * self.scale;
-        let last = self.bins - 1;
-        [(b.x as usize).min(last), (b.y as usize).min(last), (b.z as usize).min(last)]
+        let b = ((c - self.min) * self.scale).clamp(Vec3A::ZERO, Vec3A::splat((self.bins - 1) as f32));
+        [b.x as i32 as usize, b.y as i32 as usize, b.z as i32 as usize]
     }
 
     #[inline(always)]
     fn of_axis(&self, c: Vec3A, axis: usize) -> usize {
-        (((c[axis] - self.min[axis]) * self.scale[axis]) as usize).min(self.bins - 1)
+        ((c[axis] - self.min[axis]) * self.scale[axis]).clamp(0.0, (self.bins - 1) as f32) as i32 as usize
     }
 }
 
@@ -470,7 +471,14 @@ impl Builder<'_> {
         // references up to make room for the left child's share (only as many as the share: the order within a
         // child does not matter).
         let spare = refs.len() - nl - nr;
-        let spare_l = (spare as u64 * nl as u64 / (nl + nr) as u64) as usize;
+        let may_split =
+            |e: &Extent| self.config.spatial.is_some() && spatial::may_split(e.bounds.half_area(), self.root_area);
+        // A child that can take no spatial split gets no spare slots (sparing the copy that would make room).
+        let spare_l = match (may_split(&el), may_split(&er)) {
+            (true, true) => (spare as u64 * nl as u64 / (nl + nr) as u64) as usize,
+            (true, false) => spare,
+            (false, _) => 0,
+        };
         if spare_l > 0 {
             let k = spare_l.min(nr);
             refs.copy_within(nl..nl + k, nl + spare_l + nr - k);

@@ -118,25 +118,31 @@ impl std::ops::AddAssign for TraversalCounters {
 
 /// How much work the BVH build puts into the tree. Every quality gives a tree on which every kernel returns the
 /// same `(t, triangle)` as brute force, and the same tree whatever the thread count; they differ in build time and
-/// in how much traversal the tree costs (see `docs/benchmarks.md`).
+/// in how much traversal the tree costs (measured in `docs/bvh.md`).
+///
+/// The default is [`BuildQuality::Fast`]: its leaf cost is the one the binary kernels pay (they test a leaf's
+/// triangles one by one), and on the conference room's ray sets it traces faster than the other two with every
+/// binary kernel, single rays and packets. Medium and High cost leaves in blocks of four, for kernels that test
+/// four triangles in one step; pick them for such kernels.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum BuildQuality {
-    /// Binned SAH counting each triangle of a leaf as one test.
-    Fast,
-    /// Binned SAH counting leaf tests in blocks of four triangles, the width of the wide BVH's leaf test (Embree's
-    /// `sahBlockSize = 4`): a leaf of three costs what a leaf of four does, so the build stops splitting small
-    /// sets the wide kernels test in one step anyway.
+    /// Binned SAH counting each triangle of a leaf as one test: what the binary kernels do. The default.
     #[default]
+    Fast,
+    /// Binned SAH counting leaf tests in blocks of four triangles, the width of a wide leaf test (Embree's
+    /// `sahBlockSize = 4`): a leaf of three costs what a leaf of four does, so the build stops splitting small
+    /// sets a 4-wide leaf test takes in one step anyway. Leaves are about twice as large as Fast's, so the tree
+    /// has fewer nodes and builds faster, but the binary kernels test twice the triangles.
     Medium,
     /// Medium plus spatial splits (Stich et al. 2009, with Embree's high-quality limits): a node whose object-split
     /// children overlap may instead be cut by a plane, triangles crossing it referenced on both sides, at most
-    /// 1.2 references per triangle over the tree.
+    /// 1.2 references per triangle over the tree. About twice Medium's build time.
     High,
 }
 
 impl BuildQuality {
-    /// Every quality, fastest build first.
+    /// Every quality: fast, medium, high.
     pub const ALL: [BuildQuality; 3] = [BuildQuality::Fast, BuildQuality::Medium, BuildQuality::High];
 
     /// The name scene files and the command line use: `fast`, `medium` or `high`.

@@ -84,7 +84,8 @@ impl Planes {
     /// A first guess at the bin of `v`, then the exact count of planes `plane[1..BINS]` that `below(plane, v)`.
     #[inline]
     fn count(&self, v: f32, below: impl Fn(f32, f32) -> bool) -> usize {
-        let mut j = (((v - self.min) * self.inv) as usize).min(BINS - 1);
+        // Clamped as a float and truncated through `i32` (see `BinMap::of` in build.rs).
+        let mut j = ((v - self.min) * self.inv).clamp(0.0, (BINS - 1) as f32) as i32 as usize;
         while j < BINS - 1 && below(self.plane[j + 1], v) {
             j += 1;
         }
@@ -220,6 +221,8 @@ fn bins(b: &Builder, refs: &[PrimRef], planes: &[Option<Planes>; 3]) -> Box<Bins
         for r in refs {
             let bounds = r.bounds();
             let whole = r.splits() <= 1;
+            // Loaded once for the three axes, and only for a reference some plane crosses.
+            let mut tri: Option<[Vec3A; 3]> = None;
             for (axis, p) in planes.iter().enumerate() {
                 let Some(p) = p else { continue };
                 let (enter, exit) = p.span_of(&bounds, axis, whole);
@@ -230,10 +233,10 @@ fn bins(b: &Builder, refs: &[PrimRef], planes: &[Option<Planes>; 3]) -> Box<Bins
                     bins[enter].bounds = bins[enter].bounds.union(bounds);
                     continue;
                 }
-                let tri = b.triangles[r.id() as usize].map(Vec3A::from);
+                let tri = tri.get_or_insert_with(|| b.triangles[r.id() as usize].map(Vec3A::from));
                 let mut rest = bounds;
                 for (j, bin) in bins.iter_mut().enumerate().take(exit).skip(enter) {
-                    let (piece, right) = clip(&tri, &rest, axis, p.plane[j + 1]);
+                    let (piece, right) = clip(tri, &rest, axis, p.plane[j + 1]);
                     if !piece.is_empty() {
                         bin.bounds = bin.bounds.union(piece);
                     }
@@ -251,6 +254,13 @@ fn bins(b: &Builder, refs: &[PrimRef], planes: &[Option<Planes>; 3]) -> Box<Bins
     } else {
         fill(refs)
     }
+}
+
+/// False when no node inside a box of half area `area` can take a spatial split: the overlap that makes one
+/// worth trying is smaller than the box, and must be at least [`MIN_ROOT_SHARE`] of the root's half area
+/// `root_area`. Such a subtree is given no spare reference slots.
+pub(super) fn may_split(area: f32, root_area: f32) -> bool {
+    area >= MIN_ROOT_SHARE * root_area
 }
 
 /// The best spatial split of `refs` if it should replace `object` (the best object split): the node has spare
