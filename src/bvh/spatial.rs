@@ -131,13 +131,39 @@ fn on_axis(axis: usize, x: f32, v: Vec3A) -> Vec3A {
     Vec3A::select(LANES[axis], Vec3A::splat(x), v)
 }
 
-/// The boxes of the parts of triangle `tri` on either side of the plane `axis = pos` (`<=` and `>=`), within
+/// A triangle's edges, `v[i]` to `v[i + 1]`, with what [`clip`] needs of each whatever the plane: set up once per
+/// reference, since chopped binning clips one triangle at up to 15 planes per axis.
+struct Edges {
+    /// The corners.
+    v: [Vec3A; 3],
+    /// `v[i + 1] - v[i]`.
+    d: [Vec3A; 3],
+    /// The edge's box.
+    seg: [Box3; 3],
+    /// How far a computed crossing point may lie from the exact one, per axis (see [`CLIP_PAD`]).
+    pad: [Vec3A; 3],
+}
+
+impl Edges {
+    fn new(tri: &[glam::Vec3; 3]) -> Edges {
+        let v = tri.map(Vec3A::from);
+        let w = |i: usize| v[(i + 1) % 3];
+        Edges {
+            v,
+            d: std::array::from_fn(|i| w(i) - v[i]),
+            seg: std::array::from_fn(|i| Box3 { lo: v[i].min(w(i)), hi: v[i].max(w(i)) }),
+            pad: std::array::from_fn(|i| v[i].abs().max(w(i).abs()) * CLIP_PAD),
+        }
+    }
+}
+
+/// The boxes of the parts of triangle `e` on either side of the plane `axis = pos` (`<=` and `>=`), within
 /// `bounds`; either may be empty. Rounded outwards: each contains the exact part.
-fn clip(tri: &[Vec3A; 3], bounds: &Box3, axis: usize, pos: f32) -> (Box3, Box3) {
+fn clip(e: &Edges, bounds: &Box3, axis: usize, pos: f32) -> (Box3, Box3) {
     let (mut l, mut r) = (Box3::EMPTY, Box3::EMPTY);
     for i in 0..3 {
-        let (v, w) = (tri[i], tri[(i + 1) % 3]);
-        let (a, b) = (v[axis], w[axis]);
+        let v = e.v[i];
+        let (a, b) = (v[axis], e.v[(i + 1) % 3][axis]);
         if a <= pos {
             l.grow(v);
         }
@@ -146,10 +172,9 @@ fn clip(tri: &[Vec3A; 3], bounds: &Box3, axis: usize, pos: f32) -> (Box3, Box3) 
         }
         if (a < pos && b > pos) || (a > pos && b < pos) {
             let t = ((pos - a) / (b - a)).clamp(0.0, 1.0);
-            let c = v + (w - v) * t;
-            let pad = v.abs().max(w.abs()) * CLIP_PAD;
+            let c = v + e.d[i] * t;
             // The exact crossing lies on the segment and within `pad` of `c`; on the split axis it is `pos`.
-            let p = Box3 { lo: c - pad, hi: c + pad }.intersect(Box3 { lo: v.min(w), hi: v.max(w) });
+            let p = Box3 { lo: c - e.pad[i], hi: c + e.pad[i] }.intersect(e.seg[i]);
             let p = Box3 { lo: on_axis(axis, pos, p.lo), hi: on_axis(axis, pos, p.hi) };
             l = l.union(p);
             r = r.union(p);
@@ -162,9 +187,8 @@ fn clip(tri: &[Vec3A; 3], bounds: &Box3, axis: usize, pos: f32) -> (Box3, Box3) 
 /// loose reference box leaves a clipped part empty, the reference's box cut by the plane stands for it (it still
 /// contains the exact part, which is then tiny or empty).
 fn split_ref(triangles: &[glam::Vec3; 3], r: &PrimRef, axis: usize, pos: f32) -> (PrimRef, PrimRef) {
-    let tri = triangles.map(Vec3A::from);
     let b = r.bounds();
-    let (mut l, mut rr) = clip(&tri, &b, axis, pos);
+    let (mut l, mut rr) = clip(&Edges::new(triangles), &b, axis, pos);
     if l.is_empty() {
         l = Box3 { lo: b.lo, hi: on_axis(axis, pos, b.hi) };
     }
@@ -222,7 +246,7 @@ fn bins(b: &Builder, refs: &[PrimRef], planes: &[Option<Planes>; 3]) -> Box<Bins
             let bounds = r.bounds();
             let whole = r.splits() <= 1;
             // Loaded once for the three axes, and only for a reference some plane crosses.
-            let mut tri: Option<[Vec3A; 3]> = None;
+            let mut edges: Option<Edges> = None;
             for (axis, p) in planes.iter().enumerate() {
                 let Some(p) = p else { continue };
                 let (enter, exit) = p.span_of(&bounds, axis, whole);
@@ -233,10 +257,10 @@ fn bins(b: &Builder, refs: &[PrimRef], planes: &[Option<Planes>; 3]) -> Box<Bins
                     bins[enter].bounds = bins[enter].bounds.union(bounds);
                     continue;
                 }
-                let tri = tri.get_or_insert_with(|| b.triangles[r.id() as usize].map(Vec3A::from));
+                let edges = edges.get_or_insert_with(|| Edges::new(&b.triangles[r.id() as usize]));
                 let mut rest = bounds;
                 for (j, bin) in bins.iter_mut().enumerate().take(exit).skip(enter) {
-                    let (piece, right) = clip(tri, &rest, axis, p.plane[j + 1]);
+                    let (piece, right) = clip(edges, &rest, axis, p.plane[j + 1]);
                     if !piece.is_empty() {
                         bin.bounds = bin.bounds.union(piece);
                     }
