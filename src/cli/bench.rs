@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use raystream::bench::{self, BenchScene, BenchSettings, DrtSettings, Mode};
+use raystream::bvh::BuildQuality;
 use raystream::generate::PacketShape;
 use raystream::scene::{default_scene, load_scene};
 use raystream::Error;
@@ -43,6 +44,10 @@ pub struct BenchArgs {
     /// wide, 16 spp, one repetition].
     #[arg(long)]
     drt: bool,
+    /// BVH build quality: fast, medium or high (spatial splits); docs/bvh.md measures what each costs and gives.
+    #[arg(long, alias = "bvh", value_name = "fast|medium|high", default_value_t = BuildQuality::default(),
+          value_parser = super::parse_quality)]
+    bvh_quality: BuildQuality,
 }
 
 /// The distribution scenes of `raystream bench --drt`, in the order of the paper's Table 2.
@@ -73,6 +78,7 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
         packets: PacketShape::SQUARES.to_vec(),
         modes: vec![Mode::Rcs, Mode::Wrt],
         quick: args.quick,
+        bvh_quality: args.bvh_quality,
     };
     let machine = Machine::detect();
     eprintln!("bench on {} ({} cores), commit {}", machine.cpu, machine.cores, machine.commit);
