@@ -46,6 +46,8 @@
 //! ```
 
 #![warn(missing_docs)]
+// `unsafe` lives in one module, `simd`, where every block says why it is sound; nowhere else.
+#![deny(unsafe_code)]
 
 pub mod accuracy;
 pub mod bench;
@@ -61,6 +63,10 @@ pub mod render;
 pub mod rng;
 pub mod scene;
 pub mod shade;
+// The SIMD paths wrap `std::arch` intrinsics and call `#[target_feature]` entry points, which needs `unsafe`;
+// each block states its safety argument (a detected ISA token), see the module docs.
+#[allow(unsafe_code)]
+pub mod simd;
 pub mod spawn;
 pub mod stats;
 pub mod stream;

@@ -273,7 +273,7 @@ fn add_geometry(s: &mut Scene, g: &Geometry, material: u32) {
     let base = s.geometry.positions.len() as u32;
     s.geometry.positions.extend(&g.positions);
     s.geometry.indices.extend(g.indices.iter().map(|t| t.map(|v| v + base)));
-    s.geometry.material_of.extend(std::iter::repeat(material).take(g.len()));
+    s.geometry.material_of.extend(std::iter::repeat_n(material, g.len()));
 }
 
 /// A contact scene: a diffuse floor, a diffuse box standing on it, a glass slab and a mirror, one light; everything

@@ -433,7 +433,7 @@ fn nearest_hit(scene: &Scene, o: Vec3, d: Vec3) -> Option<(usize, f32)> {
         let (u, q) = (s.dot(p), s.cross(e1));
         let v = d.dot(q);
         let t = e2.dot(q);
-        if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t > 1e-4 && best.map_or(true, |(_, bt)| t < bt) {
+        if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t > 1e-4 && best.is_none_or(|(_, bt)| t < bt) {
             best = Some((i, t));
         }
     }

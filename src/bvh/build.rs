@@ -244,7 +244,7 @@ impl Builder<'_> {
                 }
                 let cost = acc.half_area() * cnt as f32 + right_area[k] * right_count[k] as f32;
                 // Strict comparison: the first best split in (axis, bin) order wins, deterministically.
-                if best.map_or(true, |b| cost < b.2) {
+                if best.is_none_or(|b| cost < b.2) {
                     best = Some((axis, k, cost));
                 }
             }

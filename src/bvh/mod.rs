@@ -30,8 +30,10 @@ mod node;
 mod packet;
 mod single;
 mod triangle;
+pub mod wide;
 
 pub use node::Node;
+pub use wide::{Bvh4, Bvh8, WideBvh};
 
 use crate::ray::{Hit, PacketRays, Ray};
 use glam::Vec3;

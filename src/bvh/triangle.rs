@@ -392,7 +392,7 @@ fn t_error_bound(max_x: f32, max_y: f32, max_z: f32, max_e: f32, det: f32) -> f3
 /// on the conference room's 2.6 m floor); this runs only for accepted candidates, so it costs little, and every
 /// kernel calls it on the same inputs, so answers stay identical across kernels.
 #[inline(always)]
-fn refine_t(r: &RayPre, tri: &Tri, t: f32) -> f32 {
+pub(crate) fn refine_t(r: &RayPre, tri: &Tri, t: f32) -> f32 {
     let v = |k: usize| tri.v[k].map(f64::from);
     let (a, b, c) = (v(0), v(1), v(2));
     let (o, d) = (r.org.map(f64::from), r.dir.map(f64::from));

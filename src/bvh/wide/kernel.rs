@@ -1,0 +1,341 @@
+//! Single-ray traversal of a wide tree: every child box of a node in one SIMD step, hit children ordered by entry
+//! distance, stacked entries culled on pop once a closer hit is known.
+//!
+//! Ordering is "branchy" (tinybvh): one hit child is taken at once, two are ordered by one comparison (the far one
+//! pushed), three or more are insertion-sorted onto the stack, nearest on top, and the top is popped at once.
+
+use super::lanes::{watertight, One, TriLanes, Two};
+use super::{ChildRef, TriBlock, WideBvh, WideNode, BLOCK};
+use crate::bvh::triangle::{better, RayPre};
+use crate::bvh::{TraversalCounters, MAX_DEPTH};
+use crate::ray::{Hit, Ray};
+use crate::simd::{F32s, Kernel, Lanes, Mask, Simd};
+
+/// Stack capacity: a node pushes at most 7 children and the tree is at most `MAX_DEPTH` nodes deep (each wide
+/// level spans at least one binary level).
+const STACK: usize = 7 * MAX_DEPTH + 2;
+
+/// A stacked child and the distance at which the ray enters its box.
+#[derive(Clone, Copy)]
+struct Entry {
+    r: ChildRef,
+    t: f32,
+}
+
+/// The traversal stack, reused across the rays of a batch.
+pub(super) struct Stack([Entry; STACK]);
+
+impl Stack {
+    fn new() -> Stack {
+        Stack([Entry { r: ChildRef::EMPTY, t: 0.0 }; STACK])
+    }
+}
+
+/// The per-ray data of the node test, in lanes: the binary kernels' slab-test data ([`RayPre`]) splatted, and the
+/// plane indices of the entry and exit planes per axis.
+struct NodeRay<V> {
+    org_near: [V; 3],
+    org_far: [V; 3],
+    rcp: [V; 3],
+    cull_lo: V,
+    inf: V,
+    exit_pad: V,
+    near: [usize; 3],
+    far: [usize; 3],
+}
+
+#[inline(always)]
+fn node_ray<S: Lanes<N>, const N: usize>(s: S, r: &RayPre) -> NodeRay<<S as Lanes<N>>::V> {
+    let sp = |x: f32| <S as Lanes<N>>::splat(s, x);
+    let near = |a: usize| if r.neg[a] { a + 3 } else { a };
+    let far = |a: usize| if r.neg[a] { a } else { a + 3 };
+    NodeRay {
+        org_near: r.org_near.map(sp),
+        org_far: r.org_far.map(sp),
+        rcp: r.rcp.map(sp),
+        cull_lo: sp(r.cull_lo),
+        inf: sp(f32::INFINITY),
+        exit_pad: sp(r.exit_pad),
+        near: [near(0), near(1), near(2)],
+        far: [far(0), far(1), far(2)],
+    }
+}
+
+/// The slab test of every child box of `node` at once: the mask of the children hit and the entry distances.
+///
+/// Lane for lane this decides exactly as the binary kernels' `slab` on the same box: the same products
+/// `(plane - origin) * rcp`, NaN slabs ignored (a NaN is the first operand of `max`/`min`, which then return the
+/// accumulator), a NaN `cull_lo` or `cull_hi` making the box a miss, and `entry <= min(exit, cull_hi)`, which is
+/// `entry <= exit && entry <= cull_hi` for non-NaN operands.
+#[inline(always)]
+fn node_test<S: Lanes<N>, const N: usize>(
+    s: S,
+    node: &WideNode<N>,
+    nr: &NodeRay<<S as Lanes<N>>::V>,
+    cull_hi: <S as Lanes<N>>::V,
+) -> (u32, <S as Lanes<N>>::V) {
+    let ld = |k: usize| <S as Lanes<N>>::load(s, &node.planes[k]);
+    let tnx = (ld(nr.near[0]) - nr.org_near[0]) * nr.rcp[0];
+    let tny = (ld(nr.near[1]) - nr.org_near[1]) * nr.rcp[1];
+    let tnz = (ld(nr.near[2]) - nr.org_near[2]) * nr.rcp[2];
+    let tfx = (ld(nr.far[0]) - nr.org_far[0]) * nr.rcp[0];
+    let tfy = (ld(nr.far[1]) - nr.org_far[1]) * nr.rcp[1];
+    let tfz = (ld(nr.far[2]) - nr.org_far[2]) * nr.rcp[2];
+    let entry = tnz.max(tny.max(tnx.max(nr.cull_lo)));
+    let exit = tfz.min(tfy.min(tfx.min(nr.inf))) * nr.exit_pad;
+    (entry.le(exit.min(cull_hi)).bits(), entry)
+}
+
+/// Folds the accepted lanes `mask` (distances `t`) of a leaf test into `best` by the tie rule; true if it improved.
+#[inline(always)]
+fn take<S: Simd, L: TriLanes<S>>(l: &L, mask: u32, t: &[f32], best: &mut Hit) -> bool {
+    let mut improved = false;
+    let mut m = mask;
+    while m != 0 {
+        let k = m.trailing_zeros() as usize;
+        m &= m - 1;
+        let (b, j) = l.block(k);
+        if better(t[k], b.id[j], best.t, best.prim) {
+            *best = Hit { t: t[k], prim: b.id[j] };
+            improved = true;
+        }
+    }
+    improved
+}
+
+/// Closest hit among a leaf's blocks, two at a time, then one.
+#[inline(always)]
+fn leaf_closest<S: Simd>(s: S, blocks: &[TriBlock], r: &RayPre, best: &mut Hit) -> bool {
+    let mut improved = false;
+    let mut pairs = blocks.chunks_exact(2);
+    for pair in &mut pairs {
+        let l = Two(&pair[0], &pair[1]);
+        let (m, t) = watertight(s, &l, r);
+        improved |= take::<S, _>(&l, m, t.as_ref(), best);
+    }
+    if let [b] = pairs.remainder() {
+        let l = One(b);
+        let (m, t) = watertight(s, &l, r);
+        improved |= take::<S, _>(&l, m, t.as_ref(), best);
+    }
+    improved
+}
+
+/// Any hit among a leaf's `count` triangles, two blocks at a time, then one; counts the triangles of each group
+/// tested.
+#[inline(always)]
+fn leaf_any<S: Simd, const COUNT: bool>(
+    s: S,
+    blocks: &[TriBlock],
+    count: u32,
+    r: &RayPre,
+    c: &mut TraversalCounters,
+) -> bool {
+    let mut left = count as u64;
+    let mut pairs = blocks.chunks_exact(2);
+    for pair in &mut pairs {
+        if COUNT {
+            c.prim_tests += left.min(2 * BLOCK as u64);
+            left = left.saturating_sub(2 * BLOCK as u64);
+        }
+        if watertight(s, &Two(&pair[0], &pair[1]), r).0 != 0 {
+            return true;
+        }
+    }
+    if let [b] = pairs.remainder() {
+        if COUNT {
+            c.prim_tests += left.min(BLOCK as u64);
+        }
+        if watertight(s, &One(b), r).0 != 0 {
+            return true;
+        }
+    }
+    false
+}
+
+/// A leaf's blocks, or none for [`ChildRef::EMPTY`].
+#[inline(always)]
+fn leaf_blocks<const N: usize>(bvh: &WideBvh<N>, leaf: ChildRef) -> &[TriBlock] {
+    let first = leaf.index() as usize;
+    let n = (leaf.count() as usize).div_ceil(BLOCK);
+    bvh.blocks.get(first..first.saturating_add(n)).unwrap_or(&[])
+}
+
+/// Pushes the children of `mask` (at least two) and returns the one to visit next: the nearest (by entry
+/// distance `d`), with the others stacked farthest first.
+#[inline(always)]
+fn order<const N: usize>(node: &WideNode<N>, mask: u32, d: &[f32], stack: &mut Stack, sp: &mut usize) -> ChildRef {
+    let first = mask.trailing_zeros() as usize;
+    let rest = mask & (mask - 1);
+    let second = rest.trailing_zeros() as usize;
+    if rest & (rest - 1) == 0 {
+        let (near, far) = if d[first] <= d[second] { (first, second) } else { (second, first) };
+        stack.0[*sp] = Entry { r: node.child[far], t: d[far] };
+        *sp += 1;
+        return node.child[near];
+    }
+    let base = *sp;
+    let mut m = mask;
+    while m != 0 {
+        let k = m.trailing_zeros() as usize;
+        m &= m - 1;
+        let e = Entry { r: node.child[k], t: d[k] };
+        let mut j = *sp;
+        while j > base && stack.0[j - 1].t < e.t {
+            stack.0[j] = stack.0[j - 1];
+            j -= 1;
+        }
+        stack.0[j] = e;
+        *sp += 1;
+    }
+    *sp -= 1;
+    stack.0[*sp].r
+}
+
+#[inline(always)]
+fn closest<S: Lanes<N>, const N: usize, const COUNT: bool>(
+    s: S,
+    bvh: &WideBvh<N>,
+    ray: &Ray,
+    stack: &mut Stack,
+    c: &mut TraversalCounters,
+) -> Hit {
+    let mut best = Hit::NONE;
+    if bvh.blocks.is_empty() {
+        return best;
+    }
+    let mut r = RayPre::new(ray, bvh.scale);
+    let nr = node_ray::<S, N>(s, &r);
+    let mut cull_hi = <S as Lanes<N>>::splat(s, r.cull_hi);
+    let mut sp = 0;
+    let mut cur = ChildRef::node(0);
+    'walk: loop {
+        if !cur.is_leaf() {
+            let node = &bvh.nodes[cur.index() as usize];
+            if COUNT {
+                c.box_tests += node.children() as u64;
+            }
+            let (mask, entry) = node_test::<S, N>(s, node, &nr, cull_hi);
+            if mask != 0 {
+                if mask & (mask - 1) == 0 {
+                    cur = node.child[mask.trailing_zeros() as usize];
+                } else {
+                    cur = order(node, mask, entry.to_array().as_ref(), stack, &mut sp);
+                }
+                continue 'walk;
+            }
+        } else {
+            let blocks = leaf_blocks(bvh, cur);
+            if COUNT && !blocks.is_empty() {
+                c.prim_tests += cur.count() as u64;
+            }
+            if leaf_closest(s, blocks, &r, &mut best) {
+                r.cull_hi = r.widen(best.t);
+                cull_hi = <S as Lanes<N>>::splat(s, r.cull_hi);
+            }
+        }
+        // Pop, culling entries entered beyond the best hit: `<=` keeps ties, and the widening keeps near-ties.
+        loop {
+            if sp == 0 {
+                return best;
+            }
+            sp -= 1;
+            let e = stack.0[sp];
+            if e.t <= r.cull_hi {
+                cur = e.r;
+                continue 'walk;
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn occluded<S: Lanes<N>, const N: usize, const COUNT: bool>(
+    s: S,
+    bvh: &WideBvh<N>,
+    ray: &Ray,
+    stack: &mut Stack,
+    c: &mut TraversalCounters,
+) -> bool {
+    if bvh.blocks.is_empty() {
+        return false;
+    }
+    let r = RayPre::new(ray, bvh.scale);
+    let nr = node_ray::<S, N>(s, &r);
+    let cull_hi = <S as Lanes<N>>::splat(s, r.cull_hi);
+    let mut sp = 0;
+    let mut cur = ChildRef::node(0);
+    loop {
+        if !cur.is_leaf() {
+            let node = &bvh.nodes[cur.index() as usize];
+            if COUNT {
+                c.box_tests += node.children() as u64;
+            }
+            let (mask, entry) = node_test::<S, N>(s, node, &nr, cull_hi);
+            if mask != 0 {
+                if mask & (mask - 1) == 0 {
+                    cur = node.child[mask.trailing_zeros() as usize];
+                } else {
+                    cur = order(node, mask, entry.to_array().as_ref(), stack, &mut sp);
+                }
+                continue;
+            }
+        } else {
+            let blocks = leaf_blocks(bvh, cur);
+            if leaf_any::<S, COUNT>(s, blocks, cur.count(), &r, c) {
+                return true;
+            }
+        }
+        if sp == 0 {
+            return false;
+        }
+        sp -= 1;
+        cur = stack.0[sp].r;
+    }
+}
+
+/// Closest hits of a batch.
+pub(super) struct Closest<'a, const N: usize, const COUNT: bool> {
+    pub(super) bvh: &'a WideBvh<N>,
+    pub(super) rays: &'a [Ray],
+    pub(super) hits: &'a mut [Hit],
+    pub(super) counters: &'a mut TraversalCounters,
+}
+
+/// Occlusion of a batch.
+pub(super) struct Occluded<'a, const N: usize, const COUNT: bool> {
+    pub(super) bvh: &'a WideBvh<N>,
+    pub(super) rays: &'a [Ray],
+    pub(super) occluded: &'a mut [bool],
+    pub(super) counters: &'a mut TraversalCounters,
+}
+
+/// The batch kernels of one width (the lane type of the node test depends on it).
+macro_rules! batch_kernels {
+    ($n:literal) => {
+        impl<const COUNT: bool> Kernel for Closest<'_, $n, COUNT> {
+            type Output = ();
+            #[inline(always)]
+            fn run<S: Simd>(self, s: S) {
+                let mut stack = Stack::new();
+                for (h, r) in self.hits.iter_mut().zip(self.rays) {
+                    *h = closest::<S, $n, COUNT>(s, self.bvh, r, &mut stack, self.counters);
+                }
+            }
+        }
+
+        impl<const COUNT: bool> Kernel for Occluded<'_, $n, COUNT> {
+            type Output = ();
+            #[inline(always)]
+            fn run<S: Simd>(self, s: S) {
+                let mut stack = Stack::new();
+                for (o, r) in self.occluded.iter_mut().zip(self.rays) {
+                    *o = occluded::<S, $n, COUNT>(s, self.bvh, r, &mut stack, self.counters);
+                }
+            }
+        }
+    };
+}
+
+batch_kernels!(4);
+batch_kernels!(8);

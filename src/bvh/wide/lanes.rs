@@ -1,0 +1,152 @@
+//! The watertight ray/triangle test on 4 or 8 triangles at once (one ray, one triangle per lane).
+//!
+//! Each lane runs [`Watertight::intersect`](crate::bvh::triangle::Watertight)'s single-precision operations in the
+//! same order, so each lane's answer has the scalar test's bits:
+//!
+//! - corners relative to the origin, sheared into ray space, the three edge functions, `det`, the scaled distance;
+//! - lanes with an edge function of exactly zero take the scalar test, whose double-precision fallback decides them;
+//! - the cheap rejections (mixed edge signs, `det == 0`, the scaled distance outside the ray's interval) are
+//!   computed for all lanes first; only if some lane survives does the test pay for the division and the error
+//!   bound (the conjunction of the scalar test's conditions does not depend on their order);
+//! - accepted lanes get the same double-precision refinement, then the same final interval test.
+//!
+//! `min`/`max` here are the SSE form (`a > b ? a : b`), as in the binary kernels' 4-lane test; they differ from
+//! `f32::max` only when an operand is NaN, and whenever `t` is finite (the only case in which the bound decides)
+//! every operand is finite: a NaN corner or edge function makes `det` or the scaled distance, and so `t`, NaN.
+
+use super::TriBlock;
+use crate::bvh::aabb::gamma;
+use crate::bvh::triangle::{refine_t, RayPre, TriTest, Watertight};
+use crate::simd::{F32s, Mask, Simd};
+
+/// The triangles one test covers: one block (4 lanes) or two (8 lanes).
+pub(super) trait TriLanes<S: Simd> {
+    /// The lane vector.
+    type V: F32s;
+    /// Corner `corner`'s coordinate `axis` over the lanes.
+    fn load(&self, s: S, corner: usize, axis: usize) -> Self::V;
+    /// A scalar in every lane.
+    fn splat(s: S, x: f32) -> Self::V;
+    /// The block of lane `k` and the lane within it.
+    fn block(&self, k: usize) -> (&TriBlock, usize);
+}
+
+/// One block: four lanes.
+pub(super) struct One<'a>(pub(super) &'a TriBlock);
+
+/// Two blocks: eight lanes, the first block in lanes 0..4.
+pub(super) struct Two<'a>(pub(super) &'a TriBlock, pub(super) &'a TriBlock);
+
+impl<S: Simd> TriLanes<S> for One<'_> {
+    type V = S::F4;
+    #[inline(always)]
+    fn load(&self, s: S, corner: usize, axis: usize) -> S::F4 {
+        s.load4(&self.0.v[corner][axis])
+    }
+    #[inline(always)]
+    fn splat(s: S, x: f32) -> S::F4 {
+        s.splat4(x)
+    }
+    #[inline(always)]
+    fn block(&self, k: usize) -> (&TriBlock, usize) {
+        (self.0, k)
+    }
+}
+
+impl<S: Simd> TriLanes<S> for Two<'_> {
+    type V = S::F8;
+    #[inline(always)]
+    fn load(&self, s: S, corner: usize, axis: usize) -> S::F8 {
+        s.load4x2(&self.0.v[corner][axis], &self.1.v[corner][axis])
+    }
+    #[inline(always)]
+    fn splat(s: S, x: f32) -> S::F8 {
+        s.splat8(x)
+    }
+    #[inline(always)]
+    fn block(&self, k: usize) -> (&TriBlock, usize) {
+        if k < 4 {
+            (self.0, k)
+        } else {
+            (self.1, k - 4)
+        }
+    }
+}
+
+/// The lanes the ray hits (bit `k` for lane `k`) and, for those lanes, the hit distances: exactly what the scalar
+/// watertight test answers for each lane's triangle.
+#[inline(always)]
+pub(super) fn watertight<S: Simd, L: TriLanes<S>>(s: S, l: &L, r: &RayPre) -> (u32, <L::V as F32s>::Array) {
+    let (kx, ky, kz) = (r.kx, r.ky, r.kz);
+    let sp = |x: f32| L::splat(s, x);
+    let (okx, oky, okz) = (sp(r.org[kx]), sp(r.org[ky]), sp(r.org[kz]));
+    let (sx, sy, sz) = (sp(r.sx), sp(r.sy), sp(r.sz));
+    let ak = l.load(s, 0, kz) - okz;
+    let bk = l.load(s, 1, kz) - okz;
+    let ck = l.load(s, 2, kz) - okz;
+    let ax = (l.load(s, 0, kx) - okx) - sx * ak;
+    let ay = (l.load(s, 0, ky) - oky) - sy * ak;
+    let bx = (l.load(s, 1, kx) - okx) - sx * bk;
+    let by = (l.load(s, 1, ky) - oky) - sy * bk;
+    let cx = (l.load(s, 2, kx) - okx) - sx * ck;
+    let cy = (l.load(s, 2, ky) - oky) - sy * ck;
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    let zero = sp(0.0);
+    let redo = (u.eq(zero) | v.eq(zero) | w.eq(zero)).bits();
+    let neg = u.lt(zero) | v.lt(zero) | w.lt(zero);
+    let pos = u.gt(zero) | v.gt(zero) | w.gt(zero);
+    let det = u + v + w;
+    let (az, bz, cz) = (sz * ak, sz * bk, sz * ck);
+    let t_scaled = u * az + v * bz + w * cz;
+    let ts = t_scaled.flip_sign(det);
+    let adet = det.abs();
+    let outside = ts.lt(sp(r.tnear) * adet) | ts.gt(sp(r.tfar) * adet);
+    let cand = det.ne(zero).and_not(neg & pos).and_not(outside);
+    let mut mask = cand.bits() & !redo;
+    if mask == 0 && redo == 0 {
+        return (0, zero.to_array());
+    }
+    let t = t_scaled / det + zero;
+    if mask != 0 {
+        let max_x = ax.abs().max(bx.abs()).max(cx.abs());
+        let max_y = ay.abs().max(by.abs()).max(cy.abs());
+        let max_z = az.abs().max(bz.abs()).max(cz.abs());
+        let max_e = u.abs().max(v.abs()).max(w.abs());
+        // `t_error_bound` of the scalar test, operation for operation.
+        let g = |n: f32| sp(gamma(n));
+        let delta_z = g(3.0) * max_z;
+        let delta_x = g(5.0) * (max_x + max_z);
+        let delta_y = g(5.0) * (max_y + max_z);
+        let delta_e = sp(2.0) * (g(2.0) * max_x * max_y + delta_y * max_x + delta_x * max_y);
+        let bound = sp(3.0) * (g(3.0) * max_e * max_z + delta_e * max_z + delta_z * max_e) / adet;
+        mask &= t.gt(bound).bits();
+    }
+    let mut t = t.to_array();
+    let lanes = t.as_ref().len();
+    let tv: &mut [f32] = t.as_mut();
+    let mut m = mask;
+    while m != 0 {
+        let k = m.trailing_zeros() as usize;
+        m &= m - 1;
+        let (b, j) = l.block(k);
+        let tk = refine_t(r, &b.tri(j), tv[k]);
+        if tk >= r.tnear && tk <= r.tfar {
+            tv[k] = tk;
+        } else {
+            mask &= !(1 << k);
+        }
+    }
+    let mut m = redo & ((1u32 << lanes) - 1);
+    while m != 0 {
+        let k = m.trailing_zeros() as usize;
+        m &= m - 1;
+        let (b, j) = l.block(k);
+        if let Some(tk) = Watertight::intersect(r, &b.tri(j)) {
+            tv[k] = tk;
+            mask |= 1 << k;
+        }
+    }
+    (mask, t)
+}
