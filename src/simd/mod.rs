@@ -162,6 +162,16 @@ fn detect() -> Isa {
     Isa::Scalar
 }
 
+/// Asks the CPU to start loading the cache lines of `*r` into the caches (a hint: no effect on results). A no-op on
+/// targets without a prefetch instruction.
+#[inline(always)]
+pub fn prefetch<T>(r: &T) {
+    #[cfg(target_arch = "x86_64")]
+    x86::prefetch(r);
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = r;
+}
+
 /// A vector of `f32` lanes. Every operation is lane-wise and exactly the scalar IEEE operation (see the module
 /// docs); values are made by a [`Simd`] token.
 pub trait F32s: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self> {
@@ -179,6 +189,10 @@ pub trait F32s: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Se
     fn abs(self) -> Self;
     /// `self` with its sign flipped in the lanes where `by` has its sign bit set (exact, like `* ±1`).
     fn flip_sign(self, by: Self) -> Self;
+    /// Bitwise OR of the lanes' representations.
+    fn or(self, o: Self) -> Self;
+    /// The lanes' sign bits as a mask, lane 0 in bit 0 (NaN lanes give their sign bit too).
+    fn signs(self) -> u32;
     /// `self == o` per lane (false for NaN).
     fn eq(self, o: Self) -> Self::Mask;
     /// `self != o` per lane (true for NaN, as Rust's `!=`).
@@ -416,7 +430,7 @@ mod tests {
                     let hi: [f32; 4] = std::array::from_fn(|k| a[k + 4]);
                     let pair = s.load4x2(&lo, &hi).to_array();
                     let (v4a, v4b) = (s.load4(&lo), s.load4(&std::array::from_fn(|k| b[k])));
-                    let ops: [Op; 8] = [
+                    let ops: [Op; 9] = [
                         ("add", (va + vb).to_array(), |x, y| x + y),
                         ("sub", (va - vb).to_array(), |x, y| x - y),
                         ("mul", (va * vb).to_array(), |x, y| x * y),
@@ -425,6 +439,7 @@ mod tests {
                         ("max", va.max(vb).to_array(), |x, y| if x > y { x } else { y }),
                         ("abs", va.abs().to_array(), |x, _| x.abs()),
                         ("flip", va.flip_sign(vb).to_array(), |x, y| if y.is_sign_negative() { -x } else { x }),
+                        ("or", va.or(vb).to_array(), |x, y| f32::from_bits(x.to_bits() | y.to_bits())),
                     ];
                     for (name, got, f) in ops {
                         for k in 0..8 {
@@ -444,6 +459,8 @@ mod tests {
                     }
                     let m = va.lt(vb).and_not(va.eq(vb)) | (va.gt(vb) & va.le(vb));
                     assert_eq!(m.bits(), va.lt(vb).bits(), "{:?} mask ops", S::ISA);
+                    let signs = (0..8).fold(0, |m, k| m | (a[k].is_sign_negative() as u32) << k);
+                    assert_eq!(va.signs(), signs, "{:?} signs", S::ISA);
                     let want4 = (0..4).fold(0, |m, k| m | ((a[k] <= b[k]) as u32) << k);
                     assert_eq!(v4a.le(v4b).bits(), want4, "{:?} 4 lanes", S::ISA);
                     assert!((0..4).all(|k| same((v4a * v4b).to_array()[k], a[k] * b[k])));

@@ -110,6 +110,18 @@ macro_rules! scalar_lanes {
                 self.zip(by, |a, s| f32::from_bits(a.to_bits() ^ (s.to_bits() & 0x8000_0000)))
             }
             #[inline(always)]
+            fn or(self, o: $name) -> $name {
+                self.zip(o, |a, b| f32::from_bits(a.to_bits() | b.to_bits()))
+            }
+            #[inline(always)]
+            fn signs(self) -> u32 {
+                let mut m = 0;
+                for i in 0..$n {
+                    m |= (self.0[i].is_sign_negative() as u32) << i;
+                }
+                m
+            }
+            #[inline(always)]
             fn eq(self, o: $name) -> Bits {
                 self.cmp(o, |a, b| a == b)
             }

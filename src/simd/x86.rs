@@ -93,6 +93,17 @@ pub(super) fn run_avx512<K: Kernel>(s: Avx512, k: K) -> K::Output {
     unsafe { avx512_entry(s, k) }
 }
 
+/// Prefetches every cache line of `*r` into all cache levels.
+#[inline(always)]
+pub(super) fn prefetch<T>(r: &T) {
+    let p = (r as *const T).cast::<i8>();
+    for line in (0..size_of::<T>()).step_by(64) {
+        // SAFETY: `prefetcht0` (SSE, part of every x86-64 CPU) never faults and has no effect on memory; the address
+        // lies within `*r` (`wrapping_add` is defined for any offset).
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(line)) };
+    }
+}
+
 // ---- 4 lanes: SSE ---------------------------------------------------------------------------------------------------
 
 /// Four lanes in an SSE register.
@@ -159,6 +170,16 @@ impl F32s for Sse4 {
     fn flip_sign(self, by: Sse4) -> Sse4 {
         // SAFETY: as above.
         Sse4(unsafe { _mm_xor_ps(self.0, _mm_and_ps(by.0, _mm_set1_ps(-0.0))) })
+    }
+    #[inline(always)]
+    fn or(self, o: Sse4) -> Sse4 {
+        // SAFETY: as above.
+        Sse4(unsafe { _mm_or_ps(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn signs(self) -> u32 {
+        // SAFETY: as above.
+        unsafe { _mm_movemask_ps(self.0) as u32 }
     }
     #[inline(always)]
     fn eq(self, o: Sse4) -> SseMask {
@@ -265,6 +286,14 @@ impl F32s for Sse8 {
     #[inline(always)]
     fn flip_sign(self, by: Sse8) -> Sse8 {
         Sse8(self.0.flip_sign(by.0), self.1.flip_sign(by.1))
+    }
+    #[inline(always)]
+    fn or(self, o: Sse8) -> Sse8 {
+        Sse8(self.0.or(o.0), self.1.or(o.1))
+    }
+    #[inline(always)]
+    fn signs(self) -> u32 {
+        self.0.signs() | self.1.signs() << 4
     }
     #[inline(always)]
     fn eq(self, o: Sse8) -> SseMask8 {
@@ -381,6 +410,16 @@ impl F32s for Avx8 {
     fn flip_sign(self, by: Avx8) -> Avx8 {
         // SAFETY: as above.
         Avx8(unsafe { _mm256_xor_ps(self.0, _mm256_and_ps(by.0, _mm256_set1_ps(-0.0))) })
+    }
+    #[inline(always)]
+    fn or(self, o: Avx8) -> Avx8 {
+        // SAFETY: both operands exist, so the CPU has AVX2 (module docs).
+        Avx8(unsafe { _mm256_or_ps(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn signs(self) -> u32 {
+        // SAFETY: as above.
+        unsafe { _mm256_movemask_ps(self.0) as u32 }
     }
     #[inline(always)]
     fn eq(self, o: Avx8) -> AvxMask {
@@ -533,6 +572,16 @@ impl F32s for Avx512F8 {
     fn flip_sign(self, by: Avx512F8) -> Avx512F8 {
         // SAFETY: as above.
         Avx512F8(unsafe { _mm256_xor_ps(self.0, _mm256_and_ps(by.0, _mm256_set1_ps(-0.0))) })
+    }
+    #[inline(always)]
+    fn or(self, o: Avx512F8) -> Avx512F8 {
+        // SAFETY: both operands exist, so the CPU has AVX-512 (module docs).
+        Avx512F8(unsafe { _mm256_or_ps(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn signs(self) -> u32 {
+        // SAFETY: as above.
+        unsafe { _mm256_movemask_ps(self.0) as u32 }
     }
     #[inline(always)]
     fn eq(self, o: Avx512F8) -> KMask8 {

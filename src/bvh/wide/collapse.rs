@@ -1,6 +1,6 @@
 //! Collapsing the binary SAH tree into a wide one.
 
-use super::{ChildRef, TriBlock, WideBvh, WideNode, WideStats, BLOCK};
+use super::{ChildRef, CollapseOptions, TriBlock, WideBvh, WideNode, WideStats, BLOCK};
 use crate::bvh::aabb::Aabb;
 use crate::bvh::triangle::Tri;
 use crate::bvh::{Bvh, Node};
@@ -8,8 +8,69 @@ use crate::simd::Arch;
 use glam::Vec3;
 use std::time::Instant;
 
+/// Leaves of the wide tree are made from the binary tree's by two SAH-guided steps, both limited to leaves of at
+/// most `MERGE_MAX` triangles (two blocks, one 8-lane test):
+///
+/// - *flattening*: a binary subtree becomes one leaf when the estimated cost of testing its triangles at once is
+///   no more than that of traversing it;
+/// - *merging*: sibling leaves of a wide node are merged while that lowers their estimated cost.
+///
+/// The estimate for a leaf of box area `A` and `b` blocks is `A * (LEAF_COST + b)` (a block test costs 1,
+/// visiting a leaf at all `LEAF_COST`), and a binary interior node adds `A * VISIT_COST` (a wide node test, shared
+/// by the binary levels it collapses).
+const MERGE_MAX: u32 = 2 * BLOCK as u32;
+const LEAF_COST: f32 = 1.0;
+const VISIT_COST: f32 = 0.5;
+
+/// A child of a wide node being collapsed.
+enum Slot {
+    /// An interior node of the binary tree.
+    Node(u32),
+    /// One or more binary leaves, tested as one leaf.
+    Leaf { bounds: Aabb, parts: Vec<u32>, count: u32 },
+}
+
+fn aabb(n: &Node) -> Aabb {
+    Aabb { min: Vec3::from_array(n.min), max: Vec3::from_array(n.max) }
+}
+
+fn leaf_cost(area: f32, count: u32) -> f32 {
+    area * (LEAF_COST + count.div_ceil(BLOCK as u32) as f32)
+}
+
+/// Merges leaf slots greedily, the pair with the largest cost reduction first, while one reduces the cost.
+fn merge_leaves(slots: &mut Vec<Slot>) {
+    loop {
+        let mut best: Option<(usize, usize, f32)> = None;
+        for i in 0..slots.len() {
+            let Slot::Leaf { bounds: bi, count: ci, .. } = &slots[i] else { continue };
+            for j in i + 1..slots.len() {
+                let Slot::Leaf { bounds: bj, count: cj, .. } = &slots[j] else { continue };
+                if ci + cj > MERGE_MAX {
+                    continue;
+                }
+                let separate = leaf_cost(bi.half_area(), *ci) + leaf_cost(bj.half_area(), *cj);
+                let gain = separate - leaf_cost(bi.union(*bj).half_area(), ci + cj);
+                if gain > 0.0 && best.is_none_or(|(_, _, g)| gain > g) {
+                    best = Some((i, j, gain));
+                }
+            }
+        }
+        let Some((i, j, _)) = best else { return };
+        let Slot::Leaf { bounds: bj, parts: pj, count: cj } = slots.remove(j) else { return };
+        if let Slot::Leaf { bounds, parts, count } = &mut slots[i] {
+            *bounds = bounds.union(bj);
+            parts.extend(pj);
+            *count += cj;
+        }
+    }
+}
+
 struct Collapser<'a, const N: usize> {
     bvh: &'a Bvh,
+    merge: bool,
+    /// Per binary node: its subtree becomes one leaf.
+    flat: Vec<bool>,
     nodes: Vec<WideNode<N>>,
     blocks: Vec<TriBlock>,
     leaves: usize,
@@ -18,25 +79,58 @@ struct Collapser<'a, const N: usize> {
 }
 
 fn half_area(n: &Node) -> f32 {
-    Aabb { min: Vec3::from_array(n.min), max: Vec3::from_array(n.max) }.half_area()
+    aabb(n).half_area()
 }
 
 impl<const N: usize> Collapser<'_, N> {
+    /// Decides which subtrees to flatten (bottom-up), returning binary node `i`'s triangle count and cost.
+    fn plan(&mut self, i: u32) -> (u32, f32) {
+        let n = *self.bvh.node(i);
+        let area = half_area(&n);
+        if n.is_leaf() {
+            return (n.count(), leaf_cost(area, n.count()));
+        }
+        let (c0, k0) = self.plan(n.index);
+        let (c1, k1) = self.plan(n.index + 1);
+        let (count, tree) = (c0 + c1, area * VISIT_COST + k0 + k1);
+        if count <= MERGE_MAX && leaf_cost(area, count) <= tree {
+            self.flat[i as usize] = true;
+            (count, leaf_cost(area, count))
+        } else {
+            (count, tree)
+        }
+    }
+
+    /// True when binary node `i` becomes a leaf of the wide tree: a binary leaf or a flattened subtree.
+    fn is_leaf(&self, i: u32) -> bool {
+        self.bvh.node(i).is_leaf() || self.flat[i as usize]
+    }
+
+    /// The binary leaves under node `i`, in order.
+    fn leaves_under(&self, i: u32, out: &mut Vec<u32>) {
+        let n = self.bvh.node(i);
+        if n.is_leaf() {
+            out.push(i);
+        } else {
+            self.leaves_under(n.index, out);
+            self.leaves_under(n.index + 1, out);
+        }
+    }
+
     /// The binary nodes that become the children of the wide node standing for binary node `b`: starting from
     /// `b`'s two children, the interior candidate with the largest surface area (the first of equals) is replaced
     /// by its two children until there are `N` or only leaves remain. Replacing in place keeps siblings adjacent.
     fn gather(&self, b: u32) -> Vec<u32> {
         let n = self.bvh.node(b);
-        if n.is_leaf() {
+        if self.is_leaf(b) {
             return vec![b];
         }
         let mut set = vec![n.index, n.index + 1];
         while set.len() < N {
             let mut pick: Option<(usize, f32)> = None;
             for (k, &c) in set.iter().enumerate() {
-                let cn = self.bvh.node(c);
-                if !cn.is_leaf() {
-                    let a = half_area(cn);
+                if !self.is_leaf(c) {
+                    let a = half_area(self.bvh.node(c));
                     if pick.is_none_or(|(_, best)| a > best) {
                         pick = Some((k, a));
                     }
@@ -49,10 +143,14 @@ impl<const N: usize> Collapser<'_, N> {
         set
     }
 
-    /// Appends the blocks of binary leaf `n` and returns its reference.
-    fn leaf(&mut self, n: &Node) -> ChildRef {
-        let first = n.index as usize;
-        let tris: &[Tri] = self.bvh.tris.get(first..first + n.count() as usize).unwrap_or(&[]);
+    /// Appends the blocks of the binary leaves `parts` (as one leaf) and returns its reference.
+    fn leaf(&mut self, parts: &[u32]) -> ChildRef {
+        let mut tris: Vec<Tri> = Vec::new();
+        for &p in parts {
+            let n = self.bvh.node(p);
+            let first = n.index as usize;
+            tris.extend_from_slice(self.bvh.tris.get(first..first + n.count() as usize).unwrap_or(&[]));
+        }
         let first_block = self.blocks.len() as u32;
         for chunk in tris.chunks(BLOCK) {
             let mut b = TriBlock { v: [[[0.0; BLOCK]; 3]; 3], id: [0; BLOCK] };
@@ -74,18 +172,36 @@ impl<const N: usize> Collapser<'_, N> {
 
     /// Emits the wide node standing for binary node `b` (and its subtree) and returns its index.
     fn node(&mut self, b: u32, depth: usize) -> u32 {
-        let set = self.gather(b);
+        let mut slots: Vec<Slot> = self
+            .gather(b)
+            .into_iter()
+            .map(|c| {
+                if self.is_leaf(c) {
+                    let mut parts = Vec::new();
+                    self.leaves_under(c, &mut parts);
+                    let count = parts.iter().map(|&p| self.bvh.node(p).count()).sum();
+                    Slot::Leaf { bounds: aabb(self.bvh.node(c)), parts, count }
+                } else {
+                    Slot::Node(c)
+                }
+            })
+            .collect();
+        if self.merge {
+            merge_leaves(&mut slots);
+        }
         let index = self.nodes.len();
         self.nodes.push(WideNode::EMPTY);
-        self.children += set.len();
+        self.children += slots.len();
         self.max_depth = self.max_depth.max(depth + 1);
-        for (lane, &c) in set.iter().enumerate() {
-            let cn = *self.bvh.node(c);
-            let r = if cn.is_leaf() { self.leaf(&cn) } else { ChildRef::node(self.node(c, depth + 1)) };
+        for (lane, slot) in slots.iter().enumerate() {
+            let (bounds, r) = match slot {
+                Slot::Node(c) => (aabb(self.bvh.node(*c)), ChildRef::node(self.node(*c, depth + 1))),
+                Slot::Leaf { bounds, parts, .. } => (*bounds, self.leaf(parts)),
+            };
             let w = &mut self.nodes[index];
             for a in 0..3 {
-                w.planes[a][lane] = cn.min[a];
-                w.planes[a + 3][lane] = cn.max[a];
+                w.planes[a][lane] = bounds.min[a];
+                w.planes[a + 3][lane] = bounds.max[a];
             }
             w.child[lane] = r;
         }
@@ -94,12 +210,26 @@ impl<const N: usize> Collapser<'_, N> {
 }
 
 /// The wide tree of `bvh`, with kernels on `arch`.
-pub(super) fn collapse<const N: usize>(bvh: &Bvh, arch: Arch) -> WideBvh<N> {
+pub(super) fn collapse<const N: usize>(bvh: &Bvh, arch: Arch, options: &CollapseOptions) -> WideBvh<N> {
+    let merge = options.merge_leaves;
     let start = Instant::now();
-    let mut c = Collapser::<N> { bvh, nodes: Vec::new(), blocks: Vec::new(), leaves: 0, children: 0, max_depth: 0 };
+    let flat = vec![false; 2 * bvh.pairs.len()];
+    let mut c = Collapser::<N> {
+        bvh,
+        merge,
+        flat,
+        nodes: Vec::new(),
+        blocks: Vec::new(),
+        leaves: 0,
+        children: 0,
+        max_depth: 0,
+    };
     if bvh.is_empty() {
         c.nodes.push(WideNode::EMPTY);
     } else {
+        if options.flatten_subtrees {
+            c.plan(0);
+        }
         c.node(0, 0);
     }
     let stats = WideStats {

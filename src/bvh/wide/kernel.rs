@@ -11,9 +11,11 @@ use crate::bvh::{TraversalCounters, MAX_DEPTH};
 use crate::ray::{Hit, Ray};
 use crate::simd::{F32s, Kernel, Lanes, Mask, Simd};
 
-/// Stack capacity: a node pushes at most 7 children and the tree is at most `MAX_DEPTH` nodes deep (each wide
-/// level spans at least one binary level).
-const STACK: usize = 7 * MAX_DEPTH + 2;
+/// Stack capacity, a power of two so that indices masked with `STACK - 1` need no bounds check. The stack holds at
+/// most the not yet visited siblings of the nodes on the current path: at most 7 per level, and the tree is at
+/// most `MAX_DEPTH` levels deep (each wide level spans at least one binary level).
+const STACK: usize = 512;
+const _: () = assert!(STACK.is_power_of_two() && STACK > 7 * MAX_DEPTH + 1);
 
 /// A stacked child and the distance at which the ray enters its box.
 #[derive(Clone, Copy)]
@@ -28,6 +30,19 @@ pub(super) struct Stack([Entry; STACK]);
 impl Stack {
     fn new() -> Stack {
         Stack([Entry { r: ChildRef::EMPTY, t: 0.0 }; STACK])
+    }
+
+    #[inline(always)]
+    fn push(&mut self, e: Entry, sp: &mut usize) {
+        self.0[*sp & (STACK - 1)] = e;
+        *sp += 1;
+    }
+
+    /// The entry below `sp`, which must be at least 1.
+    #[inline(always)]
+    fn pop(&self, sp: &mut usize) -> Entry {
+        *sp -= 1;
+        self.0[*sp & (STACK - 1)]
     }
 }
 
@@ -161,8 +176,9 @@ fn leaf_blocks<const N: usize>(bvh: &WideBvh<N>, leaf: ChildRef) -> &[TriBlock] 
     bvh.blocks.get(first..first.saturating_add(n)).unwrap_or(&[])
 }
 
-/// Pushes the children of `mask` (at least two) and returns the one to visit next: the nearest (by entry
-/// distance `d`), with the others stacked farthest first.
+/// Pushes the children of `mask` (at least two) and returns the one to visit next: the nearest by entry distance
+/// `d` (the lowest lane among equals); of two, the other is pushed; of more, the others are pushed in lane order.
+/// (A full sort of three or more costs more instructions than it saves on this collapse's trees; measured.)
 #[inline(always)]
 fn order<const N: usize>(node: &WideNode<N>, mask: u32, d: &[f32], stack: &mut Stack, sp: &mut usize) -> ChildRef {
     let first = mask.trailing_zeros() as usize;
@@ -170,26 +186,26 @@ fn order<const N: usize>(node: &WideNode<N>, mask: u32, d: &[f32], stack: &mut S
     let second = rest.trailing_zeros() as usize;
     if rest & (rest - 1) == 0 {
         let (near, far) = if d[first] <= d[second] { (first, second) } else { (second, first) };
-        stack.0[*sp] = Entry { r: node.child[far], t: d[far] };
-        *sp += 1;
+        stack.push(Entry { r: node.child[far], t: d[far] }, sp);
         return node.child[near];
     }
-    let base = *sp;
-    let mut m = mask;
+    // Three or more: the nearest is visited next, the others are pushed in lane order.
+    let mut near = first;
+    let mut m = rest;
     while m != 0 {
         let k = m.trailing_zeros() as usize;
         m &= m - 1;
-        let e = Entry { r: node.child[k], t: d[k] };
-        let mut j = *sp;
-        while j > base && stack.0[j - 1].t < e.t {
-            stack.0[j] = stack.0[j - 1];
-            j -= 1;
+        if d[k] < d[near] {
+            near = k;
         }
-        stack.0[j] = e;
-        *sp += 1;
     }
-    *sp -= 1;
-    stack.0[*sp].r
+    let mut m = mask & !(1 << near);
+    while m != 0 {
+        let k = m.trailing_zeros() as usize;
+        m &= m - 1;
+        stack.push(Entry { r: node.child[k], t: d[k] }, sp);
+    }
+    node.child[near]
 }
 
 #[inline(always)]
@@ -239,8 +255,7 @@ fn closest<S: Lanes<N>, const N: usize, const COUNT: bool>(
             if sp == 0 {
                 return best;
             }
-            sp -= 1;
-            let e = stack.0[sp];
+            let e = stack.pop(&mut sp);
             if e.t <= r.cull_hi {
                 cur = e.r;
                 continue 'walk;
@@ -289,8 +304,7 @@ fn occluded<S: Lanes<N>, const N: usize, const COUNT: bool>(
         if sp == 0 {
             return false;
         }
-        sp -= 1;
-        cur = stack.0[sp].r;
+        cur = stack.pop(&mut sp).r;
     }
 }
 

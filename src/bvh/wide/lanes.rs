@@ -95,16 +95,21 @@ pub(super) fn watertight<S: Simd, L: TriLanes<S>>(s: S, l: &L, r: &RayPre) -> (u
     let w = bx * ay - by * ax;
     let zero = sp(0.0);
     let redo = (u.eq(zero) | v.eq(zero) | w.eq(zero)).bits();
-    let neg = u.lt(zero) | v.lt(zero) | w.lt(zero);
-    let pos = u.gt(zero) | v.gt(zero) | w.gt(zero);
+    // The scalar test rejects mixed signs. Lanes without a zero edge function (the others take the scalar test)
+    // have mixed signs exactly when a sign bit differs from u's; NaN lanes may go either way here, as their `t`
+    // is NaN and fails the bound below.
+    let mixed = u.flip_sign(v).or(u.flip_sign(w)).signs();
     let det = u + v + w;
     let (az, bz, cz) = (sz * ak, sz * bk, sz * ck);
     let t_scaled = u * az + v * bz + w * cz;
     let ts = t_scaled.flip_sign(det);
     let adet = det.abs();
     let outside = ts.lt(sp(r.tnear) * adet) | ts.gt(sp(r.tfar) * adet);
-    let cand = det.ne(zero).and_not(neg & pos).and_not(outside);
-    let mut mask = cand.bits() & !redo;
+    // The scalar test's `det == 0` rejection is implied: three nonzero edge functions of one sign have a nonzero
+    // sum (rounding never takes a sum of like-signed nonzero numbers to zero).
+    let lanes = <L::V as F32s>::LANES;
+    let all = (1u32 << lanes) - 1;
+    let mut mask = all & !(outside.bits() | mixed | redo);
     if mask == 0 && redo == 0 {
         return (0, zero.to_array());
     }
@@ -124,7 +129,6 @@ pub(super) fn watertight<S: Simd, L: TriLanes<S>>(s: S, l: &L, r: &RayPre) -> (u
         mask &= t.gt(bound).bits();
     }
     let mut t = t.to_array();
-    let lanes = t.as_ref().len();
     let tv: &mut [f32] = t.as_mut();
     let mut m = mask;
     while m != 0 {

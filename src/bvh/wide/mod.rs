@@ -170,6 +170,23 @@ impl TriBlock {
     }
 }
 
+/// How [`WideBvh::from_bvh_with`] collapses the binary tree.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CollapseOptions {
+    /// Merge sibling leaves of a wide node while the SAH estimate of their cost drops and the merged leaf holds at
+    /// most 8 triangles (two blocks): fewer, fuller blocks. On by default.
+    pub merge_leaves: bool,
+    /// Turn binary subtrees of at most 8 triangles into single leaves where the SAH estimate says testing their
+    /// triangles at once is cheaper than traversing them. On by default.
+    pub flatten_subtrees: bool,
+}
+
+impl Default for CollapseOptions {
+    fn default() -> Self {
+        CollapseOptions { merge_leaves: true, flatten_subtrees: true }
+    }
+}
+
 /// What the collapse made.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct WideStats {
@@ -246,7 +263,12 @@ macro_rules! wide_kernels {
             /// that is valid and supported, else on the widest the CPU has ([`Arch::from_env_or_best`]); see
             /// [`WideBvh::with_isa`].
             pub fn from_bvh(bvh: &Bvh) -> Self {
-                collapse::collapse::<$n>(bvh, Arch::from_env_or_best())
+                Self::from_bvh_with(bvh, &CollapseOptions::default())
+            }
+
+            /// [`WideBvh::from_bvh`] with the given collapse options.
+            pub fn from_bvh_with(bvh: &Bvh, options: &CollapseOptions) -> Self {
+                collapse::collapse::<$n>(bvh, Arch::from_env_or_best(), options)
             }
 
             #[doc = concat!("The closest hit of `ray`: bit for bit [`Bvh::intersect`]'s answer.")]

@@ -1,0 +1,363 @@
+//! Times the wide kernels (BVH4, BVH8, every ISA path) against the binary single-ray kernel on ray files of the
+//! Embree harness (`../shared/anchors/embree-rays`), one thread, rounds interleaved, and checks that every kernel
+//! gives the binary kernel's answers bit for bit.
+//!
+//! ```text
+//! cargo run --release --example wide_rays -- SCENE.obj RAYDIR [--rounds N] [--limit N] [--sets a,b]
+//!     [--kernels bvh2,bvh4,bvh8,bvh4-plain,bvh8-plain,bvh8-noflat] [--isa scalar,sse4.1,avx2,avx512] [--clock wall|cpu]
+//!     [--counters on]
+//! ```
+//!
+//! `RAYDIR` holds `primary.rays`, `reflection.rays`, `diffuse.rays` (closest hit) and `shadow.rays` (any hit).
+//! With `--rounds 1 --limit N` it is a fixed workload for `valgrind --tool=callgrind`.
+
+use raystream::bvh::wide::CollapseOptions;
+use raystream::bvh::{Bvh, Bvh4, Bvh8, TraversalCounters};
+use raystream::ray::{Hit, Ray};
+use raystream::simd::Isa;
+use std::path::PathBuf;
+use std::time::Instant;
+
+enum K<'a> {
+    Binary,
+    W4(Bvh4),
+    W8(Bvh8),
+    #[cfg(feature = "embree")]
+    Embree(&'a peer::Embree<'a>, bool),
+    #[cfg(not(feature = "embree"))]
+    #[allow(dead_code)] // the lifetime is only used with the Embree peer
+    None(std::marker::PhantomData<&'a ()>),
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut args = std::env::args().skip(1);
+    let scene = PathBuf::from(args.next().ok_or("usage: wide_rays SCENE.obj RAYDIR [options]")?);
+    let dir = PathBuf::from(args.next().ok_or("usage: wide_rays SCENE.obj RAYDIR [options]")?);
+    let (mut rounds, mut limit) = (5usize, usize::MAX);
+    let mut use_cpu = false;
+    let mut counters = false;
+    let mut sets: Vec<String> =
+        vec!["primary", "reflection", "diffuse", "shadow"].into_iter().map(String::from).collect();
+    let mut kernels: Vec<String> = vec!["bvh2".into(), "bvh4".into(), "bvh8".into()];
+    let mut isas = Isa::available();
+    while let Some(a) = args.next() {
+        let v = args.next().ok_or(format!("{a} needs a value"))?;
+        match a.as_str() {
+            "--rounds" => rounds = v.parse()?,
+            "--limit" => limit = v.parse()?,
+            "--sets" => sets = v.split(',').map(String::from).collect(),
+            "--kernels" => kernels = v.split(',').map(String::from).collect(),
+            "--clock" => use_cpu = v == "cpu",
+            "--counters" => counters = v == "on",
+            "--isa" => isas = v.split(',').map(str::parse).collect::<Result<_, _>>()?,
+            _ => return Err(format!("unknown option {a}").into()),
+        }
+    }
+    let tris = raystream::scene::load_scene(&scene)?.geometry.triangles();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let bvh = pool.install(|| Bvh::build(&tris));
+    println!(
+        "{}: {} triangles, binary build {:.3} s",
+        scene.display(),
+        tris.len(),
+        bvh.stats().build_time.as_secs_f64()
+    );
+    #[cfg(feature = "embree")]
+    let embree = peer::Embree::new(&tris);
+    let mut ks: Vec<(String, K)> = Vec::new();
+    for k in &kernels {
+        match k.as_str() {
+            "bvh2" => ks.push(("bvh2".into(), K::Binary)),
+            "bvh4" | "bvh8" | "bvh4-plain" | "bvh8-plain" | "bvh8-noflat" => {
+                let plain = k.ends_with("-plain");
+                let opts =
+                    CollapseOptions { merge_leaves: !plain, flatten_subtrees: !plain && !k.ends_with("-noflat") };
+                for &isa in &isas {
+                    let name = format!("{k}/{isa}");
+                    if k.starts_with("bvh4") {
+                        let w = Bvh4::from_bvh_with(&bvh, &opts).with_isa(isa)?;
+                        if isa == isas[0] {
+                            describe(&name, w.stats());
+                        }
+                        ks.push((name, K::W4(w)));
+                    } else {
+                        let w = Bvh8::from_bvh_with(&bvh, &opts).with_isa(isa)?;
+                        if isa == isas[0] {
+                            describe(&name, w.stats());
+                        }
+                        ks.push((name, K::W8(w)));
+                    }
+                }
+            }
+            #[cfg(feature = "embree")]
+            "embree" => ks.push(("embree3/single".into(), K::Embree(&embree, false))),
+            #[cfg(feature = "embree")]
+            "embree-stream" => ks.push(("embree3/stream".into(), K::Embree(&embree, true))),
+            _ => return Err(format!("unknown kernel {k}").into()),
+        }
+    }
+    println!("cpu: {}, best ISA {}", cpu(), Isa::best());
+    println!(
+        "{:<11} {:<20} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "set", "kernel", "median", "min", "max", "med ratio", "max ratio"
+    );
+    for set in &sets {
+        let mut rays = raystream::trace::read_rays(dir.join(format!("{set}.rays")))?;
+        rays.truncate(limit);
+        let shadow = set == "shadow";
+        let reference: Vec<Hit> = rays.iter().map(|r| bvh.intersect(r)).collect();
+        let reference_occ: Vec<bool> = rays.iter().map(|r| bvh.occluded(r)).collect();
+        let mut times: Vec<Vec<f64>> = vec![Vec::new(); ks.len()];
+        let mut hits = vec![Hit::NONE; rays.len()];
+        let mut occ = vec![false; rays.len()];
+        // Rounds of chunks, every kernel on each chunk in turn: load from other processes hits all kernels alike.
+        for _ in 0..rounds {
+            let mut round = vec![0.0; ks.len()];
+            for start in (0..rays.len()).step_by(CHUNK) {
+                let end = (start + CHUNK).min(rays.len());
+                for (i, (_, k)) in ks.iter().enumerate() {
+                    let (t0, c0) = (Instant::now(), cpu_time());
+                    run(k, &bvh, &rays[start..end], shadow, &mut hits[start..end], &mut occ[start..end]);
+                    round[i] += if use_cpu { cpu_time() - c0 } else { t0.elapsed().as_secs_f64() };
+                }
+            }
+            for (i, t) in round.into_iter().enumerate() {
+                times[i].push(t);
+            }
+        }
+        for (name, k) in &ks {
+            run(k, &bvh, &rays, shadow, &mut hits, &mut occ);
+            if name.starts_with("embree") {
+                let agree = if shadow {
+                    occ.iter().zip(&reference_occ).filter(|(a, b)| a == b).count()
+                } else {
+                    hits.iter().zip(&reference).filter(|(a, b)| a.prim == b.prim).count()
+                };
+                println!(
+                    "{set:<11} {name:<20} agrees with raystream on {:.4}% of rays",
+                    100.0 * agree as f64 / n_rays(&rays)
+                );
+                continue;
+            }
+            let wrong = if shadow {
+                occ.iter().zip(&reference_occ).filter(|(a, b)| a != b).count()
+            } else {
+                hits.iter().zip(&reference).filter(|(a, b)| (a.t.to_bits(), a.prim) != (b.t.to_bits(), b.prim)).count()
+            };
+            if wrong > 0 {
+                return Err(format!("{set} {name}: {wrong} answers differ from the binary kernel").into());
+            }
+        }
+        for (name, k) in ks.iter().filter(|(n, _)| counters && (n == "bvh2" || n.ends_with(isas[0].name()))) {
+            let c = count(k, &bvh, &rays, shadow);
+            let n = rays.len() as f64;
+            println!(
+                "{set:<11} {name:<14} {:>9.1} box tests, {:>6.1} triangle tests per ray",
+                c.box_tests as f64 / n,
+                c.prim_tests as f64 / n
+            );
+        }
+        let mrays = |t: f64| rays.len() as f64 / t / 1e6;
+        let med = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let base = mrays(med(&mut times[0].clone()));
+        let base_best = mrays(times[0].iter().copied().fold(f64::INFINITY, f64::min));
+        for (i, (name, _)) in ks.iter().enumerate() {
+            let m = mrays(med(&mut times[i]));
+            let (lo, hi) = (mrays(times[i][times[i].len() - 1]), mrays(times[i][0]));
+            println!("{set:<11} {name:<20} {m:>9.2} {lo:>9.2} {hi:>9.2} {:>8.2}x {:>8.2}x", m / base, hi / base_best);
+        }
+    }
+    println!(
+        "Mrays/s ({} time) over {rounds} interleaved rounds, one thread;",
+        if use_cpu { "thread CPU" } else { "wall" }
+    );
+    println!(" ratios are to the first kernel listed (of medians, and of the fastest rounds)");
+    Ok(())
+}
+
+/// This thread's CPU time in seconds (from `/proc/thread-self/schedstat`, which counts only time on a CPU, so
+/// time the thread spends preempted by other processes is not counted); 0 where that file does not exist.
+fn cpu_time() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|t| t.parse::<f64>().ok()))
+        .map_or(0.0, |ns| ns * 1e-9)
+}
+
+/// Rays per timed slice: small enough to interleave kernels finely, large enough to time reliably.
+const CHUNK: usize = 1 << 16;
+
+fn run(k: &K, bvh: &Bvh, rays: &[Ray], shadow: bool, hits: &mut [Hit], occ: &mut [bool]) {
+    match (k, shadow) {
+        (K::Binary, false) => {
+            for (h, r) in hits.iter_mut().zip(rays) {
+                *h = bvh.intersect(r);
+            }
+        }
+        (K::Binary, true) => {
+            for (o, r) in occ.iter_mut().zip(rays) {
+                *o = bvh.occluded(r);
+            }
+        }
+        (K::W4(w), false) => w.intersect_batch(rays, hits),
+        (K::W4(w), true) => w.occluded_batch(rays, occ),
+        (K::W8(w), false) => w.intersect_batch(rays, hits),
+        (K::W8(w), true) => w.occluded_batch(rays, occ),
+        #[cfg(feature = "embree")]
+        (K::Embree(e, stream), _) => e.run(rays, shadow, *stream, hits, occ),
+        #[cfg(not(feature = "embree"))]
+        (K::None(_), _) => {}
+    }
+}
+
+fn count(k: &K, bvh: &Bvh, rays: &[Ray], shadow: bool) -> TraversalCounters {
+    let mut c = TraversalCounters::default();
+    let mut hits = vec![Hit::NONE; rays.len()];
+    let mut occ = vec![false; rays.len()];
+    match (k, shadow) {
+        (K::Binary, false) => rays.iter().for_each(|r| {
+            bvh.intersect_counted(r, &mut c);
+        }),
+        (K::Binary, true) => rays.iter().for_each(|r| {
+            bvh.occluded_counted(r, &mut c);
+        }),
+        (K::W4(w), false) => w.intersect_batch_counted(rays, &mut hits, &mut c),
+        (K::W4(w), true) => w.occluded_batch_counted(rays, &mut occ, &mut c),
+        (K::W8(w), false) => w.intersect_batch_counted(rays, &mut hits, &mut c),
+        (K::W8(w), true) => w.occluded_batch_counted(rays, &mut occ, &mut c),
+        _ => {}
+    }
+    c
+}
+
+fn n_rays(r: &[Ray]) -> f64 {
+    r.len().max(1) as f64
+}
+
+fn describe(name: &str, s: &raystream::bvh::wide::WideStats) {
+    {
+        println!(
+            "{}: {} nodes ({:.2} children per node), {} leaves, {} blocks ({:.2} triangles per block), depth {}, \
+             collapse {:.3} s",
+            &name[..4],
+            s.nodes,
+            s.children as f64 / s.nodes as f64,
+            s.leaves,
+            s.blocks,
+            s.triangles as f64 / s.blocks as f64,
+            s.max_depth,
+            s.collapse_time.as_secs_f64()
+        );
+    }
+}
+
+fn cpu() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// Embree 3 (Debian's libembree3 through the `embree` crate) on the same triangles, built with high quality as the
+/// anchor harness does, traced one ray at a time (`rtcIntersect1`, `rtcOccluded1`) or as a stream
+/// (`rtcIntersect1M`, `rtcOccluded1M`).
+#[cfg(feature = "embree")]
+mod peer {
+    use embree::{CommittedScene, Device, Geometry, IntersectContext, RayHit, Scene, TriangleMesh};
+    use glam::Vec3;
+    use raystream::ray::{Hit, Ray};
+
+    pub struct Embree<'a> {
+        scene: CommittedScene<'a>,
+    }
+
+    /// The device and scene live as long as the program (leaked): the committed scene borrows both.
+    fn leak<T>(x: T) -> &'static T {
+        Box::leak(Box::new(x))
+    }
+
+    fn ray(r: &Ray) -> embree::Ray {
+        let o = cgmath::Vector3::new(r.origin.x, r.origin.y, r.origin.z);
+        let d = cgmath::Vector3::new(r.direction.x, r.direction.y, r.direction.z);
+        embree::Ray::segment(o, d, r.tnear, r.tfar)
+    }
+
+    impl Embree<'static> {
+        pub fn new(tris: &[[Vec3; 3]]) -> Embree<'static> {
+            let device: &'static Device = leak(Device::new());
+            let mut mesh = TriangleMesh::unanimated(device, tris.len(), 3 * tris.len());
+            {
+                let mut v = mesh.vertex_buffer.map();
+                for (i, t) in tris.iter().enumerate() {
+                    for k in 0..3 {
+                        v[3 * i + k] = cgmath::Vector4::new(t[k].x, t[k].y, t[k].z, 0.0);
+                    }
+                }
+                let mut ix = mesh.index_buffer.map();
+                for i in 0..tris.len() {
+                    let b = 3 * i as u32;
+                    ix[i] = cgmath::Vector3::new(b, b + 1, b + 2);
+                }
+            }
+            let mut geometry = Geometry::Triangle(mesh);
+            geometry.commit();
+            let mut scene = Scene::new(device);
+            // SAFETY: FFI into Embree with the live handle of a scene this function owns, before its commit; the
+            // crate has no safe setter for the build quality, and the anchor harness builds with high quality.
+            let quality = if std::env::var_os("EMBREE_MEDIUM").is_some() {
+                embree::BuildQuality::MEDIUM
+            } else {
+                embree::BuildQuality::HIGH
+            };
+            unsafe { embree::sys::rtcSetSceneBuildQuality(scene.handle(), quality) };
+            scene.attach_geometry(geometry);
+            let t0 = std::time::Instant::now();
+            let scene = leak(scene).commit();
+            println!("embree3: {quality:?} quality build {:.3} s", t0.elapsed().as_secs_f64());
+            Embree { scene }
+        }
+    }
+
+    impl Embree<'_> {
+        pub fn run(&self, rays: &[Ray], shadow: bool, stream: bool, hits: &mut [Hit], occ: &mut [bool]) {
+            let mut ctx = IntersectContext::incoherent();
+            match (shadow, stream) {
+                (false, false) => {
+                    for (h, r) in hits.iter_mut().zip(rays) {
+                        let mut rh = RayHit::new(ray(r));
+                        self.scene.intersect(&mut ctx, &mut rh);
+                        *h = if rh.hit.hit() { Hit { t: rh.ray.tfar, prim: rh.hit.primID } } else { Hit::NONE };
+                    }
+                }
+                (true, false) => {
+                    for (o, r) in occ.iter_mut().zip(rays) {
+                        let mut er = ray(r);
+                        self.scene.occluded(&mut ctx, &mut er);
+                        *o = er.tfar < 0.0;
+                    }
+                }
+                (false, true) => {
+                    let mut rh: Vec<RayHit> = rays.iter().map(|r| RayHit::new(ray(r))).collect();
+                    self.scene.intersect_stream_aos(&mut ctx, &mut rh);
+                    for (h, x) in hits.iter_mut().zip(&rh) {
+                        *h = if x.hit.hit() { Hit { t: x.ray.tfar, prim: x.hit.primID } } else { Hit::NONE };
+                    }
+                }
+                (true, true) => {
+                    let mut er: Vec<embree::Ray> = rays.iter().map(ray).collect();
+                    self.scene.occluded_stream_aos(&mut ctx, &mut er);
+                    for (o, x) in occ.iter_mut().zip(&er) {
+                        *o = x.tfar < 0.0;
+                    }
+                }
+            }
+        }
+    }
+}
