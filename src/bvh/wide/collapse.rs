@@ -8,19 +8,15 @@ use crate::simd::Arch;
 use glam::Vec3;
 use std::time::Instant;
 
-/// Leaves of the wide tree are made from the binary tree's by two SAH-guided steps, both limited to leaves of at
-/// most `MERGE_MAX` triangles (two blocks, one 8-lane test):
+/// Leaf merging: sibling leaves of a wide node are merged while the SAH estimate of their cost drops and the merged
+/// leaf holds at most `MERGE_MAX` triangles (two blocks, one 8-lane test). The estimate for a leaf of box area `A`
+/// and `b` blocks is `A * (LEAF_COST + b)`: a block test costs 1, visiting a leaf at all `LEAF_COST`.
 ///
-/// - *flattening*: a binary subtree becomes one leaf when the estimated cost of testing its triangles at once is
-///   no more than that of traversing it;
-/// - *merging*: sibling leaves of a wide node are merged while that lowers their estimated cost.
-///
-/// The estimate for a leaf of box area `A` and `b` blocks is `A * (LEAF_COST + b)` (a block test costs 1,
-/// visiting a leaf at all `LEAF_COST`), and a binary interior node adds `A * VISIT_COST` (a wide node test, shared
-/// by the binary levels it collapses).
+/// (Flattening whole binary subtrees of up to 8 triangles into one leaf by the same estimate was tried too: it
+/// halved the wide nodes of the conference room but doubled the triangle tests per ray and cost 10% more
+/// instructions per ray, so the collapse keeps the binary tree's leaves.)
 const MERGE_MAX: u32 = 2 * BLOCK as u32;
 const LEAF_COST: f32 = 1.0;
-const VISIT_COST: f32 = 0.5;
 
 /// A child of a wide node being collapsed.
 enum Slot {
@@ -69,8 +65,6 @@ fn merge_leaves(slots: &mut Vec<Slot>) {
 struct Collapser<'a, const N: usize> {
     bvh: &'a Bvh,
     merge: bool,
-    /// Per binary node: its subtree becomes one leaf.
-    flat: Vec<bool>,
     nodes: Vec<WideNode<N>>,
     blocks: Vec<TriBlock>,
     leaves: usize,
@@ -83,38 +77,9 @@ fn half_area(n: &Node) -> f32 {
 }
 
 impl<const N: usize> Collapser<'_, N> {
-    /// Decides which subtrees to flatten (bottom-up), returning binary node `i`'s triangle count and cost.
-    fn plan(&mut self, i: u32) -> (u32, f32) {
-        let n = *self.bvh.node(i);
-        let area = half_area(&n);
-        if n.is_leaf() {
-            return (n.count(), leaf_cost(area, n.count()));
-        }
-        let (c0, k0) = self.plan(n.index);
-        let (c1, k1) = self.plan(n.index + 1);
-        let (count, tree) = (c0 + c1, area * VISIT_COST + k0 + k1);
-        if count <= MERGE_MAX && leaf_cost(area, count) <= tree {
-            self.flat[i as usize] = true;
-            (count, leaf_cost(area, count))
-        } else {
-            (count, tree)
-        }
-    }
-
-    /// True when binary node `i` becomes a leaf of the wide tree: a binary leaf or a flattened subtree.
+    /// True when binary node `i` becomes a leaf of the wide tree.
     fn is_leaf(&self, i: u32) -> bool {
-        self.bvh.node(i).is_leaf() || self.flat[i as usize]
-    }
-
-    /// The binary leaves under node `i`, in order.
-    fn leaves_under(&self, i: u32, out: &mut Vec<u32>) {
-        let n = self.bvh.node(i);
-        if n.is_leaf() {
-            out.push(i);
-        } else {
-            self.leaves_under(n.index, out);
-            self.leaves_under(n.index + 1, out);
-        }
+        self.bvh.node(i).is_leaf()
     }
 
     /// The binary nodes that become the children of the wide node standing for binary node `b`: starting from
@@ -170,17 +135,19 @@ impl<const N: usize> Collapser<'_, N> {
         ChildRef::leaf(first_block, tris.len() as u32)
     }
 
-    /// Emits the wide node standing for binary node `b` (and its subtree) and returns its index.
-    fn node(&mut self, b: u32, depth: usize) -> u32 {
+    /// Fills node `index` (already reserved) with the wide node standing for binary node `b`, then its subtree.
+    ///
+    /// Layout: the blocks of all leaf children are emitted first, then all interior children get consecutive
+    /// indices, then each child's subtree follows. A node's children thus sit together in memory, as do its
+    /// leaves' blocks.
+    fn fill(&mut self, index: usize, b: u32, depth: usize) {
         let mut slots: Vec<Slot> = self
             .gather(b)
             .into_iter()
             .map(|c| {
-                if self.is_leaf(c) {
-                    let mut parts = Vec::new();
-                    self.leaves_under(c, &mut parts);
-                    let count = parts.iter().map(|&p| self.bvh.node(p).count()).sum();
-                    Slot::Leaf { bounds: aabb(self.bvh.node(c)), parts, count }
+                let n = self.bvh.node(c);
+                if n.is_leaf() {
+                    Slot::Leaf { bounds: aabb(n), parts: vec![c], count: n.count() }
                 } else {
                     Slot::Node(c)
                 }
@@ -189,13 +156,17 @@ impl<const N: usize> Collapser<'_, N> {
         if self.merge {
             merge_leaves(&mut slots);
         }
-        let index = self.nodes.len();
-        self.nodes.push(WideNode::EMPTY);
         self.children += slots.len();
         self.max_depth = self.max_depth.max(depth + 1);
+        let mut interior = Vec::new();
         for (lane, slot) in slots.iter().enumerate() {
             let (bounds, r) = match slot {
-                Slot::Node(c) => (aabb(self.bvh.node(*c)), ChildRef::node(self.node(*c, depth + 1))),
+                Slot::Node(c) => {
+                    let child = self.nodes.len();
+                    self.nodes.push(WideNode::EMPTY);
+                    interior.push((child, *c));
+                    (aabb(self.bvh.node(*c)), ChildRef::node(child as u32))
+                }
                 Slot::Leaf { bounds, parts, .. } => (*bounds, self.leaf(parts)),
             };
             let w = &mut self.nodes[index];
@@ -205,7 +176,9 @@ impl<const N: usize> Collapser<'_, N> {
             }
             w.child[lane] = r;
         }
-        index as u32
+        for (child, c) in interior {
+            self.fill(child, c, depth + 1);
+        }
     }
 }
 
@@ -213,11 +186,9 @@ impl<const N: usize> Collapser<'_, N> {
 pub(super) fn collapse<const N: usize>(bvh: &Bvh, arch: Arch, options: &CollapseOptions) -> WideBvh<N> {
     let merge = options.merge_leaves;
     let start = Instant::now();
-    let flat = vec![false; 2 * bvh.pairs.len()];
     let mut c = Collapser::<N> {
         bvh,
         merge,
-        flat,
         nodes: Vec::new(),
         blocks: Vec::new(),
         leaves: 0,
@@ -227,10 +198,8 @@ pub(super) fn collapse<const N: usize>(bvh: &Bvh, arch: Arch, options: &Collapse
     if bvh.is_empty() {
         c.nodes.push(WideNode::EMPTY);
     } else {
-        if options.flatten_subtrees {
-            c.plan(0);
-        }
-        c.node(0, 0);
+        c.nodes.push(WideNode::EMPTY);
+        c.fill(0, 0, 0);
     }
     let stats = WideStats {
         width: N,

@@ -62,8 +62,8 @@ struct NodeRay<V> {
 #[inline(always)]
 fn node_ray<S: Lanes<N>, const N: usize>(s: S, r: &RayPre) -> NodeRay<<S as Lanes<N>>::V> {
     let sp = |x: f32| <S as Lanes<N>>::splat(s, x);
-    let near = |a: usize| if r.neg[a] { a + 3 } else { a };
-    let far = |a: usize| if r.neg[a] { a } else { a + 3 };
+    let octant = r.neg[0] as usize | (r.neg[1] as usize) << 1 | (r.neg[2] as usize) << 2;
+    let (near, far) = PLANES[octant];
     NodeRay {
         org_near: r.org_near.map(sp),
         org_far: r.org_far.map(sp),
@@ -71,10 +71,29 @@ fn node_ray<S: Lanes<N>, const N: usize>(s: S, r: &RayPre) -> NodeRay<<S as Lane
         cull_lo: sp(r.cull_lo),
         inf: sp(f32::INFINITY),
         exit_pad: sp(r.exit_pad),
-        near: [near(0), near(1), near(2)],
-        far: [far(0), far(1), far(2)],
+        near,
+        far,
     }
 }
+
+/// Per ray octant (bit `a` set when the direction's component `a` has its sign bit set): the planes a ray enters
+/// and leaves each slab through, as indices into [`WideNode::planes`] (the upper bound is entered first along a
+/// negative direction).
+const PLANES: [([usize; 3], [usize; 3]); 8] = {
+    let mut t = [([0; 3], [0; 3]); 8];
+    let mut o = 0;
+    while o < 8 {
+        let mut a = 0;
+        while a < 3 {
+            let neg = o >> a & 1;
+            t[o].0[a] = a + 3 * neg;
+            t[o].1[a] = a + 3 * (1 - neg);
+            a += 1;
+        }
+        o += 1;
+    }
+    t
+};
 
 /// The slab test of every child box of `node` at once: the mask of the children hit and the entry distances.
 ///
@@ -118,19 +137,28 @@ fn take<S: Simd, L: TriLanes<S>>(l: &L, mask: u32, t: &[f32], best: &mut Hit) ->
     improved
 }
 
-/// Closest hit among a leaf's blocks, two at a time, then one.
+/// The lane mask of the first `min(left, width)` lanes: the real triangles of a test of `width` lanes when `left`
+/// triangles of the leaf remain.
 #[inline(always)]
-fn leaf_closest<S: Simd>(s: S, blocks: &[TriBlock], r: &RayPre, best: &mut Hit) -> bool {
+fn lanes(left: u32, width: usize) -> u32 {
+    (1u32 << left.min(width as u32)) - 1
+}
+
+/// Closest hit among a leaf's `count` triangles, two blocks at a time, then one.
+#[inline(always)]
+fn leaf_closest<S: Simd>(s: S, blocks: &[TriBlock], count: u32, r: &RayPre, best: &mut Hit) -> bool {
     let mut improved = false;
+    let mut left = count;
     let mut pairs = blocks.chunks_exact(2);
     for pair in &mut pairs {
         let l = Two(&pair[0], &pair[1]);
-        let (m, t) = watertight(s, &l, r);
+        let (m, t) = watertight(s, &l, r, lanes(left, 2 * BLOCK));
+        left = left.saturating_sub(2 * BLOCK as u32);
         improved |= take::<S, _>(&l, m, t.as_ref(), best);
     }
     if let [b] = pairs.remainder() {
         let l = One(b);
-        let (m, t) = watertight(s, &l, r);
+        let (m, t) = watertight(s, &l, r, lanes(left, BLOCK));
         improved |= take::<S, _>(&l, m, t.as_ref(), best);
     }
     improved
@@ -146,22 +174,24 @@ fn leaf_any<S: Simd, const COUNT: bool>(
     r: &RayPre,
     c: &mut TraversalCounters,
 ) -> bool {
-    let mut left = count as u64;
+    let mut left = count;
     let mut pairs = blocks.chunks_exact(2);
     for pair in &mut pairs {
+        let valid = lanes(left, 2 * BLOCK);
         if COUNT {
-            c.prim_tests += left.min(2 * BLOCK as u64);
-            left = left.saturating_sub(2 * BLOCK as u64);
+            c.prim_tests += valid.count_ones() as u64;
         }
-        if watertight(s, &Two(&pair[0], &pair[1]), r).0 != 0 {
+        left = left.saturating_sub(2 * BLOCK as u32);
+        if watertight(s, &Two(&pair[0], &pair[1]), r, valid).0 != 0 {
             return true;
         }
     }
     if let [b] = pairs.remainder() {
+        let valid = lanes(left, BLOCK);
         if COUNT {
-            c.prim_tests += left.min(BLOCK as u64);
+            c.prim_tests += valid.count_ones() as u64;
         }
-        if watertight(s, &One(b), r).0 != 0 {
+        if watertight(s, &One(b), r, valid).0 != 0 {
             return true;
         }
     }
@@ -245,7 +275,7 @@ fn closest<S: Lanes<N>, const N: usize, const COUNT: bool>(
             if COUNT && !blocks.is_empty() {
                 c.prim_tests += cur.count() as u64;
             }
-            if leaf_closest(s, blocks, &r, &mut best) {
+            if leaf_closest(s, blocks, cur.count(), &r, &mut best) {
                 r.cull_hi = r.widen(best.t);
                 cull_hi = <S as Lanes<N>>::splat(s, r.cull_hi);
             }

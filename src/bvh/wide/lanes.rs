@@ -19,6 +19,8 @@ use crate::bvh::aabb::gamma;
 use crate::bvh::triangle::{refine_t, RayPre, TriTest, Watertight};
 use crate::simd::{F32s, Mask, Simd};
 
+const EXP_NOREFINE: bool = false;
+
 /// The triangles one test covers: one block (4 lanes) or two (8 lanes).
 pub(super) trait TriLanes<S: Simd> {
     /// The lane vector.
@@ -73,10 +75,17 @@ impl<S: Simd> TriLanes<S> for Two<'_> {
     }
 }
 
-/// The lanes the ray hits (bit `k` for lane `k`) and, for those lanes, the hit distances: exactly what the scalar
-/// watertight test answers for each lane's triangle.
+/// The lanes the ray hits (bit `k` for lane `k`) among the lanes `valid` and, for those lanes, the hit distances:
+/// exactly what the scalar watertight test answers for each lane's triangle. Padding lanes (copies of a block's
+/// last triangle) are left out of `valid`: their answer is known, and the cheap part of the test costs the same
+/// with or without them, but a hit in them would pay the refinement twice.
 #[inline(always)]
-pub(super) fn watertight<S: Simd, L: TriLanes<S>>(s: S, l: &L, r: &RayPre) -> (u32, <L::V as F32s>::Array) {
+pub(super) fn watertight<S: Simd, L: TriLanes<S>>(
+    s: S,
+    l: &L,
+    r: &RayPre,
+    valid: u32,
+) -> (u32, <L::V as F32s>::Array) {
     let (kx, ky, kz) = (r.kx, r.ky, r.kz);
     let sp = |x: f32| L::splat(s, x);
     let (okx, oky, okz) = (sp(r.org[kx]), sp(r.org[ky]), sp(r.org[kz]));
@@ -107,9 +116,8 @@ pub(super) fn watertight<S: Simd, L: TriLanes<S>>(s: S, l: &L, r: &RayPre) -> (u
     let outside = ts.lt(sp(r.tnear) * adet) | ts.gt(sp(r.tfar) * adet);
     // The scalar test's `det == 0` rejection is implied: three nonzero edge functions of one sign have a nonzero
     // sum (rounding never takes a sum of like-signed nonzero numbers to zero).
-    let lanes = <L::V as F32s>::LANES;
-    let all = (1u32 << lanes) - 1;
-    let mut mask = all & !(outside.bits() | mixed | redo);
+    let redo = redo & valid;
+    let mut mask = valid & !(outside.bits() | mixed | redo);
     if mask == 0 && redo == 0 {
         return (0, zero.to_array());
     }
@@ -135,14 +143,14 @@ pub(super) fn watertight<S: Simd, L: TriLanes<S>>(s: S, l: &L, r: &RayPre) -> (u
         let k = m.trailing_zeros() as usize;
         m &= m - 1;
         let (b, j) = l.block(k);
-        let tk = refine_t(r, &b.tri(j), tv[k]);
+        let tk = if EXP_NOREFINE { tv[k] } else { refine_t(r, &b.tri(j), tv[k]) };
         if tk >= r.tnear && tk <= r.tfar {
             tv[k] = tk;
         } else {
             mask &= !(1 << k);
         }
     }
-    let mut m = redo & ((1u32 << lanes) - 1);
+    let mut m = redo;
     while m != 0 {
         let k = m.trailing_zeros() as usize;
         m &= m - 1;

@@ -176,14 +176,11 @@ pub struct CollapseOptions {
     /// Merge sibling leaves of a wide node while the SAH estimate of their cost drops and the merged leaf holds at
     /// most 8 triangles (two blocks): fewer, fuller blocks. On by default.
     pub merge_leaves: bool,
-    /// Turn binary subtrees of at most 8 triangles into single leaves where the SAH estimate says testing their
-    /// triangles at once is cheaper than traversing them. On by default.
-    pub flatten_subtrees: bool,
 }
 
 impl Default for CollapseOptions {
     fn default() -> Self {
-        CollapseOptions { merge_leaves: true, flatten_subtrees: true }
+        CollapseOptions { merge_leaves: true }
     }
 }
 
