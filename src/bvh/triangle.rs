@@ -393,9 +393,15 @@ fn t_error_bound(max_x: f32, max_y: f32, max_z: f32, max_e: f32, det: f32) -> f3
 /// kernel calls it on the same inputs, so answers stay identical across kernels.
 #[inline(always)]
 pub(crate) fn refine_t(r: &RayPre, tri: &Tri, t: f32) -> f32 {
+    refine_t_from(&r.org, &r.dir, tri, t)
+}
+
+/// [`refine_t`] for the ray from `org` along `dir`.
+#[inline(always)]
+pub(crate) fn refine_t_from(org: &[f32; 3], dir: &[f32; 3], tri: &Tri, t: f32) -> f32 {
     let v = |k: usize| tri.v[k].map(f64::from);
     let (a, b, c) = (v(0), v(1), v(2));
-    let (o, d) = (r.org.map(f64::from), r.dir.map(f64::from));
+    let (o, d) = (org.map(f64::from), dir.map(f64::from));
     let e1 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
     let e2 = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
     let n = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];

@@ -162,16 +162,6 @@ fn detect() -> Isa {
     Isa::Scalar
 }
 
-/// Asks the CPU to start loading the cache lines of `*r` into the caches (a hint: no effect on results). A no-op on
-/// targets without a prefetch instruction.
-#[inline(always)]
-pub fn prefetch<T>(r: &T) {
-    #[cfg(target_arch = "x86_64")]
-    x86::prefetch(r);
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = r;
-}
-
 /// A vector of `f32` lanes. Every operation is lane-wise and exactly the scalar IEEE operation (see the module
 /// docs); values are made by a [`Simd`] token.
 pub trait F32s: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self> {

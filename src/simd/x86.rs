@@ -93,17 +93,6 @@ pub(super) fn run_avx512<K: Kernel>(s: Avx512, k: K) -> K::Output {
     unsafe { avx512_entry(s, k) }
 }
 
-/// Prefetches every cache line of `*r` into all cache levels.
-#[inline(always)]
-pub(super) fn prefetch<T>(r: &T) {
-    let p = (r as *const T).cast::<i8>();
-    for line in (0..size_of::<T>()).step_by(64) {
-        // SAFETY: `prefetcht0` (SSE, part of every x86-64 CPU) never faults and has no effect on memory; the address
-        // lies within `*r` (`wrapping_add` is defined for any offset).
-        unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(line)) };
-    }
-}
-
 // ---- 4 lanes: SSE ---------------------------------------------------------------------------------------------------
 
 /// Four lanes in an SSE register.

@@ -186,15 +186,8 @@ impl<const N: usize> Collapser<'_, N> {
 pub(super) fn collapse<const N: usize>(bvh: &Bvh, arch: Arch, options: &CollapseOptions) -> WideBvh<N> {
     let merge = options.merge_leaves;
     let start = Instant::now();
-    let mut c = Collapser::<N> {
-        bvh,
-        merge,
-        nodes: Vec::new(),
-        blocks: Vec::new(),
-        leaves: 0,
-        children: 0,
-        max_depth: 0,
-    };
+    let mut c =
+        Collapser::<N> { bvh, merge, nodes: Vec::new(), blocks: Vec::new(), leaves: 0, children: 0, max_depth: 0 };
     if bvh.is_empty() {
         c.nodes.push(WideNode::EMPTY);
     } else {

@@ -4,7 +4,7 @@
 //! Ordering is "branchy" (tinybvh): one hit child is taken at once, two are ordered by one comparison (the far one
 //! pushed), three or more are insertion-sorted onto the stack, nearest on top, and the top is popped at once.
 
-use super::lanes::{watertight, One, TriLanes, Two};
+use super::lanes::{watertight, One, TriLanes, TriRay, Two};
 use super::{ChildRef, TriBlock, WideBvh, WideNode, BLOCK};
 use crate::bvh::triangle::{better, RayPre};
 use crate::bvh::{TraversalCounters, MAX_DEPTH};
@@ -146,7 +146,7 @@ fn lanes(left: u32, width: usize) -> u32 {
 
 /// Closest hit among a leaf's `count` triangles, two blocks at a time, then one.
 #[inline(always)]
-fn leaf_closest<S: Simd>(s: S, blocks: &[TriBlock], count: u32, r: &RayPre, best: &mut Hit) -> bool {
+fn leaf_closest<S: Simd>(s: S, blocks: &[TriBlock], count: u32, r: &TriRay<'_>, best: &mut Hit) -> bool {
     let mut improved = false;
     let mut left = count;
     let mut pairs = blocks.chunks_exact(2);
@@ -171,7 +171,7 @@ fn leaf_any<S: Simd, const COUNT: bool>(
     s: S,
     blocks: &[TriBlock],
     count: u32,
-    r: &RayPre,
+    r: &TriRay<'_>,
     c: &mut TraversalCounters,
 ) -> bool {
     let mut left = count;
@@ -250,9 +250,11 @@ fn closest<S: Lanes<N>, const N: usize, const COUNT: bool>(
     if bvh.blocks.is_empty() {
         return best;
     }
-    let mut r = RayPre::new(ray, bvh.scale);
-    let nr = node_ray::<S, N>(s, &r);
-    let mut cull_hi = <S as Lanes<N>>::splat(s, r.cull_hi);
+    let pre = RayPre::new(ray, bvh.scale);
+    let nr = node_ray::<S, N>(s, &pre);
+    let tr = TriRay::new(&pre, ray, bvh.scale);
+    let mut cull_hi_s = pre.cull_hi;
+    let mut cull_hi = <S as Lanes<N>>::splat(s, cull_hi_s);
     let mut sp = 0;
     let mut cur = ChildRef::node(0);
     'walk: loop {
@@ -275,9 +277,9 @@ fn closest<S: Lanes<N>, const N: usize, const COUNT: bool>(
             if COUNT && !blocks.is_empty() {
                 c.prim_tests += cur.count() as u64;
             }
-            if leaf_closest(s, blocks, cur.count(), &r, &mut best) {
-                r.cull_hi = r.widen(best.t);
-                cull_hi = <S as Lanes<N>>::splat(s, r.cull_hi);
+            if leaf_closest(s, blocks, cur.count(), &tr, &mut best) {
+                cull_hi_s = pre.widen(best.t);
+                cull_hi = <S as Lanes<N>>::splat(s, cull_hi_s);
             }
         }
         // Pop, culling entries entered beyond the best hit: `<=` keeps ties, and the widening keeps near-ties.
@@ -286,7 +288,7 @@ fn closest<S: Lanes<N>, const N: usize, const COUNT: bool>(
                 return best;
             }
             let e = stack.pop(&mut sp);
-            if e.t <= r.cull_hi {
+            if e.t <= cull_hi_s {
                 cur = e.r;
                 continue 'walk;
             }
@@ -305,9 +307,10 @@ fn occluded<S: Lanes<N>, const N: usize, const COUNT: bool>(
     if bvh.blocks.is_empty() {
         return false;
     }
-    let r = RayPre::new(ray, bvh.scale);
-    let nr = node_ray::<S, N>(s, &r);
-    let cull_hi = <S as Lanes<N>>::splat(s, r.cull_hi);
+    let pre = RayPre::new(ray, bvh.scale);
+    let nr = node_ray::<S, N>(s, &pre);
+    let tr = TriRay::new(&pre, ray, bvh.scale);
+    let cull_hi = <S as Lanes<N>>::splat(s, pre.cull_hi);
     let mut sp = 0;
     let mut cur = ChildRef::node(0);
     loop {
@@ -327,7 +330,7 @@ fn occluded<S: Lanes<N>, const N: usize, const COUNT: bool>(
             }
         } else {
             let blocks = leaf_blocks(bvh, cur);
-            if leaf_any::<S, COUNT>(s, blocks, cur.count(), &r, c) {
+            if leaf_any::<S, COUNT>(s, blocks, cur.count(), &tr, c) {
                 return true;
             }
         }

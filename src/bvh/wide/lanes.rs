@@ -16,10 +16,9 @@
 
 use super::TriBlock;
 use crate::bvh::aabb::gamma;
-use crate::bvh::triangle::{refine_t, RayPre, TriTest, Watertight};
+use crate::bvh::triangle::{refine_t_from, RayPre, TriTest, Watertight};
+use crate::ray::Ray;
 use crate::simd::{F32s, Mask, Simd};
-
-const EXP_NOREFINE: bool = false;
 
 /// The triangles one test covers: one block (4 lanes) or two (8 lanes).
 pub(super) trait TriLanes<S: Simd> {
@@ -75,6 +74,52 @@ impl<S: Simd> TriLanes<S> for Two<'_> {
     }
 }
 
+/// What the triangle test reads of a ray: [`RayPre`]'s values, copied out so that the compiler keeps them in
+/// registers rather than materialising the whole `RayPre` for every ray. The lanes that need the scalar test
+/// (rare) rebuild `RayPre` from the ray, which gives the same values.
+#[derive(Clone, Copy)]
+pub(super) struct TriRay<'a> {
+    kx: usize,
+    ky: usize,
+    kz: usize,
+    okx: f32,
+    oky: f32,
+    okz: f32,
+    sx: f32,
+    sy: f32,
+    sz: f32,
+    tnear: f32,
+    tfar: f32,
+    org: [f32; 3],
+    dir: [f32; 3],
+    ray: &'a Ray,
+    scale: f32,
+}
+
+impl<'a> TriRay<'a> {
+    /// The data of `r`, which is `RayPre::new(ray, scale)`.
+    #[inline(always)]
+    pub(super) fn new(r: &RayPre, ray: &'a Ray, scale: f32) -> TriRay<'a> {
+        TriRay {
+            kx: r.kx,
+            ky: r.ky,
+            kz: r.kz,
+            okx: r.org[r.kx],
+            oky: r.org[r.ky],
+            okz: r.org[r.kz],
+            sx: r.sx,
+            sy: r.sy,
+            sz: r.sz,
+            tnear: r.tnear,
+            tfar: r.tfar,
+            org: r.org,
+            dir: r.dir,
+            ray,
+            scale,
+        }
+    }
+}
+
 /// The lanes the ray hits (bit `k` for lane `k`) among the lanes `valid` and, for those lanes, the hit distances:
 /// exactly what the scalar watertight test answers for each lane's triangle. Padding lanes (copies of a block's
 /// last triangle) are left out of `valid`: their answer is known, and the cheap part of the test costs the same
@@ -83,12 +128,12 @@ impl<S: Simd> TriLanes<S> for Two<'_> {
 pub(super) fn watertight<S: Simd, L: TriLanes<S>>(
     s: S,
     l: &L,
-    r: &RayPre,
+    r: &TriRay<'_>,
     valid: u32,
 ) -> (u32, <L::V as F32s>::Array) {
     let (kx, ky, kz) = (r.kx, r.ky, r.kz);
     let sp = |x: f32| L::splat(s, x);
-    let (okx, oky, okz) = (sp(r.org[kx]), sp(r.org[ky]), sp(r.org[kz]));
+    let (okx, oky, okz) = (sp(r.okx), sp(r.oky), sp(r.okz));
     let (sx, sy, sz) = (sp(r.sx), sp(r.sy), sp(r.sz));
     let ak = l.load(s, 0, kz) - okz;
     let bk = l.load(s, 1, kz) - okz;
@@ -143,7 +188,7 @@ pub(super) fn watertight<S: Simd, L: TriLanes<S>>(
         let k = m.trailing_zeros() as usize;
         m &= m - 1;
         let (b, j) = l.block(k);
-        let tk = if EXP_NOREFINE { tv[k] } else { refine_t(r, &b.tri(j), tv[k]) };
+        let tk = refine_t_from(&r.org, &r.dir, &b.tri(j), tv[k]);
         if tk >= r.tnear && tk <= r.tfar {
             tv[k] = tk;
         } else {
@@ -151,11 +196,12 @@ pub(super) fn watertight<S: Simd, L: TriLanes<S>>(
         }
     }
     let mut m = redo;
+    let pre = if redo != 0 { Some(RayPre::new(r.ray, r.scale)) } else { None };
     while m != 0 {
         let k = m.trailing_zeros() as usize;
         m &= m - 1;
         let (b, j) = l.block(k);
-        if let Some(tk) = Watertight::intersect(r, &b.tri(j)) {
+        if let Some(tk) = pre.as_ref().and_then(|p| Watertight::intersect(p, &b.tri(j))) {
             tv[k] = tk;
             mask |= 1 << k;
         }
