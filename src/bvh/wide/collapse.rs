@@ -38,10 +38,10 @@ fn leaf_cost(area: f32, count: u32) -> f32 {
 fn merge_leaves(slots: &mut Vec<Slot>) {
     loop {
         let mut best: Option<(usize, usize, f32)> = None;
-        for i in 0..slots.len() {
-            let Slot::Leaf { bounds: bi, count: ci, .. } = &slots[i] else { continue };
-            for j in i + 1..slots.len() {
-                let Slot::Leaf { bounds: bj, count: cj, .. } = &slots[j] else { continue };
+        for (i, si) in slots.iter().enumerate() {
+            let Slot::Leaf { bounds: bi, count: ci, .. } = si else { continue };
+            for (j, sj) in slots.iter().enumerate().skip(i + 1) {
+                let Slot::Leaf { bounds: bj, count: cj, .. } = sj else { continue };
                 if ci + cj > MERGE_MAX {
                     continue;
                 }
