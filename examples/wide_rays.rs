@@ -142,10 +142,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             } else {
                 hits.iter().zip(&reference).filter(|(a, b)| (a.t.to_bits(), a.prim) != (b.t.to_bits(), b.prim)).count()
             };
-            if wrong > 0 {
-                if std::env::var_os("NOCHECK").is_none() {
-                    return Err(format!("{set} {name}: {wrong} answers differ from the binary kernel").into());
-                }
+            // NOCHECK=1 lets experiments that are deliberately inexact (to price a step) run to the end.
+            if wrong > 0 && std::env::var_os("NOCHECK").is_none() {
+                return Err(format!("{set} {name}: {wrong} answers differ from the binary kernel").into());
             }
         }
         for (name, k) in ks.iter().filter(|(n, _)| counters && (n == "bvh2" || n.ends_with(isas[0].name()))) {
