@@ -11,7 +11,7 @@
 //! then runs the pipeline, one module per stage:
 //!
 //! 1. [`generate`] lays out camera rays of a tile in `WxH` pixel blocks, as a structure-of-arrays
-//!    [`RayStream`](stream::RayStream) in a per-worker bumpalo arena;
+//!    [`RayStream`](stream::RayStream) in the tile's bumpalo arena;
 //! 2. [`traverse`] sends each packet through the BVH (the packet kernel, or the single-ray kernel for packets of
 //!    one), giving a [`HitStream`](stream::HitStream);
 //! 3. [`shade`] groups hits by material and computes light weights, Fresnel splits and escaping radiance into the
@@ -22,7 +22,13 @@
 //! The [`render`] loop drains the queues deepest first; the [`policy`] cuts each batch into packets
 //! ([`RayTypePolicy`](policy::RayTypePolicy), [`RunsPolicy`](policy::RunsPolicy),
 //! [`SinglePolicy`](policy::SinglePolicy), or one of your own). The image is the same, bit for bit, whatever the
-//! policy, packet size or thread count. [`trace`] traces a caller's own rays; [`output`] writes EXR and PNG.
+//! policy, packet size or thread count. [`trace`] traces a caller's own rays; [`output`] writes EXR and PNG; [`split`] renders and merges parts of a render
+//! exactly, for farms.
+//!
+//! Two measurements sit on top of the pipeline: [`bench`](mod@bench) sweeps policies and packet sizes, [`accuracy`] sweeps the
+//! accuracy knobs against a reference render. Both return data (with [`stats::Stats`] per render); the `raystream`
+//! binary writes their reports (Markdown, CSV, SVG, the machine's description). [`rng`] holds the keyed sample
+//! hash and [`rng::Pcg32`], the one sequential generator of the tests, benches and examples.
 //!
 //! # Example
 //!
@@ -68,6 +74,7 @@ pub mod shade;
 #[allow(unsafe_code)]
 pub mod simd;
 pub mod spawn;
+pub mod split;
 pub mod stats;
 pub mod stream;
 pub mod trace;

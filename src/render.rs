@@ -3,25 +3,30 @@
 //! For every tile and sample index the loop generates a batch of camera rays and sends it through the stages;
 //! then, until every queue is empty, it takes the deepest non-empty queue, lets the assembly policy cut it into
 //! packets, and sends that batch through the same stages. Draining deepest first bounds the rays in flight by
-//! `(max_depth + 1) * 3 * capacity` (see [`crate::queue`]). Each worker thread renders whole tiles in its own
-//! arena, reset per tile.
+//! `(max_depth + 1) * 3 * capacity` (see [`crate::queue`]).
+//!
+//! Tiles are rendered in parallel, each from start to finish by one worker. Every tile's streams and queues live
+//! in a bumpalo arena that rayon's `map_init` provides: one per piece rayon splits the tile list into (so at
+//! least one per worker thread, more when work is stolen), reused, reset, for every tile of that piece.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use bumpalo::collections::Vec as BVec;
 use bumpalo::Bump;
 use rayon::prelude::*;
 
-use crate::bvh::{BoxTest, Bvh, TriangleTest};
+use crate::bvh::{BoxTest, Bvh, IntersectionTests, TriangleTest};
 use crate::error::{Error, Result};
 use crate::film::{Image, Tile, TileFilm};
 use crate::generate::{camera_rays, CameraFrame, PacketShape};
-use crate::policy::{AssemblyPolicy, Policy};
+use crate::policy::{assemble_checked, AssemblyPolicy};
 use crate::queue::{QueueSet, RayQueue};
 use crate::scene::{ImageSettings, Scene, TreeSettings};
 use crate::shade::{shade, MaterialGroups, Shaded, ShadingScene};
 use crate::spawn::{number_runs, spawn_children, SpawnLimits};
+use crate::split::{Chunk, FilmSums, SampleRange};
 use crate::stats::Stats;
 use crate::stream::{HitStream, Packet, RayStream, RayType};
 use crate::traverse;
@@ -73,6 +78,11 @@ impl RenderOptions {
         }
         Ok(())
     }
+
+    /// The tests every traversal of the render runs.
+    fn tests(&self) -> IntersectionTests {
+        IntersectionTests { triangle: self.triangle_test, boxes: self.box_test }
+    }
 }
 
 /// A finished render.
@@ -86,6 +96,17 @@ pub struct RenderOutput {
     pub elapsed: Duration,
 }
 
+/// The exact film of some chunks of a render, before the division by sample count: what a farm task returns.
+#[derive(Clone, Debug)]
+pub struct ChunksOutput {
+    /// Fixed-point sums and sample counts on the chunks' bounding rectangle.
+    pub sums: FilmSums,
+    /// What was traced, per depth and ray type.
+    pub stats: Stats,
+    /// Wall-clock time of the render itself.
+    pub elapsed: Duration,
+}
+
 /// A scene prepared for rendering: its BVH built and its shading data laid out.
 pub struct Renderer {
     bvh: Bvh,
@@ -94,8 +115,6 @@ pub struct Renderer {
     image: ImageSettings,
     tree: TreeSettings,
     build_time: Duration,
-    /// The same tree with plain box tests, made on the first render that asks for them.
-    bvh_plain: std::sync::OnceLock<Bvh>,
 }
 
 impl Renderer {
@@ -121,7 +140,6 @@ impl Renderer {
             image: scene.image.clone(),
             tree: scene.tree.clone(),
             build_time,
-            bvh_plain: std::sync::OnceLock::new(),
         })
     }
 
@@ -130,12 +148,9 @@ impl Renderer {
         &self.bvh
     }
 
-    /// The tree traversals with `boxes` run on.
-    fn bvh_for(&self, boxes: BoxTest) -> &Bvh {
-        match boxes {
-            BoxTest::Conservative => &self.bvh,
-            BoxTest::Plain => self.bvh_plain.get_or_init(|| self.bvh.clone().with_box_test(BoxTest::Plain)),
-        }
+    /// The whole render as one chunk: every pixel, every sample.
+    pub fn whole(&self) -> Chunk {
+        Chunk::full(self.image.width, self.image.height, self.image.spp)
     }
 
     /// How long building the BVH took.
@@ -144,6 +159,11 @@ impl Renderer {
     }
 
     /// Renders with `policy` grouping the secondary rays.
+    ///
+    /// # Errors
+    /// [`Error::Setting`] when `options` are inconsistent, the worker threads cannot start, or `policy` breaks the
+    /// [`AssemblyPolicy`] contract (a ray in no packet or in two, a packet too large or out of the batch): the
+    /// render stops rather than return an image missing or doubling those rays.
     pub fn render<P: AssemblyPolicy>(&self, policy: &P, options: &RenderOptions) -> Result<RenderOutput> {
         self.render_with_progress(policy, options, &|_, _| {})
     }
@@ -155,10 +175,46 @@ impl Renderer {
         options: &RenderOptions,
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<RenderOutput> {
+        // The whole render is one chunk, so a split render and its merge go through this very code.
+        let out = self.render_chunks_with_progress(policy, options, &[self.whole()], progress)?;
+        Ok(RenderOutput { image: out.sums.resolve(), stats: out.stats, elapsed: out.elapsed })
+    }
+
+    /// Renders `chunks` (pixel rectangles times sample ranges, out of the scene's spp) and returns their exact
+    /// fixed-point sums with per-pixel sample counts, undivided, to merge with other parts of the same render
+    /// (see [`crate::split`]). Every sample comes out exactly as in a whole render. The chunks may not overlap;
+    /// together they may cover any part of the image, the BVH built once for all of them.
+    pub fn render_chunks<P: AssemblyPolicy>(
+        &self,
+        policy: &P,
+        options: &RenderOptions,
+        chunks: &[Chunk],
+    ) -> Result<ChunksOutput> {
+        self.render_chunks_with_progress(policy, options, chunks, &|_, _| {})
+    }
+
+    /// Renders like [`Renderer::render_chunks`], calling `progress(tiles_done, tiles_total)` after every tile.
+    pub fn render_chunks_with_progress<P: AssemblyPolicy>(
+        &self,
+        policy: &P,
+        options: &RenderOptions,
+        chunks: &[Chunk],
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<ChunksOutput> {
+        let ImageSettings { width, height, spp } = self.image;
+        let whole = Chunk::full(width, height, spp);
+        if let Some(c) = chunks.iter().find(|c| !c.within(&whole)) {
+            return Err(Error::Setting(format!("{c} reaches outside the {width}x{height} image at {spp} spp")));
+        }
+        for (i, a) in chunks.iter().enumerate() {
+            if let Some(both) = chunks[i + 1..].iter().find_map(|b| a.intersect(b)) {
+                return Err(Error::Setting(format!("the chunks overlap: {both} are in two of them")));
+            }
+        }
         if options.count_work {
-            self.render_impl::<P, true>(policy, options, progress)
+            self.render_impl::<P, true>(policy, options, chunks, progress)
         } else {
-            self.render_impl::<P, false>(policy, options, progress)
+            self.render_impl::<P, false>(policy, options, chunks, progress)
         }
     }
 
@@ -166,64 +222,71 @@ impl Renderer {
         &self,
         policy: &P,
         options: &RenderOptions,
+        chunks: &[Chunk],
         progress: &(dyn Fn(usize, usize) + Sync),
-    ) -> Result<RenderOutput> {
+    ) -> Result<ChunksOutput> {
         options.validate()?;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(options.threads)
             .build()
             .map_err(|e| Error::Setting(format!("cannot start {} worker threads: {e}", options.threads)))?;
-        let tiles = Tile::grid(self.image.width, self.image.height, options.tile_size);
+        let work: Vec<(Tile, SampleRange)> = chunks
+            .iter()
+            .flat_map(|c| c.region.tiles(options.tile_size).into_iter().map(move |tile| (tile, c.samples)))
+            .collect();
+        let window = chunks.iter().map(|c| c.region).reduce(|a, b| a.bounds(&b));
+        let window = window.ok_or_else(|| Error::Setting("no chunk to render".into()))?;
+        // Tiles add into one film as they finish: integer sums, so the order they finish in changes nothing.
+        let film = Mutex::new(FilmSums::new(self.image.width, self.image.height, window));
+        let stats = Mutex::new(Stats { work_counted: COUNT, ..Stats::default() });
         let done = AtomicUsize::new(0);
-        self.bvh_for(options.box_test);
         let start = Instant::now();
-        let results: Vec<(Tile, Vec<[f32; 3]>, Stats)> = pool.install(|| {
-            tiles
-                .par_iter()
-                .map_init(Bump::new, |arena, &tile| {
-                    arena.reset();
-                    let (pixels, stats) = self.render_tile::<P, COUNT>(policy, options, tile, arena);
-                    progress(done.fetch_add(1, Ordering::Relaxed) + 1, tiles.len());
-                    (tile, pixels, stats)
-                })
-                .collect()
-        });
+        pool.install(|| {
+            work.par_iter().try_for_each_init(Bump::new, |arena, &(tile, samples)| {
+                arena.reset();
+                let (sums, tile_stats) = self.render_tile::<P, COUNT>(policy, options, tile, samples, arena)?;
+                film.lock().expect("no tile panics holding the film").add_tile(tile, sums.sums(), samples.len());
+                stats.lock().expect("no tile panics holding the stats").merge(&tile_stats);
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, work.len());
+                Ok::<(), Error>(())
+            })
+        })?;
         let elapsed = start.elapsed();
-        let mut image = Image::new(self.image.width, self.image.height);
-        let mut stats = Stats { work_counted: COUNT, ..Stats::default() };
-        for (tile, pixels, tile_stats) in &results {
-            image.put_tile(*tile, pixels);
-            stats.merge(tile_stats);
-        }
-        Ok(RenderOutput { image, stats, elapsed })
+        let sums = film.into_inner().expect("no tile panicked holding the film");
+        let stats = stats.into_inner().expect("no tile panicked holding the stats");
+        Ok(ChunksOutput { sums, stats, elapsed })
     }
 
-    fn render_tile<P: AssemblyPolicy, const COUNT: bool>(
+    fn render_tile<'a, P: AssemblyPolicy, const COUNT: bool>(
         &self,
         policy: &P,
         options: &RenderOptions,
         tile: Tile,
-        arena: &Bump,
-    ) -> (Vec<[f32; 3]>, Stats) {
+        samples: SampleRange,
+        arena: &'a Bump,
+    ) -> Result<(TileFilm<'a>, Stats)> {
         let mut work = TileWork::new_in(self, options, tile, arena);
-        for sample in 0..self.image.spp {
+        // Sample indices are the whole render's, and jitter is keyed by them and the scene's spp, so samples
+        // `a..b` here are exactly samples `a..b` of a whole render.
+        for sample in samples.start..samples.end {
             camera_rays(&self.frame, tile, sample, self.image.spp, options.packet, &mut work.batch, &mut work.packets);
-            self.process_batch::<P, COUNT>(policy, options, 0, RayType::Primary, &mut work);
+            self.process_batch::<P, COUNT>(policy, options, 0, RayType::Primary, &mut work)?;
             while let Some((depth, kind)) = work.queues.deepest() {
                 if kind == RayType::Shadow {
                     let queue = work.queues.queue(depth, kind);
-                    trace_shadows::<P, COUNT>(self, policy, options, depth, queue, &mut work.shadow);
+                    trace_shadows::<P, COUNT>(self, policy, options, depth, queue, &mut work.out, &mut work.shadows)?;
                 } else {
                     work.queues.queue(depth, kind).rays.pop_batch_into(options.queue_capacity, &mut work.batch);
-                    work.packets.clear();
-                    policy.assemble(&mut work.batch, options.packet.rays(), &mut work.packets);
-                    self.process_batch::<P, COUNT>(policy, options, depth, kind, &mut work);
+                    let (max, seen) = (options.packet.rays(), &mut work.seen);
+                    assemble_checked(policy, &mut work.batch, max, &mut work.packets, seen)
+                        .map_err(|e| batch_error(e, depth, kind))?;
+                    self.process_batch::<P, COUNT>(policy, options, depth, kind, &mut work)?;
                 }
             }
         }
-        work.shadow.stats.peak_rays_in_flight = work.queues.peak_in_flight() as u64;
-        work.shadow.stats.rejected_contributions = work.shadow.film.rejected;
-        (work.shadow.film.resolve(self.image.spp), work.shadow.stats)
+        work.out.stats.peak_rays_in_flight = work.queues.peak_in_flight() as u64;
+        work.out.stats.rejected_contributions = work.out.film.rejected;
+        Ok((work.out.film, work.out.stats))
     }
 
     /// Traverse, shade and spawn one batch, whose packets are already in `work.packets`.
@@ -234,40 +297,40 @@ impl Renderer {
         depth: u32,
         kind: RayType,
         work: &mut TileWork<'_>,
-    ) {
+    ) -> Result<()> {
         work.queues.note_in_flight(work.batch.len());
-        let sink = &mut work.shadow;
+        let out = &mut work.out;
         let clock = Clock::<COUNT>::start();
-        traverse::closest_with::<COUNT>(
-            self.bvh_for(options.box_test),
-            options.triangle_test,
-            &work.batch,
-            &work.packets,
-            &mut work.hits,
-            sink.stats.bounce_mut(depth, kind),
-        );
+        let stats = out.stats.bounce_mut(depth, kind);
+        traverse::closest::<COUNT>(&self.bvh, options.tests(), &work.batch, &work.packets, &mut work.hits, stats);
         let traverse_ns = clock.lap();
-        shade(&self.shading, &work.batch, &work.hits, &mut sink.film, &mut work.groups, &mut work.shaded);
+        shade(&self.shading, &work.batch, &work.hits, &mut out.film, &mut work.groups, &mut work.shaded);
         number_runs(&work.packets, &work.shaded, &mut work.next_run, &mut work.runs);
         if COUNT {
             // Spawning is left out of the shading time: it may trace a full shadow queue, timed as shadow work.
-            let b = sink.stats.bounce_mut(depth, kind);
+            let b = out.stats.bounce_mut(depth, kind);
             b.traverse_ns += traverse_ns;
             b.shade_ns += clock.lap() - traverse_ns;
         }
         let limits = SpawnLimits { lights: &self.shading.lights, tree: &self.tree };
+        let shadows = &mut work.shadows;
         spawn_children(&work.batch, &work.runs, &work.shaded, depth, &limits, &mut work.queues, |queue| {
-            trace_shadows::<P, COUNT>(self, policy, options, depth, queue, sink)
-        });
+            trace_shadows::<P, COUNT>(self, policy, options, depth, queue, out, shadows)
+        })
     }
 }
 
-/// Where shadow rays end up: the film they light and the statistics they count in, plus their scratch.
-struct ShadowSink<'a> {
+/// What a tile's render produces: its film and every statistic of its rays.
+struct TileOutput<'a> {
     film: TileFilm<'a>,
     stats: Stats,
+}
+
+/// Scratch of the shadow stage: the packets of a shadow queue, their answers, the policy check's marks.
+struct ShadowScratch<'a> {
     packets: BVec<'a, Packet>,
     occluded: BVec<'a, bool>,
+    seen: BVec<'a, bool>,
 }
 
 /// Traces every ray in a shadow queue, adds the unoccluded ones' contributions, and empties the queue.
@@ -277,26 +340,33 @@ fn trace_shadows<P: AssemblyPolicy, const COUNT: bool>(
     options: &RenderOptions,
     depth: u32,
     queue: &mut RayQueue<'_>,
-    sink: &mut ShadowSink<'_>,
-) {
-    sink.packets.clear();
-    policy.assemble(&mut queue.rays, options.packet.rays(), &mut sink.packets);
+    out: &mut TileOutput<'_>,
+    scratch: &mut ShadowScratch<'_>,
+) -> Result<()> {
+    assemble_checked(policy, &mut queue.rays, options.packet.rays(), &mut scratch.packets, &mut scratch.seen)
+        .map_err(|e| batch_error(e, depth, RayType::Shadow))?;
     let clock = Clock::<COUNT>::start();
-    let stats = sink.stats.bounce_mut(depth, RayType::Shadow);
-    let test = options.triangle_test;
-    let bvh = renderer.bvh_for(options.box_test);
-    traverse::occluded_with::<COUNT>(bvh, test, &queue.rays, &sink.packets, &mut sink.occluded, stats);
+    let stats = out.stats.bounce_mut(depth, RayType::Shadow);
+    let (bvh, tests) = (&renderer.bvh, options.tests());
+    traverse::occluded::<COUNT>(bvh, tests, &queue.rays, &scratch.packets, &mut scratch.occluded, stats);
     let traverse_ns = clock.lap();
     let rays = &queue.rays;
-    for i in (0..rays.len()).filter(|&i| !sink.occluded[i]) {
-        sink.film.add(rays.pixel[i], glam::Vec3::new(rays.wr[i], rays.wg[i], rays.wb[i]));
+    for i in (0..rays.len()).filter(|&i| !scratch.occluded[i]) {
+        // An unoccluded shadow ray's weight is the light's whole contribution.
+        out.film.add_ray(rays, i, glam::Vec3::ONE);
     }
     if COUNT {
-        let b = sink.stats.bounce_mut(depth, RayType::Shadow);
+        let b = out.stats.bounce_mut(depth, RayType::Shadow);
         b.traverse_ns += traverse_ns;
         b.shade_ns += clock.lap() - traverse_ns;
     }
     queue.rays.clear();
+    Ok(())
+}
+
+/// A policy's breach of contract, with the batch it happened on.
+fn batch_error(e: Error, depth: u32, kind: RayType) -> Error {
+    Error::Setting(format!("{e} (a batch of {} rays at depth {depth})", kind.name()))
 }
 
 /// A stage clock read once per batch, never per ray; with `COUNT` false it reads nothing and is compiled out.
@@ -315,7 +385,7 @@ impl<const COUNT: bool> Clock<COUNT> {
     }
 }
 
-/// One tile's streams and queues, all in the worker's arena.
+/// One tile's streams and queues, all in the tile's arena (see the module docs for where arenas come from).
 struct TileWork<'a> {
     queues: QueueSet<'a>,
     batch: RayStream<'a>,
@@ -325,7 +395,10 @@ struct TileWork<'a> {
     groups: MaterialGroups<'a>,
     runs: BVec<'a, u32>,
     next_run: u32,
-    shadow: ShadowSink<'a>,
+    /// The policy check's marks for reflection and refraction batches.
+    seen: BVec<'a, bool>,
+    out: TileOutput<'a>,
+    shadows: ShadowScratch<'a>,
 }
 
 impl<'a> TileWork<'a> {
@@ -341,17 +414,13 @@ impl<'a> TileWork<'a> {
             groups: MaterialGroups::with_capacity_in(capacity, renderer.shading.materials.len(), arena),
             runs: BVec::with_capacity_in(capacity, arena),
             next_run: 0,
-            shadow: ShadowSink {
-                film: TileFilm::new_in(tile, renderer.image.width, arena),
-                stats: Stats::default(),
+            seen: BVec::with_capacity_in(capacity, arena),
+            out: TileOutput { film: TileFilm::new_in(tile, renderer.image.width, arena), stats: Stats::default() },
+            shadows: ShadowScratch {
                 packets: BVec::with_capacity_in(capacity, arena),
                 occluded: BVec::with_capacity_in(capacity, arena),
+                seen: BVec::with_capacity_in(capacity, arena),
             },
         }
     }
-}
-
-/// Loads nothing and builds everything: renders `scene` with one of the built-in policies.
-pub fn render(scene: &Scene, policy: Policy, options: &RenderOptions) -> Result<RenderOutput> {
-    Renderer::new(scene)?.render(&policy, options)
 }

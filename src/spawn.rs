@@ -18,23 +18,22 @@ pub const SHADOW_TFAR: f32 = 1.0 - 4.0 * f32::EPSILON;
 
 /// Moves a hit point off its surface along the normal `n` (pointing to the side the new ray leaves on), by a
 /// number of float ULPs rather than a fixed distance, so the offset scales with the magnitude of the coordinates
-/// (Wächter & Binder, "A Fast and Robust Method for Avoiding Self-Intersection", Ray Tracing Gems 2019).
-///
-/// This is the chapter's form, whose near-origin constants assume a hit triangle of unit size or larger; the
-/// renderer calls [`offset_origin_scaled`].
-#[inline]
-pub fn offset_origin(p: Vec3, n: Vec3) -> Vec3 {
-    offset_origin_scaled(p, n, 1.0)
-}
-
-/// [`offset_origin`] for a hit on a triangle whose largest corner coordinate magnitude is `extent`.
+/// (Wächter & Binder, "A Fast and Robust Method for Avoiding Self-Intersection", Ray Tracing Gems 2019), for a hit
+/// on a triangle whose largest corner coordinate magnitude is `extent`.
 ///
 /// The chapter switches to a fixed offset (`2^-16` along the normal) within `1/32` of the origin, where ULPs of
 /// the hit point become finer than its error. Those two constants are in scene units: on a triangle `1e-4` across
 /// the fixed offset is 15% of the whole object, so contact shadows leak and thin glass loses its back face. The
 /// hit point's error is proportional to its corners' magnitude (it is rebuilt from barycentrics), so for
 /// triangles smaller than 1 both constants are scaled by `extent`; from 1 up the chapter's constants are kept
-/// as they are, and its ULP branch is scale-free anyway.
+/// as they are (the chapter's own form is `extent = 1`), and its ULP branch is scale-free anyway.
+///
+/// The chapter moves each coordinate by its own number of ULPs, so its step is not along `n`: where coordinates
+/// differ in magnitude it has a tangential part as large as the step. Near an edge that part carries the origin
+/// across the plane of the neighbouring triangle, and the child hits that triangle from the wrong side at a tiny
+/// `t`: a refracted ray entering a rotated box there was recorded as leaving it, corrupting its medium stack (one
+/// hit in 200,000 in `scenes/glass_and_metal.toml`, each a bright or dark speckle). So the step is taken along
+/// `n`, as long as the chapter's: at least as far from the plane, with no drift along it.
 #[inline]
 pub fn offset_origin_scaled(p: Vec3, n: Vec3, extent: f32) -> Vec3 {
     const ORIGIN: f32 = 1.0 / 32.0;
@@ -53,7 +52,8 @@ pub fn offset_origin_scaled(p: Vec3, n: Vec3, extent: f32) -> Vec3 {
             f32::from_bits(if p < 0.0 { bits.wrapping_sub(ulps) } else { bits.wrapping_add(ulps) } as u32)
         }
     };
-    Vec3::new(offset(p.x, n.x), offset(p.y, n.y), offset(p.z, n.z))
+    let step = Vec3::new(offset(p.x, n.x), offset(p.y, n.y), offset(p.z, n.z)) - p;
+    p + n * step.length()
 }
 
 /// Numbers the runs of a batch: `runs[i]` is the key of ray `i`'s run. A run ends at a packet boundary or where
@@ -91,6 +91,9 @@ fn worth_tracing(weight: Vec3, cutoff: f32) -> bool {
 /// Spawns the children of a shaded batch at `depth`: shadow rays into the shadow queue of `depth` (calling
 /// `flush_shadows` on it whenever it lacks room for another light's rays), reflection and refraction rays into the
 /// queues of `depth + 1`, which the deepest-first schedule guarantees are empty.
+///
+/// # Errors
+/// The first error `flush_shadows` returns; the batch's remaining children are then not spawned.
 pub fn spawn_children(
     parents: &RayStream<'_>,
     runs: &[u32],
@@ -98,8 +101,8 @@ pub fn spawn_children(
     depth: u32,
     limits: &SpawnLimits<'_>,
     queues: &mut QueueSet<'_>,
-    mut flush_shadows: impl FnMut(&mut RayQueue<'_>),
-) {
+    mut flush_shadows: impl FnMut(&mut RayQueue<'_>) -> crate::Result<()>,
+) -> crate::Result<()> {
     let n = parents.len();
     let lights = limits.lights.len() as u32;
     let child = |i: usize, kind: RayType, origin: Vec3, direction: Vec3, tfar: f32, weight: Vec3, run: u32| RayRecord {
@@ -123,7 +126,7 @@ pub fn spawn_children(
         }
         let queue = queues.queue(depth, RayType::Shadow);
         if queue.remaining() < count {
-            flush_shadows(queue);
+            flush_shadows(queue)?;
         }
         for (i, &w) in weights.iter().enumerate().filter(|(_, w)| **w != Vec3::ZERO) {
             let origin = offset_origin_scaled(shaded.position[i], shaded.normal[i], shaded.extent[i]);
@@ -132,7 +135,7 @@ pub fn spawn_children(
         }
     }
     if depth >= limits.tree.max_depth {
-        return;
+        return Ok(());
     }
     let cutoff = limits.tree.cutoff;
     let reflections = queues.queue(depth + 1, RayType::Reflection);
@@ -156,4 +159,5 @@ pub fn spawn_children(
             refractions.push(ray);
         }
     }
+    Ok(())
 }

@@ -8,7 +8,7 @@
 //! - occlusion: one byte per ray, 1 when occluded.
 
 use crate::bvh::Bvh;
-use crate::ray::{Hit, PacketRays, Ray, MAX_PACKET};
+use crate::ray::{Hit, PacketRays, Ray, RaySoa, MAX_PACKET};
 use crate::{Error, Result};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -33,7 +33,8 @@ const RAY_BYTES: usize = 32;
 /// Rays handed to one task: large enough to amortise scheduling, small enough to balance two threads.
 const CHUNK: usize = 4096;
 
-/// Reads a ray file. Values are taken as they are (NaN included: the kernels answer a miss for NaN rays).
+/// Reads a ray file. Values are taken as they are; rays that are not [`is_valid`] are answered as misses by
+/// [`trace_closest`] and [`trace_occluded`].
 pub fn read_rays(path: impl AsRef<Path>) -> Result<Vec<Ray>> {
     let path = path.as_ref();
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
@@ -72,7 +73,27 @@ pub fn write_occluded(path: impl AsRef<Path>, occluded: &[bool]) -> Result<()> {
     crate::output::write_atomic(path.as_ref(), &bytes)
 }
 
-fn pool(threads: usize) -> Result<rayon::ThreadPool> {
+/// Whether `ray` is one the kernels answer: finite origin and direction, a direction that is not zero, and an
+/// interval `tnear <= tfar` within `[0, +inf]` (Embree's rule: an interval may not start behind the origin).
+/// [`trace_closest`] and [`trace_occluded`] answer every other ray with a miss (not occluded), whatever the
+/// kernel would make of it.
+pub fn is_valid(ray: &Ray) -> bool {
+    // Both comparisons fail for NaN, so a NaN in either end of the interval makes the ray invalid.
+    ray.origin.is_finite()
+        && ray.direction.is_finite()
+        && ray.direction != Vec3::ZERO
+        && ray.tnear >= 0.0
+        && ray.tnear <= ray.tfar
+}
+
+/// Overwrites the answers of invalid rays with `miss`.
+fn answer_invalid_as<T: Copy + Send + Sync>(rays: &[Ray], out: &mut [T], miss: T) {
+    out.par_iter_mut().zip(rays).filter(|(_, r)| !is_valid(r)).for_each(|(o, _)| *o = miss);
+}
+
+/// A pool of `threads` worker threads (0: one per core) for [`trace_closest_in`] and [`trace_occluded_in`], built
+/// once so that repeated traces do not pay for (or time) starting threads.
+pub fn pool(threads: usize) -> Result<rayon::ThreadPool> {
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -87,90 +108,83 @@ fn check_packet(packet: usize) -> Result<()> {
     }
 }
 
-/// A chunk's rays as structure of arrays, in stack buffers sized for the largest packet.
-struct PacketBuf {
-    v: [[f32; MAX_PACKET]; 8],
-    n: usize,
-}
-
-impl PacketBuf {
-    fn new(rays: &[Ray]) -> PacketBuf {
-        let mut b = PacketBuf { v: [[0.0; MAX_PACKET]; 8], n: rays.len().min(MAX_PACKET) };
-        for (i, r) in rays.iter().take(b.n).enumerate() {
-            let vals =
-                [r.origin.x, r.origin.y, r.origin.z, r.direction.x, r.direction.y, r.direction.z, r.tnear, r.tfar];
-            for (k, x) in vals.into_iter().enumerate() {
-                b.v[k][i] = x;
-            }
-        }
-        b
-    }
-
-    fn rays(&self) -> PacketRays<'_> {
-        let n = self.n;
-        let v = &self.v;
-        PacketRays {
-            ox: &v[0][..n],
-            oy: &v[1][..n],
-            oz: &v[2][..n],
-            dx: &v[3][..n],
-            dy: &v[4][..n],
-            dz: &v[5][..n],
-            tnear: &v[6][..n],
-            tfar: &v[7][..n],
-        }
-    }
-}
-
 /// Closest hits of `rays`, in order, traced with `kernel` on `threads` threads (0: one per core). The packet
 /// kernel takes consecutive rays in packets of `packet` (1 to [`MAX_PACKET`]). The answers are the same bit for
-/// bit whatever the kernel, packet size and thread count.
+/// bit whatever the kernel, packet size and thread count; rays that are not [`is_valid`] get [`Hit::NONE`].
 pub fn trace_closest(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, threads: usize) -> Result<Vec<Hit>> {
-    check_packet(packet)?;
+    trace_closest_in(&pool(threads)?, bvh, rays, kernel, packet)
+}
+
+/// [`trace_closest`] on the threads of `pool`.
+pub fn trace_closest_in(
+    pool: &rayon::ThreadPool,
+    bvh: &Bvh,
+    rays: &[Ray],
+    kernel: Kernel,
+    packet: usize,
+) -> Result<Vec<Hit>> {
     let mut hits = vec![Hit::NONE; rays.len()];
-    // A multiple of the packet size, so no packet straddles two chunks.
-    let chunk = CHUNK.div_ceil(packet) * packet;
-    pool(threads)?.install(|| {
-        hits.par_chunks_mut(chunk).zip(rays.par_chunks(chunk)).for_each(|(out, rays)| match kernel {
-            Kernel::Single => {
-                for (h, r) in out.iter_mut().zip(rays) {
-                    *h = bvh.intersect(r);
-                }
-            }
-            Kernel::Packet => {
-                let (mut t, mut p) = ([0.0f32; MAX_PACKET], [0u32; MAX_PACKET]);
-                for (out, rays) in out.chunks_mut(packet).zip(rays.chunks(packet)) {
-                    let n = rays.len();
-                    let buf = PacketBuf::new(rays);
-                    bvh.intersect_packet(buf.rays(), &mut t[..n], &mut p[..n]);
-                    for (i, h) in out.iter_mut().enumerate() {
-                        *h = Hit { t: t[i], prim: p[i] };
-                    }
-                }
-            }
-        })
-    });
+    let packet_hits = |p: PacketRays, out: &mut [Hit]| {
+        let (mut t, mut prim) = ([0.0f32; MAX_PACKET], [0u32; MAX_PACKET]);
+        let n = out.len();
+        bvh.intersect_packet(p, &mut t[..n], &mut prim[..n]);
+        for (i, h) in out.iter_mut().enumerate() {
+            *h = Hit { t: t[i], prim: prim[i] };
+        }
+    };
+    trace_into(pool, rays, &mut hits, Hit::NONE, kernel, packet, |r| bvh.intersect(r), packet_hits)?;
     Ok(hits)
 }
 
 /// Occlusion of `rays` within their intervals, in order; kernels, packets and threads as for [`trace_closest`].
+/// Rays that are not [`is_valid`] are not occluded.
 pub fn trace_occluded(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, threads: usize) -> Result<Vec<bool>> {
-    check_packet(packet)?;
+    trace_occluded_in(&pool(threads)?, bvh, rays, kernel, packet)
+}
+
+/// [`trace_occluded`] on the threads of `pool`.
+pub fn trace_occluded_in(
+    pool: &rayon::ThreadPool,
+    bvh: &Bvh,
+    rays: &[Ray],
+    kernel: Kernel,
+    packet: usize,
+) -> Result<Vec<bool>> {
     let mut occluded = vec![false; rays.len()];
-    let chunk = CHUNK.div_ceil(packet) * packet;
-    pool(threads)?.install(|| {
-        occluded.par_chunks_mut(chunk).zip(rays.par_chunks(chunk)).for_each(|(out, rays)| match kernel {
-            Kernel::Single => {
-                for (o, r) in out.iter_mut().zip(rays) {
-                    *o = bvh.occluded(r);
-                }
-            }
-            Kernel::Packet => {
-                for (out, rays) in out.chunks_mut(packet).zip(rays.chunks(packet)) {
-                    bvh.occluded_packet(PacketBuf::new(rays).rays(), out);
-                }
-            }
-        })
-    });
+    let packet_occluded = |p: PacketRays, out: &mut [bool]| bvh.occluded_packet(p, out);
+    trace_into(pool, rays, &mut occluded, false, kernel, packet, |r| bvh.occluded(r), packet_occluded)?;
     Ok(occluded)
+}
+
+/// Answers every ray of `rays` into `answers`, chunk by chunk on `pool`: one at a time with `single`, or in
+/// packets of `packet` consecutive rays with `packets` (each chunk copied once into structure of arrays); then
+/// answers the rays that are not [`is_valid`] with `miss`.
+#[allow(clippy::too_many_arguments)] // the two kernels and their shared settings; a struct would only rename them
+fn trace_into<A: Copy + Send + Sync>(
+    pool: &rayon::ThreadPool,
+    rays: &[Ray],
+    answers: &mut [A],
+    miss: A,
+    kernel: Kernel,
+    packet: usize,
+    single: impl Fn(&Ray) -> A + Sync,
+    packets: impl Fn(PacketRays, &mut [A]) + Sync,
+) -> Result<()> {
+    check_packet(packet)?;
+    // A multiple of the packet size, so no packet straddles two chunks.
+    let chunk = CHUNK.div_ceil(packet) * packet;
+    pool.install(|| {
+        answers.par_chunks_mut(chunk).zip(rays.par_chunks(chunk)).for_each(|(out, rays)| match kernel {
+            Kernel::Single => out.iter_mut().zip(rays).for_each(|(a, r)| *a = single(r)),
+            Kernel::Packet => {
+                let soa = RaySoa::new(rays);
+                for (k, out) in out.chunks_mut(packet).enumerate() {
+                    let start = k * packet;
+                    packets(soa.packet(start..start + out.len()), out);
+                }
+            }
+        });
+        answer_invalid_as(rays, answers, miss);
+    });
+    Ok(())
 }

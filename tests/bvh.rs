@@ -5,54 +5,16 @@ use raystream::bvh::{
     brute_force_intersect, brute_force_occluded, is_degenerate, Bvh, TraversalCounters, TriangleTest,
 };
 use raystream::ray::{Hit, Ray, RaySoa, MAX_PACKET};
+use raystream::rng::Pcg32;
 use std::path::Path;
 
-/// PCG32 (O'Neill), so the tests need no rand crate and are the same on every run.
-struct Pcg(u64);
-
-impl Pcg {
-    fn new(seed: u64) -> Pcg {
-        let mut p = Pcg(seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407));
-        p.next();
-        p
-    }
-    fn next(&mut self) -> u32 {
-        let old = self.0;
-        self.0 = old.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        let x = (((old >> 18) ^ old) >> 27) as u32;
-        x.rotate_right((old >> 59) as u32)
-    }
-    /// Uniform in [0, 1).
-    fn f(&mut self) -> f32 {
-        (self.next() >> 8) as f32 / (1u32 << 24) as f32
-    }
-    fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.f()
-    }
-    fn vec(&mut self, lo: f32, hi: f32) -> Vec3 {
-        Vec3::new(self.range(lo, hi), self.range(lo, hi), self.range(lo, hi))
-    }
-    fn dir(&mut self) -> Vec3 {
-        loop {
-            let v = self.vec(-1.0, 1.0);
-            let l = v.length_squared();
-            if l > 1e-4 && l <= 1.0 {
-                return v / l.sqrt();
-            }
-        }
-    }
-    fn below(&mut self, n: u32) -> u32 {
-        self.next() % n
-    }
-}
-
 /// Triangles scattered in [-1, 1]^3, sizes from slivers to large, a share of them degenerate when asked.
-fn soup(rng: &mut Pcg, n: usize, degenerate: bool) -> Vec<[Vec3; 3]> {
+fn soup(rng: &mut Pcg32, n: usize, degenerate: bool) -> Vec<[Vec3; 3]> {
     (0..n)
         .map(|i| {
-            let c = rng.vec(-1.0, 1.0);
+            let c = rng.vec3(-1.0, 1.0);
             let size = 0.02 * 10f32.powf(rng.range(-1.0, 1.5));
-            let mut t = [c + rng.dir() * size, c + rng.dir() * size, c + rng.dir() * size];
+            let mut t = [c + rng.direction() * size, c + rng.direction() * size, c + rng.direction() * size];
             if degenerate && i % 7 == 3 {
                 match rng.below(4) {
                     0 => t[2] = t[0],
@@ -89,16 +51,16 @@ fn grid_boxes() -> Vec<[Vec3; 3]> {
     tris
 }
 
-fn random_rays(rng: &mut Pcg, n: usize, scale: f32) -> Vec<Ray> {
+fn random_rays(rng: &mut Pcg32, n: usize, scale: f32) -> Vec<Ray> {
     (0..n)
         .map(|i| {
             let (origin, direction) = if i % 2 == 0 {
                 // From inside the soup's box, any direction.
-                (rng.vec(-scale, scale), rng.dir() * rng.range(0.5, 2.0))
+                (rng.vec3(-scale, scale), rng.direction() * rng.range(0.5, 2.0))
             } else {
                 // From outside, aimed at a point inside.
-                let o = rng.dir() * 3.0 * scale;
-                (o, rng.vec(-scale, scale) - o)
+                let o = rng.direction() * 3.0 * scale;
+                (o, rng.vec3(-scale, scale) - o)
             };
             let (tnear, tfar) = match i % 5 {
                 0 => (0.0, f32::INFINITY),
@@ -113,9 +75,9 @@ fn random_rays(rng: &mut Pcg, n: usize, scale: f32) -> Vec<Ray> {
 }
 
 /// Rays from one eye through a grid on an image plane: what a 16x16 tile of a camera makes.
-fn camera_rays(rng: &mut Pcg, n: usize, eye: Vec3, mixed_signs: bool) -> Vec<Ray> {
+fn camera_rays(rng: &mut Pcg32, n: usize, eye: Vec3, mixed_signs: bool) -> Vec<Ray> {
     let side = (n as f32).sqrt().ceil() as usize;
-    let centre = if mixed_signs { Vec3::ZERO } else { rng.vec(-0.5, 0.5) };
+    let centre = if mixed_signs { Vec3::ZERO } else { rng.vec3(-0.5, 0.5) };
     let fwd = (centre - eye).normalize();
     let right = fwd.cross(Vec3::Y).normalize();
     let up = right.cross(fwd);
@@ -138,10 +100,10 @@ fn check_brute_force(tris: &[[Vec3; 3]], bvh: &Bvh, rays: &[Ray], test: Triangle
     let mut hits = 0;
     for (i, r) in rays.iter().enumerate() {
         let want = brute_force_intersect(tris, r, test);
-        let got = bvh.intersect_with(r, test, None);
+        let got = bvh.intersect_with(r, test.into(), None);
         assert!(same(got, want), "ray {i} {r:?}: bvh {got:?}, brute force {want:?}");
         let occ = brute_force_occluded(tris, r, test);
-        assert_eq!(bvh.occluded_with(r, test, None), occ, "ray {i} {r:?}: occlusion");
+        assert_eq!(bvh.occluded_with(r, test.into(), None), occ, "ray {i} {r:?}: occlusion");
         assert_eq!(occ, want.is_hit(), "ray {i}: any-hit and closest-hit disagree");
         hits += want.is_hit() as usize;
     }
@@ -151,17 +113,17 @@ fn check_brute_force(tris: &[[Vec3; 3]], bvh: &Bvh, rays: &[Ray], test: Triangle
 /// Packet kernels against the single-ray ones, ray for ray, at every packet size.
 fn check_packets(bvh: &Bvh, rays: &[Ray], test: TriangleTest) {
     let soa = RaySoa::new(rays);
-    let single: Vec<Hit> = rays.iter().map(|r| bvh.intersect_with(r, test, None)).collect();
-    let single_occ: Vec<bool> = rays.iter().map(|r| bvh.occluded_with(r, test, None)).collect();
+    let single: Vec<Hit> = rays.iter().map(|r| bvh.intersect_with(r, test.into(), None)).collect();
+    let single_occ: Vec<bool> = rays.iter().map(|r| bvh.occluded_with(r, test.into(), None)).collect();
     for size in [1, 3, 4, 16, 64, 256] {
         let mut s = 0;
         while s < rays.len() {
             let e = (s + size).min(rays.len());
             let mut t = vec![0.0; e - s];
             let mut p = vec![0; e - s];
-            bvh.intersect_packet_with(soa.packet(s..e), &mut t, &mut p, test, None);
+            bvh.intersect_packet_with(soa.packet(s..e), &mut t, &mut p, test.into(), None);
             let mut occ = vec![false; e - s];
-            bvh.occluded_packet_with(soa.packet(s..e), &mut occ, test, None);
+            bvh.occluded_packet_with(soa.packet(s..e), &mut occ, test.into(), None);
             for i in s..e {
                 let got = Hit { t: t[i - s], prim: p[i - s] };
                 assert!(
@@ -179,7 +141,7 @@ fn check_packets(bvh: &Bvh, rays: &[Ray], test: TriangleTest) {
 
 #[test]
 fn soups_agree_with_brute_force() {
-    let mut rng = Pcg::new(1);
+    let mut rng = Pcg32::new(1);
     for (n, degenerate) in [(1, false), (2, false), (7, true), (50, false), (300, true), (3000, true)] {
         let tris = soup(&mut rng, n, degenerate);
         let bvh = Bvh::build(&tris);
@@ -200,12 +162,12 @@ fn soups_agree_with_brute_force() {
 
 #[test]
 fn packets_agree_with_single_rays() {
-    let mut rng = Pcg::new(2);
+    let mut rng = Pcg32::new(2);
     let tris = soup(&mut rng, 4000, true);
     let bvh = Bvh::build(&tris);
     let mut rays = Vec::new();
     for k in 0..4 {
-        let eye = rng.dir() * 3.0;
+        let eye = rng.direction() * 3.0;
         rays.extend(camera_rays(&mut rng, 256, eye, k % 2 == 1));
     }
     rays.extend(random_rays(&mut rng, 1024, 1.0));
@@ -285,11 +247,11 @@ fn watertight_on_a_closed_mesh() {
         }
     }
     let bvh = Bvh::build(&tris);
-    let mut rng = Pcg::new(3);
+    let mut rng = Pcg32::new(3);
     let mut rays = Vec::new();
     for k in 0..20_000 {
-        let origin = rng.vec(-0.3, 0.3);
-        let target = if k % 4 == 0 { verts[rng.below(verts.len() as u32) as usize] } else { rng.dir() };
+        let origin = rng.vec3(-0.3, 0.3);
+        let target = if k % 4 == 0 { verts[rng.below(verts.len() as u32) as usize] } else { rng.direction() };
         rays.push(Ray { origin, direction: target - origin, tnear: 0.0, tfar: f32::INFINITY });
     }
     for r in &rays {
@@ -301,7 +263,7 @@ fn watertight_on_a_closed_mesh() {
 
 #[test]
 fn nan_and_degenerate_rays_do_not_panic() {
-    let mut rng = Pcg::new(4);
+    let mut rng = Pcg32::new(4);
     let tris = soup(&mut rng, 500, true);
     let bvh = Bvh::build(&tris);
     let nan = f32::NAN;
@@ -356,7 +318,7 @@ fn empty_and_all_degenerate_scenes_hit_nothing() {
 
 #[test]
 fn packets_longer_than_max_are_split() {
-    let mut rng = Pcg::new(5);
+    let mut rng = Pcg32::new(5);
     let tris = soup(&mut rng, 1000, false);
     let bvh = Bvh::build(&tris);
     let rays = random_rays(&mut rng, MAX_PACKET * 2 + 17, 1.0);
@@ -371,7 +333,7 @@ fn packets_longer_than_max_are_split() {
 
 #[test]
 fn build_is_deterministic_across_thread_counts() {
-    let mut rng = Pcg::new(6);
+    let mut rng = Pcg32::new(6);
     // Large enough for the parallel paths (subtrees and top-level reductions).
     let tris = soup(&mut rng, 150_000, true);
     let build =
@@ -403,13 +365,13 @@ fn many_coincident_triangles_stay_within_the_depth_limit() {
     // All 1000 copies tie at the same t: the lowest index wins.
     assert_eq!(h.prim, 0);
     assert!(same(h, brute_force_intersect(&tris, &ray, TriangleTest::Watertight)));
-    let mut rng = Pcg::new(7);
+    let mut rng = Pcg32::new(7);
     check_brute_force(&tris, &bvh, &random_rays(&mut rng, 300, 1.0), TriangleTest::Watertight);
 }
 
 #[test]
 fn counted_kernels_give_the_same_answers() {
-    let mut rng = Pcg::new(8);
+    let mut rng = Pcg32::new(8);
     let tris = soup(&mut rng, 2000, false);
     let bvh = Bvh::build(&tris);
     let rays = camera_rays(&mut rng, 64, Vec3::new(0.0, 0.0, -3.0), false);
@@ -418,16 +380,143 @@ fn counted_kernels_give_the_same_answers() {
         assert!(same(bvh.intersect_counted(r, &mut c), bvh.intersect(r)));
         assert_eq!(bvh.occluded_counted(r, &mut c), bvh.occluded(r));
     }
-    assert!(c.box_tests > 0 && c.prim_tests > 0 && c.packet_nodes == 0);
     let soa = RaySoa::new(&rays);
     let mut pc = TraversalCounters::default();
     let (mut t, mut p, mut o) = ([0.0; 64], [0; 64], [false; 64]);
     bvh.intersect_packet_counted(soa.packet(0..64), &mut t, &mut p, &mut pc);
     bvh.occluded_packet_counted(soa.packet(0..64), &mut o, &mut pc);
-    assert!(pc.box_tests > 0 && pc.prim_tests > 0 && pc.packet_nodes > 0);
     for i in 0..64 {
         assert!(same(Hit { t: t[i], prim: p[i] }, bvh.intersect(&rays[i])));
         assert_eq!(o[i], bvh.occluded(&rays[i]));
+    }
+}
+
+/// A hand-countable tree: two coincident copies of a triangle at z = 0 (one leaf: identical boxes and centroids
+/// cannot be split) and a third triangle under them at z = -5 (the other leaf). Root, two leaves.
+fn stacked_leaves() -> Bvh {
+    let tri = |z: f32| [Vec3::new(0.0, 0.0, z), Vec3::new(1.0, 0.0, z), Vec3::new(0.0, 1.0, z)];
+    let bvh = Bvh::build(&[tri(0.0), tri(0.0), tri(-5.0)]);
+    let st = bvh.stats();
+    assert_eq!((st.nodes, st.leaves, st.max_depth), (3, 2, 1), "the tree the counts below assume");
+    bvh
+}
+
+fn down(x: f32, y: f32) -> Ray {
+    Ray { origin: Vec3::new(x, y, 1.0), direction: Vec3::new(0.0, 0.0, -1.0), tnear: 0.0, tfar: f32::INFINITY }
+}
+
+fn up(x: f32, y: f32, z: f32) -> Ray {
+    Ray { origin: Vec3::new(x, y, z), direction: Vec3::Z, tnear: 0.0, tfar: f32::INFINITY }
+}
+
+/// Exact work counts of the single-ray kernels, counted by hand: one box test for the root, two for the children
+/// of an interior node, one triangle test per triangle of a visited leaf (any-hit stops at its first hit); the
+/// farther child is culled on pop when a hit lies before its entry.
+#[test]
+fn single_ray_counters_are_exact() {
+    let bvh = stacked_leaves();
+    // (ray, closest-hit (box, triangle) tests, any-hit (box, triangle) tests, the closest hit)
+    let cases = [
+        // Down onto the pair: both copies tested (the lower index wins the tie), the leaf below culled.
+        (down(0.25, 0.25), (3, 2), (3, 1), Hit { t: 1.0, prim: 0 }),
+        // Up from below: the single triangle first, the pair culled.
+        (up(0.25, 0.25, -6.0), (3, 1), (3, 1), Hit { t: 1.0, prim: 2 }),
+        // Inside both leaves' boxes but outside the triangles: everything tested, nothing hit.
+        (down(0.9, 0.9), (3, 3), (3, 3), Hit::NONE),
+        // Up and away from above: the root box is behind the ray.
+        (up(0.25, 0.25, 1.0), (1, 0), (1, 0), Hit::NONE),
+        // Stopped short by tfar: the root box lies beyond the interval.
+        (Ray { tfar: 0.5, ..down(0.25, 0.25) }, (1, 0), (1, 0), Hit::NONE),
+    ];
+    for (ray, closest, any, hit) in cases {
+        let mut c = TraversalCounters::default();
+        assert_eq!(bvh.intersect_counted(&ray, &mut c), hit, "{ray:?}");
+        assert_eq!((c.box_tests, c.prim_tests, c.packet_nodes, c.active_lanes), (closest.0, closest.1, 0, 0));
+        let mut c = TraversalCounters::default();
+        assert_eq!(bvh.occluded_counted(&ray, &mut c), hit.is_hit(), "{ray:?}");
+        assert_eq!((c.box_tests, c.prim_tests, c.packet_nodes, c.active_lanes), (any.0, any.1, 0, 0), "{ray:?}");
+    }
+}
+
+/// Exact work counts of the packet kernels on the same tree, counted by hand. A packet pops a node with its first
+/// active ray (`active_lanes` adds the rays from it on that are still open); the first-hit test costs one box test,
+/// and when it fails each later open ray is tested in turn. A leaf tests each triangle against every open ray of
+/// every group of four from the first active ray's; in a packet of mixed direction signs each later group first
+/// tests the leaf's box ray by ray, and is skipped if none hits.
+#[test]
+fn packet_counters_are_exact() {
+    let bvh = stacked_leaves();
+    let four_down = [down(0.1, 0.1), down(0.2, 0.1), down(0.1, 0.2), down(0.3, 0.3)];
+    let four_up = [up(0.1, 0.1, 1.0), up(0.2, 0.1, 1.0), up(0.1, 0.2, 1.0), up(0.3, 0.3, 1.0)];
+    let mixed: Vec<Ray> = four_down.iter().chain(&four_up).copied().collect();
+    // (rays, closest-hit counters, any-hit counters), counters as (box, triangle, nodes, active lanes).
+    let cases: [(&[Ray], _, _); 2] = [
+        // Coherent, all onto the pair. Closest: root (1 box test), the pair (1; 2 triangles x 4 rays), the leaf
+        // below (its first ray culled by its hit, then the other 3 one by one): 6 box tests, 8 triangle tests,
+        // 3 nodes with 4 rays each. Any-hit: the first copy hits all four, the packet is done: 2 nodes.
+        (&four_down, (6, 8, 3, 12), (2, 4, 2, 8)),
+        // Mixed signs: four down onto the pair, four up and away. Closest: root (1), the pair (1 by the first
+        // ray; 2 x 4 triangle tests for the first group; 4 box tests, all missing, skip the second group), the
+        // leaf below (1 + 7 box tests, all failing): 14 box tests, 8 triangle tests, 3 nodes x 8 rays. Any-hit:
+        // root (1), the pair (1; the first copy hits all of group one, 4 triangle tests; group two: 4 box
+        // tests), the leaf below with only the four up rays open (4 box tests): 10, 4, 3 nodes, 8 + 8 + 4 rays.
+        (&mixed, (14, 8, 3, 24), (10, 4, 3, 20)),
+    ];
+    for (rays, closest, any) in cases {
+        let soa = RaySoa::new(rays);
+        let n = rays.len();
+        let (mut t, mut p, mut o) = (vec![0.0; n], vec![0; n], vec![false; n]);
+        let mut c = TraversalCounters::default();
+        bvh.intersect_packet_counted(soa.packet(0..n), &mut t, &mut p, &mut c);
+        assert_eq!((c.box_tests, c.prim_tests, c.packet_nodes, c.active_lanes), closest, "{n} rays, closest");
+        let mut c = TraversalCounters::default();
+        bvh.occluded_packet_counted(soa.packet(0..n), &mut o, &mut c);
+        assert_eq!((c.box_tests, c.prim_tests, c.packet_nodes, c.active_lanes), any, "{n} rays, any hit");
+        for (i, r) in rays.iter().enumerate() {
+            assert!(same(Hit { t: t[i], prim: p[i] }, bvh.intersect(r)), "{r:?}");
+            assert_eq!(o[i], bvh.occluded(r), "{r:?}");
+        }
+    }
+}
+
+/// A camera far from a small object must not pay for its distance: with the same framing (field of view scaled
+/// with distance), triangle and box tests per ray stay what they are up close. Culling slack sized by the
+/// origin's magnitude once made the 5,000-unit view nearly brute force (100 times the tests).
+#[test]
+fn a_far_camera_costs_what_a_near_one_does() {
+    let g = raystream::scene::shapes::icosphere(Vec3::ZERO, 0.1, 3);
+    let bvh = Bvh::build(&g.triangles());
+    let per_ray = |distance: f32| {
+        let eye = Vec3::new(0.013, -0.007, distance);
+        let half = 0.12 / distance;
+        let mut c = TraversalCounters::default();
+        let mut hits = 0;
+        for i in 0..32 {
+            for j in 0..32 {
+                let (x, y) = ((i as f32 + 0.5) / 16.0 - 1.0, (j as f32 + 0.5) / 16.0 - 1.0);
+                let r = Ray {
+                    origin: eye,
+                    direction: Vec3::new(x * half, y * half, -1.0),
+                    tnear: 0.0,
+                    tfar: f32::INFINITY,
+                };
+                hits += bvh.intersect_counted(&r, &mut c).is_hit() as u32;
+            }
+        }
+        (c.box_tests as f64 / 1024.0, c.prim_tests as f64 / 1024.0, hits)
+    };
+    let near = per_ray(5.0);
+    for distance in [50.0, 500.0, 5000.0] {
+        let far = per_ray(distance);
+        assert!(
+            far.0 <= 1.25 * near.0 && far.1 <= 1.25 * near.1,
+            "from {distance}: {:.1} box and {:.1} triangle tests per ray, {:.1} and {:.1} from 5",
+            far.0,
+            far.1,
+            near.0,
+            near.1
+        );
+        assert!(far.2.abs_diff(near.2) <= 8, "from {distance}: {} hits, {} from 5", far.2, near.2);
     }
 }
 
@@ -457,11 +546,11 @@ fn bunny_agrees_with_brute_force() {
     let bvh = Bvh::build(&tris);
     let (lo, hi) = tris.iter().flatten().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(l, h), v| (l.min(*v), h.max(*v)));
     let (c, r) = ((lo + hi) * 0.5, (hi - lo).max_element());
-    let mut rng = Pcg::new(9);
+    let mut rng = Pcg32::new(9);
     // Camera-like rays aimed at the bunny from around it, and random ones from inside its box.
     let mut rays = Vec::new();
     for _ in 0..16 {
-        let eye = c + rng.dir() * 2.0 * r;
+        let eye = c + rng.direction() * 2.0 * r;
         let fwd = (c - eye).normalize();
         let right = fwd.cross(Vec3::Y).normalize();
         let up = right.cross(fwd);
@@ -476,7 +565,12 @@ fn bunny_agrees_with_brute_force() {
         }
     }
     for _ in 0..1024 {
-        rays.push(Ray { origin: c + rng.vec(-0.5, 0.5) * r, direction: rng.dir(), tnear: 0.0, tfar: f32::INFINITY });
+        rays.push(Ray {
+            origin: c + rng.vec3(-0.5, 0.5) * r,
+            direction: rng.direction(),
+            tnear: 0.0,
+            tfar: f32::INFINITY,
+        });
     }
     let sample: Vec<Ray> = rays.iter().step_by(2).copied().collect();
     check_brute_force(&tris, &bvh, &sample, TriangleTest::Watertight);

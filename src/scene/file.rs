@@ -7,7 +7,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::ops::Range;
-use std::path::{Path, PathBuf};
+use std::path::{Component, Path, PathBuf};
 
 use glam::{Mat4, Quat, Vec3};
 use serde::de::{self, Deserializer, SeqAccess, Visitor};
@@ -221,6 +221,7 @@ struct TransformSpec {
 struct MeshSpec {
     path: Spanned<String>,
     material: Option<Spanned<String>>,
+    smooth: Option<bool>,
     transform: Option<TransformSpec>,
 }
 
@@ -231,6 +232,7 @@ struct SphereSpec {
     radius: Spanned<F>,
     material: Option<Spanned<String>>,
     subdivisions: Option<Spanned<u32>>,
+    smooth: Option<bool>,
     transform: Option<TransformSpec>,
 }
 
@@ -281,6 +283,26 @@ fn in_file_order(spec: &SceneSpec) -> Vec<(Range<usize>, Item<'_>)> {
     items.extend(spec.quad.iter().map(|s| (s.span(), Item::Quad(s.get_ref()))));
     items.sort_by_key(|(span, _)| span.start);
     items
+}
+
+/// `path` made absolute for an error message, component by component: symbolic links and `..` are resolved as far
+/// as the path exists, and the rest (the file may not exist) is taken as written, `..` lexically.
+fn resolved(path: &Path) -> PathBuf {
+    let absolute = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    let mut out = PathBuf::new();
+    for component in absolute.components() {
+        match component {
+            Component::ParentDir => {
+                out.pop();
+            }
+            Component::CurDir => {}
+            other => out.push(other),
+        }
+        if let Ok(real) = out.canonicalize() {
+            out = real;
+        }
+    }
+    out
 }
 
 // ---------------------------------------------------------------------------------------------------------------
@@ -366,7 +388,10 @@ impl<'a> Builder<'a> {
         let lights: Vec<PointLight> =
             spec.light.iter().map(|l| PointLight { position: l.position.0, intensity: l.intensity.0 }).collect();
         if lights.is_empty() {
-            self.warnings.push(format!("{}: no [[light]]: only emission lights the scene", self.path.display()));
+            self.warnings.push(format!(
+                "{}: no [[light]]: only the background and emissive surfaces will be visible",
+                self.path.display()
+            ));
         }
         Ok(Scene {
             geometry: self.geometry,
@@ -454,17 +479,14 @@ impl<'a> Builder<'a> {
             let msg = "the entry's vertices overflow to infinity: size, scale or position is too large";
             return Err(Error::at_line(self.path, self.entry_line, msg));
         }
-        let offset = self.geometry.positions.len();
-        if offset + piece.positions.len() > u32::MAX as usize {
+        let (g, p) = (&self.geometry, &piece);
+        if g.positions.len() + p.positions.len() > u32::MAX as usize
+            || g.normals.len() + p.normals.len() > u32::MAX as usize
+        {
             return Err(Error::invalid(self.path, "the scene has more than 2^32 vertices"));
         }
-        let offset = offset as u32;
-        self.geometry.positions.extend(piece.positions);
-        self.geometry.indices.extend(piece.indices.iter().map(|t| t.map(|v| v + offset)));
         // Slots come from the shape or the OBJ loader, which only use slots they declared.
-        self.geometry
-            .material_of
-            .extend(piece.material_of.iter().map(|&m| slots.get(m as usize).copied().unwrap_or(0)));
+        self.geometry.append(&piece, |m| slots.get(m as usize).copied().unwrap_or(0));
         Ok(())
     }
 
@@ -479,9 +501,14 @@ impl<'a> Builder<'a> {
         for p in &mut piece.positions {
             *p = matrix.transform_point3(*p);
         }
+        // Normals go through the inverse transpose of the linear part, which for rotate-after-scale is the rotation
+        // after the inverse scale. One that degenerates becomes zero, which shades its triangle flat.
+        for n in &mut piece.normals {
+            *n = (rotation * (*n / scale)).normalize_or_zero();
+        }
         // A mirroring scale turns counter-clockwise faces clockwise; swapping two corners keeps them facing out.
         if scale.x * scale.y * scale.z < 0.0 {
-            for tri in &mut piece.indices {
+            for tri in piece.indices.iter_mut().chain(&mut piece.normal_indices) {
                 tri.swap(1, 2);
             }
         }
@@ -490,8 +517,24 @@ impl<'a> Builder<'a> {
 
     fn mesh(&mut self, m: &MeshSpec) -> Result<()> {
         let path = self.base.join(m.path.get_ref());
-        let obj = load_obj(&path)?;
+        // A mesh the scene names but that cannot be opened is the scene's error: say where it is named, what it
+        // says, and where that led, since relative paths go through the scene's directory and `root`. Errors in
+        // the mesh's contents name the mesh's own file and line.
+        let mut obj = match load_obj(&path) {
+            Err(Error::Io { path: failed, source }) if failed == path => {
+                let what = match source.kind() {
+                    std::io::ErrorKind::NotFound => "not found".to_string(),
+                    _ => format!("cannot be read: {source}"),
+                };
+                let msg = format!("mesh {} (resolved {}) {what}", m.path.get_ref(), resolved(&path).display());
+                return Err(self.at(&m.path, msg));
+            }
+            loaded => loaded?,
+        };
         self.warnings.extend(obj.warnings);
+        if m.smooth == Some(false) {
+            obj.geometry.flatten();
+        }
         let slots: Vec<u32> = match &m.material {
             Some(name) => vec![self.material_id(Some(name))?; obj.materials.len()],
             None => {
@@ -512,7 +555,11 @@ impl<'a> Builder<'a> {
             ok.then_some(*l.get_ref()).ok_or_else(|| self.at(l, format!("subdivisions must be 0..={MAX_SPHERE_LEVEL}")))
         })?;
         let id = self.material_id(s.material.as_ref())?;
-        self.add(shapes::icosphere(s.center.0, s.radius.get_ref().0, level), &[id], s.transform.as_ref())
+        let mut sphere = shapes::icosphere(s.center.0, s.radius.get_ref().0, level);
+        if s.smooth == Some(false) {
+            sphere.flatten();
+        }
+        self.add(sphere, &[id], s.transform.as_ref())
     }
 
     fn checker(&mut self, c: &CheckerSpec) -> Result<()> {
