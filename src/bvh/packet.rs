@@ -26,26 +26,26 @@ use crate::ray::{Hit, PacketRays, MAX_PACKET};
 
 /// Relative padding of the interval-arithmetic bounds, far above the few roundings they carry, so the test never
 /// culls a node some ray's own slab test would keep.
-const IA_PAD: f32 = 1.0 / 1_048_576.0;
+pub(in crate::bvh) const IA_PAD: f32 = 1.0 / 1_048_576.0;
 
 /// Bounds of a packet for the interval-arithmetic test: per axis the origins (as the slab test sees them) and
 /// reciprocal directions, plus the widest culling interval.
-struct PacketBounds {
-    neg: [bool; 3],
-    near_lo: [f32; 3],
-    near_hi: [f32; 3],
-    far_lo: [f32; 3],
-    far_hi: [f32; 3],
-    rcp_lo: [f32; 3],
-    rcp_hi: [f32; 3],
-    lo: f32,
-    hi: f32,
+pub(in crate::bvh) struct PacketBounds {
+    pub(in crate::bvh) neg: [bool; 3],
+    pub(in crate::bvh) near_lo: [f32; 3],
+    pub(in crate::bvh) near_hi: [f32; 3],
+    pub(in crate::bvh) far_lo: [f32; 3],
+    pub(in crate::bvh) far_hi: [f32; 3],
+    pub(in crate::bvh) rcp_lo: [f32; 3],
+    pub(in crate::bvh) rcp_hi: [f32; 3],
+    pub(in crate::bvh) lo: f32,
+    pub(in crate::bvh) hi: f32,
 }
 
 impl PacketBounds {
     /// The packet's bounds, or `None` when the test would not be valid: directions of mixed sign on some axis
     /// (the reciprocal interval would contain infinity), or any infinite or NaN value.
-    fn new(pre: &[RayPre]) -> Option<PacketBounds> {
+    pub(in crate::bvh) fn new(pre: &[RayPre]) -> Option<PacketBounds> {
         let first = pre.first()?;
         let mut b = PacketBounds {
             neg: first.neg,

@@ -36,10 +36,12 @@
 //! recompiles scalar code (whose vectorisation would then be up to the compiler, the very thing this module
 //! replaces). The price is this module's `unsafe`, which is confined to one-line wrappers around intrinsics.
 
+mod pair;
 mod scalar;
 #[cfg(target_arch = "x86_64")]
 mod x86;
 
+pub use pair::{Pair, PairMask};
 pub use scalar::{Bits, Scalar, ScalarF4, ScalarF8};
 #[cfg(target_arch = "x86_64")]
 pub use x86::{Avx2, Avx512, Avx512F8, Avx8, Sse4, Sse41, Sse8};

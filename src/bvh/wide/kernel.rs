@@ -6,6 +6,7 @@
 
 use super::lanes::{watertight, One, TriLanes, TriRay, Two};
 use super::{ChildRef, TriBlock, WideBvh, WideNode, BLOCK};
+use crate::bvh::aabb::{BoxRule, Conservative};
 use crate::bvh::triangle::{better, RayPre};
 use crate::bvh::{TraversalCounters, MAX_DEPTH};
 use crate::ray::{Hit, Ray};
@@ -28,7 +29,7 @@ struct Entry {
 pub(super) struct Stack([Entry; STACK]);
 
 impl Stack {
-    fn new() -> Stack {
+    pub(super) fn new() -> Stack {
         Stack([Entry { r: ChildRef::EMPTY, t: 0.0 }; STACK])
     }
 
@@ -48,7 +49,7 @@ impl Stack {
 
 /// The per-ray data of the node test, in lanes: the binary kernels' slab-test data ([`RayPre`]) splatted, and the
 /// plane indices of the entry and exit planes per axis.
-struct NodeRay<V> {
+pub(super) struct NodeRay<V> {
     org_near: [V; 3],
     org_far: [V; 3],
     rcp: [V; 3],
@@ -60,7 +61,7 @@ struct NodeRay<V> {
 }
 
 #[inline(always)]
-fn node_ray<S: Lanes<N>, const N: usize>(s: S, r: &RayPre) -> NodeRay<<S as Lanes<N>>::V> {
+pub(super) fn node_ray<S: Lanes<N>, const N: usize>(s: S, r: &RayPre) -> NodeRay<<S as Lanes<N>>::V> {
     let sp = |x: f32| <S as Lanes<N>>::splat(s, x);
     let octant = r.neg[0] as usize | (r.neg[1] as usize) << 1 | (r.neg[2] as usize) << 2;
     let (near, far) = PLANES[octant];
@@ -70,7 +71,7 @@ fn node_ray<S: Lanes<N>, const N: usize>(s: S, r: &RayPre) -> NodeRay<<S as Lane
         rcp: r.rcp.map(sp),
         cull_lo: sp(r.cull_lo),
         inf: sp(f32::INFINITY),
-        exit_pad: sp(r.exit_pad),
+        exit_pad: sp(Conservative::EXIT_PAD),
         near,
         far,
     }
@@ -102,7 +103,7 @@ const PLANES: [([usize; 3], [usize; 3]); 8] = {
 /// accumulator), a NaN `cull_lo` or `cull_hi` making the box a miss, and `entry <= min(exit, cull_hi)`, which is
 /// `entry <= exit && entry <= cull_hi` for non-NaN operands.
 #[inline(always)]
-fn node_test<S: Lanes<N>, const N: usize>(
+pub(super) fn node_test<S: Lanes<N>, const N: usize>(
     s: S,
     node: &WideNode<N>,
     nr: &NodeRay<<S as Lanes<N>>::V>,
@@ -146,7 +147,7 @@ fn lanes(left: u32, width: usize) -> u32 {
 
 /// Closest hit among a leaf's `count` triangles, two blocks at a time, then one.
 #[inline(always)]
-fn leaf_closest<S: Simd>(s: S, blocks: &[TriBlock], count: u32, r: &TriRay<'_>, best: &mut Hit) -> bool {
+pub(super) fn leaf_closest<S: Simd>(s: S, blocks: &[TriBlock], count: u32, r: &TriRay<'_>, best: &mut Hit) -> bool {
     let mut improved = false;
     let mut left = count;
     let mut pairs = blocks.chunks_exact(2);
@@ -167,7 +168,7 @@ fn leaf_closest<S: Simd>(s: S, blocks: &[TriBlock], count: u32, r: &TriRay<'_>, 
 /// Any hit among a leaf's `count` triangles, two blocks at a time, then one; counts the triangles of each group
 /// tested.
 #[inline(always)]
-fn leaf_any<S: Simd, const COUNT: bool>(
+pub(super) fn leaf_any<S: Simd, const COUNT: bool>(
     s: S,
     blocks: &[TriBlock],
     count: u32,
@@ -200,7 +201,7 @@ fn leaf_any<S: Simd, const COUNT: bool>(
 
 /// A leaf's blocks, or none for [`ChildRef::EMPTY`].
 #[inline(always)]
-fn leaf_blocks<const N: usize>(bvh: &WideBvh<N>, leaf: ChildRef) -> &[TriBlock] {
+pub(super) fn leaf_blocks<const N: usize>(bvh: &WideBvh<N>, leaf: ChildRef) -> &[TriBlock] {
     let first = leaf.index() as usize;
     let n = (leaf.count() as usize).div_ceil(BLOCK);
     bvh.blocks.get(first..first.saturating_add(n)).unwrap_or(&[])
@@ -246,17 +247,35 @@ fn closest<S: Lanes<N>, const N: usize, const COUNT: bool>(
     stack: &mut Stack,
     c: &mut TraversalCounters,
 ) -> Hit {
-    let mut best = Hit::NONE;
     if bvh.blocks.is_empty() {
-        return best;
+        return Hit::NONE;
     }
-    let pre = RayPre::new(ray, bvh.scale);
-    let nr = node_ray::<S, N>(s, &pre);
+    let pre = RayPre::new::<Conservative>(ray, bvh.scale);
     let tr = TriRay::new(&pre, ray, bvh.scale);
-    let mut cull_hi_s = pre.cull_hi;
+    closest_from::<S, N, COUNT>(s, bvh, &pre, &tr, ChildRef::node(0), Hit::NONE, pre.cull_hi, stack, c)
+}
+
+/// The closest hit of the ray `pre` (triangle data `tr`) in the subtree `start`, given the best hit `best` found
+/// so far and its culling bound `cull_hi` (`pre.cull_hi` when there is none): the single-ray walk, also what a
+/// hybrid packet continues with once few of its rays remain.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // One ray's whole state; a struct for it would be built and torn down per call.
+pub(super) fn closest_from<S: Lanes<N>, const N: usize, const COUNT: bool>(
+    s: S,
+    bvh: &WideBvh<N>,
+    pre: &RayPre,
+    tr: &TriRay<'_>,
+    start: ChildRef,
+    mut best: Hit,
+    cull_hi: f32,
+    stack: &mut Stack,
+    c: &mut TraversalCounters,
+) -> Hit {
+    let nr = node_ray::<S, N>(s, pre);
+    let mut cull_hi_s = cull_hi;
     let mut cull_hi = <S as Lanes<N>>::splat(s, cull_hi_s);
     let mut sp = 0;
-    let mut cur = ChildRef::node(0);
+    let mut cur = start;
     'walk: loop {
         if !cur.is_leaf() {
             let node = &bvh.nodes[cur.index() as usize];
@@ -277,8 +296,8 @@ fn closest<S: Lanes<N>, const N: usize, const COUNT: bool>(
             if COUNT && !blocks.is_empty() {
                 c.prim_tests += cur.count() as u64;
             }
-            if leaf_closest(s, blocks, cur.count(), &tr, &mut best) {
-                cull_hi_s = pre.widen(best.t);
+            if leaf_closest(s, blocks, cur.count(), tr, &mut best) {
+                cull_hi_s = pre.widen::<Conservative>(best.t);
                 cull_hi = <S as Lanes<N>>::splat(s, cull_hi_s);
             }
         }
@@ -307,12 +326,26 @@ fn occluded<S: Lanes<N>, const N: usize, const COUNT: bool>(
     if bvh.blocks.is_empty() {
         return false;
     }
-    let pre = RayPre::new(ray, bvh.scale);
-    let nr = node_ray::<S, N>(s, &pre);
+    let pre = RayPre::new::<Conservative>(ray, bvh.scale);
     let tr = TriRay::new(&pre, ray, bvh.scale);
+    occluded_from::<S, N, COUNT>(s, bvh, &pre, &tr, ChildRef::node(0), stack, c)
+}
+
+/// True when the ray `pre` (triangle data `tr`) hits anything in the subtree `start`: the single-ray any-hit walk.
+#[inline(always)]
+pub(super) fn occluded_from<S: Lanes<N>, const N: usize, const COUNT: bool>(
+    s: S,
+    bvh: &WideBvh<N>,
+    pre: &RayPre,
+    tr: &TriRay<'_>,
+    start: ChildRef,
+    stack: &mut Stack,
+    c: &mut TraversalCounters,
+) -> bool {
+    let nr = node_ray::<S, N>(s, pre);
     let cull_hi = <S as Lanes<N>>::splat(s, pre.cull_hi);
     let mut sp = 0;
-    let mut cur = ChildRef::node(0);
+    let mut cur = start;
     loop {
         if !cur.is_leaf() {
             let node = &bvh.nodes[cur.index() as usize];
@@ -330,7 +363,7 @@ fn occluded<S: Lanes<N>, const N: usize, const COUNT: bool>(
             }
         } else {
             let blocks = leaf_blocks(bvh, cur);
-            if leaf_any::<S, COUNT>(s, blocks, cur.count(), &tr, c) {
+            if leaf_any::<S, COUNT>(s, blocks, cur.count(), tr, c) {
                 return true;
             }
         }

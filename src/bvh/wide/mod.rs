@@ -62,6 +62,9 @@
 mod collapse;
 mod kernel;
 mod lanes;
+mod packet;
+
+pub use packet::{PacketOptions, PacketScratch, PacketWidth, HYBRID_SINGLE_AT};
 
 use super::triangle::Tri;
 use super::{Bvh, TraversalCounters};
