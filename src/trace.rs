@@ -1,4 +1,4 @@
-//! Tracing a caller's ray stream: read rays from a file, trace them through a [`Bvh`] with either kernel on a
+//! Tracing a caller's ray stream: read rays from a file, trace them through a [`Bvh`] with any [`Kernel`] on a
 //! pool of threads, write the answers.
 //!
 //! File formats (all little-endian, no header):
@@ -22,6 +22,14 @@ pub enum Kernel {
     Single,
     /// Consecutive rays in packets ([`Bvh::intersect_packet`], [`Bvh::occluded_packet`]).
     Packet,
+    /// One ray at a time through the tree's BVH8 ([`Bvh::wide`]), all children of a node in one SIMD step, on
+    /// the SIMD path [`Bvh::isa`].
+    Wide,
+}
+
+impl Kernel {
+    /// Every kernel, in the order `--kernel` lists them.
+    pub const ALL: [Kernel; 3] = [Kernel::Single, Kernel::Packet, Kernel::Wide];
 }
 
 /// The packet size used when none is given: 4x4 pixels.
@@ -132,7 +140,9 @@ pub fn trace_closest_in(
             *h = Hit { t: t[i], prim: prim[i] };
         }
     };
-    trace_into(pool, rays, &mut hits, Hit::NONE, kernel, packet, |r| bvh.intersect(r), packet_hits)?;
+    let wide_hits = |r: &[Ray], out: &mut [Hit]| bvh.wide().intersect_batch(r, out);
+    let kernels = Kernels { single: |r: &Ray| bvh.intersect(r), packets: packet_hits, batch: wide_hits };
+    trace_into(pool, rays, &mut hits, Hit::NONE, kernel, packet, kernels)?;
     Ok(hits)
 }
 
@@ -152,14 +162,25 @@ pub fn trace_occluded_in(
 ) -> Result<Vec<bool>> {
     let mut occluded = vec![false; rays.len()];
     let packet_occluded = |p: PacketRays, out: &mut [bool]| bvh.occluded_packet(p, out);
-    trace_into(pool, rays, &mut occluded, false, kernel, packet, |r| bvh.occluded(r), packet_occluded)?;
+    let wide_occluded = |r: &[Ray], out: &mut [bool]| bvh.wide().occluded_batch(r, out);
+    let kernels = Kernels { single: |r: &Ray| bvh.occluded(r), packets: packet_occluded, batch: wide_occluded };
+    trace_into(pool, rays, &mut occluded, false, kernel, packet, kernels)?;
     Ok(occluded)
 }
 
-/// Answers every ray of `rays` into `answers`, chunk by chunk on `pool`: one at a time with `single`, or in
-/// packets of `packet` consecutive rays with `packets` (each chunk copied once into structure of arrays); then
-/// answers the rays that are not [`is_valid`] with `miss`.
-#[allow(clippy::too_many_arguments)] // the two kernels and their shared settings; a struct would only rename them
+/// The three ways of answering rays [`trace_into`] chooses from.
+struct Kernels<S, P, B> {
+    /// One ray.
+    single: S,
+    /// One packet in structure of arrays.
+    packets: P,
+    /// A run of rays with one call (one SIMD dispatch).
+    batch: B,
+}
+
+/// Answers every ray of `rays` into `answers`, chunk by chunk on `pool`: one at a time with `single`, in packets
+/// of `packet` consecutive rays with `packets` (each chunk copied once into structure of arrays), or a chunk at a
+/// time with `batch`; then answers the rays that are not [`is_valid`] with `miss`.
 fn trace_into<A: Copy + Send + Sync>(
     pool: &rayon::ThreadPool,
     rays: &[Ray],
@@ -167,15 +188,16 @@ fn trace_into<A: Copy + Send + Sync>(
     miss: A,
     kernel: Kernel,
     packet: usize,
-    single: impl Fn(&Ray) -> A + Sync,
-    packets: impl Fn(PacketRays, &mut [A]) + Sync,
+    k: Kernels<impl Fn(&Ray) -> A + Sync, impl Fn(PacketRays, &mut [A]) + Sync, impl Fn(&[Ray], &mut [A]) + Sync>,
 ) -> Result<()> {
+    let Kernels { single, packets, batch } = k;
     check_packet(packet)?;
     // A multiple of the packet size, so no packet straddles two chunks.
     let chunk = CHUNK.div_ceil(packet) * packet;
     pool.install(|| {
         answers.par_chunks_mut(chunk).zip(rays.par_chunks(chunk)).for_each(|(out, rays)| match kernel {
             Kernel::Single => out.iter_mut().zip(rays).for_each(|(a, r)| *a = single(r)),
+            Kernel::Wide => batch(rays, out),
             Kernel::Packet => {
                 let soa = RaySoa::new(rays);
                 for (k, out) in out.chunks_mut(packet).enumerate() {

@@ -13,6 +13,7 @@ use raystream::queue::QueueSet;
 use raystream::ray::{Hit, Ray};
 use raystream::render::{RenderOptions, RenderOutput, Renderer};
 use raystream::scene::{shapes, Geometry, Material, Phong, PointLight, Scene};
+use raystream::simd::Isa;
 use raystream::stream::RayType;
 use raystream::trace::{trace_closest, trace_occluded, Kernel};
 
@@ -137,27 +138,33 @@ fn hard_cases() {
 /// Packet sizes of the packet kernel: 2x2, 4x4, 8x8, 16x16.
 const PACKETS: [usize; 4] = [4, 16, 64, 256];
 
-/// Traces `rays` in every kernel and checks that all agree bit for bit with brute force, closest hit and occlusion.
+/// Traces `rays` in every kernel (the wide one on every SIMD path this machine has) and checks that all agree bit for bit with brute force, closest hit and occlusion.
 /// Returns the hits.
 fn all_kernels(tris: &[[Vec3; 3]], rays: &[Ray]) -> Result<Vec<Hit>, String> {
     let bvh = Bvh::build(tris);
     let reference: Vec<Hit> = rays.iter().map(|r| brute_force_intersect(tris, r, TriangleTest::Watertight)).collect();
     let ref_occ: Vec<bool> = rays.iter().map(|r| brute_force_occluded(tris, r, TriangleTest::Watertight)).collect();
-    let mut kernels = vec![(Kernel::Single, 1)];
-    kernels.extend(PACKETS.iter().map(|&p| (Kernel::Packet, p)));
-    for (kernel, packet) in kernels {
+    let mut kernels = vec![(Kernel::Single, 1, Isa::Scalar)];
+    kernels.extend(PACKETS.iter().map(|&p| (Kernel::Packet, p, Isa::Scalar)));
+    // The wide kernel on every SIMD path this machine has.
+    kernels.extend(Isa::available().into_iter().map(|isa| (Kernel::Wide, 1, isa)));
+    for (kernel, packet, isa) in kernels {
+        let mut bvh = bvh.clone();
+        bvh.set_isa(isa).map_err(|e| e.to_string())?;
+        let kernel_name = if kernel == Kernel::Wide { format!("Wide/{isa}") } else { format!("{kernel:?}") };
         let hits = trace_closest(&bvh, rays, kernel, packet, 1).map_err(|e| e.to_string())?;
         let occ = trace_occluded(&bvh, rays, kernel, packet, 1).map_err(|e| e.to_string())?;
+        let kernel = kernel_name;
         for (i, ray) in rays.iter().enumerate() {
             let (h, r) = (hits[i], reference[i]);
             if h.t.is_nan() {
-                return Err(format!("{kernel:?} x{packet}: NaN t for {ray:?}"));
+                return Err(format!("{kernel} x{packet}: NaN t for {ray:?}"));
             }
             if h.t.to_bits() != r.t.to_bits() || h.prim != r.prim {
-                return Err(format!("{kernel:?} x{packet}: {h:?}, brute force {r:?}, for {ray:?}"));
+                return Err(format!("{kernel} x{packet}: {h:?}, brute force {r:?}, for {ray:?}"));
             }
             if occ[i] != ref_occ[i] || occ[i] != r.is_hit() {
-                return Err(format!("{kernel:?} x{packet}: occluded {} but hit {:?} for {ray:?}", occ[i], r));
+                return Err(format!("{kernel} x{packet}: occluded {} but hit {:?} for {ray:?}", occ[i], r));
             }
         }
     }

@@ -155,6 +155,10 @@ pub struct Bvh {
     /// Largest coordinate magnitude in the tree, for the culling slack (see `RayPre::new`).
     scale: f32,
     stats: BuildStats,
+    /// The wide tree of [`Bvh::wide`], collapsed from this one on first use.
+    wide: std::sync::OnceLock<Bvh8>,
+    /// The SIMD path of the wide tree's kernels ([`Bvh::set_isa`]).
+    arch: crate::simd::Arch,
 }
 
 impl Bvh {
@@ -163,7 +167,38 @@ impl Bvh {
     /// nothing.
     pub fn build(triangles: &[[Vec3; 3]]) -> Bvh {
         let b = build::build(triangles);
-        Bvh { pairs: b.pairs, tris: b.tris, scale: b.scale, stats: b.stats }
+        Bvh {
+            pairs: b.pairs,
+            tris: b.tris,
+            scale: b.scale,
+            stats: b.stats,
+            wide: std::sync::OnceLock::new(),
+            arch: crate::simd::Arch::from_env_or_best(),
+        }
+    }
+
+    /// This tree as a BVH8 ([`wide`]), collapsed on first use (not by [`Bvh::build`]: only the wide kernels need
+    /// it); its kernels run on the SIMD path [`Bvh::isa`].
+    pub fn wide(&self) -> &Bvh8 {
+        self.wide.get_or_init(|| Bvh8::from_bvh_on(self, self.arch))
+    }
+
+    /// Runs the wide kernels on the SIMD path `isa` (the default is `RAYSTREAM_ISA` when valid, else the widest
+    /// the CPU has). Answers do not depend on it, only speed.
+    ///
+    /// # Errors
+    /// If this CPU cannot run `isa`.
+    pub fn set_isa(&mut self, isa: crate::simd::Isa) -> crate::Result<()> {
+        self.arch = crate::simd::Arch::require(isa)?;
+        if let Some(w) = self.wide.get_mut() {
+            w.set_arch(self.arch);
+        }
+        Ok(())
+    }
+
+    /// The SIMD path the wide kernels run on.
+    pub fn isa(&self) -> crate::simd::Isa {
+        self.arch.isa()
     }
 
     /// Per-ray traversal data for this tree and box tests `B`.

@@ -441,7 +441,7 @@ pub(crate) fn refine_t_from(org: &[f32; 3], dir: &[f32; 3], tri: &Tri, t: f32) -
 /// accepted by a rounding decision although it passes just outside an edge, nearly parallel to the plane, meets
 /// the plane far from the triangle; there `t`, a weighted mean of the corners' distances, is the better answer.
 #[inline(always)]
-fn within_corners(refined: f32, t: f32, z: [f32; 3], dz: f32) -> f32 {
+pub(crate) fn within_corners(refined: f32, t: f32, z: [f32; 3], dz: f32) -> f32 {
     let (lo, hi) = (z[0].min(z[1]).min(z[2]) - dz, z[0].max(z[1]).max(z[2]) + dz);
     if refined >= lo && refined <= hi {
         refined

@@ -7,7 +7,8 @@
 use clap::ValueEnum;
 use raystream::bvh::{Bvh, TraversalCounters};
 use raystream::output::check_output_path;
-use raystream::ray::{Ray, RaySoa, MAX_PACKET};
+use raystream::ray::{Hit, Ray, RaySoa, MAX_PACKET};
+use raystream::simd::{Arch, Isa};
 use raystream::trace::{self, Kernel};
 use raystream::Error;
 use std::path::PathBuf;
@@ -32,8 +33,12 @@ pub struct TraceArgs {
     #[arg(long)]
     occluded: bool,
     /// Traversal kernel.
-    #[arg(long, value_enum, value_name = "single|packet", default_value_t = KernelArg::Single)]
+    #[arg(long, value_enum, value_name = "single|packet|wide", default_value_t = KernelArg::Single)]
     kernel: KernelArg,
+    /// SIMD path of the wide kernel: `auto` takes RAYSTREAM_ISA when set, else the widest this CPU has. The
+    /// answers are the same on every path.
+    #[arg(long, value_name = "scalar|sse4.1|avx2|avx512|auto", default_value = "auto", value_parser = parse_isa)]
+    isa: IsaChoice,
     /// Rays per packet for the packet kernel (consecutive rays of the file), 1 to 256.
     #[arg(long, value_name = "N", default_value_t = trace::DEFAULT_PACKET, value_parser = parse_packet)]
     packet: usize,
@@ -55,6 +60,20 @@ enum KernelArg {
     Single,
     /// Packets of consecutive rays.
     Packet,
+    /// One ray at a time through a BVH8, all children of a node in one SIMD step.
+    Wide,
+}
+
+/// `--isa`: a SIMD path, or `auto` (`None`).
+#[derive(Clone, Copy)]
+struct IsaChoice(Option<Isa>);
+
+fn parse_isa(s: &str) -> Result<IsaChoice, String> {
+    if s.eq_ignore_ascii_case("auto") {
+        Ok(IsaChoice(None))
+    } else {
+        s.parse().map(|i| IsaChoice(Some(i))).map_err(|e: raystream::simd::ParseIsaError| e.to_string())
+    }
 }
 
 /// `--packet`: a ray count the packet kernels take.
@@ -72,6 +91,12 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     let kernel = match args.kernel {
         KernelArg::Single => Kernel::Single,
         KernelArg::Packet => Kernel::Packet,
+        KernelArg::Wide => Kernel::Wide,
+    };
+    // The SIMD path next: a bad RAYSTREAM_ISA or a path this CPU lacks is an error before any work.
+    let arch = match args.isa.0 {
+        Some(isa) => Arch::require(isa)?,
+        None => Arch::from_env()?,
     };
     // The output first: a name that cannot be written, or that would overwrite an input, costs nothing to refuse.
     check_output_path(&args.hits)?;
@@ -102,7 +127,8 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     let load = t0.elapsed();
     say!("load  {:>9.3} s  {} triangles from {}", load.as_secs_f64(), tris.len(), args.scene.display());
 
-    let bvh = pool.install(|| Bvh::build(&tris));
+    let mut bvh = pool.install(|| Bvh::build(&tris));
+    bvh.set_isa(arch.isa())?;
     let s = bvh.stats();
     say!(
         "build {:>9.3} s  {} nodes, {} leaves, depth {}, {} degenerate triangles left out ({on_threads})",
@@ -113,7 +139,24 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
         s.degenerate
     );
 
-    // Only the traces are timed: the pool is already running and the answers are written afterwards.
+    if kernel == Kernel::Wide {
+        let w = bvh.wide().stats();
+        say!(
+            "wide  {:>9.3} s  BVH{}: {} nodes ({:.1} children each), {} leaves in {} blocks of 4 ({:.2} triangles \
+             each), depth {}; SIMD path {}",
+            w.collapse_time.as_secs_f64(),
+            w.width,
+            w.nodes,
+            w.children as f64 / w.nodes.max(1) as f64,
+            w.leaves,
+            w.blocks,
+            w.triangles as f64 / w.blocks.max(1) as f64,
+            w.max_depth,
+            bvh.isa()
+        );
+    }
+    // Only the traces are timed: the pool is already running, the wide tree (if used) collapsed, and the answers
+    // are written afterwards.
     let (what, fastest) = if args.occluded {
         let (occ, fastest) =
             fastest_of(args.repeat, || trace::trace_occluded_in(&pool, &bvh, &rays, kernel, args.packet))?;
@@ -128,6 +171,7 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     let kernel_name = match kernel {
         Kernel::Single => "single".to_string(),
         Kernel::Packet => format!("packet {}", args.packet),
+        Kernel::Wide => format!("wide (BVH8, {})", bvh.isa()),
     };
     say!(
         "trace {:>9.3} s  {} rays, {what}, {kernel_name}, {on_threads}{}: {:.2} Mrays/s",
@@ -174,6 +218,13 @@ fn count(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, occluded: bool)
                 } else {
                     bvh.intersect_counted(r, &mut c);
                 }
+            }
+        }
+        Kernel::Wide => {
+            if occluded {
+                bvh.wide().occluded_batch_counted(rays, &mut vec![false; rays.len()], &mut c);
+            } else {
+                bvh.wide().intersect_batch_counted(rays, &mut vec![Hit::NONE; rays.len()], &mut c);
             }
         }
         Kernel::Packet => {

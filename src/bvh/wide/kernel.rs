@@ -6,6 +6,7 @@
 
 use super::lanes::{watertight, One, TriLanes, TriRay, Two};
 use super::{ChildRef, TriBlock, WideBvh, WideNode, BLOCK};
+use crate::bvh::aabb::{BoxRule, Conservative};
 use crate::bvh::triangle::{better, RayPre};
 use crate::bvh::{TraversalCounters, MAX_DEPTH};
 use crate::ray::{Hit, Ray};
@@ -70,7 +71,7 @@ fn node_ray<S: Lanes<N>, const N: usize>(s: S, r: &RayPre) -> NodeRay<<S as Lane
         rcp: r.rcp.map(sp),
         cull_lo: sp(r.cull_lo),
         inf: sp(f32::INFINITY),
-        exit_pad: sp(r.exit_pad),
+        exit_pad: sp(Conservative::EXIT_PAD),
         near,
         far,
     }
@@ -250,7 +251,7 @@ fn closest<S: Lanes<N>, const N: usize, const COUNT: bool>(
     if bvh.blocks.is_empty() {
         return best;
     }
-    let pre = RayPre::new(ray, bvh.scale);
+    let pre = RayPre::new::<Conservative>(ray, bvh.scale);
     let nr = node_ray::<S, N>(s, &pre);
     let tr = TriRay::new(&pre, ray, bvh.scale);
     let mut cull_hi_s = pre.cull_hi;
@@ -278,7 +279,7 @@ fn closest<S: Lanes<N>, const N: usize, const COUNT: bool>(
                 c.prim_tests += cur.count() as u64;
             }
             if leaf_closest(s, blocks, cur.count(), &tr, &mut best) {
-                cull_hi_s = pre.widen(best.t);
+                cull_hi_s = pre.widen::<Conservative>(best.t);
                 cull_hi = <S as Lanes<N>>::splat(s, cull_hi_s);
             }
         }
@@ -307,7 +308,7 @@ fn occluded<S: Lanes<N>, const N: usize, const COUNT: bool>(
     if bvh.blocks.is_empty() {
         return false;
     }
-    let pre = RayPre::new(ray, bvh.scale);
+    let pre = RayPre::new::<Conservative>(ray, bvh.scale);
     let nr = node_ray::<S, N>(s, &pre);
     let tr = TriRay::new(&pre, ray, bvh.scale);
     let cull_hi = <S as Lanes<N>>::splat(s, pre.cull_hi);

@@ -8,6 +8,9 @@
 //! - the cheap rejections (mixed edge signs, `det == 0`, the scaled distance outside the ray's interval) are
 //!   computed for all lanes first; only if some lane survives does the test pay for the division and the error
 //!   bound (the conjunction of the scalar test's conditions does not depend on their order);
+//! - lanes pass the same two ways as in the scalar test: `t` above the pbrt-style error bound, or every corner
+//!   in front of the origin by more than its own error (then the refined distance is checked against the
+//!   corners' distances, as `within_corners` does);
 //! - accepted lanes get the same double-precision refinement, then the same final interval test.
 //!
 //! `min`/`max` here are the SSE form (`a > b ? a : b`), as in the binary kernels' 4-lane test; they differ from
@@ -16,7 +19,8 @@
 
 use super::TriBlock;
 use crate::bvh::aabb::gamma;
-use crate::bvh::triangle::{refine_t_from, RayPre, TriTest, Watertight};
+use crate::bvh::aabb::Conservative;
+use crate::bvh::triangle::{refine_t_from, within_corners, RayPre, TriTest, Watertight};
 use crate::ray::Ray;
 use crate::simd::{F32s, Mask, Simd};
 
@@ -149,37 +153,48 @@ pub(super) fn watertight<S: Simd, L: TriLanes<S>>(
     let w = bx * ay - by * ax;
     let zero = sp(0.0);
     let redo = (u.eq(zero) | v.eq(zero) | w.eq(zero)).bits();
-    // The scalar test rejects mixed signs. Lanes without a zero edge function (the others take the scalar test)
-    // have mixed signs exactly when a sign bit differs from u's; NaN lanes may go either way here, as their `t`
-    // is NaN and fails the bound below.
-    let mixed = u.flip_sign(v).or(u.flip_sign(w)).signs();
+    // Mixed signs reject, exactly as in the scalar test (a NaN edge function is neither negative nor positive:
+    // NaN lanes are not rejected here, as there).
+    let neg = u.lt(zero) | v.lt(zero) | w.lt(zero);
+    let pos = u.gt(zero) | v.gt(zero) | w.gt(zero);
     let det = u + v + w;
     let (az, bz, cz) = (sz * ak, sz * bk, sz * ck);
     let t_scaled = u * az + v * bz + w * cz;
     let ts = t_scaled.flip_sign(det);
     let adet = det.abs();
     let outside = ts.lt(sp(r.tnear) * adet) | ts.gt(sp(r.tfar) * adet);
-    // The scalar test's `det == 0` rejection is implied: three nonzero edge functions of one sign have a nonzero
-    // sum (rounding never takes a sum of like-signed nonzero numbers to zero).
+    let cand = det.ne(zero).and_not(neg & pos).and_not(outside);
     let redo = redo & valid;
-    let mut mask = valid & !(outside.bits() | mixed | redo);
+    let mut mask = valid & cand.bits() & !redo;
     if mask == 0 && redo == 0 {
         return (0, zero.to_array());
     }
     let t = t_scaled / det + zero;
+    // Lanes accepted only because the whole triangle lies in front of the origin (not by the bound on `t`), and
+    // the corners' distances along the ray those lanes check their refined distance against.
+    let mut front_only = 0;
+    let (mut z, mut dz) = ([zero.to_array(); 3], zero.to_array());
     if mask != 0 {
         let max_x = ax.abs().max(bx.abs()).max(cx.abs());
         let max_y = ay.abs().max(by.abs()).max(cy.abs());
         let max_z = az.abs().max(bz.abs()).max(cz.abs());
         let max_e = u.abs().max(v.abs()).max(w.abs());
-        // `t_error_bound` of the scalar test, operation for operation.
+        // `t_error_bound` and `z_error_bound` of the scalar test, operation for operation.
         let g = |n: f32| sp(gamma(n));
         let delta_z = g(3.0) * max_z;
         let delta_x = g(5.0) * (max_x + max_z);
         let delta_y = g(5.0) * (max_y + max_z);
         let delta_e = sp(2.0) * (g(2.0) * max_x * max_y + delta_y * max_x + delta_x * max_y);
         let bound = sp(3.0) * (g(3.0) * max_e * max_z + delta_e * max_z + delta_z * max_e) / adet;
-        mask &= t.gt(bound).bits();
+        let by_bound = t.gt(bound).bits();
+        let dzv = g(3.0) * max_z;
+        let in_front = (az.gt(dzv) & bz.gt(dzv) & cz.gt(dzv)).bits();
+        mask &= by_bound | in_front;
+        front_only = mask & !by_bound;
+        if front_only != 0 {
+            z = [az.to_array(), bz.to_array(), cz.to_array()];
+            dz = dzv.to_array();
+        }
     }
     let mut t = t.to_array();
     let tv: &mut [f32] = t.as_mut();
@@ -188,7 +203,12 @@ pub(super) fn watertight<S: Simd, L: TriLanes<S>>(
         let k = m.trailing_zeros() as usize;
         m &= m - 1;
         let (b, j) = l.block(k);
-        let tk = refine_t_from(&r.org, &r.dir, &b.tri(j), tv[k]);
+        let refined = refine_t_from(&r.org, &r.dir, &b.tri(j), tv[k]);
+        let tk = if front_only & (1 << k) == 0 {
+            refined
+        } else {
+            within_corners(refined, tv[k], [z[0].as_ref()[k], z[1].as_ref()[k], z[2].as_ref()[k]], dz.as_ref()[k])
+        };
         if tk >= r.tnear && tk <= r.tfar {
             tv[k] = tk;
         } else {
@@ -196,7 +216,7 @@ pub(super) fn watertight<S: Simd, L: TriLanes<S>>(
         }
     }
     let mut m = redo;
-    let pre = if redo != 0 { Some(RayPre::new(r.ray, r.scale)) } else { None };
+    let pre = if redo != 0 { Some(RayPre::new::<Conservative>(r.ray, r.scale)) } else { None };
     while m != 0 {
         let k = m.trailing_zeros() as usize;
         m &= m - 1;

@@ -237,6 +237,16 @@ impl<const N: usize> WideBvh<N> {
         self.arch.isa()
     }
 
+    /// The collapse of `bvh` with default options, its kernels on `arch`.
+    pub(crate) fn from_bvh_on(bvh: &Bvh, arch: Arch) -> Self {
+        collapse::collapse::<N>(bvh, arch, &CollapseOptions::default())
+    }
+
+    /// Moves the kernels to the path of `arch`.
+    pub(crate) fn set_arch(&mut self, arch: Arch) {
+        self.arch = arch;
+    }
+
     /// This tree with its kernels on the path `isa`.
     ///
     /// # Errors
