@@ -1,0 +1,319 @@
+//! Times the SIMD packet kernels and the hybrid of the BVH8 (packet sizes 2x2 to 16x16, lane widths, hybrid
+//! thresholds) against the single-ray BVH8 kernel, and Embree 3's stream mode with `--features embree`, on ray
+//! files of the Embree harness, one thread, rounds interleaved; checks every answer against the single-ray kernel.
+//!
+//! ```text
+//! cargo run --release --example wide_packets [--features embree] -- SCENE.obj RAYDIR [--rounds N]
+//!     [--sets primary,reflection,diffuse,shadow] [--sizes 4,16,64,256] [--widths 4,8,16]
+//!     [--single-at 0,4] [--counters on] [--clock wall|cpu]
+//! ```
+//!
+//! The harness writes a 1024x768 view's rays in 4x4 pixel tiles (secondary sets one per primary hit, in the same
+//! order). When a set has exactly 1024x768 rays it is reordered so that every run of 4, 16, 64 and 256 rays is a
+//! 2x2, 4x4, 8x8 or 16x16 square of pixels (Morton order within 16x16 blocks), which is what a renderer's packets
+//! of those sizes hold; other files are traced in file order.
+
+use raystream::bvh::wide::{PacketOptions, PacketScratch, PacketWidth};
+use raystream::bvh::{Bvh, Bvh8, TraversalCounters};
+use raystream::ray::{Hit, Ray, RaySoa};
+use raystream::simd::Isa;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Clone, Copy)]
+enum K {
+    Wide,
+    Packet(usize, PacketOptions),
+    #[cfg(feature = "embree")]
+    Embree,
+}
+
+fn list<T: std::str::FromStr>(v: &str) -> Result<Vec<T>, String> {
+    v.split(',').map(|x| x.parse::<T>().map_err(|_| format!("bad value '{x}'"))).collect()
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let usage = "usage: wide_packets SCENE.obj RAYDIR [options]";
+    let mut args = std::env::args().skip(1);
+    let scene = PathBuf::from(args.next().ok_or(usage)?);
+    let dir = PathBuf::from(args.next().ok_or(usage)?);
+    let mut rounds = 5usize;
+    let mut sets: Vec<String> = ["primary", "reflection", "diffuse", "shadow"].map(String::from).to_vec();
+    let mut sizes = vec![4usize, 16, 64, 256];
+    let mut widths = vec![PacketWidth::for_isa(Isa::best())];
+    let mut single_at = vec![0u32, raystream::bvh::wide::HYBRID_SINGLE_AT];
+    let (mut counters, mut use_cpu) = (false, false);
+    while let Some(a) = args.next() {
+        let v = args.next().ok_or(format!("{a} needs a value"))?;
+        match a.as_str() {
+            "--rounds" => rounds = v.parse()?,
+            "--sets" => sets = list(&v)?,
+            "--sizes" => sizes = list(&v)?,
+            "--widths" => widths = list(&v)?,
+            "--single-at" => single_at = list(&v)?,
+            "--counters" => counters = v == "on",
+            "--clock" => use_cpu = v == "cpu",
+            _ => return Err(format!("unknown option {a}").into()),
+        }
+    }
+    let tris = raystream::scene::load_scene(&scene)?.geometry.triangles();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let bvh = pool.install(|| Bvh::build(&tris));
+    let tree = Bvh8::from_bvh(&bvh);
+    println!("{}: {} triangles; cpu {}; ISA {}", scene.display(), tris.len(), cpu(), tree.isa());
+    #[cfg(feature = "embree")]
+    let embree = peer::Embree::new(&tris);
+    let mut ks: Vec<(String, K)> = vec![("wide (single ray)".into(), K::Wide)];
+    for &size in &sizes {
+        for &width in &widths {
+            for &s in &single_at {
+                let name = match s {
+                    0 => format!("packet {size} w{width}"),
+                    _ => format!("hybrid {size} w{width} at {s}"),
+                };
+                ks.push((name, K::Packet(size, PacketOptions { width, single_at: s })));
+            }
+        }
+    }
+    #[cfg(feature = "embree")]
+    ks.push(("embree3 stream".into(), K::Embree));
+    println!("{:<11} {:<26} {:>9} {:>9} {:>9} {:>9}", "set", "kernel", "median", "min", "max", "vs wide");
+    for set in &sets {
+        let rays = tiled(raystream::trace::read_rays(dir.join(format!("{set}.rays")))?);
+        let shadow = set == "shadow";
+        let soa = RaySoa::new(&rays);
+        let mut want = vec![Hit::NONE; rays.len()];
+        let mut want_occ = vec![false; rays.len()];
+        tree.intersect_batch(&rays, &mut want);
+        tree.occluded_batch(&rays, &mut want_occ);
+        let mut scratch = PacketScratch::default();
+        let (mut t, mut prim, mut occ) = (vec![0.0; rays.len()], vec![0; rays.len()], vec![false; rays.len()]);
+        let mut hits = vec![Hit::NONE; rays.len()];
+        let mut times: Vec<Vec<f64>> = vec![Vec::new(); ks.len()];
+        for _ in 0..rounds {
+            let mut round = vec![0.0; ks.len()];
+            for start in (0..rays.len()).step_by(CHUNK) {
+                let end = (start + CHUNK).min(rays.len());
+                for (i, (_, k)) in ks.iter().enumerate() {
+                    let (t0, c0) = (Instant::now(), cpu_time());
+                    let out = Out {
+                        hits: &mut hits[start..end],
+                        t: &mut t[start..end],
+                        prim: &mut prim[start..end],
+                        occ: &mut occ[start..end],
+                    };
+                    run(*k, &tree, &rays[start..end], &soa, start..end, shadow, out, &mut scratch, None);
+                    #[cfg(feature = "embree")]
+                    if let K::Embree = k {
+                        embree.run(&rays[start..end], shadow, &mut t[start..end], &mut occ[start..end]);
+                    }
+                    round[i] += if use_cpu { cpu_time() - c0 } else { t0.elapsed().as_secs_f64() };
+                }
+            }
+            for (i, r) in round.into_iter().enumerate() {
+                times[i].push(r);
+            }
+        }
+        for (name, k) in &ks {
+            if let K::Packet(..) = k {
+                let out = Out { hits: &mut hits, t: &mut t, prim: &mut prim, occ: &mut occ };
+                run(*k, &tree, &rays, &soa, 0..rays.len(), shadow, out, &mut scratch, None);
+                let wrong = if shadow {
+                    occ.iter().zip(&want_occ).filter(|(a, b)| a != b).count()
+                } else {
+                    (0..rays.len())
+                        .filter(|&i| (t[i].to_bits(), prim[i]) != (want[i].t.to_bits(), want[i].prim))
+                        .count()
+                };
+                if wrong > 0 {
+                    return Err(format!("{set} {name}: {wrong} answers differ from the single-ray kernel").into());
+                }
+            }
+        }
+        let mrays = |s: f64| rays.len() as f64 / s / 1e6;
+        let med = |v: &[f64]| {
+            let mut v = v.to_vec();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let base = mrays(med(&times[0]));
+        for (i, (name, k)) in ks.iter().enumerate() {
+            let m = mrays(med(&times[i]));
+            let (lo, hi) = (
+                mrays(times[i].iter().copied().fold(0.0, f64::max)),
+                mrays(times[i].iter().copied().fold(f64::INFINITY, f64::min)),
+            );
+            print!("{set:<11} {name:<26} {m:>9.2} {lo:>9.2} {hi:>9.2} {:>8.2}x", m / base);
+            if counters && !matches!(k, K::Packet(..)) {
+                println!();
+                continue;
+            }
+            if counters {
+                let mut c = TraversalCounters::default();
+                let out = Out { hits: &mut hits, t: &mut t, prim: &mut prim, occ: &mut occ };
+                run(*k, &tree, &rays, &soa, 0..rays.len(), shadow, out, &mut scratch, Some(&mut c));
+                let n = rays.len() as f64;
+                let K::Packet(size, _) = k else { unreachable!() };
+                let visits = c.packet_nodes.max(1) as f64;
+                print!(
+                    "  {:>6.1} box {:>6.1} tri per ray; {:>6.1} rays per packet visit ({:>5.1}% of {size})",
+                    c.box_tests as f64 / n,
+                    c.prim_tests as f64 / n,
+                    c.active_lanes as f64 / visits,
+                    100.0 * c.active_lanes as f64 / (visits * *size as f64)
+                );
+            }
+            println!();
+        }
+    }
+    println!(
+        "Mrays/s ({} time), medians over {rounds} interleaved rounds, one thread",
+        if use_cpu { "thread CPU" } else { "wall" }
+    );
+    Ok(())
+}
+
+/// Rays per timed slice, a multiple of every packet size.
+const CHUNK: usize = 1 << 16;
+
+struct Out<'a> {
+    hits: &'a mut [Hit],
+    t: &'a mut [f32],
+    prim: &'a mut [u32],
+    occ: &'a mut [bool],
+}
+
+#[allow(clippy::too_many_arguments)] // An example's one dispatch point.
+fn run(
+    k: K,
+    tree: &Bvh8,
+    rays: &[Ray],
+    soa: &RaySoa,
+    range: std::ops::Range<usize>,
+    shadow: bool,
+    out: Out,
+    scratch: &mut PacketScratch,
+    counters: Option<&mut TraversalCounters>,
+) {
+    match k {
+        K::Wide if shadow => tree.occluded_batch(rays, out.occ),
+        K::Wide => tree.intersect_batch(rays, out.hits),
+        K::Packet(size, opts) if shadow => {
+            tree.occluded_packets(soa.packet(range), size, out.occ, opts, scratch, counters)
+        }
+        K::Packet(size, opts) => {
+            tree.intersect_packets(soa.packet(range), size, out.t, out.prim, opts, scratch, counters)
+        }
+        #[cfg(feature = "embree")]
+        K::Embree => {}
+    }
+}
+
+/// The harness's 4x4-tile order of a 1024x768 view reordered to Morton order within 16x16 blocks (see the module
+/// docs); other ray counts unchanged.
+fn tiled(rays: Vec<Ray>) -> Vec<Ray> {
+    const W: usize = 1024;
+    const H: usize = 768;
+    if rays.len() != W * H {
+        println!("({} rays: not a 1024x768 view, traced in file order)", rays.len());
+        return rays;
+    }
+    let morton = |x: usize, y: usize| (0..4).fold(0, |m, b| m | (x >> b & 1) << (2 * b) | (y >> b & 1) << (2 * b + 1));
+    let mut out = vec![rays[0]; rays.len()];
+    for y in 0..H {
+        for x in 0..W {
+            let old = ((y / 4) * (W / 4) + x / 4) * 16 + (y % 4) * 4 + x % 4;
+            let new = ((y / 16) * (W / 16) + x / 16) * 256 + morton(x % 16, y % 16);
+            out[new] = rays[old];
+        }
+    }
+    out
+}
+
+/// This thread's CPU time in seconds (`/proc/thread-self/schedstat`: time on a CPU only); 0 where absent.
+fn cpu_time() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|t| t.parse::<f64>().ok()))
+        .map_or(0.0, |ns| ns * 1e-9)
+}
+
+fn cpu() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// Embree 3 (Debian's libembree3 through the `embree` crate), high-quality build as the harness does, stream
+/// mode (`rtcIntersect1M`, `rtcOccluded1M`): its fastest mode on every set of the harness.
+#[cfg(feature = "embree")]
+mod peer {
+    use embree::{CommittedScene, Device, Geometry, IntersectContext, RayHit, Scene, TriangleMesh};
+    use glam::Vec3;
+    use raystream::ray::Ray;
+
+    pub struct Embree {
+        scene: CommittedScene<'static>,
+    }
+
+    /// The device and scene live as long as the program (leaked): the committed scene borrows both.
+    fn leak<T>(x: T) -> &'static T {
+        Box::leak(Box::new(x))
+    }
+
+    fn ray(r: &Ray) -> embree::Ray {
+        let o = cgmath::Vector3::new(r.origin.x, r.origin.y, r.origin.z);
+        let d = cgmath::Vector3::new(r.direction.x, r.direction.y, r.direction.z);
+        embree::Ray::segment(o, d, r.tnear, r.tfar)
+    }
+
+    impl Embree {
+        pub fn new(tris: &[[Vec3; 3]]) -> Embree {
+            let device: &'static Device = leak(Device::new());
+            let mut mesh = TriangleMesh::unanimated(device, tris.len(), 3 * tris.len());
+            {
+                let mut v = mesh.vertex_buffer.map();
+                for (i, t) in tris.iter().enumerate() {
+                    for k in 0..3 {
+                        v[3 * i + k] = cgmath::Vector4::new(t[k].x, t[k].y, t[k].z, 0.0);
+                    }
+                }
+                let mut ix = mesh.index_buffer.map();
+                for i in 0..tris.len() {
+                    let b = 3 * i as u32;
+                    ix[i] = cgmath::Vector3::new(b, b + 1, b + 2);
+                }
+            }
+            let mut geometry = Geometry::Triangle(mesh);
+            geometry.commit();
+            let mut scene = Scene::new(device);
+            // SAFETY: FFI into Embree with the live handle of a scene this function owns, before its commit; the
+            // crate has no safe setter for the build quality, and the anchor harness builds with high quality.
+            unsafe { embree::sys::rtcSetSceneBuildQuality(scene.handle(), embree::BuildQuality::HIGH) };
+            scene.attach_geometry(geometry);
+            Embree { scene: leak(scene).commit() }
+        }
+
+        pub fn run(&self, rays: &[Ray], shadow: bool, t: &mut [f32], occ: &mut [bool]) {
+            let mut ctx = IntersectContext::incoherent();
+            if shadow {
+                let mut er: Vec<embree::Ray> = rays.iter().map(ray).collect();
+                self.scene.occluded_stream_aos(&mut ctx, &mut er);
+                for (o, x) in occ.iter_mut().zip(&er) {
+                    *o = x.tfar < 0.0;
+                }
+            } else {
+                let mut rh: Vec<RayHit> = rays.iter().map(|r| RayHit::new(ray(r))).collect();
+                self.scene.intersect_stream_aos(&mut ctx, &mut rh);
+                for (t, x) in t.iter_mut().zip(&rh) {
+                    *t = x.ray.tfar;
+                }
+            }
+        }
+    }
+}
