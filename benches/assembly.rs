@@ -84,6 +84,7 @@ fn bench_scene(c: &mut Criterion, name: &str, scene: &raystream::scene::Scene) {
                     raystream::traverse::closest::<false>(
                         &bvh,
                         TriangleTest::Watertight.into(),
+                        raystream::traverse::Kernel::Packet,
                         &rays,
                         &packets,
                         &mut hits,

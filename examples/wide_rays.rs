@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! cargo run --release --example wide_rays -- SCENE.obj RAYDIR [--rounds N] [--limit N] [--sets a,b]
-//!     [--kernels bvh2,bvh4,bvh8,bvh4-plain,bvh8-plain] [--isa scalar,sse4.1,avx2,avx512] [--clock wall|cpu]
+//!     [--kernels bvh2,packetN,bvh4,bvh8,bvh4-plain,bvh8-plain,embree,embree-stream] [--isa scalar,sse4.1,avx2,avx512] [--clock wall|cpu]
 //!     [--counters on]
 //! ```
 //!
@@ -13,13 +13,15 @@
 
 use raystream::bvh::wide::CollapseOptions;
 use raystream::bvh::{Bvh, Bvh4, Bvh8, TraversalCounters};
-use raystream::ray::{Hit, Ray};
+use raystream::ray::{Hit, Ray, RaySoa};
 use raystream::simd::Isa;
 use std::path::PathBuf;
 use std::time::Instant;
 
 enum K<'a> {
     Binary,
+    /// The binary packet kernel, packets of this many consecutive rays.
+    Packet(usize),
     W4(Bvh4),
     W8(Bvh8),
     #[cfg(feature = "embree")]
@@ -68,6 +70,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for k in &kernels {
         match k.as_str() {
             "bvh2" => ks.push(("bvh2".into(), K::Binary)),
+            p if p.starts_with("packet") => ks.push((p.into(), K::Packet(p["packet".len()..].parse()?))),
             "bvh4" | "bvh8" | "bvh4-plain" | "bvh8-plain" => {
                 let opts = CollapseOptions { merge_leaves: !k.ends_with("-plain") };
                 for &isa in &isas {
@@ -199,6 +202,22 @@ fn run(k: &K, bvh: &Bvh, rays: &[Ray], shadow: bool, hits: &mut [Hit], occ: &mut
         (K::Binary, true) => {
             for (o, r) in occ.iter_mut().zip(rays) {
                 *o = bvh.occluded(r);
+            }
+        }
+        (&K::Packet(n), _) => {
+            let soa = RaySoa::new(rays);
+            for start in (0..rays.len()).step_by(n) {
+                let end = (start + n).min(rays.len());
+                let p = soa.packet(start..end);
+                if shadow {
+                    bvh.occluded_packet(p, &mut occ[start..end]);
+                } else {
+                    let (mut t, mut prim) = ([0.0; 256], [0; 256]);
+                    bvh.intersect_packet(p, &mut t[..end - start], &mut prim[..end - start]);
+                    for (k, h) in hits[start..end].iter_mut().enumerate() {
+                        *h = Hit { t: t[k], prim: prim[k] };
+                    }
+                }
             }
         }
         (K::W4(w), false) => w.intersect_batch(rays, hits),

@@ -13,7 +13,9 @@ use crate::generate::PacketShape;
 use crate::policy::{AssemblyPolicy, Policy};
 use crate::render::{RenderOptions, Renderer};
 use crate::scene::Scene;
+use crate::simd::Isa;
 use crate::stats::{median, Stats};
+use crate::traverse::Kernel;
 
 /// Rendering mode of the paper's Table 2.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -58,6 +60,11 @@ pub struct BenchSettings {
     pub modes: Vec<Mode>,
     /// Whether this is a `--quick` smoke run (its numbers mean little).
     pub quick: bool,
+    /// The traversal kernel of every render. [`Kernel::Packet`] is the paper's packet tracer, whose occupancy
+    /// the figures show; the single-ray kernels leave the packet counters at 0.
+    pub kernel: Kernel,
+    /// The SIMD path of the wide kernel.
+    pub isa: Isa,
 }
 
 /// One configuration's results.
@@ -121,6 +128,8 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
     if scenes.is_empty() || settings.modes.is_empty() {
         return Err(Error::Setting("bench: no scene or no mode to measure".into()));
     }
+    RenderOptions { kernel: settings.kernel, ..RenderOptions::default() }.resolved_kernel_checked()?;
+    crate::simd::Arch::require(settings.isa)?;
     let mut out = Vec::new();
     for bs in scenes {
         for &mode in &settings.modes {
@@ -131,9 +140,15 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
             if mode == Mode::Rcs {
                 scene.tree.max_depth = 0;
             }
-            let renderer = Renderer::new(&scene)?;
+            let mut renderer = Renderer::new(&scene)?;
+            renderer.set_isa(settings.isa)?;
             let configs = configs(settings);
-            let base = |packet| RenderOptions { packet, threads: settings.threads, ..RenderOptions::default() };
+            let base = |packet| RenderOptions {
+                packet,
+                threads: settings.threads,
+                kernel: settings.kernel,
+                ..RenderOptions::default()
+            };
             // Repetitions interleave the configurations, and each uncounted render is followed by a counted one, so
             // slow drift of the machine (or a neighbour's load) hits them all alike; the counted renders give the
             // statistics (identical every time) and the counting overhead.

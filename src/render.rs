@@ -29,7 +29,7 @@ use crate::spawn::{number_runs, spawn_children, SpawnLimits};
 use crate::split::{Chunk, FilmSums, SampleRange};
 use crate::stats::Stats;
 use crate::stream::{HitStream, Packet, RayStream, RayType};
-use crate::traverse;
+use crate::traverse::{self, Kernel};
 
 /// How to render: the knobs that change speed but never the image.
 #[derive(Clone, Debug, PartialEq)]
@@ -47,6 +47,8 @@ pub struct RenderOptions {
     pub triangle_test: TriangleTest,
     /// The ray/box test (conservative by default); like `triangle_test`, here to measure what accuracy costs.
     pub box_test: BoxTest,
+    /// The traversal kernel ([`Kernel::Auto`] by default: the fastest for the tests). Never changes the image.
+    pub kernel: Kernel,
     /// Collect the work counters (box and primitive tests, packet node visits, active lanes) and the per-stage
     /// timings into [`Stats`]. Off by default: the counted render is its own monomorphisation of the loop and the
     /// kernels, so leaving this off costs nothing.
@@ -62,6 +64,7 @@ impl Default for RenderOptions {
             queue_capacity: 1024,
             triangle_test: TriangleTest::Watertight,
             box_test: BoxTest::Conservative,
+            kernel: Kernel::Auto,
             count_work: false,
         }
     }
@@ -84,7 +87,22 @@ impl RenderOptions {
                 self.queue_capacity, self.tile_size, self.tile_size, self.packet
             )));
         }
+        self.kernel.resolve(self.tests())?;
         Ok(())
+    }
+
+    /// [`RenderOptions::kernel`] resolved for these options' tests.
+    ///
+    /// # Errors
+    /// [`Error::Setting`] for a kernel that is not available or cannot run the tests.
+    pub fn resolved_kernel_checked(&self) -> Result<Kernel> {
+        self.kernel.resolve(self.tests())
+    }
+
+    /// The kernel every traversal of the render runs: [`RenderOptions::kernel`] resolved. `validate` has refused
+    /// the kernels that do not resolve; the reference kernel would give the same image anyway.
+    pub fn resolved_kernel(&self) -> Kernel {
+        self.kernel.resolve(self.tests()).unwrap_or(Kernel::Single)
     }
 
     /// The tests every traversal of the render runs.
@@ -154,6 +172,15 @@ impl Renderer {
     /// The scene's BVH.
     pub fn bvh(&self) -> &Bvh {
         &self.bvh
+    }
+
+    /// Runs the wide kernel on the SIMD path `isa` (by default `RAYSTREAM_ISA` when valid, else the widest the CPU
+    /// has). The image does not depend on it.
+    ///
+    /// # Errors
+    /// [`Error::Setting`] if this CPU cannot run `isa`.
+    pub fn set_isa(&mut self, isa: crate::simd::Isa) -> Result<()> {
+        self.bvh.set_isa(isa)
     }
 
     /// The whole render as one chunk: every pixel, every sample.
@@ -248,6 +275,10 @@ impl Renderer {
         let film = Mutex::new(FilmSums::new(self.image.width, self.image.height, window));
         let stats = Mutex::new(Stats { work_counted: COUNT, ..Stats::default() });
         let done = AtomicUsize::new(0);
+        if options.resolved_kernel() == Kernel::Wide {
+            // The BVH8 is collapsed on first use: here, outside the timed render.
+            self.bvh.wide();
+        }
         let start = Instant::now();
         pool.install(|| {
             work.par_iter().try_for_each_init(Bump::new, |arena, &(tile, samples)| {
@@ -310,7 +341,16 @@ impl Renderer {
         let out = &mut work.out;
         let clock = Clock::<COUNT>::start();
         let stats = out.stats.bounce_mut(depth, kind);
-        traverse::closest::<COUNT>(&self.bvh, options.tests(), &work.batch, &work.packets, &mut work.hits, stats);
+        let kernel = options.resolved_kernel();
+        traverse::closest::<COUNT>(
+            &self.bvh,
+            options.tests(),
+            kernel,
+            &work.batch,
+            &work.packets,
+            &mut work.hits,
+            stats,
+        );
         let traverse_ns = clock.lap();
         shade(&self.shading, &work.batch, &work.hits, &mut out.film, &mut work.groups, &mut work.shaded);
         number_runs(&work.packets, &work.shaded, &mut work.next_run, &mut work.runs);
@@ -356,7 +396,15 @@ fn trace_shadows<P: AssemblyPolicy, const COUNT: bool>(
     let clock = Clock::<COUNT>::start();
     let stats = out.stats.bounce_mut(depth, RayType::Shadow);
     let (bvh, tests) = (&renderer.bvh, options.tests());
-    traverse::occluded::<COUNT>(bvh, tests, &queue.rays, &scratch.packets, &mut scratch.occluded, stats);
+    traverse::occluded::<COUNT>(
+        bvh,
+        tests,
+        options.resolved_kernel(),
+        &queue.rays,
+        &scratch.packets,
+        &mut scratch.occluded,
+        stats,
+    );
     let traverse_ns = clock.lap();
     let rays = &queue.rays;
     for i in (0..rays.len()).filter(|&i| !scratch.occluded[i]) {

@@ -371,6 +371,13 @@ pub struct StatsFile {
     pub packet: String,
     /// Worker threads the render ran on (the number used, never the 0 that asks for one per core).
     pub threads: usize,
+    /// The traversal kernel that ran (`single`, `wide`, `packet`; `auto` resolved); empty in files written
+    /// before kernels were recorded.
+    #[serde(default)]
+    pub kernel: String,
+    /// The SIMD path of the wide kernel (`scalar`, `sse4.1`, `avx2`, `avx512`); empty in older files.
+    #[serde(default)]
+    pub isa: String,
     /// Wall-clock seconds of the render itself.
     pub render_seconds: f64,
     /// The ray type names a record's `ray_type` takes, in [`RayType::ALL`] order (the order of each depth's

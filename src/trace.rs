@@ -7,30 +7,14 @@
 //! - hits: per ray an `f32` distance (`+inf` on a miss) then a `u32` triangle index (`0xFFFFFFFF` on a miss);
 //! - occlusion: one byte per ray, 1 when occluded.
 
-use crate::bvh::Bvh;
+use crate::bvh::{Bvh, IntersectionTests};
 use crate::ray::{Hit, PacketRays, Ray, RaySoa, MAX_PACKET};
 use crate::{Error, Result};
 use glam::Vec3;
 use rayon::prelude::*;
 use std::path::Path;
 
-/// Which traversal kernel traces the stream.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum Kernel {
-    /// One ray at a time ([`Bvh::intersect`], [`Bvh::occluded`]).
-    #[default]
-    Single,
-    /// Consecutive rays in packets ([`Bvh::intersect_packet`], [`Bvh::occluded_packet`]).
-    Packet,
-    /// One ray at a time through the tree's BVH8 ([`Bvh::wide`]), all children of a node in one SIMD step, on
-    /// the SIMD path [`Bvh::isa`].
-    Wide,
-}
-
-impl Kernel {
-    /// Every kernel, in the order `--kernel` lists them.
-    pub const ALL: [Kernel; 3] = [Kernel::Single, Kernel::Packet, Kernel::Wide];
-}
+pub use crate::traverse::Kernel;
 
 /// The packet size used when none is given: 4x4 pixels.
 pub const DEFAULT_PACKET: usize = 16;
@@ -192,11 +176,15 @@ fn trace_into<A: Copy + Send + Sync>(
 ) -> Result<()> {
     let Kernels { single, packets, batch } = k;
     check_packet(packet)?;
+    let kernel = kernel.resolve(IntersectionTests::default())?;
     // A multiple of the packet size, so no packet straddles two chunks.
     let chunk = CHUNK.div_ceil(packet) * packet;
     pool.install(|| {
         answers.par_chunks_mut(chunk).zip(rays.par_chunks(chunk)).for_each(|(out, rays)| match kernel {
-            Kernel::Single => out.iter_mut().zip(rays).for_each(|(a, r)| *a = single(r)),
+            // `resolve` never returns `Auto` or `Hybrid`; the reference would answer alike.
+            Kernel::Single | Kernel::Auto | Kernel::Hybrid => {
+                out.iter_mut().zip(rays).for_each(|(a, r)| *a = single(r))
+            }
             Kernel::Wide => batch(rays, out),
             Kernel::Packet => {
                 let soa = RaySoa::new(rays);

@@ -1,45 +1,141 @@
-//! Stage 2, traverse: a batch's packets through the BVH, closest hit or occlusion.
+//! Stage 2, traverse: a batch's packets through the BVH, closest hit or occlusion, with one [`Kernel`].
 //!
-//! A packet of one ray goes to the single-ray kernel, anything larger to the packet kernel; both give the same
-//! answer for every ray, so the choice is purely one of speed. With `COUNT` the kernels' work counters are added
-//! to the batch's statistics; without it the counting is a separate monomorphisation, compiled out.
+//! Every kernel gives the same answer for every ray, so the choice is purely one of speed. The kernel is chosen
+//! once per batch: [`Kernel::Wide`] takes the whole batch in one call (one SIMD dispatch), the others go packet
+//! by packet. With `COUNT` the kernels' work counters are added to the batch's statistics; without it the
+//! counting is a separate monomorphisation, compiled out.
+//!
+//! Counting rules, the same in every kernel: a box test per ray per child box tested (the wide kernel tests all
+//! of a node's children in one SIMD step and counts each child box it holds), a triangle test per ray per
+//! triangle tested (the wide kernel's 4-wide leaf blocks count their real triangles, not the padding). Packet
+//! node visits and active lanes are counted by the packet kernels only; the single-ray kernels leave them 0.
 
+use std::fmt;
 use std::ops::Range;
+use std::str::FromStr;
 
 use bumpalo::collections::Vec as BVec;
 
 use crate::bvh::{Bvh, IntersectionTests, TraversalCounters};
+use crate::error::{Error, Result};
 use crate::ray::Hit;
 use crate::stats::BounceStats;
 use crate::stream::{HitStream, Packet, RayStream};
 
-/// Closest hits of every ray in `rays`, packet by packet, into `hits` (resized to the batch).
+/// A traversal kernel. All answer every ray alike, bit for bit (see [`crate::bvh`]); they differ in speed only.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kernel {
+    /// The fastest kernel for the tests asked: [`Kernel::Wide`] with the default tests (it beats the binary
+    /// packet kernel on every ray set measured, docs/kernels.md), else [`Kernel::Packet`].
+    #[default]
+    Auto,
+    /// The binary BVH one ray at a time: the scalar reference every other kernel is tested against.
+    Single,
+    /// The binary BVH in packets (first-hit and interval-arithmetic tests); packets of one ray take the
+    /// single-ray kernel.
+    Packet,
+    /// The BVH8 ([`Bvh::wide`]) one ray at a time, all children of a node in one SIMD step, on the tree's SIMD
+    /// path ([`Bvh::isa`]). Runs the default tests only (watertight triangles, conservative boxes).
+    Wide,
+    /// Packets in SIMD lanes that drop to [`Kernel::Wide`] when few lanes stay active. Not available yet.
+    Hybrid,
+}
+
+impl Kernel {
+    /// Every kernel, in the order `--kernel` lists them.
+    pub const ALL: [Kernel; 5] = [Kernel::Single, Kernel::Wide, Kernel::Packet, Kernel::Hybrid, Kernel::Auto];
+
+    /// The name `--kernel` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Auto => "auto",
+            Kernel::Single => "single",
+            Kernel::Packet => "packet",
+            Kernel::Wide => "wide",
+            Kernel::Hybrid => "hybrid",
+        }
+    }
+
+    /// The kernel that runs for `tests`: [`Kernel::Auto`] made concrete; never `Auto` or `Hybrid`.
+    ///
+    /// # Errors
+    /// [`Error::Setting`] for a kernel that is not available, or [`Kernel::Wide`] with tests it does not run.
+    pub fn resolve(self, tests: IntersectionTests) -> Result<Kernel> {
+        let default_tests = tests == IntersectionTests::default();
+        match self {
+            Kernel::Auto if default_tests => Ok(Kernel::Wide),
+            Kernel::Auto => Ok(Kernel::Packet),
+            Kernel::Wide if !default_tests => Err(Error::Setting(format!(
+                "the wide kernel runs only the watertight triangle test with conservative boxes, not {:?} with {:?}",
+                tests.triangle, tests.boxes
+            ))),
+            Kernel::Hybrid => {
+                Err(Error::Setting("the hybrid kernel is not available yet (use wide, packet or single)".into()))
+            }
+            k => Ok(k),
+        }
+    }
+}
+
+impl fmt::Display for Kernel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Kernel {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Kernel, String> {
+        Kernel::ALL.into_iter().find(|k| k.name().eq_ignore_ascii_case(s)).ok_or_else(|| {
+            let names: Vec<&str> = Kernel::ALL.iter().map(|k| k.name()).collect();
+            format!("unknown kernel `{s}` (expected one of {})", names.join(", "))
+        })
+    }
+}
+
+/// Closest hits of every ray in `rays` with `kernel` (resolved: see [`Kernel::resolve`]) into `hits` (resized
+/// to the batch).
 pub fn closest<const COUNT: bool>(
     bvh: &Bvh,
     tests: IntersectionTests,
+    kernel: Kernel,
     rays: &RayStream<'_>,
     packets: &[Packet],
     hits: &mut HitStream<'_>,
     stats: &mut BounceStats,
 ) {
     hits.reset(rays.len());
-    each_packet::<COUNT>(rays, packets, stats, |range, counters| {
-        if range.len() == 1 {
-            let hit = bvh.intersect_with(&rays.packet(range.clone()).ray(0), tests, counters);
-            hits.t[range.start] = hit.t;
-            hits.prim[range.start] = hit.prim;
-        } else {
-            let (t, prim) = (&mut hits.t[range.clone()], &mut hits.prim[range.clone()]);
-            bvh.intersect_packet_with(rays.packet(range), t, prim, tests, counters);
-        }
-    });
+    if kernel == Kernel::Wide {
+        let mut c = TraversalCounters::default();
+        let all = rays.packet(0..rays.len());
+        bvh.wide().intersect_stream(all, &mut hits.t, &mut hits.prim, COUNT.then_some(&mut c));
+        add_batch::<COUNT>(rays, packets, stats, c);
+    } else {
+        // `Auto` and `Hybrid` never get here (`RenderOptions` resolves them); the reference would answer alike.
+        let packets_kernel = kernel == Kernel::Packet;
+        each_packet::<COUNT>(rays, packets, stats, |range, mut counters| {
+            let p = rays.packet(range.clone());
+            if packets_kernel && range.len() > 1 {
+                let (t, prim) = (&mut hits.t[range.clone()], &mut hits.prim[range]);
+                bvh.intersect_packet_with(p, t, prim, tests, counters);
+            } else {
+                for (k, i) in range.enumerate() {
+                    let hit = bvh.intersect_with(&p.ray(k), tests, counters.as_deref_mut());
+                    hits.t[i] = hit.t;
+                    hits.prim[i] = hit.prim;
+                }
+            }
+        });
+    }
     stats.hits += hits.prim.iter().filter(|&&p| p != Hit::MISS).count() as u64;
 }
 
-/// Whether each ray in `rays` is occluded, packet by packet, into `occluded` (resized to the batch).
+/// Whether each ray in `rays` is occluded, with `kernel` (resolved) into `occluded` (resized to the batch).
 pub fn occluded<const COUNT: bool>(
     bvh: &Bvh,
     tests: IntersectionTests,
+    kernel: Kernel,
     rays: &RayStream<'_>,
     packets: &[Packet],
     occluded: &mut BVec<'_, bool>,
@@ -47,14 +143,40 @@ pub fn occluded<const COUNT: bool>(
 ) {
     occluded.clear();
     occluded.resize(rays.len(), false);
-    each_packet::<COUNT>(rays, packets, stats, |range, counters| {
-        if range.len() == 1 {
-            occluded[range.start] = bvh.occluded_with(&rays.packet(range.clone()).ray(0), tests, counters);
-        } else {
-            bvh.occluded_packet_with(rays.packet(range.clone()), &mut occluded[range], tests, counters);
-        }
-    });
+    if kernel == Kernel::Wide {
+        let mut c = TraversalCounters::default();
+        bvh.wide().occluded_stream(rays.packet(0..rays.len()), occluded, COUNT.then_some(&mut c));
+        add_batch::<COUNT>(rays, packets, stats, c);
+    } else {
+        let packets_kernel = kernel == Kernel::Packet;
+        each_packet::<COUNT>(rays, packets, stats, |range, mut counters| {
+            let p = rays.packet(range.clone());
+            if packets_kernel && range.len() > 1 {
+                bvh.occluded_packet_with(p, &mut occluded[range], tests, counters);
+            } else {
+                for (k, i) in range.enumerate() {
+                    occluded[i] = bvh.occluded_with(&p.ray(k), tests, counters.as_deref_mut());
+                }
+            }
+        });
+    }
     stats.hits += occluded.iter().filter(|&&o| o).count() as u64;
+}
+
+/// Adds the work of a batch traced in one call, and its rays and packets, to `stats`. A single-ray kernel visits
+/// no node as a packet, so `packet_nodes`, `active_lanes` and `lane_slots` stay as they are.
+fn add_batch<const COUNT: bool>(
+    rays: &RayStream<'_>,
+    packets: &[Packet],
+    stats: &mut BounceStats,
+    c: TraversalCounters,
+) {
+    if COUNT {
+        stats.box_tests += c.box_tests;
+        stats.prim_tests += c.prim_tests;
+    }
+    stats.rays += rays.len() as u64;
+    stats.packets += packets.len() as u64;
 }
 
 /// Calls `trace` on each packet's range, with counters when `COUNT`, and adds the work and the batch's rays and

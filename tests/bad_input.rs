@@ -461,7 +461,7 @@ fn invalid_rays_are_misses_and_leave_their_packet_alone() {
     let valid: Vec<Ray> = rays.iter().copied().filter(is_valid).collect();
     let reference: Vec<Hit> = valid.iter().map(|r| bvh.intersect(r)).collect();
     assert!(reference.iter().all(Hit::is_hit), "every valid ray is aimed at the grid");
-    for (kernel, packet) in [(Kernel::Single, 1), (Kernel::Packet, 4), (Kernel::Packet, 16)] {
+    for (kernel, packet) in [(Kernel::Single, 1), (Kernel::Packet, 4), (Kernel::Packet, 16), (Kernel::Wide, 1)] {
         let hits = trace_closest(&bvh, &rays, kernel, packet, 1).unwrap();
         let occluded = trace_occluded(&bvh, &rays, kernel, packet, 1).unwrap();
         for (i, r) in rays.iter().enumerate() {

@@ -53,6 +53,38 @@ fn trace(scene: &std::path::Path, rays: &std::path::Path, hits: &std::path::Path
     raystream(&[&["trace", scene, "--rays", rays, "--hits", hits][..], extra].concat())
 }
 
+#[test]
+fn trace_kernel_and_isa_are_checked_before_work() {
+    let dir = temp_dir("trace-kernel-isa");
+    let (obj, rays) = triangle_and_rays(&dir);
+    let hits = dir.join("h.bin");
+    let run = |extra: &[&str]| trace(&obj, &rays, &hits, extra);
+    let out = run(&["--kernel", "hybrid"]);
+    assert_fails_before_work(&out, FAILURE, "the hybrid kernel is not available yet", &[&hits]);
+    let out = run(&["--kernel", "simd"]);
+    assert_fails_before_work(&out, USAGE, "unknown kernel `simd`", &[&hits]);
+    let out = run(&["--isa", "neon9"]);
+    assert_fails_before_work(&out, USAGE, "unknown ISA 'neon9'", &[&hits]);
+    let bad_env = Command::new(env!("CARGO_BIN_EXE_raystream"))
+        .args(["trace", obj.to_str().unwrap(), "--rays", rays.to_str().unwrap(), "--hits", hits.to_str().unwrap()])
+        .env("RAYSTREAM_ISA", "avx9")
+        .output()
+        .unwrap();
+    assert_fails_before_work(&bad_env, FAILURE, "RAYSTREAM_ISA: unknown ISA 'avx9'", &[&hits]);
+    // Every path: run where this CPU has it (and named in the summary), refused before work where it does not.
+    for isa in raystream::simd::Isa::ALL {
+        let out = run(&["--isa", isa.name()]);
+        if isa.is_supported() {
+            let stdout = String::from_utf8_lossy(&out.stdout);
+            assert!(out.status.success(), "{isa}: {}", String::from_utf8_lossy(&out.stderr));
+            assert!(stdout.contains(&format!("kernel wide (BVH8), isa {isa}")), "{stdout}");
+            std::fs::remove_file(&hits).unwrap();
+        } else {
+            assert_fails_before_work(&out, FAILURE, &format!("this CPU cannot run the {isa} path"), &[&hits]);
+        }
+    }
+}
+
 /// Rays as a ray file: 8 little-endian f32 each.
 fn ray_file(path: &std::path::Path, rays: &[[f32; 8]]) {
     let bytes: Vec<u8> = rays.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
@@ -317,7 +349,7 @@ fn trace_counts_invalid_rays_and_answers_them_as_misses() {
         ],
     );
     let hits = dir.join("hits.bin");
-    for kernel in ["single", "packet"] {
+    for kernel in ["single", "packet", "wide", "auto"] {
         for occluded in [false, true] {
             let mut args = vec!["--kernel", kernel, "--packet", "4"];
             if occluded {

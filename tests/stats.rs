@@ -16,6 +16,7 @@ use raystream::policy::Policy;
 use raystream::render::{RenderOptions, Renderer};
 use raystream::stats::StatsFile;
 use raystream::stream::RayType;
+use raystream::traverse::Kernel;
 
 fn small_scene() -> raystream::scene::Scene {
     let mut scene = raystream::scene::default_scene();
@@ -24,8 +25,10 @@ fn small_scene() -> raystream::scene::Scene {
     scene
 }
 
+/// The paper's packet tracer: the packet counters are what these tests check.
 fn options(packet: u32, threads: usize, count_work: bool) -> RenderOptions {
-    RenderOptions { packet: PacketShape::new(packet, packet).unwrap(), threads, count_work, ..RenderOptions::default() }
+    let packet = PacketShape::new(packet, packet).unwrap();
+    RenderOptions { packet, threads, count_work, kernel: Kernel::Packet, ..RenderOptions::default() }
 }
 
 #[test]
@@ -55,6 +58,25 @@ fn counters_are_identical_across_threads_and_counting_keeps_the_image() {
 }
 
 #[test]
+fn the_wide_kernel_counts_every_child_box_and_no_packet_visits() {
+    let renderer = Renderer::new(&small_scene()).unwrap();
+    for policy in Policy::ALL {
+        let wide = |threads| RenderOptions { kernel: Kernel::Wide, ..options(4, threads, true) };
+        let one = renderer.render(&policy, &wide(1)).unwrap();
+        let two = renderer.render(&policy, &wide(2)).unwrap();
+        assert_eq!(one.stats.counters(), two.stats.counters(), "{policy:?}");
+        let packets = renderer.render(&policy, &options(4, 1, true)).unwrap();
+        assert_eq!(one.image.rgb, packets.image.rgb, "{policy:?}: the kernel changed the image");
+        let (w, p) = (one.stats.total(), packets.stats.total());
+        assert_eq!((w.rays, w.hits, w.packets), (p.rays, p.hits, p.packets), "{policy:?}");
+        // Single rays: no packet visits; a box test per child box of every node visited, so at least one per ray
+        // (the root's children) and a triangle test per triangle of every leaf visited.
+        assert_eq!((w.packet_nodes, w.active_lanes, w.lane_slots), (0, 0, 0), "{policy:?}");
+        assert!(w.box_tests >= 2 * w.rays && w.prim_tests > 0, "{policy:?}: {w:?}");
+    }
+}
+
+#[test]
 fn library_json_and_table_agree() {
     let dir = std::env::temp_dir().join(format!("raystream-stats-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -74,7 +96,11 @@ fn library_json_and_table_agree() {
     assert_eq!(StatsFile::read(&again).unwrap(), file);
     assert_eq!((file.policy.as_str(), file.packet.as_str(), file.width, file.height), ("runs", "4x4", 48, 36));
 
-    let lib = Renderer::new(&small_scene()).unwrap().render(&Policy::Runs, &options(4, 1, true)).unwrap();
+    // The command line's default kernel, resolved, and the SIMD path it ran on.
+    assert_eq!(file.kernel, "wide");
+    assert!(file.isa.parse::<raystream::simd::Isa>().is_ok_and(|i| i.is_supported()), "{}", file.isa);
+    let auto = RenderOptions { kernel: Kernel::Auto, ..options(4, 1, true) };
+    let lib = Renderer::new(&small_scene()).unwrap().render(&Policy::Runs, &auto).unwrap();
     assert_eq!(file.stats.counters(), lib.stats.counters(), "JSON and library disagree");
 
     // The raw JSON, as jq or pandas sees it: one record per depth and ray type, naming both, no index arithmetic.
@@ -345,6 +371,8 @@ fn the_library_bench_refuses_what_the_cli_guards() {
         packets: vec![PacketShape::new(2, 2).unwrap()],
         modes: vec![Mode::Rcs],
         quick: true,
+        kernel: Kernel::Packet,
+        isa: raystream::simd::Isa::Scalar,
     };
     let err = bench::run(std::slice::from_ref(&scene), &settings, &mut |_| {}).unwrap_err().to_string();
     assert!(err.contains("repetition count must be at least 1"), "{err}");

@@ -579,3 +579,44 @@ fn exact_counts_on_hand_made_trees() {
         assert_eq!((a, b), (work(1, 5), work(1, 5)), "{name}: five triangles, padding lanes not counted");
     }
 }
+
+#[test]
+fn images_are_the_same_with_every_kernel_and_isa() {
+    use raystream::generate::PacketShape;
+    use raystream::policy::Policy;
+    use raystream::render::{RenderOptions, Renderer};
+    use raystream::trace::Kernel;
+    let mut scene = raystream::scene::default_scene();
+    scene.image.width = 40;
+    scene.image.height = 30;
+    let mut renderer = Renderer::new(&scene).unwrap();
+    let options = |kernel, p: u32, threads| RenderOptions {
+        kernel,
+        packet: PacketShape::new(p, p).unwrap(),
+        threads,
+        ..RenderOptions::default()
+    };
+    let reference = renderer.render(&Policy::Single, &options(Kernel::Single, 1, 1)).unwrap().image.rgb;
+    let mut renders = 0;
+    for isa in Isa::available() {
+        renderer.set_isa(isa).unwrap();
+        assert_eq!(renderer.bvh().isa(), isa);
+        for kernel in [Kernel::Single, Kernel::Packet, Kernel::Wide, Kernel::Auto] {
+            for policy in Policy::ALL {
+                for (packet, threads) in [(1, 1), (4, 2), (8, 1)] {
+                    let image = renderer.render(&policy, &options(kernel, packet, threads)).unwrap().image.rgb;
+                    assert!(image == reference, "{isa} {kernel} {policy:?} {packet}x{packet} on {threads} threads");
+                    renders += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(renders, Isa::available().len() * 4 * Policy::ALL.len() * 3);
+    // A kernel that is not available, or cannot run the tests asked, is refused, never silently replaced.
+    let hybrid = renderer.render(&Policy::Single, &options(Kernel::Hybrid, 1, 1)).unwrap_err().to_string();
+    assert!(hybrid.contains("hybrid kernel is not available yet"), "{hybrid}");
+    let moller =
+        RenderOptions { triangle_test: raystream::bvh::TriangleTest::MollerTrumbore, ..options(Kernel::Wide, 1, 1) };
+    let err = renderer.render(&Policy::Single, &moller).unwrap_err().to_string();
+    assert!(err.contains("the wide kernel runs only the watertight"), "{err}");
+}

@@ -4,7 +4,9 @@ use std::path::{Path, PathBuf};
 
 use raystream::bench::{self, BenchScene, BenchSettings, Mode};
 use raystream::generate::PacketShape;
+use raystream::render::RenderOptions;
 use raystream::scene::{default_scene, load_scene};
+use raystream::traverse::Kernel;
 use raystream::Error;
 
 use super::at_least_one;
@@ -32,6 +34,13 @@ pub struct BenchArgs {
     /// threads with a warning).
     #[arg(long, default_value_t = 1)]
     threads: usize,
+    /// Traversal kernel of every render: packet (the paper's packet tracer, whose packet occupancy the figures
+    /// show), single, wide, hybrid (not available yet) or auto (the fastest: wide; it has no packet occupancy).
+    #[arg(long, value_name = "single|wide|packet|hybrid|auto", default_value = "packet")]
+    kernel: Kernel,
+    /// SIMD path of the wide kernel: `auto` takes RAYSTREAM_ISA when set, else the widest this CPU has.
+    #[arg(long, value_name = "scalar|sse4.1|avx2|avx512|auto", default_value = "auto", value_parser = super::parse_isa)]
+    isa: super::IsaChoice,
     /// Smoke run of seconds: the defaults above become the embedded scene, 32 pixels wide, one repetition (each
     /// can still be given).
     #[arg(long)]
@@ -47,6 +56,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
 fn run_inner(args: BenchArgs) -> Result<(), Error> {
     // The report folder first: a bad --out should not cost a sweep to discover.
     report::check_folder(&args.out, REPORT_FILES)?;
+    let isa = args.isa.arch()?.isa();
+    RenderOptions { kernel: args.kernel, ..Default::default() }.resolved_kernel_checked()?;
     let mut notes = Vec::new();
     let scenes = match (&args.scenes, args.quick) {
         (Some(dir), _) => load_folder(dir, &mut notes)?,
@@ -60,9 +71,17 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
         packets: PacketShape::SQUARES.to_vec(),
         modes: vec![Mode::Rcs, Mode::Wrt],
         quick: args.quick,
+        kernel: args.kernel,
+        isa,
     };
     let machine = Machine::detect();
-    eprintln!("bench on {} ({} cores), commit {}", machine.cpu, machine.cores, machine.commit);
+    eprintln!(
+        "bench on {} ({} cores), commit {}, kernel {}, isa {isa}",
+        machine.cpu,
+        machine.cores,
+        machine.commit,
+        RenderOptions { kernel: args.kernel, ..Default::default() }.resolved_kernel()
+    );
     let ms = bench::run(&scenes, &settings, &mut |line| eprintln!("{line}"))?;
     let files = report::bench::report(&machine, &settings, &notes, &ms);
     for path in report::write_files(&args.out, &files)? {

@@ -177,3 +177,27 @@ mod tests {
         assert_eq!(threads_within(0, 0), (1, None));
     }
 }
+
+/// `--isa`: a SIMD path, or `auto` (`None`: `RAYSTREAM_ISA` when set, else the widest the CPU has).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct IsaChoice(Option<raystream::simd::Isa>);
+
+impl IsaChoice {
+    /// The path chosen, checked against this CPU (and `RAYSTREAM_ISA` for `auto`): call it before loading
+    /// anything, so a path the CPU lacks costs nothing to refuse.
+    pub(crate) fn arch(self) -> raystream::Result<raystream::simd::Arch> {
+        match self.0 {
+            Some(isa) => raystream::simd::Arch::require(isa),
+            None => raystream::simd::Arch::from_env(),
+        }
+    }
+}
+
+/// Parses `--isa`: a path name ([`raystream::simd::Isa`]'s) or `auto`.
+pub(crate) fn parse_isa(s: &str) -> Result<IsaChoice, String> {
+    if s.eq_ignore_ascii_case("auto") {
+        Ok(IsaChoice(None))
+    } else {
+        s.parse().map(|i| IsaChoice(Some(i))).map_err(|e: raystream::simd::ParseIsaError| e.to_string())
+    }
+}

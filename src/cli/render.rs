@@ -16,6 +16,7 @@ use raystream::scene::{default_scene, load_scene, ImageSettings, MAX_IMAGE_SIDE,
 use raystream::split::part::{write_part, PartHeader};
 use raystream::split::Chunk;
 use raystream::stream::RayType;
+use raystream::traverse::Kernel;
 
 /// Arguments of `raystream render`.
 #[derive(clap::Args)]
@@ -41,6 +42,14 @@ pub struct RenderArgs {
     /// How secondary rays are grouped into packets: ray-type, runs or single.
     #[arg(long, value_name = "ray-type|runs|single", default_value = "ray-type")]
     policy: Policy,
+    /// Traversal kernel: single, wide, packet, hybrid (not available yet) or auto (the fastest: wide). The image
+    /// is the same with every kernel.
+    #[arg(long, value_name = "single|wide|packet|hybrid|auto", default_value = "auto")]
+    kernel: Kernel,
+    /// SIMD path of the wide kernel: `auto` takes RAYSTREAM_ISA when set, else the widest this CPU has. The
+    /// image is the same on every path.
+    #[arg(long, value_name = "scalar|sse4.1|avx2|avx512|auto", default_value = "auto", value_parser = super::parse_isa)]
+    isa: super::IsaChoice,
     /// Worker threads; 0 uses one per core. At most one per hardware thread: the work is CPU-bound, so more
     /// threads could not run at once and would only add scheduling. A larger number is lowered, with a warning.
     #[arg(long, value_name = "N", default_value_t = 0)]
@@ -92,6 +101,9 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     if let (Some(width), Some(height), Some(spp)) = (args.width, args.height, args.spp) {
         ImageSettings { width, height, spp }.validate().map_err(anyhow::Error::msg)?;
     }
+    // The kernel and SIMD path: one this build or CPU lacks is refused before loading.
+    let arch = args.isa.arch()?;
+    RenderOptions { kernel: args.kernel, ..RenderOptions::default() }.resolved_kernel_checked()?;
     let threads = if args.quiet { super::capped_threads(args.threads).0 } else { super::resolve_threads(args.threads) };
 
     let load_start = Instant::now();
@@ -124,7 +136,8 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         .num_threads(threads)
         .build()
         .map_err(|e| anyhow::anyhow!("cannot start {threads} worker threads: {e}"))?;
-    let renderer = pool.install(|| Renderer::new(&scene))?;
+    let mut renderer = pool.install(|| Renderer::new(&scene))?;
+    renderer.set_isa(arch.isa())?;
     if !args.quiet {
         let s = renderer.bvh().stats();
         let left_out =
@@ -134,6 +147,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let options = RenderOptions {
         packet: args.packet,
         threads,
+        kernel: args.kernel,
         count_work: args.count || args.stats.is_some(),
         ..RenderOptions::default()
     };
@@ -154,6 +168,8 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             policy: args.policy.name().to_string(),
             packet: args.packet.to_string(),
             threads: options.threads,
+            kernel: options.resolved_kernel().name().to_string(),
+            isa: renderer.bvh().isa().name().to_string(),
             render_seconds: output.elapsed.as_secs_f64(),
             ray_types: RayType::ALL.map(|k| k.name().to_string()).to_vec(),
             stats: output.stats.clone(),
@@ -161,7 +177,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         report.write(path)?;
     }
     if !args.quiet {
-        print_summary(&args, &options, &output, chunks.as_deref());
+        print_summary(&args, &options, renderer.bvh().isa(), &output, chunks.as_deref());
     }
     Ok(())
 }
@@ -207,14 +223,21 @@ fn depths_reached(max: Option<u32>) -> String {
 
 /// The summary after the render: a line of timings, rays per type, and with `--verbose`, `--count` or `--stats` the
 /// full table per depth and type.
-fn print_summary(args: &RenderArgs, options: &RenderOptions, output: &ChunksOutput, chunks: Option<&[Chunk]>) {
+fn print_summary(
+    args: &RenderArgs,
+    options: &RenderOptions,
+    isa: raystream::simd::Isa,
+    output: &ChunksOutput,
+    chunks: Option<&[Chunk]>,
+) {
     let stats = &output.stats;
     let seconds = output.elapsed.as_secs_f64();
     let total = stats.total_rays();
     say!(
-        "render {seconds:>8.3} s  policy {}, packet {}, {}: {total} rays, {:.2} Mrays/s, {}",
+        "render {seconds:>8.3} s  policy {}, packet {}, kernel {}, isa {isa}, {}: {total} rays, {:.2} Mrays/s, {}",
         args.policy.name(),
         options.packet,
+        options.resolved_kernel(),
         super::threads_label(options.threads),
         total as f64 / seconds.max(1e-9) / 1e6,
         depths_reached(stats.max_depth_reached())

@@ -4,11 +4,9 @@
 //! The arguments and the output name are checked, and the rays read and checked, before the scene is loaded and
 //! its BVH built; the thread pool is started before the timed trace, so the time is the trace's alone.
 
-use clap::ValueEnum;
-use raystream::bvh::{Bvh, TraversalCounters};
+use raystream::bvh::{Bvh, IntersectionTests, TraversalCounters};
 use raystream::output::check_output_path;
 use raystream::ray::{Hit, Ray, RaySoa, MAX_PACKET};
-use raystream::simd::{Arch, Isa};
 use raystream::trace::{self, Kernel};
 use raystream::Error;
 use std::path::PathBuf;
@@ -32,13 +30,15 @@ pub struct TraceArgs {
     /// Answer occlusion (any hit within [tnear, tfar]) instead of the closest hit.
     #[arg(long)]
     occluded: bool,
-    /// Traversal kernel.
-    #[arg(long, value_enum, value_name = "single|packet|wide", default_value_t = KernelArg::Single)]
-    kernel: KernelArg,
+    /// Traversal kernel: single (binary BVH, one ray at a time: the reference), wide (BVH8, one ray at a time, a
+    /// node's children in one SIMD step), packet (binary BVH packets of --packet rays), hybrid (not available
+    /// yet), auto (the fastest: wide). The answers are the same with every kernel.
+    #[arg(long, value_name = "single|wide|packet|hybrid|auto", default_value = "auto")]
+    kernel: Kernel,
     /// SIMD path of the wide kernel: `auto` takes RAYSTREAM_ISA when set, else the widest this CPU has. The
     /// answers are the same on every path.
-    #[arg(long, value_name = "scalar|sse4.1|avx2|avx512|auto", default_value = "auto", value_parser = parse_isa)]
-    isa: IsaChoice,
+    #[arg(long, value_name = "scalar|sse4.1|avx2|avx512|auto", default_value = "auto", value_parser = super::parse_isa)]
+    isa: super::IsaChoice,
     /// Rays per packet for the packet kernel (consecutive rays of the file), 1 to 256.
     #[arg(long, value_name = "N", default_value_t = trace::DEFAULT_PACKET, value_parser = parse_packet)]
     packet: usize,
@@ -54,28 +54,6 @@ pub struct TraceArgs {
     counters: bool,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-enum KernelArg {
-    /// One ray at a time.
-    Single,
-    /// Packets of consecutive rays.
-    Packet,
-    /// One ray at a time through a BVH8, all children of a node in one SIMD step.
-    Wide,
-}
-
-/// `--isa`: a SIMD path, or `auto` (`None`).
-#[derive(Clone, Copy)]
-struct IsaChoice(Option<Isa>);
-
-fn parse_isa(s: &str) -> Result<IsaChoice, String> {
-    if s.eq_ignore_ascii_case("auto") {
-        Ok(IsaChoice(None))
-    } else {
-        s.parse().map(|i| IsaChoice(Some(i))).map_err(|e: raystream::simd::ParseIsaError| e.to_string())
-    }
-}
-
 /// `--packet`: a ray count the packet kernels take.
 fn parse_packet(s: &str) -> Result<usize, String> {
     let n: usize = s.trim().parse().map_err(|e| format!("{e}"))?;
@@ -88,16 +66,10 @@ fn parse_packet(s: &str) -> Result<usize, String> {
 
 /// Runs `raystream trace`.
 pub fn run(args: TraceArgs) -> anyhow::Result<()> {
-    let kernel = match args.kernel {
-        KernelArg::Single => Kernel::Single,
-        KernelArg::Packet => Kernel::Packet,
-        KernelArg::Wide => Kernel::Wide,
-    };
+    // A kernel that is not available is refused before any work.
+    let kernel = args.kernel.resolve(IntersectionTests::default())?;
     // The SIMD path next: a bad RAYSTREAM_ISA or a path this CPU lacks is an error before any work.
-    let arch = match args.isa.0 {
-        Some(isa) => Arch::require(isa)?,
-        None => Arch::from_env()?,
-    };
+    let arch = args.isa.arch()?;
     // The output first: a name that cannot be written, or that would overwrite an input, costs nothing to refuse.
     check_output_path(&args.hits)?;
     super::refuse_same_file("--hits", &args.hits, &[("--rays", &args.rays), ("the scene", &args.scene)])?;
@@ -169,9 +141,9 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
         (format!("{} hits", hits.iter().filter(|h| h.is_hit()).count()), fastest)
     };
     let kernel_name = match kernel {
-        Kernel::Single => "single".to_string(),
-        Kernel::Packet => format!("packet {}", args.packet),
-        Kernel::Wide => format!("wide (BVH8, {})", bvh.isa()),
+        Kernel::Packet => format!("kernel packet {}", args.packet),
+        Kernel::Wide => format!("kernel wide (BVH8), isa {}", bvh.isa()),
+        k => format!("kernel {k}"),
     };
     say!(
         "trace {:>9.3} s  {} rays, {what}, {kernel_name}, {on_threads}{}: {:.2} Mrays/s",
@@ -211,7 +183,8 @@ fn fastest_of<T>(repeat: u32, mut trace: impl FnMut() -> raystream::Result<T>) -
 fn count(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, occluded: bool) -> TraversalCounters {
     let mut c = TraversalCounters::default();
     match kernel {
-        Kernel::Single => {
+        // `kernel` is resolved: never `Auto` or `Hybrid`.
+        Kernel::Single | Kernel::Auto | Kernel::Hybrid => {
             for r in rays {
                 if occluded {
                     bvh.occluded_counted(r, &mut c);

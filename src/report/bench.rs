@@ -72,12 +72,15 @@ pub fn report(
     let _ = writeln!(
         md,
         "- settings: width {} (height keeps each scene's aspect), {} thread(s), {} timed repetition(s) per \
-         configuration (medians; one more counted run per configuration for the work counters), packets {}, modes {}",
+         configuration (medians; one more counted run per configuration for the work counters), packets {}, modes {}, \
+         kernel {}, SIMD path {}",
         settings.width,
         settings.threads,
         settings.reps,
         packets.join(", "),
-        settings.modes.iter().map(|m| m.name()).collect::<Vec<_>>().join(", ")
+        settings.modes.iter().map(|m| m.name()).collect::<Vec<_>>().join(", "),
+        settings.kernel,
+        settings.isa
     );
     let _ = writeln!(
         md,

@@ -365,7 +365,7 @@ pub(crate) fn place_labels(
                     + taken.iter().filter(|t| t.overlaps(&rect)).count();
                 let soft = segments.iter().filter(|&&(a, b)| rect.crosses(a, b)).count();
                 let cost = 1e6 * hard as f64 + 12.0 * soft as f64 + d;
-                if best.map_or(true, |b| cost < b.0) {
+                if best.is_none_or(|b| cost < b.0) {
                     best = Some((cost, rect, d));
                 }
             }

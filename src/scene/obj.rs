@@ -129,7 +129,7 @@ fn scan(path: &Path, text: &str) -> Result<Scan> {
                 (1 | 2, _) => scan.short_faces += 1,
                 (n, smooth) => {
                     scan.triangles += n - 2;
-                    scan.smooth.extend(std::iter::repeat(smooth).take(n - 2));
+                    scan.smooth.extend(std::iter::repeat_n(smooth, n - 2));
                 }
             },
             Some("l") => {

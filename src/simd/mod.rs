@@ -111,6 +111,13 @@ impl Isa {
     }
 }
 
+impl serde::Serialize for Isa {
+    /// As its name: `"avx2"`.
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
 impl fmt::Display for Isa {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())

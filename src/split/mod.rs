@@ -356,7 +356,7 @@ pub fn split(kind: SplitKind, n: u32, width: u32, height: u32, spp: u32) -> Resu
                 ((f64::from(width) / f64::from(cols)) / (f64::from(height) / f64::from(rows))).ln().abs()
             };
             let grid = (1..=n)
-                .filter(|&cols| n % cols == 0 && cols <= width && n / cols <= height)
+                .filter(|&cols| n.is_multiple_of(cols) && cols <= width && n / cols <= height)
                 .min_by(|&a, &b| cell_aspect(a).total_cmp(&cell_aspect(b)));
             let Some(cols) = grid else {
                 return Err(format!("{n} parts by tiles do not fit a {width}x{height} image as a grid"));

@@ -9,7 +9,7 @@ use super::{ChildRef, TriBlock, WideBvh, WideNode, BLOCK};
 use crate::bvh::aabb::{BoxRule, Conservative};
 use crate::bvh::triangle::{better, RayPre};
 use crate::bvh::{TraversalCounters, MAX_DEPTH};
-use crate::ray::{Hit, Ray};
+use crate::ray::{Hit, PacketRays, Ray};
 use crate::simd::{F32s, Kernel, Lanes, Mask, Simd};
 
 /// Stack capacity, a power of two so that indices masked with `STACK - 1` need no bounds check. The stack holds at
@@ -342,18 +342,69 @@ fn occluded<S: Lanes<N>, const N: usize, const COUNT: bool>(
     }
 }
 
+/// Rays a batch kernel reads, by index: a slice of [`Ray`]s or a structure-of-arrays stream.
+pub(crate) trait RaySource {
+    /// How many rays.
+    fn len(&self) -> usize;
+    /// Ray `i`, `i < len()`.
+    fn ray(&self, i: usize) -> Ray;
+}
+
+impl RaySource for &[Ray] {
+    #[inline(always)]
+    fn len(&self) -> usize {
+        <[Ray]>::len(self)
+    }
+    #[inline(always)]
+    fn ray(&self, i: usize) -> Ray {
+        self[i]
+    }
+}
+
+impl RaySource for PacketRays<'_> {
+    #[inline(always)]
+    fn len(&self) -> usize {
+        PacketRays::len(self)
+    }
+    #[inline(always)]
+    fn ray(&self, i: usize) -> Ray {
+        PacketRays::ray(self, i)
+    }
+}
+
+/// Where a closest-hit batch kernel writes ray `i`'s hit: a slice of [`Hit`]s or distance and triangle columns.
+pub(crate) trait HitSink {
+    /// Stores ray `i`'s hit.
+    fn set(&mut self, i: usize, hit: Hit);
+}
+
+impl HitSink for &mut [Hit] {
+    #[inline(always)]
+    fn set(&mut self, i: usize, hit: Hit) {
+        self[i] = hit;
+    }
+}
+
+impl HitSink for (&mut [f32], &mut [u32]) {
+    #[inline(always)]
+    fn set(&mut self, i: usize, hit: Hit) {
+        self.0[i] = hit.t;
+        self.1[i] = hit.prim;
+    }
+}
+
 /// Closest hits of a batch.
-pub(super) struct Closest<'a, const N: usize, const COUNT: bool> {
+pub(super) struct Closest<'a, R, H, const N: usize, const COUNT: bool> {
     pub(super) bvh: &'a WideBvh<N>,
-    pub(super) rays: &'a [Ray],
-    pub(super) hits: &'a mut [Hit],
+    pub(super) rays: R,
+    pub(super) hits: H,
     pub(super) counters: &'a mut TraversalCounters,
 }
 
 /// Occlusion of a batch.
-pub(super) struct Occluded<'a, const N: usize, const COUNT: bool> {
+pub(super) struct Occluded<'a, R, const N: usize, const COUNT: bool> {
     pub(super) bvh: &'a WideBvh<N>,
-    pub(super) rays: &'a [Ray],
+    pub(super) rays: R,
     pub(super) occluded: &'a mut [bool],
     pub(super) counters: &'a mut TraversalCounters,
 }
@@ -361,24 +412,25 @@ pub(super) struct Occluded<'a, const N: usize, const COUNT: bool> {
 /// The batch kernels of one width (the lane type of the node test depends on it).
 macro_rules! batch_kernels {
     ($n:literal) => {
-        impl<const COUNT: bool> Kernel for Closest<'_, $n, COUNT> {
+        impl<R: RaySource, H: HitSink, const COUNT: bool> Kernel for Closest<'_, R, H, $n, COUNT> {
             type Output = ();
             #[inline(always)]
-            fn run<S: Simd>(self, s: S) {
+            fn run<S: Simd>(mut self, s: S) {
                 let mut stack = Stack::new();
-                for (h, r) in self.hits.iter_mut().zip(self.rays) {
-                    *h = closest::<S, $n, COUNT>(s, self.bvh, r, &mut stack, self.counters);
+                for i in 0..self.rays.len() {
+                    let hit = closest::<S, $n, COUNT>(s, self.bvh, &self.rays.ray(i), &mut stack, self.counters);
+                    self.hits.set(i, hit);
                 }
             }
         }
 
-        impl<const COUNT: bool> Kernel for Occluded<'_, $n, COUNT> {
+        impl<R: RaySource, const COUNT: bool> Kernel for Occluded<'_, R, $n, COUNT> {
             type Output = ();
             #[inline(always)]
             fn run<S: Simd>(self, s: S) {
                 let mut stack = Stack::new();
-                for (o, r) in self.occluded.iter_mut().zip(self.rays) {
-                    *o = occluded::<S, $n, COUNT>(s, self.bvh, r, &mut stack, self.counters);
+                for (i, o) in self.occluded.iter_mut().enumerate().take(self.rays.len()) {
+                    *o = occluded::<S, $n, COUNT>(s, self.bvh, &self.rays.ray(i), &mut stack, self.counters);
                 }
             }
         }

@@ -65,7 +65,7 @@ mod lanes;
 
 use super::triangle::Tri;
 use super::{Bvh, TraversalCounters};
-use crate::ray::{Hit, Ray};
+use crate::ray::{Hit, PacketRays, Ray};
 use crate::simd::{Arch, Isa};
 use std::time::Duration;
 
@@ -313,7 +313,7 @@ macro_rules! wide_kernels {
             pub fn intersect_batch(&self, rays: &[Ray], hits: &mut [Hit]) {
                 assert_eq!(rays.len(), hits.len(), "one hit per ray");
                 let mut c = TraversalCounters::default();
-                self.arch.run(kernel::Closest::<$n, false> { bvh: self, rays, hits, counters: &mut c });
+                self.arch.run(kernel::Closest::<_, _, $n, false> { bvh: self, rays, hits, counters: &mut c });
             }
 
             #[doc = concat!("[`", stringify!($alias), "::intersect_batch`], adding the work done to `counters`.")]
@@ -322,7 +322,7 @@ macro_rules! wide_kernels {
             /// If `rays` and `hits` differ in length.
             pub fn intersect_batch_counted(&self, rays: &[Ray], hits: &mut [Hit], counters: &mut TraversalCounters) {
                 assert_eq!(rays.len(), hits.len(), "one hit per ray");
-                self.arch.run(kernel::Closest::<$n, true> { bvh: self, rays, hits, counters });
+                self.arch.run(kernel::Closest::<_, _, $n, true> { bvh: self, rays, hits, counters });
             }
 
             /// Occlusion of `rays` into `occluded`, ray by ray, with one dispatch for the batch.
@@ -332,7 +332,7 @@ macro_rules! wide_kernels {
             pub fn occluded_batch(&self, rays: &[Ray], occluded: &mut [bool]) {
                 assert_eq!(rays.len(), occluded.len(), "one answer per ray");
                 let mut c = TraversalCounters::default();
-                self.arch.run(kernel::Occluded::<$n, false> { bvh: self, rays, occluded, counters: &mut c });
+                self.arch.run(kernel::Occluded::<_, $n, false> { bvh: self, rays, occluded, counters: &mut c });
             }
 
             #[doc = concat!("[`", stringify!($alias), "::occluded_batch`], adding the work done to `counters`.")]
@@ -346,7 +346,56 @@ macro_rules! wide_kernels {
                 counters: &mut TraversalCounters,
             ) {
                 assert_eq!(rays.len(), occluded.len(), "one answer per ray");
-                self.arch.run(kernel::Occluded::<$n, true> { bvh: self, rays, occluded, counters });
+                self.arch.run(kernel::Occluded::<_, $n, true> { bvh: self, rays, occluded, counters });
+            }
+
+            /// Closest hits of a structure-of-arrays stream (the render pipeline's batches), ray `i`'s distance to
+            /// `t[i]` (`+inf` on a miss) and triangle to `prim[i]` ([`Hit::MISS`]), with one dispatch for the
+            /// whole stream; the work is added to `counters` when given.
+            ///
+            /// # Panics
+            /// If the slices of `rays`, `t` and `prim` differ in length.
+            pub fn intersect_stream(
+                &self,
+                rays: PacketRays<'_>,
+                t: &mut [f32],
+                prim: &mut [u32],
+                counters: Option<&mut TraversalCounters>,
+            ) {
+                assert!(rays.len() == t.len() && rays.len() == prim.len(), "one hit per ray");
+                let hits = (t, prim);
+                match counters {
+                    Some(counters) => {
+                        self.arch.run(kernel::Closest::<_, _, $n, true> { bvh: self, rays, hits, counters })
+                    }
+                    None => {
+                        let counters = &mut TraversalCounters::default();
+                        self.arch.run(kernel::Closest::<_, _, $n, false> { bvh: self, rays, hits, counters })
+                    }
+                }
+            }
+
+            /// Occlusion of a structure-of-arrays stream into `occluded`, with one dispatch for the whole stream;
+            /// the work is added to `counters` when given.
+            ///
+            /// # Panics
+            /// If `rays` and `occluded` differ in length.
+            pub fn occluded_stream(
+                &self,
+                rays: PacketRays<'_>,
+                occluded: &mut [bool],
+                counters: Option<&mut TraversalCounters>,
+            ) {
+                assert_eq!(rays.len(), occluded.len(), "one answer per ray");
+                match counters {
+                    Some(counters) => {
+                        self.arch.run(kernel::Occluded::<_, $n, true> { bvh: self, rays, occluded, counters })
+                    }
+                    None => {
+                        let counters = &mut TraversalCounters::default();
+                        self.arch.run(kernel::Occluded::<_, $n, false> { bvh: self, rays, occluded, counters })
+                    }
+                }
             }
         }
     };
