@@ -7,6 +7,7 @@
 //! - hits: per ray an `f32` distance (`+inf` on a miss) then a `u32` triangle index (`0xFFFFFFFF` on a miss);
 //! - occlusion: one byte per ray, 1 when occluded.
 
+use crate::bvh::wide::PacketScratch;
 use crate::bvh::{Bvh, IntersectionTests};
 use crate::ray::{Hit, PacketRays, Ray, RaySoa, MAX_PACKET};
 use crate::{Error, Result};
@@ -14,7 +15,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use std::path::Path;
 
-pub use crate::traverse::Kernel;
+pub use crate::traverse::{packet_options, Kernel};
 
 /// The packet size used when none is given: 4x4 pixels.
 pub const DEFAULT_PACKET: usize = 16;
@@ -125,7 +126,16 @@ pub fn trace_closest_in(
         }
     };
     let wide_hits = |r: &[Ray], out: &mut [Hit]| bvh.wide().intersect_batch(r, out);
-    let kernels = Kernels { single: |r: &Ray| bvh.intersect(r), packets: packet_hits, batch: wide_hits };
+    let simd_hits = |p: PacketRays, size: usize, out: &mut [Hit], kernel: Kernel, sc: &mut PacketScratch| {
+        let (mut t, mut prim) = (vec![0.0f32; out.len()], vec![0u32; out.len()]);
+        let opts = packet_options(bvh, kernel);
+        bvh.wide().intersect_packets(p, size, &mut t, &mut prim, opts, sc, None);
+        for (i, h) in out.iter_mut().enumerate() {
+            *h = Hit { t: t[i], prim: prim[i] };
+        }
+    };
+    let kernels =
+        Kernels { single: |r: &Ray| bvh.intersect(r), packets: packet_hits, batch: wide_hits, simd: simd_hits };
     trace_into(pool, rays, &mut hits, Hit::NONE, kernel, packet, kernels)?;
     Ok(hits)
 }
@@ -147,19 +157,29 @@ pub fn trace_occluded_in(
     let mut occluded = vec![false; rays.len()];
     let packet_occluded = |p: PacketRays, out: &mut [bool]| bvh.occluded_packet(p, out);
     let wide_occluded = |r: &[Ray], out: &mut [bool]| bvh.wide().occluded_batch(r, out);
-    let kernels = Kernels { single: |r: &Ray| bvh.occluded(r), packets: packet_occluded, batch: wide_occluded };
+    let simd_occluded = |p: PacketRays, size: usize, out: &mut [bool], kernel: Kernel, sc: &mut PacketScratch| {
+        bvh.wide().occluded_packets(p, size, out, packet_options(bvh, kernel), sc, None)
+    };
+    let kernels = Kernels {
+        single: |r: &Ray| bvh.occluded(r),
+        packets: packet_occluded,
+        batch: wide_occluded,
+        simd: simd_occluded,
+    };
     trace_into(pool, rays, &mut occluded, false, kernel, packet, kernels)?;
     Ok(occluded)
 }
 
-/// The three ways of answering rays [`trace_into`] chooses from.
-struct Kernels<S, P, B> {
+/// The ways of answering rays [`trace_into`] chooses from.
+struct Kernels<S, P, B, W> {
     /// One ray.
     single: S,
     /// One packet in structure of arrays.
     packets: P,
     /// A run of rays with one call (one SIMD dispatch).
     batch: B,
+    /// A run of rays in SIMD packets of a given size, with one call.
+    simd: W,
 }
 
 /// Answers every ray of `rays` into `answers`, chunk by chunk on `pool`: one at a time with `single`, in packets
@@ -172,20 +192,27 @@ fn trace_into<A: Copy + Send + Sync>(
     miss: A,
     kernel: Kernel,
     packet: usize,
-    k: Kernels<impl Fn(&Ray) -> A + Sync, impl Fn(PacketRays, &mut [A]) + Sync, impl Fn(&[Ray], &mut [A]) + Sync>,
+    k: Kernels<
+        impl Fn(&Ray) -> A + Sync,
+        impl Fn(PacketRays, &mut [A]) + Sync,
+        impl Fn(&[Ray], &mut [A]) + Sync,
+        impl Fn(PacketRays, usize, &mut [A], Kernel, &mut PacketScratch) + Sync,
+    >,
 ) -> Result<()> {
-    let Kernels { single, packets, batch } = k;
+    let Kernels { single, packets, batch, simd } = k;
     check_packet(packet)?;
     let kernel = kernel.resolve(IntersectionTests::default())?;
     // A multiple of the packet size, so no packet straddles two chunks.
     let chunk = CHUNK.div_ceil(packet) * packet;
     pool.install(|| {
         answers.par_chunks_mut(chunk).zip(rays.par_chunks(chunk)).for_each(|(out, rays)| match kernel {
-            // `resolve` never returns `Auto` or `Hybrid`; the reference would answer alike.
-            Kernel::Single | Kernel::Auto | Kernel::Hybrid => {
-                out.iter_mut().zip(rays).for_each(|(a, r)| *a = single(r))
-            }
+            // `resolve` never returns `Auto`; the reference would answer alike.
+            Kernel::Single | Kernel::Auto => out.iter_mut().zip(rays).for_each(|(a, r)| *a = single(r)),
             Kernel::Wide => batch(rays, out),
+            Kernel::WidePacket | Kernel::Hybrid => {
+                let soa = RaySoa::new(rays);
+                simd(soa.packet(0..rays.len()), packet, out, kernel, &mut PacketScratch::default())
+            }
             Kernel::Packet => {
                 let soa = RaySoa::new(rays);
                 for (k, out) in out.chunks_mut(packet).enumerate() {

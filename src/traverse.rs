@@ -16,6 +16,7 @@ use std::str::FromStr;
 
 use bumpalo::collections::Vec as BVec;
 
+use crate::bvh::wide::{PacketOptions, PacketScratch};
 use crate::bvh::{Bvh, IntersectionTests, TraversalCounters};
 use crate::error::{Error, Result};
 use crate::ray::Hit;
@@ -38,13 +39,18 @@ pub enum Kernel {
     /// The BVH8 ([`Bvh::wide`]) one ray at a time, all children of a node in one SIMD step, on the tree's SIMD
     /// path ([`Bvh::isa`]). Runs the default tests only (watertight triangles, conservative boxes).
     Wide,
-    /// Packets in SIMD lanes that drop to [`Kernel::Wide`] when few lanes stay active. Not available yet.
+    /// The BVH8 in packets with the rays in SIMD lanes ([`crate::bvh::Bvh8::intersect_packets`]): the paper's
+    /// first-hit and interval-arithmetic tests over the wide tree, 4, 8 or 16 rays per vector. Default tests only.
+    WidePacket,
+    /// [`Kernel::WidePacket`] that goes on ray by ray ([`Kernel::Wide`]'s walk) once a stacked entry holds at
+    /// most [`crate::bvh::wide::HYBRID_SINGLE_AT`] active rays: the switch point measured in docs/kernels.md. Default tests only.
     Hybrid,
 }
 
 impl Kernel {
     /// Every kernel, in the order `--kernel` lists them.
-    pub const ALL: [Kernel; 5] = [Kernel::Single, Kernel::Wide, Kernel::Packet, Kernel::Hybrid, Kernel::Auto];
+    pub const ALL: [Kernel; 6] =
+        [Kernel::Single, Kernel::Wide, Kernel::Packet, Kernel::WidePacket, Kernel::Hybrid, Kernel::Auto];
 
     /// The name `--kernel` takes.
     pub fn name(self) -> &'static str {
@@ -53,26 +59,25 @@ impl Kernel {
             Kernel::Single => "single",
             Kernel::Packet => "packet",
             Kernel::Wide => "wide",
+            Kernel::WidePacket => "wide-packet",
             Kernel::Hybrid => "hybrid",
         }
     }
 
-    /// The kernel that runs for `tests`: [`Kernel::Auto`] made concrete; never `Auto` or `Hybrid`.
+    /// The kernel that runs for `tests`: [`Kernel::Auto`] made concrete; never `Auto`.
     ///
     /// # Errors
-    /// [`Error::Setting`] for a kernel that is not available, or [`Kernel::Wide`] with tests it does not run.
+    /// [`Error::Setting`] for a BVH8 kernel ([`Kernel::Wide`], [`Kernel::WidePacket`], [`Kernel::Hybrid`]) with
+    /// tests it does not run.
     pub fn resolve(self, tests: IntersectionTests) -> Result<Kernel> {
         let default_tests = tests == IntersectionTests::default();
         match self {
             Kernel::Auto if default_tests => Ok(Kernel::Wide),
             Kernel::Auto => Ok(Kernel::Packet),
-            Kernel::Wide if !default_tests => Err(Error::Setting(format!(
-                "the wide kernel runs only the watertight triangle test with conservative boxes, not {:?} with {:?}",
+            Kernel::Wide | Kernel::WidePacket | Kernel::Hybrid if !default_tests => Err(Error::Setting(format!(
+                "the {self} kernel runs only the watertight triangle test with conservative boxes, not {:?} with {:?}",
                 tests.triangle, tests.boxes
             ))),
-            Kernel::Hybrid => {
-                Err(Error::Setting("the hybrid kernel is not available yet (use wide, packet or single)".into()))
-            }
             k => Ok(k),
         }
     }
@@ -106,13 +111,19 @@ pub fn closest<const COUNT: bool>(
     stats: &mut BounceStats,
 ) {
     hits.reset(rays.len());
-    if kernel == Kernel::Wide {
+    if let Some(opts) = simd_packets(bvh, kernel) {
+        let (wide, mut scratch) = (bvh.wide(), PacketScratch::default());
+        each_packet::<COUNT>(rays, packets, stats, |range, counters| {
+            let (t, prim) = (&mut hits.t[range.clone()], &mut hits.prim[range.clone()]);
+            wide.intersect_packets(rays.packet(range.clone()), range.len(), t, prim, opts, &mut scratch, counters);
+        });
+    } else if kernel == Kernel::Wide {
         let mut c = TraversalCounters::default();
         let all = rays.packet(0..rays.len());
         bvh.wide().intersect_stream(all, &mut hits.t, &mut hits.prim, COUNT.then_some(&mut c));
         add_batch::<COUNT>(rays, packets, stats, c);
     } else {
-        // `Auto` and `Hybrid` never get here (`RenderOptions` resolves them); the reference would answer alike.
+        // `Auto` never gets here (`RenderOptions` resolves it); the reference would answer alike.
         let packets_kernel = kernel == Kernel::Packet;
         each_packet::<COUNT>(rays, packets, stats, |range, mut counters| {
             let p = rays.packet(range.clone());
@@ -143,7 +154,13 @@ pub fn occluded<const COUNT: bool>(
 ) {
     occluded.clear();
     occluded.resize(rays.len(), false);
-    if kernel == Kernel::Wide {
+    if let Some(opts) = simd_packets(bvh, kernel) {
+        let (wide, mut scratch) = (bvh.wide(), PacketScratch::default());
+        each_packet::<COUNT>(rays, packets, stats, |range, counters| {
+            let p = rays.packet(range.clone());
+            wide.occluded_packets(p, range.len(), &mut occluded[range], opts, &mut scratch, counters);
+        });
+    } else if kernel == Kernel::Wide {
         let mut c = TraversalCounters::default();
         bvh.wide().occluded_stream(rays.packet(0..rays.len()), occluded, COUNT.then_some(&mut c));
         add_batch::<COUNT>(rays, packets, stats, c);
@@ -161,6 +178,22 @@ pub fn occluded<const COUNT: bool>(
         });
     }
     stats.hits += occluded.iter().filter(|&&o| o).count() as u64;
+}
+
+/// The options of the SIMD packet kernels for `kernel` ([`Kernel::WidePacket`], [`Kernel::Hybrid`]) at the
+/// native lane width of `bvh`'s SIMD path; `None` for the other kernels.
+fn simd_packets(bvh: &Bvh, kernel: Kernel) -> Option<PacketOptions> {
+    matches!(kernel, Kernel::WidePacket | Kernel::Hybrid).then(|| packet_options(bvh, kernel))
+}
+
+/// [`Kernel::Hybrid`]'s options for the hybrid, else the pure SIMD packet kernel's, at the native lane width of
+/// `bvh`'s SIMD path.
+pub fn packet_options(bvh: &Bvh, kernel: Kernel) -> PacketOptions {
+    if kernel == Kernel::Hybrid {
+        PacketOptions::hybrid(bvh.isa())
+    } else {
+        PacketOptions::packet(bvh.isa())
+    }
 }
 
 /// Adds the work of a batch traced in one call, and its rays and packets, to `stats`. A single-ray kernel visits

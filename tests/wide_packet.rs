@@ -219,18 +219,20 @@ fn counters_are_exact_on_a_hand_made_tree() {
             );
             assert_eq!(p, [0; 4], "{isa}/{width}: the nearest wall");
             // The root: 8 box tests for the first ray, which hits every wall's box, so the children are stacked
-            // with all four rays. The nearest leaf tests its triangle against the four rays (4) and each finds its
-            // hit at t = 5. Each of the 7 farther leaves is then popped with an entry distance beyond the first
-            // ray's new bound: the first ray is dropped and the 3 others are tested against the leaf's box (3 box
-            // tests), which they miss by the same bound, so the leaf is culled without a packet visit.
-            let want = TraversalCounters { box_tests: 8 + 7 * 3, prim_tests: 4, packet_nodes: 2, active_lanes: 8 };
+            // with all four rays. The nearest leaf tests its box against the four rays (4) and its triangle
+            // against them (4); each ray finds its hit at t = 5. Each of the 7 farther leaves is then popped with
+            // an entry distance beyond the first ray's new bound: the first ray is dropped and the 3 others are
+            // tested against the leaf's box (3 box tests), which they miss by the same bound, so the leaf is
+            // culled without a packet visit.
+            let want = TraversalCounters { box_tests: 8 + 4 + 7 * 3, prim_tests: 4, packet_nodes: 2, active_lanes: 8 };
             assert_eq!(c, want, "{isa}/{width}: closest hit");
             let mut c = TraversalCounters::default();
             let mut occ = [false; 4];
             tree.occluded_packets(soa.packet(0..4), 4, &mut occ, opts, &mut PacketScratch::default(), Some(&mut c));
             assert_eq!(occ, [true; 4]);
-            // Any hit: the root (8 box tests, 4 rays), then the nearest leaf closes all four rays (4 tests).
-            let want = TraversalCounters { box_tests: 8, prim_tests: 4, packet_nodes: 2, active_lanes: 8 };
+            // Any hit: the root (8 box tests, 4 rays), then the nearest leaf (4 box tests) closes all four rays
+            // (4 triangle tests) and the walk ends.
+            let want = TraversalCounters { box_tests: 8 + 4, prim_tests: 4, packet_nodes: 2, active_lanes: 8 };
             assert_eq!(c, want, "{isa}/{width}: any hit");
             // The hybrid at 4 takes the whole packet ray by ray from the root: the single-ray counts, four times.
             let mut single = TraversalCounters::default();

@@ -4,6 +4,7 @@
 //! The arguments and the output name are checked, and the rays read and checked, before the scene is loaded and
 //! its BVH built; the thread pool is started before the timed trace, so the time is the trace's alone.
 
+use raystream::bvh::wide::PacketScratch;
 use raystream::bvh::{Bvh, IntersectionTests, TraversalCounters};
 use raystream::output::check_output_path;
 use raystream::ray::{Hit, Ray, RaySoa, MAX_PACKET};
@@ -142,6 +143,16 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     };
     let kernel_name = match kernel {
         Kernel::Packet => format!("kernel packet {}", args.packet),
+        Kernel::WidePacket | Kernel::Hybrid => {
+            let o = trace::packet_options(&bvh, kernel);
+            format!(
+                "kernel {kernel} {} (BVH8, {} rays per vector, single at {}), isa {}",
+                args.packet,
+                o.width,
+                o.single_at,
+                bvh.isa()
+            )
+        }
         Kernel::Wide => format!("kernel wide (BVH8), isa {}", bvh.isa()),
         k => format!("kernel {k}"),
     };
@@ -183,8 +194,8 @@ fn fastest_of<T>(repeat: u32, mut trace: impl FnMut() -> raystream::Result<T>) -
 fn count(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, occluded: bool) -> TraversalCounters {
     let mut c = TraversalCounters::default();
     match kernel {
-        // `kernel` is resolved: never `Auto` or `Hybrid`.
-        Kernel::Single | Kernel::Auto | Kernel::Hybrid => {
+        // `kernel` is resolved: never `Auto`.
+        Kernel::Single | Kernel::Auto => {
             for r in rays {
                 if occluded {
                     bvh.occluded_counted(r, &mut c);
@@ -198,6 +209,24 @@ fn count(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, occluded: bool)
                 bvh.wide().occluded_batch_counted(rays, &mut vec![false; rays.len()], &mut c);
             } else {
                 bvh.wide().intersect_batch_counted(rays, &mut vec![Hit::NONE; rays.len()], &mut c);
+            }
+        }
+        Kernel::WidePacket | Kernel::Hybrid => {
+            let soa = RaySoa::new(rays);
+            let (all, opts) = (soa.packet(0..rays.len()), trace::packet_options(bvh, kernel));
+            let mut scratch = PacketScratch::default();
+            if occluded {
+                bvh.wide().occluded_packets(
+                    all,
+                    packet,
+                    &mut vec![false; rays.len()],
+                    opts,
+                    &mut scratch,
+                    Some(&mut c),
+                );
+            } else {
+                let (mut t, mut prim) = (vec![0.0; rays.len()], vec![0; rays.len()]);
+                bvh.wide().intersect_packets(all, packet, &mut t, &mut prim, opts, &mut scratch, Some(&mut c));
             }
         }
         Kernel::Packet => {

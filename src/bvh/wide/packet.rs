@@ -18,9 +18,9 @@
 //!
 //! Children are stacked by their first active ray's entry distance, nearest on top. A popped closest-hit entry
 //! whose first active ray has meanwhile found a hit nearer than the entry's box drops that ray and looks again
-//! (step 3) for one that still needs the box. At a leaf each group of the mask tests the leaf's triangles one at
-//! a time against its rays in lanes (incoherent packets first drop, per group after the first active ray's, the
-//! rays that miss the leaf's box).
+//! (step 3) for one that still needs the box. At a leaf each group of the mask first drops the rays that miss the
+//! leaf's box (by their current culling bound), then tests the leaf's triangles one at a time against its rays
+//! in lanes.
 //!
 //! Lane tests need one box-plane choice and one watertight axis permutation for all lanes of a group. A group
 //! whose rays disagree on direction signs or permutation (rare in coherent packets) takes the same decisions ray
@@ -278,6 +278,13 @@ impl RayMask {
         m
     }
 
+    /// Adds `bits` as group `g`'s rays.
+    #[inline(always)]
+    fn add_group(&mut self, g: usize, w: usize, bits: u32) {
+        let bit = g * w;
+        self.0[bit / 64] |= (bits as u64) << (bit % 64);
+    }
+
     fn iter(&self) -> impl Iterator<Item = usize> + '_ {
         (0..self.0.len()).flat_map(move |w| {
             let mut m = self.0[w];
@@ -364,13 +371,31 @@ fn group_box<S: Lanes<W>, const W: usize>(
     g: usize,
     b: &ChildBox,
 ) -> (u32, <<S as Lanes<W>>::V as F32s>::Array) {
-    let ld = |c: usize| <S as Lanes<W>>::load(s, lanes_of::<W>(cols, c, g));
-    let sp = |x: f32| <S as Lanes<W>>::splat(s, x);
-    let tn = |a: usize| (sp(b[meta.near[a]]) - ld(col::ORG_NEAR + a)) * ld(col::RCP + a);
-    let tf = |a: usize| (sp(b[meta.far[a]]) - ld(col::ORG_FAR + a)) * ld(col::RCP + a);
-    let entry = tn(2).max(tn(1).max(tn(0).max(ld(col::CULL_LO))));
-    let exit = tf(2).min(tf(1).min(tf(0).min(sp(f32::INFINITY)))) * sp(Conservative::EXIT_PAD);
-    (entry.le(exit.min(ld(col::CULL_HI))).bits(), entry.to_array())
+    // Macros, not closures: a closure is compiled without the SIMD path's target features (it does not inherit
+    // them from the `#[target_feature]` entry its caller is inlined into), and its intrinsics then stay calls.
+    macro_rules! ld {
+        ($c:expr) => {
+            <S as Lanes<W>>::load(s, lanes_of::<W>(cols, $c, g))
+        };
+    }
+    macro_rules! sp {
+        ($x:expr) => {
+            <S as Lanes<W>>::splat(s, $x)
+        };
+    }
+    macro_rules! tn {
+        ($a:expr) => {
+            (sp!(b[meta.near[$a]]) - ld!(col::ORG_NEAR + $a)) * ld!(col::RCP + $a)
+        };
+    }
+    macro_rules! tf {
+        ($a:expr) => {
+            (sp!(b[meta.far[$a]]) - ld!(col::ORG_FAR + $a)) * ld!(col::RCP + $a)
+        };
+    }
+    let entry = tn!(2).max(tn!(1).max(tn!(0).max(ld!(col::CULL_LO))));
+    let exit = tf!(2).min(tf!(1).min(tf!(0).min(sp!(f32::INFINITY)))) * sp!(Conservative::EXIT_PAD);
+    (entry.le(exit.min(ld!(col::CULL_HI))).bits(), entry.to_array())
 }
 
 /// The boxes of `node` the packet's interval bounds `b` cannot hit, one bit per child: the binary packet kernel's
@@ -378,19 +403,27 @@ fn group_box<S: Lanes<W>, const W: usize>(
 /// way, they hold no triangle).
 #[inline(always)]
 fn ia_culled<S: Lanes<N>>(s: S, b: &PacketBounds, node: &WideNode<N>) -> u32 {
-    let sp = |x: f32| <S as Lanes<N>>::splat(s, x);
-    let ld = |k: usize| <S as Lanes<N>>::load(s, &node.planes[k]);
-    let mut entry = sp(b.lo);
-    let mut exit = sp(b.hi);
+    macro_rules! sp {
+        ($x:expr) => {
+            <S as Lanes<N>>::splat(s, $x)
+        };
+    }
+    macro_rules! ld {
+        ($k:expr) => {
+            <S as Lanes<N>>::load(s, &node.planes[$k])
+        };
+    }
+    let mut entry = sp!(b.lo);
+    let mut exit = sp!(b.hi);
     for a in 0..3 {
-        let (near, far) = if b.neg[a] { (ld(a + 3), ld(a)) } else { (ld(a), ld(a + 3)) };
-        let (rl, rh) = (sp(b.rcp_lo[a]), sp(b.rcp_hi[a]));
-        let (x0, x1) = (near - sp(b.near_hi[a]), near - sp(b.near_lo[a]));
+        let (near, far) = if b.neg[a] { (ld!(a + 3), ld!(a)) } else { (ld!(a), ld!(a + 3)) };
+        let (rl, rh) = (sp!(b.rcp_lo[a]), sp!(b.rcp_hi[a]));
+        let (x0, x1) = (near - sp!(b.near_hi[a]), near - sp!(b.near_lo[a]));
         entry = ((x0 * rl).min(x0 * rh).min(x1 * rl).min(x1 * rh)).max(entry);
-        let (y0, y1) = (far - sp(b.far_hi[a]), far - sp(b.far_lo[a]));
+        let (y0, y1) = (far - sp!(b.far_hi[a]), far - sp!(b.far_lo[a]));
         exit = ((y0 * rl).max(y0 * rh).max(y1 * rl).max(y1 * rh)).min(exit);
     }
-    let pad = sp(IA_PAD);
+    let pad = sp!(IA_PAD);
     (entry - entry.abs() * pad).gt(exit + exit.abs() * pad).bits()
 }
 
@@ -404,12 +437,16 @@ struct GroupRays<V> {
 
 #[inline(always)]
 fn group_rays<S: Lanes<W>, const W: usize>(s: S, cols: &[Vec<f32>; COLS], g: usize) -> GroupRays<<S as Lanes<W>>::V> {
-    let ld = |c: usize| <S as Lanes<W>>::load(s, lanes_of::<W>(cols, c, g));
+    macro_rules! ld {
+        ($c:expr) => {
+            <S as Lanes<W>>::load(s, lanes_of::<W>(cols, $c, g))
+        };
+    }
     GroupRays {
-        ok: [ld(col::ORG_K), ld(col::ORG_K + 1), ld(col::ORG_K + 2)],
-        sh: [ld(col::SHEAR), ld(col::SHEAR + 1), ld(col::SHEAR + 2)],
-        tnear: ld(col::TNEAR),
-        tfar: ld(col::TFAR),
+        ok: [ld!(col::ORG_K), ld!(col::ORG_K + 1), ld!(col::ORG_K + 2)],
+        sh: [ld!(col::SHEAR), ld!(col::SHEAR + 1), ld!(col::SHEAR + 2)],
+        tnear: ld!(col::TNEAR),
+        tfar: ld!(col::TFAR),
     }
 }
 
@@ -428,24 +465,32 @@ fn group_tri<S: Lanes<W>, const W: usize>(
     j: usize,
     valid: u32,
 ) -> (u32, <<S as Lanes<W>>::V as F32s>::Array) {
-    let sp = |x: f32| <S as Lanes<W>>::splat(s, x);
-    let v = |corner: usize, axis: usize| sp(b.v[corner][axis][j]);
+    macro_rules! sp {
+        ($x:expr) => {
+            <S as Lanes<W>>::splat(s, $x)
+        };
+    }
+    macro_rules! v {
+        ($corner:expr, $axis:expr) => {
+            sp!(b.v[$corner][$axis][j])
+        };
+    }
     let [kx, ky, kz] = k;
     let [okx, oky, okz] = r.ok;
     let [sx, sy, sz] = r.sh;
-    let ak = v(0, kz) - okz;
-    let bk = v(1, kz) - okz;
-    let ck = v(2, kz) - okz;
-    let ax = (v(0, kx) - okx) - sx * ak;
-    let ay = (v(0, ky) - oky) - sy * ak;
-    let bx = (v(1, kx) - okx) - sx * bk;
-    let by = (v(1, ky) - oky) - sy * bk;
-    let cx = (v(2, kx) - okx) - sx * ck;
-    let cy = (v(2, ky) - oky) - sy * ck;
+    let ak = v!(0, kz) - okz;
+    let bk = v!(1, kz) - okz;
+    let ck = v!(2, kz) - okz;
+    let ax = (v!(0, kx) - okx) - sx * ak;
+    let ay = (v!(0, ky) - oky) - sy * ak;
+    let bx = (v!(1, kx) - okx) - sx * bk;
+    let by = (v!(1, ky) - oky) - sy * bk;
+    let cx = (v!(2, kx) - okx) - sx * ck;
+    let cy = (v!(2, ky) - oky) - sy * ck;
     let u = cx * by - cy * bx;
     let vv = ax * cy - ay * cx;
     let w = bx * ay - by * ax;
-    let zero = sp(0.0);
+    let zero = sp!(0.0);
     let redo = (u.eq(zero) | vv.eq(zero) | w.eq(zero)).bits() & valid;
     let neg = u.lt(zero) | vv.lt(zero) | w.lt(zero);
     let pos = u.gt(zero) | vv.gt(zero) | w.gt(zero);
@@ -469,14 +514,18 @@ fn group_tri<S: Lanes<W>, const W: usize>(
         let max_z = az.abs().max(bz.abs()).max(cz.abs());
         let max_e = u.abs().max(vv.abs()).max(w.abs());
         // `t_error_bound` and `z_error_bound` of the scalar test, operation for operation.
-        let g = |n: f32| sp(gamma(n));
-        let delta_z = g(3.0) * max_z;
-        let delta_x = g(5.0) * (max_x + max_z);
-        let delta_y = g(5.0) * (max_y + max_z);
-        let delta_e = sp(2.0) * (g(2.0) * max_x * max_y + delta_y * max_x + delta_x * max_y);
-        let bound = sp(3.0) * (g(3.0) * max_e * max_z + delta_e * max_z + delta_z * max_e) / adet;
+        macro_rules! g {
+            ($n:expr) => {
+                sp!(gamma($n))
+            };
+        }
+        let delta_z = g!(3.0) * max_z;
+        let delta_x = g!(5.0) * (max_x + max_z);
+        let delta_y = g!(5.0) * (max_y + max_z);
+        let delta_e = sp!(2.0) * (g!(2.0) * max_x * max_y + delta_y * max_x + delta_x * max_y);
+        let bound = sp!(3.0) * (g!(3.0) * max_e * max_z + delta_e * max_z + delta_z * max_e) / adet;
         let by_bound = t.gt(bound).bits();
-        let dzv = g(3.0) * max_z;
+        let dzv = g!(3.0) * max_z;
         let in_front = (az.gt(dzv) & bz.gt(dzv) & cz.gt(dzv)).bits();
         mask &= by_bound | in_front;
         front_only = mask & !by_bound;
@@ -562,6 +611,36 @@ impl Walk<'_> {
         None
     }
 
+    /// Exactly the rays of `mask` that hit box `b` (every group tested), their first and its entry distance.
+    #[inline(always)]
+    fn exact<S: Simd + Lanes<W>, const W: usize, const COUNT: bool>(
+        &self,
+        s: S,
+        mask: &RayMask,
+        b: &ChildBox,
+        c: &mut TraversalCounters,
+    ) -> Option<(RayMask, usize, f32)> {
+        let first = mask.first()?;
+        let mut out = RayMask::default();
+        let mut found = None;
+        for g in first / W..self.meta.len() {
+            let bits = mask.group(g, W);
+            if bits == 0 {
+                continue;
+            }
+            if COUNT {
+                c.box_tests += u64::from(bits.count_ones());
+            }
+            let (hits, t) = self.test_group::<S, W>(s, g, bits, b);
+            if hits != 0 {
+                out.add_group(g, W, hits);
+                let l = hits.trailing_zeros() as usize;
+                found = found.or(Some((g * W + l, t[l])));
+            }
+        }
+        found.map(|(fa, t)| (out, fa, t))
+    }
+
     /// The lanes of `bits` in group `g` whose rays hit box `b`, and their entry distances.
     #[inline(always)]
     fn test_group<S: Simd + Lanes<W>, const W: usize>(
@@ -627,13 +706,17 @@ impl Walk<'_> {
         }
     }
 
-    /// A leaf: every group of the mask against its triangles.
+    /// A leaf: every group of the mask against its triangles, after a box test of the group against the leaf's
+    /// box. Unlike the binary kernel's leaves (which test every ray from the first active one on), the box test
+    /// runs for coherent packets too: it is one lane test per group against four to eight triangle tests, and it
+    /// drops the rays that miss the leaf and those whose hits so far are nearer than the leaf (their culling
+    /// bound has shrunk since the entry was stacked), which at 8x8 and 16x16 are most of a packet (measured:
+    /// docs/kernels.md).
     #[inline(always)]
     fn leaf<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT: bool>(
         &mut self,
         s: S,
         e: &Entry,
-        cull_groups: bool,
         c: &mut TraversalCounters,
     ) {
         let blocks = leaf_blocks(self.bvh, e.r);
@@ -648,7 +731,7 @@ impl Walk<'_> {
             if bits == 0 {
                 continue;
             }
-            if let (true, true, Some(b)) = (cull_groups, g != fa_group, leaf_box.as_ref()) {
+            if let Some(b) = leaf_box.as_ref() {
                 if COUNT {
                     c.box_tests += u64::from(bits.count_ones());
                 }
@@ -779,9 +862,6 @@ fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT
         return;
     }
     let bounds = PacketBounds::new(&sc.pre);
-    // An incoherent packet (mixed direction signs) carries many rays that miss a leaf; a box test per group
-    // saves their triangle tests. In a coherent packet nearly every group hits, and the test would be pure cost.
-    let cull_groups = bounds.is_none();
     let stack = &mut sc.stack;
     stack.clear();
     stack.push(Entry {
@@ -832,28 +912,13 @@ fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT
                 c.packet_nodes += 1;
                 c.active_lanes += u64::from(active);
             }
-            walk.leaf::<S, W, ANY, COUNT>(s, &e, cull_groups, c);
+            walk.leaf::<S, W, ANY, COUNT>(s, &e, c);
         } else {
             let index = e.r.index();
             let node = &bvh.nodes[index as usize];
             if COUNT {
                 c.packet_nodes += 1;
                 c.active_lanes += u64::from(active);
-                c.box_tests += node.children() as u64;
-            }
-            let fa = e.fa as usize;
-            let cull_fa = walk.cols[col::CULL_HI][fa];
-            let nr = node_ray::<S, N>(s, &walk.pre[fa]);
-            let (hit_fa, entry) = node_test::<S, N>(s, node, &nr, <S as Lanes<N>>::splat(s, cull_fa));
-            let entry = entry.to_array();
-            let nonempty = (0..N).fold(0u32, |m, k| m | ((node.child[k] != ChildRef::EMPTY) as u32) << k);
-            let mut rest = e.mask;
-            rest.remove(fa);
-            let mut others = if rest.is_empty() { 0 } else { nonempty & !hit_fa };
-            if others != 0 {
-                if let Some(b) = bounds.as_ref() {
-                    others &= !ia_culled::<S>(s, b, node);
-                }
             }
             let mut cand = [(0.0f32, e); N];
             let mut nc = 0;
@@ -865,20 +930,54 @@ fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT
                 parent: index,
                 slot: k as u32,
             };
-            let mut m = hit_fa;
-            while m != 0 {
-                let k = m.trailing_zeros() as usize;
-                m &= m - 1;
-                cand[nc] = (entry[k], child(k, e.mask, fa, entry[k]));
-                nc += 1;
-            }
-            let mut m = others;
-            while m != 0 {
-                let k = m.trailing_zeros() as usize;
-                m &= m - 1;
-                if let Some((mask, f, t)) = walk.search::<S, W, COUNT>(s, &rest, &child_box(node, k), c) {
-                    cand[nc] = (t, child(k, mask, f, t));
+            let nonempty = (0..N).fold(0u32, |m, k| m | ((node.child[k] != ChildRef::EMPTY) as u32) << k);
+            if single_at > 0 {
+                // The hybrid: every active ray against every child, so each child's mask holds exactly the rays
+                // that hit it and its popcount is the occupancy the switch reads.
+                let mut m = match bounds.as_ref() {
+                    Some(b) => nonempty & !ia_culled::<S>(s, b, node),
+                    None => nonempty,
+                };
+                while m != 0 {
+                    let k = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    if let Some((mask, f, t)) = walk.exact::<S, W, COUNT>(s, &e.mask, &child_box(node, k), c) {
+                        cand[nc] = (t, child(k, mask, f, t));
+                        nc += 1;
+                    }
+                }
+            } else {
+                let fa = e.fa as usize;
+                let cull_fa = walk.cols[col::CULL_HI][fa];
+                let nr = node_ray::<S, N>(s, &walk.pre[fa]);
+                if COUNT {
+                    c.box_tests += node.children() as u64;
+                }
+                let (hit_fa, entry) = node_test::<S, N>(s, node, &nr, <S as Lanes<N>>::splat(s, cull_fa));
+                let entry = entry.to_array();
+                let mut rest = e.mask;
+                rest.remove(fa);
+                let mut others = if rest.is_empty() { 0 } else { nonempty & !hit_fa };
+                if others != 0 {
+                    if let Some(b) = bounds.as_ref() {
+                        others &= !ia_culled::<S>(s, b, node);
+                    }
+                }
+                let mut m = hit_fa;
+                while m != 0 {
+                    let k = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    cand[nc] = (entry[k], child(k, e.mask, fa, entry[k]));
                     nc += 1;
+                }
+                let mut m = others;
+                while m != 0 {
+                    let k = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    if let Some((mask, f, t)) = walk.search::<S, W, COUNT>(s, &rest, &child_box(node, k), c) {
+                        cand[nc] = (t, child(k, mask, f, t));
+                        nc += 1;
+                    }
                 }
             }
             // Farthest first onto the stack, so the nearest is popped next (the lower slot among equals).
