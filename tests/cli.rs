@@ -59,8 +59,10 @@ fn trace_kernel_and_isa_are_checked_before_work() {
     let (obj, rays) = triangle_and_rays(&dir);
     let hits = dir.join("h.bin");
     let run = |extra: &[&str]| trace(&obj, &rays, &hits, extra);
-    let out = run(&["--kernel", "hybrid"]);
-    assert_fails_before_work(&out, FAILURE, "the hybrid kernel is not available yet", &[&hits]);
+    for kernel in ["hybrid", "wide-packet"] {
+        let out = run(&["--kernel", kernel]);
+        assert!(out.status.success(), "--kernel {kernel}: {}", String::from_utf8_lossy(&out.stderr));
+    }
     let out = run(&["--kernel", "simd"]);
     assert_fails_before_work(&out, USAGE, "unknown kernel `simd`", &[&hits]);
     let out = run(&["--isa", "neon9"]);

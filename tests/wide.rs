@@ -601,7 +601,7 @@ fn images_are_the_same_with_every_kernel_and_isa() {
     for isa in Isa::available() {
         renderer.set_isa(isa).unwrap();
         assert_eq!(renderer.bvh().isa(), isa);
-        for kernel in [Kernel::Single, Kernel::Packet, Kernel::Wide, Kernel::Auto] {
+        for kernel in [Kernel::Single, Kernel::Packet, Kernel::Wide, Kernel::WidePacket, Kernel::Hybrid, Kernel::Auto] {
             for policy in Policy::ALL {
                 for (packet, threads) in [(1, 1), (4, 2), (8, 1)] {
                     let image = renderer.render(&policy, &options(kernel, packet, threads)).unwrap().image.rgb;
@@ -611,10 +611,14 @@ fn images_are_the_same_with_every_kernel_and_isa() {
             }
         }
     }
-    assert_eq!(renders, Isa::available().len() * 4 * Policy::ALL.len() * 3);
-    // A kernel that is not available, or cannot run the tests asked, is refused, never silently replaced.
-    let hybrid = renderer.render(&Policy::Single, &options(Kernel::Hybrid, 1, 1)).unwrap_err().to_string();
-    assert!(hybrid.contains("hybrid kernel is not available yet"), "{hybrid}");
+    assert_eq!(renders, Isa::available().len() * 6 * Policy::ALL.len() * 3);
+    // A kernel that cannot run the tests asked is refused, never silently replaced.
+    for kernel in [Kernel::WidePacket, Kernel::Hybrid] {
+        let moller =
+            RenderOptions { triangle_test: raystream::bvh::TriangleTest::MollerTrumbore, ..options(kernel, 4, 1) };
+        let err = renderer.render(&Policy::Single, &moller).unwrap_err().to_string();
+        assert!(err.contains(&format!("the {kernel} kernel runs only the watertight")), "{err}");
+    }
     let moller =
         RenderOptions { triangle_test: raystream::bvh::TriangleTest::MollerTrumbore, ..options(Kernel::Wide, 1, 1) };
     let err = renderer.render(&Policy::Single, &moller).unwrap_err().to_string();

@@ -35,8 +35,9 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 1)]
     threads: usize,
     /// Traversal kernel of every render: packet (the paper's packet tracer, whose packet occupancy the figures
-    /// show), single, wide, hybrid (not available yet) or auto (the fastest: wide; it has no packet occupancy).
-    #[arg(long, value_name = "single|wide|packet|hybrid|auto", default_value = "packet")]
+    /// show), single, wide, wide-packet (SIMD packets over the BVH8), hybrid (SIMD packets that go on ray by ray
+    /// once few rays remain) or auto (the fastest: wide; it has no packet occupancy).
+    #[arg(long, value_name = "single|wide|packet|wide-packet|hybrid|auto", default_value = "packet")]
     kernel: Kernel,
     /// SIMD path of the wide kernel: `auto` takes RAYSTREAM_ISA when set, else the widest this CPU has.
     #[arg(long, value_name = "scalar|sse4.1|avx2|avx512|auto", default_value = "auto", value_parser = super::parse_isa)]

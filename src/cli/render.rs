@@ -42,9 +42,10 @@ pub struct RenderArgs {
     /// How secondary rays are grouped into packets: ray-type, runs or single.
     #[arg(long, value_name = "ray-type|runs|single", default_value = "ray-type")]
     policy: Policy,
-    /// Traversal kernel: single, wide, packet, hybrid (not available yet) or auto (the fastest: wide). The image
-    /// is the same with every kernel.
-    #[arg(long, value_name = "single|wide|packet|hybrid|auto", default_value = "auto")]
+    /// Traversal kernel: single, wide, packet, wide-packet (SIMD packets over the BVH8), hybrid (SIMD packets
+    /// that go on ray by ray once few rays remain) or auto (the fastest: wide). The image is the same with every
+    /// kernel.
+    #[arg(long, value_name = "single|wide|packet|wide-packet|hybrid|auto", default_value = "auto")]
     kernel: Kernel,
     /// SIMD path of the wide kernel: `auto` takes RAYSTREAM_ISA when set, else the widest this CPU has. The
     /// image is the same on every path.

@@ -32,15 +32,16 @@ pub struct TraceArgs {
     #[arg(long)]
     occluded: bool,
     /// Traversal kernel: single (binary BVH, one ray at a time: the reference), wide (BVH8, one ray at a time, a
-    /// node's children in one SIMD step), packet (binary BVH packets of --packet rays), hybrid (not available
-    /// yet), auto (the fastest: wide). The answers are the same with every kernel.
-    #[arg(long, value_name = "single|wide|packet|hybrid|auto", default_value = "auto")]
+    /// node's children in one SIMD step), packet (binary BVH packets of --packet rays), wide-packet (BVH8
+    /// packets of --packet rays in SIMD lanes), hybrid (wide-packet that goes on ray by ray once few rays remain),
+    /// auto (the fastest: wide). The answers are the same with every kernel.
+    #[arg(long, value_name = "single|wide|packet|wide-packet|hybrid|auto", default_value = "auto")]
     kernel: Kernel,
     /// SIMD path of the wide kernel: `auto` takes RAYSTREAM_ISA when set, else the widest this CPU has. The
     /// answers are the same on every path.
     #[arg(long, value_name = "scalar|sse4.1|avx2|avx512|auto", default_value = "auto", value_parser = super::parse_isa)]
     isa: super::IsaChoice,
-    /// Rays per packet for the packet kernel (consecutive rays of the file), 1 to 256.
+    /// Rays per packet for the packet kernels (consecutive rays of the file), 1 to 256.
     #[arg(long, value_name = "N", default_value_t = trace::DEFAULT_PACKET, value_parser = parse_packet)]
     packet: usize,
     /// Worker threads; 0 uses one per core. At most one per hardware thread: the work is CPU-bound, so more

@@ -28,11 +28,17 @@
 //!
 //! # The hybrid
 //!
-//! With [`PacketOptions::single_at`] `= k > 0`, an entry popped with at most `k` active rays is finished ray by
-//! ray: each continues with the single-ray BVH8 walk from that child, from its best hit so far. Embree's hybrid
-//! kernels switch on a fixed popcount the same way; the value here is measured (docs/kernels.md, "packets and the
-//! hybrid").
+//! With [`PacketOptions::single_at`] `= k > 0` the walk changes in three ways, each measured (docs/kernels.md,
+//! "packets and the hybrid"):
 //!
+//! - *coherence at the root*: a packet whose directions differ in sign on some axis (the interval test cannot run
+//!   for it: diffuse bounces, mostly) goes ray by ray from the root, and so does a packet of at most `k` rays;
+//! - *exact masks*: at an interior node every active ray is tested against every child box (in lanes), so each
+//!   child's mask holds exactly the rays that hit it and its popcount is the lane occupancy;
+//! - *the switch*: an entry popped with at most `k` active rays is finished ray by ray, each ray continuing the
+//!   single-ray BVH8 walk from that child with its best hit so far. Embree's hybrid kernels switch on a fixed
+//!   popcount the same way.
+
 //! # Exactness
 //!
 //! Each lane of every test here is the single-ray kernels' test operation for operation: the conservative slab
@@ -795,20 +801,23 @@ impl Walk<'_> {
     }
 }
 
-/// Fills `sc` with the lane data of `rays` in groups of `W`: the per-ray precomputation, the columns and each
-/// group's uniformity.
-fn setup<const W: usize>(bvh: &Bvh8, rays: &PacketRays, sc: &mut PacketScratch) {
-    let n = rays.len();
-    let len = n.div_ceil(W) * W;
+/// Fills `sc` with the per-ray data of `rays`: the rays, their precomputation, no hits yet.
+fn setup_rays(bvh: &Bvh8, rays: &PacketRays, sc: &mut PacketScratch) {
     sc.pre.clear();
     sc.ray.clear();
     sc.best.clear();
-    for i in 0..n {
+    for i in 0..rays.len() {
         let r = rays.ray(i);
         sc.ray.push(r);
         sc.pre.push(RayPre::new::<Conservative>(&r, bvh.scale));
         sc.best.push(Hit::NONE);
     }
+}
+
+/// Fills `sc` with the lane data of its rays in groups of `W`: the columns and each group's uniformity.
+fn setup_lanes<const W: usize>(sc: &mut PacketScratch) {
+    let n = sc.pre.len();
+    let len = n.div_ceil(W) * W;
     for c in &mut sc.cols {
         c.clear();
         c.resize(len, 0.0);
@@ -856,22 +865,28 @@ fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT
     sc: &mut PacketScratch,
     c: &mut TraversalCounters,
 ) {
-    setup::<W>(bvh, rays, sc);
+    setup_rays(bvh, rays, sc);
     let n = rays.len();
     if n == 0 || bvh.blocks.is_empty() {
         return;
     }
     let bounds = PacketBounds::new(&sc.pre);
+    // The hybrid's coherence test: a packet whose directions differ in sign on some axis (where the interval
+    // test cannot run) goes ray by ray from the root, as does one of at most `single_at` rays.
+    let single_from_root = single_at > 0 && (bounds.is_none() || n as u32 <= single_at);
+    if !single_from_root {
+        setup_lanes::<W>(sc);
+    }
     let stack = &mut sc.stack;
     stack.clear();
-    stack.push(Entry {
+    let root = Entry {
         r: ChildRef::node(0),
         mask: RayMask::first_n(n),
         fa: 0,
         t: f32::NEG_INFINITY,
         parent: NO_PARENT,
         slot: 0,
-    });
+    };
     let mut walk = Walk {
         bvh,
         pre: &sc.pre,
@@ -883,6 +898,11 @@ fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT
         done: RayMask::default(),
         open: n,
     };
+    if single_from_root {
+        walk.singles::<S, ANY, COUNT>(s, &root, c);
+        return;
+    }
+    stack.push(root);
     while let Some(mut e) = stack.pop() {
         if ANY {
             e.mask = e.mask.without(&walk.done);
