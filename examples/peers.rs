@@ -94,7 +94,14 @@ fn main() -> Result<(), raystream::Error> {
         let mrays = |s: f64| rays.len() as f64 / s / 1e6;
         let (ts, single) = time(|| trace_closest(&bvh, rays, Kernel::Single, 1, 1).expect("valid packet"));
         let (tp, _) = time(|| trace_closest(&bvh, rays, Kernel::Packet, 16, 1).expect("valid packet"));
-        println!("{name:<11} raystream single {:>7.2}   raystream packet-16 {:>7.2}", mrays(ts), mrays(tp));
+        let (tw, _) = time(|| trace_closest(&bvh, rays, Kernel::Wide, 1, 1).expect("valid packet"));
+        println!(
+            "{name:<11} raystream single {:>7.2}   raystream packet-16 {:>7.2}   raystream wide ({}) {:>7.2}",
+            mrays(ts),
+            mrays(tp),
+            bvh.isa(),
+            mrays(tw)
+        );
         answers.push((ts, single));
     }
     #[cfg(feature = "embree")]

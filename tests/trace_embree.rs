@@ -117,9 +117,9 @@ impl Tally {
     }
 }
 
-/// Traces `rays` in both kernels and compares each with Embree's answers.
+/// Traces `rays` in every kernel and compares each with Embree's answers.
 fn compare_kernels(label: &str, tris: &[[Vec3; 3]], bvh: &Bvh, rays: &[Ray], closest: &[Hit], occluded: &[bool]) {
-    for kernel in [Kernel::Single, Kernel::Packet] {
+    for kernel in [Kernel::Single, Kernel::Packet, Kernel::Wide] {
         let hits = trace::trace_closest(bvh, rays, kernel, trace::DEFAULT_PACKET, 0).expect("valid packet size");
         Tally::closest(tris, rays, &hits, closest).check(&format!("{label}, closest, {kernel:?}"));
         let occ = trace::trace_occluded(bvh, rays, kernel, trace::DEFAULT_PACKET, 0).expect("valid packet size");
@@ -267,7 +267,7 @@ fn conference_dump_agrees_with_embree() {
         let rays = trace::read_rays(dir.join(format!("{set}.rays"))).unwrap_or_else(|e| panic!("{e}: {HOW}"));
         let want = read_hits(&dir.join(format!("{set}.embree.hits")));
         assert_eq!(rays.len(), want.len(), "{set}: rays and Embree's hits differ in number");
-        for kernel in [Kernel::Single, Kernel::Packet] {
+        for kernel in [Kernel::Single, Kernel::Packet, Kernel::Wide] {
             let got = trace::trace_closest(&bvh, &rays, kernel, trace::DEFAULT_PACKET, 0).expect("valid packet");
             Tally::closest(&tris, &rays, &got, &want).check(&format!("conference {set}, {kernel:?}"));
         }
@@ -276,7 +276,7 @@ fn conference_dump_agrees_with_embree() {
     let path = dir.join("shadow.embree.occluded");
     let want: Vec<bool> =
         std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).iter().map(|&b| b != 0).collect();
-    for kernel in [Kernel::Single, Kernel::Packet] {
+    for kernel in [Kernel::Single, Kernel::Packet, Kernel::Wide] {
         let got = trace::trace_occluded(&bvh, &rays, kernel, trace::DEFAULT_PACKET, 0).expect("valid packet");
         Tally::occluded(&tris, &rays, &got, &want).check(&format!("conference shadow, {kernel:?}"));
     }
