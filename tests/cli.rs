@@ -77,12 +77,38 @@ fn trace_kernel_and_isa_are_checked_before_work() {
         if isa.is_supported() {
             let stdout = String::from_utf8_lossy(&out.stdout);
             assert!(out.status.success(), "{isa}: {}", String::from_utf8_lossy(&out.stderr));
-            assert!(stdout.contains(&format!("kernel wide (BVH8), isa {isa}")), "{stdout}");
+            assert!(stdout.contains(&format!("kernel wide/{isa} (BVH8)")), "{stdout}");
             std::fs::remove_file(&hits).unwrap();
         } else {
             assert_fails_before_work(&out, FAILURE, &format!("this CPU cannot run the {isa} path"), &[&hits]);
         }
     }
+}
+
+#[test]
+fn render_names_its_kernel_and_isa_and_refuses_what_it_cannot_run() {
+    let dir = temp_dir("render-kernel-isa");
+    let png = dir.join("out.png");
+    let render = |extra: &[&str]| {
+        raystream(&[&["render", "--width", "16", "--height", "12", "-o", png.to_str().unwrap()][..], extra].concat())
+    };
+    let out = render(&["--kernel", "hybrid"]);
+    assert_fails_before_work(&out, FAILURE, "the hybrid kernel is not available yet", &[&png]);
+    let out = render(&["--isa", "sse9"]);
+    assert_fails_before_work(&out, USAGE, "unknown ISA 'sse9'", &[&png]);
+    let mut images = Vec::new();
+    for (kernel, label) in [("auto", "kernel wide/"), ("wide", "kernel wide/"), ("packet", "kernel packet,")] {
+        let out = render(&["--kernel", kernel, "--isa", "scalar"]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let line = stdout.lines().find(|l| l.starts_with("render ")).expect("a render line");
+        assert!(line.contains(label), "{kernel}: {line}");
+        if kernel != "packet" {
+            assert!(line.contains("kernel wide/scalar,"), "{line}");
+        }
+        images.push(std::fs::read(&png).unwrap());
+    }
+    assert!(images.iter().all(|i| *i == images[0]), "the kernel changed the image");
 }
 
 /// Rays as a ray file: 8 little-endian f32 each.

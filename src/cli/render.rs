@@ -221,6 +221,14 @@ fn depths_reached(max: Option<u32>) -> String {
     }
 }
 
+/// The kernel as the summary names it: with its SIMD path when it has one (`wide/avx2`).
+fn kernel_label(kernel: Kernel, isa: raystream::simd::Isa) -> String {
+    match kernel {
+        Kernel::Wide => format!("{kernel}/{isa}"),
+        k => k.to_string(),
+    }
+}
+
 /// The summary after the render: a line of timings, rays per type, and with `--verbose`, `--count` or `--stats` the
 /// full table per depth and type.
 fn print_summary(
@@ -234,10 +242,10 @@ fn print_summary(
     let seconds = output.elapsed.as_secs_f64();
     let total = stats.total_rays();
     say!(
-        "render {seconds:>8.3} s  policy {}, packet {}, kernel {}, isa {isa}, {}: {total} rays, {:.2} Mrays/s, {}",
+        "render {seconds:>8.3} s  policy {}, packet {}, kernel {}, {}: {total} rays, {:.2} Mrays/s, {}",
         args.policy.name(),
         options.packet,
-        options.resolved_kernel(),
+        kernel_label(options.resolved_kernel(), isa),
         super::threads_label(options.threads),
         total as f64 / seconds.max(1e-9) / 1e6,
         depths_reached(stats.max_depth_reached())

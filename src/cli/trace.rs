@@ -142,7 +142,7 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     };
     let kernel_name = match kernel {
         Kernel::Packet => format!("kernel packet {}", args.packet),
-        Kernel::Wide => format!("kernel wide (BVH8), isa {}", bvh.isa()),
+        Kernel::Wide => format!("kernel wide/{} (BVH8)", bvh.isa()),
         k => format!("kernel {k}"),
     };
     say!(
