@@ -15,6 +15,7 @@ use raystream::policy::{AssemblyPolicy, Policy};
 use raystream::rng::Pcg32;
 use raystream::stats::BounceStats;
 use raystream::stream::{HitStream, MediumStack, RayRecord, RayStream, RayType};
+use raystream::traverse::{Kernel, Traversal};
 use std::hint::black_box;
 use std::path::Path;
 
@@ -83,8 +84,7 @@ fn bench_scene(c: &mut Criterion, name: &str, scene: &raystream::scene::Scene) {
                     let mut stats = BounceStats::default();
                     raystream::traverse::closest::<false>(
                         &bvh,
-                        TriangleTest::Watertight.into(),
-                        raystream::traverse::Kernel::Packet,
+                        Traversal { kernel: Kernel::Packet, tests: TriangleTest::Watertight.into() },
                         &rays,
                         &packets,
                         &mut hits,

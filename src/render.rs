@@ -105,6 +105,11 @@ impl RenderOptions {
         self.kernel.resolve(self.tests()).unwrap_or(Kernel::Single)
     }
 
+    /// How every traversal of the render runs: the resolved kernel and the tests.
+    fn traversal(&self) -> traverse::Traversal {
+        traverse::Traversal { kernel: self.resolved_kernel(), tests: self.tests() }
+    }
+
     /// The tests every traversal of the render runs.
     fn tests(&self) -> IntersectionTests {
         IntersectionTests { triangle: self.triangle_test, boxes: self.box_test }
@@ -341,16 +346,8 @@ impl Renderer {
         let out = &mut work.out;
         let clock = Clock::<COUNT>::start();
         let stats = out.stats.bounce_mut(depth, kind);
-        let kernel = options.resolved_kernel();
-        traverse::closest::<COUNT>(
-            &self.bvh,
-            options.tests(),
-            kernel,
-            &work.batch,
-            &work.packets,
-            &mut work.hits,
-            stats,
-        );
+        let how = options.traversal();
+        traverse::closest::<COUNT>(&self.bvh, how, &work.batch, &work.packets, &mut work.hits, stats);
         let traverse_ns = clock.lap();
         shade(&self.shading, &work.batch, &work.hits, &mut out.film, &mut work.groups, &mut work.shaded);
         number_runs(&work.packets, &work.shaded, &mut work.next_run, &mut work.runs);
@@ -395,16 +392,8 @@ fn trace_shadows<P: AssemblyPolicy, const COUNT: bool>(
         .map_err(|e| batch_error(e, depth, RayType::Shadow))?;
     let clock = Clock::<COUNT>::start();
     let stats = out.stats.bounce_mut(depth, RayType::Shadow);
-    let (bvh, tests) = (&renderer.bvh, options.tests());
-    traverse::occluded::<COUNT>(
-        bvh,
-        tests,
-        options.resolved_kernel(),
-        &queue.rays,
-        &scratch.packets,
-        &mut scratch.occluded,
-        stats,
-    );
+    let (bvh, how) = (&renderer.bvh, options.traversal());
+    traverse::occluded::<COUNT>(bvh, how, &queue.rays, &scratch.packets, &mut scratch.occluded, stats);
     let traverse_ns = clock.lap();
     let rays = &queue.rays;
     for i in (0..rays.len()).filter(|&i| !scratch.occluded[i]) {

@@ -94,18 +94,27 @@ impl FromStr for Kernel {
     }
 }
 
-/// Closest hits of every ray in `rays` with `kernel` (resolved: see [`Kernel::resolve`]) into `hits` (resized
-/// to the batch).
+/// How the traversals of a render run: the kernel, resolved ([`Kernel::resolve`]: never `Auto` or `Hybrid`), and
+/// the ray/triangle and ray/box tests.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Traversal {
+    /// The kernel.
+    pub kernel: Kernel,
+    /// The tests.
+    pub tests: IntersectionTests,
+}
+
+/// Closest hits of every ray in `rays`, traced as `how` says, into `hits` (resized to the batch).
 pub fn closest<const COUNT: bool>(
     bvh: &Bvh,
-    tests: IntersectionTests,
-    kernel: Kernel,
+    how: Traversal,
     rays: &RayStream<'_>,
     packets: &[Packet],
     hits: &mut HitStream<'_>,
     stats: &mut BounceStats,
 ) {
     hits.reset(rays.len());
+    let Traversal { kernel, tests } = how;
     if kernel == Kernel::Wide {
         let mut c = TraversalCounters::default();
         let all = rays.packet(0..rays.len());
@@ -131,11 +140,10 @@ pub fn closest<const COUNT: bool>(
     stats.hits += hits.prim.iter().filter(|&&p| p != Hit::MISS).count() as u64;
 }
 
-/// Whether each ray in `rays` is occluded, with `kernel` (resolved) into `occluded` (resized to the batch).
+/// Whether each ray in `rays` is occluded, traced as `how` says, into `occluded` (resized to the batch).
 pub fn occluded<const COUNT: bool>(
     bvh: &Bvh,
-    tests: IntersectionTests,
-    kernel: Kernel,
+    how: Traversal,
     rays: &RayStream<'_>,
     packets: &[Packet],
     occluded: &mut BVec<'_, bool>,
@@ -143,6 +151,7 @@ pub fn occluded<const COUNT: bool>(
 ) {
     occluded.clear();
     occluded.resize(rays.len(), false);
+    let Traversal { kernel, tests } = how;
     if kernel == Kernel::Wide {
         let mut c = TraversalCounters::default();
         bvh.wide().occluded_stream(rays.packet(0..rays.len()), occluded, COUNT.then_some(&mut c));

@@ -13,6 +13,7 @@ use raystream::queue::QueueSet;
 use raystream::render::{RenderOptions, RenderOutput, Renderer};
 use raystream::shade::fresnel_dielectric;
 use raystream::stream::{Packet, RayStream, RayType};
+use raystream::traverse::Kernel;
 
 fn options(packet: u32, threads: usize) -> RenderOptions {
     RenderOptions { packet: PacketShape::new(packet, packet).unwrap(), threads, ..RenderOptions::default() }
@@ -124,7 +125,9 @@ fn a_policy_breaking_its_contract_stops_the_render_with_an_error() {
 /// BVH is one leaf. Every counter is known: per ray one box test (the root) and one triangle test; a packet visits
 /// one node with all its rays, tests the root box with its first ray, and the triangle with every ray. A 4x4
 /// packet straddles the view axis (directions of mixed signs), so each further group of four rays has its own box
-/// test (by its first ray, which hits) before its triangle tests: 1 + 3 per packet.
+/// test (by its first ray, which hits) before its triangle tests: 1 + 3 per packet. (The packet kernel's counts;
+/// the wide kernel's follow.) The wide tree is a root whose one child is the leaf: per ray one box test (that
+/// child's box) and one triangle test, and no packet visits, whatever the packet size.
 #[test]
 fn work_counters_of_a_one_triangle_render_are_exact() {
     let mut s = empty_scene(Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO, 4, 4);
@@ -135,7 +138,7 @@ fn work_counters_of_a_one_triangle_render_are_exact() {
     assert_eq!(renderer.bvh().stats().nodes, 1);
     let rays = 4 * 4 * 2;
     for (packet, policy) in [(1u32, Policy::Single), (2, Policy::RayType), (4, Policy::Runs)] {
-        let opts = RenderOptions { count_work: true, ..options(packet, 1) };
+        let opts = RenderOptions { count_work: true, kernel: Kernel::Packet, ..options(packet, 1) };
         let out = renderer.render(&policy, &opts).unwrap();
         let p = out.stats.by_type()[RayType::Primary.index()];
         let packets = rays / (packet * packet) as u64;
@@ -149,6 +152,12 @@ fn work_counters_of_a_one_triangle_render_are_exact() {
             assert_eq!(counts, (packets * groups, packets, rays, rays), "packet {packet}");
         }
         assert_eq!(out.stats.total_rays(), rays, "nothing but camera rays");
+        let wide = renderer.render(&policy, &RenderOptions { kernel: Kernel::Wide, ..opts }).unwrap();
+        let w = wide.stats.by_type()[RayType::Primary.index()];
+        assert_eq!((w.rays, w.hits, w.packets), (rays, rays, packets), "wide, packet {packet}");
+        let counts = (w.box_tests, w.prim_tests, w.packet_nodes, w.active_lanes, w.lane_slots);
+        assert_eq!(counts, (rays, rays, 0, 0, 0), "wide, packet {packet}");
+        assert_eq!(wide.image.rgb, out.image.rgb, "wide, packet {packet}");
     }
 }
 
