@@ -147,14 +147,14 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
         Kernel::WidePacket | Kernel::Hybrid => {
             let o = trace::packet_options(&bvh, kernel);
             format!(
-                "kernel {kernel} {} (BVH8, {} rays per vector, single at {}), isa {}",
+                "kernel {kernel}/{} {} (BVH8, {} rays per vector, single at {})",
+                bvh.isa(),
                 args.packet,
                 o.width,
-                o.single_at,
-                bvh.isa()
+                o.single_at
             )
         }
-        Kernel::Wide => format!("kernel wide (BVH8), isa {}", bvh.isa()),
+        Kernel::Wide => format!("kernel wide/{} (BVH8)", bvh.isa()),
         k => format!("kernel {k}"),
     };
     say!(
