@@ -586,6 +586,8 @@ struct Walk<'a> {
     done: RayMask,
     /// Any hit: rays without one.
     open: usize,
+    /// The columns and group data hold this packet (not so for a packet that goes ray by ray from the root).
+    lanes: bool,
 }
 
 impl Walk<'_> {
@@ -675,10 +677,12 @@ impl Walk<'_> {
         (hits, t)
     }
 
-    /// Ray `i` found a closer hit: its culling bound follows.
+    /// Ray `i` found a closer hit: its culling bound in the lanes follows (when the packet has lanes).
     #[inline(always)]
     fn improved(&mut self, i: usize) {
-        self.cols[col::CULL_HI][i] = self.pre[i].widen::<Conservative>(self.best[i].t);
+        if self.lanes {
+            self.cols[col::CULL_HI][i] = self.pre[i].widen::<Conservative>(self.best[i].t);
+        }
     }
 
     /// Ray `i` is occluded.
@@ -703,7 +707,9 @@ impl Walk<'_> {
                 }
             } else {
                 let before = self.best[i];
-                let cull = self.cols[col::CULL_HI][i];
+                // The culling bound of the best hit so far: what the lanes hold, computed (a packet that goes
+                // ray by ray from the root has no lanes).
+                let cull = if before.is_hit() { pre.widen::<Conservative>(before.t) } else { pre.cull_hi };
                 self.best[i] = closest_from::<S, N, COUNT>(s, self.bvh, pre, &tr, e.r, before, cull, self.single, c);
                 if self.best[i] != before {
                     self.improved(i);
@@ -897,6 +903,7 @@ fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT
         single: &mut sc.single,
         done: RayMask::default(),
         open: n,
+        lanes: !single_from_root,
     };
     if single_from_root {
         walk.singles::<S, ANY, COUNT>(s, &root, c);
