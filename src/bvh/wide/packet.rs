@@ -128,7 +128,7 @@ impl FromStr for PacketWidth {
 
 /// The hybrid's default switch point: an entry with at most this many active rays goes on ray by ray. Chosen
 /// from the threshold sweep in docs/kernels.md ("packets and the hybrid").
-pub const HYBRID_SINGLE_AT: u32 = 4;
+pub const HYBRID_SINGLE_AT: u32 = 2;
 
 /// How the packet kernels run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -271,7 +271,7 @@ impl RayMask {
 
     /// This set with group `g` replaced by `bits` and every earlier group cleared.
     #[inline(always)]
-    fn from_group(&self, g: usize, w: usize, bits: u32) -> RayMask {
+    fn narrowed_to(&self, g: usize, w: usize, bits: u32) -> RayMask {
         let bit = g * w;
         let mut m = *self;
         for word in 0..bit / 64 {
@@ -435,6 +435,8 @@ fn ia_culled<S: Lanes<N>>(s: S, b: &PacketBounds, node: &WideNode<N>) -> u32 {
 
 /// The triangle test's per-ray data of one group, loaded once per group and leaf.
 struct GroupRays<V> {
+    /// The group's watertight axis permutation (kx, ky, kz).
+    k: [usize; 3],
     ok: [V; 3],
     sh: [V; 3],
     tnear: V,
@@ -442,13 +444,19 @@ struct GroupRays<V> {
 }
 
 #[inline(always)]
-fn group_rays<S: Lanes<W>, const W: usize>(s: S, cols: &[Vec<f32>; COLS], g: usize) -> GroupRays<<S as Lanes<W>>::V> {
+fn group_rays<S: Lanes<W>, const W: usize>(
+    s: S,
+    cols: &[Vec<f32>; COLS],
+    g: usize,
+    k: [usize; 3],
+) -> GroupRays<<S as Lanes<W>>::V> {
     macro_rules! ld {
         ($c:expr) => {
             <S as Lanes<W>>::load(s, lanes_of::<W>(cols, $c, g))
         };
     }
     GroupRays {
+        k,
         ok: [ld!(col::ORG_K), ld!(col::ORG_K + 1), ld!(col::ORG_K + 2)],
         sh: [ld!(col::SHEAR), ld!(col::SHEAR + 1), ld!(col::SHEAR + 2)],
         tnear: ld!(col::TNEAR),
@@ -464,7 +472,6 @@ fn group_rays<S: Lanes<W>, const W: usize>(s: S, cols: &[Vec<f32>; COLS], g: usi
 fn group_tri<S: Lanes<W>, const W: usize>(
     s: S,
     r: &GroupRays<<S as Lanes<W>>::V>,
-    k: [usize; 3],
     pre: &[RayPre],
     base: usize,
     b: &TriBlock,
@@ -481,7 +488,7 @@ fn group_tri<S: Lanes<W>, const W: usize>(
             sp!(b.v[$corner][$axis][j])
         };
     }
-    let [kx, ky, kz] = k;
+    let [kx, ky, kz] = r.k;
     let [okx, oky, okz] = r.ok;
     let [sx, sy, sz] = r.sh;
     let ak = v!(0, kz) - okz;
@@ -613,7 +620,7 @@ impl Walk<'_> {
             let (hits, t) = self.test_group::<S, W>(s, g, bits, b);
             if hits != 0 {
                 let l = hits.trailing_zeros() as usize;
-                return Some((mask.from_group(g, W, hits), g * W + l, t[l]));
+                return Some((mask.narrowed_to(g, W, hits), g * W + l, t[l]));
             }
         }
         None
@@ -755,13 +762,13 @@ impl Walk<'_> {
             let base = g * W;
             let meta = self.meta[g];
             if meta.uniform {
-                let rays = group_rays::<S, W>(s, self.cols, g);
+                let rays = group_rays::<S, W>(s, self.cols, g, meta.k);
                 for j in 0..count {
                     let b = &blocks[j / BLOCK];
                     if COUNT {
                         c.prim_tests += u64::from(bits.count_ones());
                     }
-                    let (mut hit, t) = group_tri::<S, W>(s, &rays, meta.k, self.pre, base, b, j % BLOCK, bits);
+                    let (mut hit, t) = group_tri::<S, W>(s, &rays, self.pre, base, b, j % BLOCK, bits);
                     let t = t.as_ref();
                     let id = b.id[j % BLOCK];
                     if ANY {
