@@ -30,13 +30,13 @@ struct Cli {
 enum Command {
     /// Render a scene (the embedded default scene when none is given).
     #[command(override_usage = "raystream render [SCENE] [-o FILE] [--width W] [--height H] [--spp N] [--packet WxH]
-                        [--policy ray-type|runs|single] [--kernel single|wide|packet|hybrid|auto]
+                        [--policy ray-type|runs|single] [--kernel single|wide|packet|wide-packet|hybrid|auto]
                         [--isa scalar|sse4.1|avx2|avx512|auto] [--threads N] [--stats FILE] [--count] [-v | -q]
                         [--crop x0,y0,x1,y1]... [--samples A..B]... [--part I/N]... [--split samples|tiles]")]
     Render(cli::render::RenderArgs),
     /// Trace an externally given ray set through raystream's BVH and write the answers.
     #[command(
-        override_usage = "raystream trace SCENE --rays FILE --hits FILE [--occluded] [--kernel single|wide|packet|hybrid|auto]
+        override_usage = "raystream trace SCENE --rays FILE --hits FILE [--occluded] [--kernel single|wide|packet|wide-packet|hybrid|auto]
                        [--isa scalar|sse4.1|avx2|avx512|auto] [--packet N] [--threads N] [--repeat N] [--counters]"
     )]
     Trace(cli::trace::TraceArgs),
@@ -48,7 +48,7 @@ enum Command {
     Accuracy(cli::accuracy::AccuracyArgs),
     /// Benchmark the assembly policies over packet sizes, scenes and modes; write a report folder.
     #[command(override_usage = "raystream bench [--out OUT] [--scenes SCENES] [--width WIDTH] [--reps REPS] \
-                                [--threads THREADS] [--kernel single|wide|packet|hybrid|auto] \
+                                [--threads THREADS] [--kernel single|wide|packet|wide-packet|hybrid|auto] \
                                 [--isa scalar|sse4.1|avx2|avx512|auto] [--quick]")]
     Bench(cli::bench::BenchArgs),
     /// Merge the part files of a split render (render --crop/--samples/--part) into the image, exactly.

@@ -62,6 +62,7 @@ fn trace_kernel_and_isa_are_checked_before_work() {
     for kernel in ["hybrid", "wide-packet"] {
         let out = run(&["--kernel", kernel]);
         assert!(out.status.success(), "--kernel {kernel}: {}", String::from_utf8_lossy(&out.stderr));
+        std::fs::remove_file(&hits).unwrap();
     }
     let out = run(&["--kernel", "simd"]);
     assert_fails_before_work(&out, USAGE, "unknown kernel `simd`", &[&hits]);
@@ -94,18 +95,22 @@ fn render_names_its_kernel_and_isa_and_refuses_what_it_cannot_run() {
     let render = |extra: &[&str]| {
         raystream(&[&["render", "--width", "16", "--height", "12", "-o", png.to_str().unwrap()][..], extra].concat())
     };
-    let out = render(&["--kernel", "hybrid"]);
-    assert_fails_before_work(&out, FAILURE, "the hybrid kernel is not available yet", &[&png]);
     let out = render(&["--isa", "sse9"]);
     assert_fails_before_work(&out, USAGE, "unknown ISA 'sse9'", &[&png]);
     let mut images = Vec::new();
-    for (kernel, label) in [("auto", "kernel wide/"), ("wide", "kernel wide/"), ("packet", "kernel packet,")] {
+    for (kernel, label) in [
+        ("auto", "kernel wide/"),
+        ("wide", "kernel wide/"),
+        ("packet", "kernel packet,"),
+        ("wide-packet", "kernel wide-packet"),
+        ("hybrid", "kernel hybrid"),
+    ] {
         let out = render(&["--kernel", kernel, "--isa", "scalar"]);
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let line = stdout.lines().find(|l| l.starts_with("render ")).expect("a render line");
         assert!(line.contains(label), "{kernel}: {line}");
-        if kernel != "packet" {
+        if kernel == "auto" || kernel == "wide" {
             assert!(line.contains("kernel wide/scalar,"), "{line}");
         }
         images.push(std::fs::read(&png).unwrap());

@@ -225,7 +225,7 @@ fn depths_reached(max: Option<u32>) -> String {
 /// The kernel as the summary names it: with its SIMD path when it has one (`wide/avx2`).
 fn kernel_label(kernel: Kernel, isa: raystream::simd::Isa) -> String {
     match kernel {
-        Kernel::Wide => format!("{kernel}/{isa}"),
+        Kernel::Wide | Kernel::WidePacket | Kernel::Hybrid => format!("{kernel}/{isa}"),
         k => k.to_string(),
     }
 }
