@@ -14,11 +14,11 @@
 //! ```text
 //! format raystream-part 1
 //! version 0.1.0
-//! sampler hash-jitter-1
+//! sampler owen-sobol-1
 //! scene 5f1c0e9a2b7d4c11
 //! image 640x480
 //! spp 16
-//! settings max-depth 50, cutoff 0.001, triangles watertight, boxes conservative
+//! settings max-depth 50, cutoff 0.001, light-samples 1, glossy-samples 1, triangles watertight, boxes conservative
 //! fixed-scale 268435456
 //! chunk 0,0,640,480 0..4
 //! chunk 0,0,640,480 8..12
@@ -209,9 +209,11 @@ pub fn scene_hash(scene: &Scene) -> u64 {
 pub fn image_settings(scene: &Scene, options: &RenderOptions) -> String {
     let name = |debug: String| debug.to_ascii_lowercase();
     format!(
-        "max-depth {}, cutoff {:?}, triangles {}, boxes {}",
+        "max-depth {}, cutoff {:?}, light-samples {}, glossy-samples {}, triangles {}, boxes {}",
         scene.tree.max_depth,
         scene.tree.cutoff,
+        scene.tree.light_samples,
+        scene.tree.glossy_samples,
         name(format!("{:?}", options.triangle_test)),
         name(format!("{:?}", options.box_test))
     )
@@ -406,7 +408,14 @@ mod tests {
         assert_ne!(changed(&|s| s.geometry.normals.push(glam::Vec3::Y)), hash);
         assert_ne!(changed(&|s| s.geometry.material_of[3] = (s.geometry.material_of[3] + 1) % 2), hash);
         assert_ne!(changed(&|s| s.materials[0].name.push('x')), hash);
-        assert_ne!(changed(&|s| s.lights[0].intensity *= 2.0), hash);
+        assert_ne!(
+            changed(&|s| {
+                if let crate::scene::Light::Point(p) = &mut s.lights[0] {
+                    p.intensity *= 2.0;
+                }
+            }),
+            hash
+        );
         assert_ne!(changed(&|s| s.camera.fov_y += 1.0), hash);
         assert_ne!(changed(&|s| s.background.x += 0.5), hash);
         // The image and tree settings are compared on their own; warnings change nothing.
