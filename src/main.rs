@@ -30,9 +30,10 @@ struct Cli {
 enum Command {
     /// Render a scene (the embedded default scene when none is given).
     #[command(override_usage = "raystream render [SCENE] [-o FILE] [--width W] [--height H] [--spp N] [--packet WxH]
-                        [--policy ray-type|runs|single] [--kernel single|wide|packet|wide-packet|hybrid|auto]
-                        [--isa scalar|sse4.1|avx2|avx512|auto] [--threads N] [--stats FILE] [--count] [-v | -q]
-                        [--crop x0,y0,x1,y1]... [--samples A..B]... [--part I/N]... [--split samples|tiles]")]
+                        [--layout pixels|samples] [--policy ray-type|runs|single]
+                        [--kernel single|wide|packet|wide-packet|hybrid|auto] [--isa scalar|sse4.1|avx2|avx512|auto]
+                        [--threads N] [--stats FILE] [--count] [-v | -q] [--crop x0,y0,x1,y1]... [--samples A..B]...
+                        [--part I/N]... [--split samples|tiles]")]
     Render(cli::render::RenderArgs),
     /// Trace an externally given ray set through raystream's BVH and write the answers.
     #[command(
@@ -46,10 +47,11 @@ enum Command {
                           [--reference-spp REFERENCE_SPP] [--repeats REPEATS] [--threads THREADS]"
     )]
     Accuracy(cli::accuracy::AccuracyArgs),
-    /// Benchmark the assembly policies over packet sizes, scenes and modes; write a report folder.
+    /// Benchmark the assembly policies over packet sizes, scenes and modes (or, with --drt, distribution ray
+    /// tracing); write a report folder.
     #[command(override_usage = "raystream bench [--out OUT] [--scenes SCENES] [--width WIDTH] [--reps REPS] \
                                 [--threads THREADS] [--kernel single|wide|packet|wide-packet|hybrid|auto] \
-                                [--isa scalar|sse4.1|avx2|avx512|auto] [--quick]")]
+                                [--isa scalar|sse4.1|avx2|avx512|auto] [--quick] [--drt]")]
     Bench(cli::bench::BenchArgs),
     /// Merge the part files of a split render (render --crop/--samples/--part) into the image, exactly.
     #[command(override_usage = "raystream merge PARTS... -o FILE [--partial] [-q]")]
