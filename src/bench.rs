@@ -16,7 +16,9 @@ use crate::generate::{PacketLayout, PacketShape};
 use crate::policy::{AssemblyPolicy, Policy};
 use crate::render::{RenderOptions, Renderer};
 use crate::scene::{Dielectric, Geometry, Light, Material, Phong, PointLight, Scene};
+use crate::simd::Isa;
 use crate::stats::{median, BvhSummary, Stats};
+use crate::traverse::Kernel;
 
 /// Rendering mode of the paper's Table 2.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -67,6 +69,11 @@ pub struct BenchSettings {
     pub quick: bool,
     /// The quality every scene's BVH is built at.
     pub bvh_quality: BuildQuality,
+    /// The traversal kernel of every render. [`Kernel::Packet`] is the paper's packet tracer, whose occupancy
+    /// the figures show; the single-ray kernels leave the packet counters at 0.
+    pub kernel: Kernel,
+    /// The SIMD path of the wide kernel.
+    pub isa: Isa,
 }
 
 /// One configuration's results.
@@ -139,6 +146,8 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
     if scenes.is_empty() || settings.modes.is_empty() {
         return Err(Error::Setting("bench: no scene or no mode to measure".into()));
     }
+    RenderOptions { kernel: settings.kernel, ..RenderOptions::default() }.resolved_kernel_checked()?;
+    crate::simd::Arch::require(settings.isa)?;
     let mut out = Vec::new();
     for bs in scenes {
         for &mode in &settings.modes {
@@ -150,9 +159,15 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
             if mode == Mode::Rcs {
                 scene.tree.max_depth = 0;
             }
-            let renderer = Renderer::with_build_quality(&scene, settings.bvh_quality)?;
+            let mut renderer = Renderer::with_build_quality(&scene, settings.bvh_quality)?;
+            renderer.set_isa(settings.isa)?;
             let configs = configs(settings);
-            let base = |packet| RenderOptions { packet, threads: settings.threads, ..RenderOptions::default() };
+            let base = |packet| RenderOptions {
+                packet,
+                threads: settings.threads,
+                kernel: settings.kernel,
+                ..RenderOptions::default()
+            };
             // Repetitions interleave the configurations, and each uncounted render is followed by a counted one, so
             // slow drift of the machine (or a neighbour's load) hits them all alike; the counted renders give the
             // statistics (identical every time) and the counting overhead.
@@ -228,8 +243,11 @@ impl Config {
     pub const SINGLE: Config =
         Config { policy: Policy::Single, packet: PacketShape { width: 1, height: 1 }, layout: PacketLayout::Pixels };
 
+    /// The paper's packet tracer ([`Kernel::Packet`]): the DRT tables are about packet lanes per node visit, which
+    /// the single-ray kernels do not have.
     fn options(self, threads: usize, count_work: bool) -> RenderOptions {
-        RenderOptions { packet: self.packet, layout: self.layout, threads, count_work, ..RenderOptions::default() }
+        let (packet, layout, kernel) = (self.packet, self.layout, Kernel::Packet);
+        RenderOptions { packet, layout, threads, count_work, kernel, ..RenderOptions::default() }
     }
 }
 
@@ -526,7 +544,7 @@ fn measure(
 /// widest `W x H` with `W * H = spp` and `W >= H`.
 pub fn pixel_packet(spp: u32) -> Option<PacketShape> {
     let mut h = (spp as f64).sqrt() as u32;
-    while h > 1 && spp % h != 0 {
+    while h > 1 && !spp.is_multiple_of(h) {
         h -= 1;
     }
     PacketShape::new(spp / h.max(1), h.max(1))

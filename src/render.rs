@@ -35,7 +35,7 @@ use crate::spawn::{number_runs, spawn_children, spawn_shadows, SpawnLimits};
 use crate::split::{Chunk, FilmSums, SampleRange};
 use crate::stats::Stats;
 use crate::stream::{HitStream, Packet, RayStream, RayType};
-use crate::traverse;
+use crate::traverse::{self, Kernel};
 
 /// How to render: the knobs that change speed but never the image.
 #[derive(Clone, Debug, PartialEq)]
@@ -57,6 +57,8 @@ pub struct RenderOptions {
     pub triangle_test: TriangleTest,
     /// The ray/box test (conservative by default); like `triangle_test`, here to measure what accuracy costs.
     pub box_test: BoxTest,
+    /// The traversal kernel ([`Kernel::Auto`] by default: the fastest for the tests). Never changes the image.
+    pub kernel: Kernel,
     /// Collect the work counters (box and primitive tests, packet node visits, active lanes) and the per-stage
     /// timings into [`Stats`]. Off by default: the counted render is its own monomorphisation of the loop and the
     /// kernels, so leaving this off costs nothing.
@@ -73,6 +75,7 @@ impl Default for RenderOptions {
             queue_capacity: 1024,
             triangle_test: TriangleTest::Watertight,
             box_test: BoxTest::Conservative,
+            kernel: Kernel::Auto,
             count_work: false,
         }
     }
@@ -95,7 +98,27 @@ impl RenderOptions {
                 self.queue_capacity, self.packet, self.tile_size
             )));
         }
+        self.kernel.resolve(self.tests())?;
         Ok(())
+    }
+
+    /// [`RenderOptions::kernel`] resolved for these options' tests.
+    ///
+    /// # Errors
+    /// [`Error::Setting`] for a kernel that is not available or cannot run the tests.
+    pub fn resolved_kernel_checked(&self) -> Result<Kernel> {
+        self.kernel.resolve(self.tests())
+    }
+
+    /// The kernel every traversal of the render runs: [`RenderOptions::kernel`] resolved. `validate` has refused
+    /// the kernels that do not resolve; the reference kernel would give the same image anyway.
+    pub fn resolved_kernel(&self) -> Kernel {
+        self.kernel.resolve(self.tests()).unwrap_or(Kernel::Single)
+    }
+
+    /// How every traversal of the render runs: the resolved kernel and the tests.
+    fn traversal(&self) -> traverse::Traversal {
+        traverse::Traversal { kernel: self.resolved_kernel(), tests: self.tests() }
     }
 
     /// The tests every traversal of the render runs.
@@ -187,6 +210,15 @@ impl Renderer {
     /// The scene's BVH.
     pub fn bvh(&self) -> &Bvh {
         &self.bvh
+    }
+
+    /// Runs the wide kernel on the SIMD path `isa` (by default `RAYSTREAM_ISA` when valid, else the widest the CPU
+    /// has). The image does not depend on it.
+    ///
+    /// # Errors
+    /// [`Error::Setting`] if this CPU cannot run `isa`.
+    pub fn set_isa(&mut self, isa: crate::simd::Isa) -> Result<()> {
+        self.bvh.set_isa(isa)
     }
 
     /// What the render does: the effects the scene calls for, the sample dimensions, branching and queues.
@@ -293,6 +325,10 @@ impl Renderer {
         let film = Mutex::new(FilmSums::new(self.image.width, self.image.height, window));
         let stats = Mutex::new(Stats { work_counted: COUNT, ..Stats::default() });
         let done = AtomicUsize::new(0);
+        if options.resolved_kernel() == Kernel::Wide {
+            // The BVH8 is collapsed on first use: here, outside the timed render.
+            self.bvh.wide();
+        }
         let start = Instant::now();
         pool.install(|| {
             work.par_iter().try_for_each_init(Bump::new, |arena, &(tile, samples)| {
@@ -367,7 +403,8 @@ impl Renderer {
         let out = &mut work.out;
         let clock = Clock::<COUNT>::start();
         let stats = out.stats.bounce_mut(depth, kind);
-        traverse::closest::<COUNT>(&self.bvh, options.tests(), &work.batch, &work.packets, &mut work.hits, stats);
+        let how = options.traversal();
+        traverse::closest::<COUNT>(&self.bvh, how, &work.batch, &work.packets, &mut work.hits, stats);
         let traverse_ns = clock.lap();
         shade(&self.shading, &work.batch, &work.hits, &mut out.film, &mut work.groups, &mut work.shaded);
         number_runs(&work.packets, &work.shaded, &mut work.next_run, &mut work.runs);
@@ -445,8 +482,8 @@ fn trace_shadows<P: AssemblyPolicy, const COUNT: bool>(
         .map_err(|e| batch_error(e, depth, kind))?;
     let clock = Clock::<COUNT>::start();
     let stats = out.stats.bounce_mut(depth, kind);
-    let (bvh, tests) = (&renderer.bvh, options.tests());
-    traverse::occluded::<COUNT>(bvh, tests, &queue.rays, &scratch.packets, &mut scratch.occluded, stats);
+    let (bvh, how) = (&renderer.bvh, options.traversal());
+    traverse::occluded::<COUNT>(bvh, how, &queue.rays, &scratch.packets, &mut scratch.occluded, stats);
     let traverse_ns = clock.lap();
     let rays = &queue.rays;
     for i in (0..rays.len()).filter(|&i| !scratch.occluded[i]) {

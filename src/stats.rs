@@ -421,6 +421,13 @@ pub struct StatsFile {
     pub layout: String,
     /// Worker threads the render ran on (the number used, never the 0 that asks for one per core).
     pub threads: usize,
+    /// The traversal kernel that ran (`single`, `wide`, `packet`; `auto` resolved); empty in files written
+    /// before kernels were recorded.
+    #[serde(default)]
+    pub kernel: String,
+    /// The SIMD path of the wide kernel (`scalar`, `sse4.1`, `avx2`, `avx512`); empty in older files.
+    #[serde(default)]
+    pub isa: String,
     /// Wall-clock seconds of the render itself.
     pub render_seconds: f64,
     /// The BVH the render traced (absent from files written before it was recorded).

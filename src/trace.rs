@@ -1,4 +1,4 @@
-//! Tracing a caller's ray stream: read rays from a file, trace them through a [`Bvh`] with either kernel on a
+//! Tracing a caller's ray stream: read rays from a file, trace them through a [`Bvh`] with any [`Kernel`] on a
 //! pool of threads, write the answers.
 //!
 //! File formats (all little-endian, no header):
@@ -7,22 +7,15 @@
 //! - hits: per ray an `f32` distance (`+inf` on a miss) then a `u32` triangle index (`0xFFFFFFFF` on a miss);
 //! - occlusion: one byte per ray, 1 when occluded.
 
-use crate::bvh::Bvh;
+use crate::bvh::wide::PacketScratch;
+use crate::bvh::{Bvh, IntersectionTests};
 use crate::ray::{Hit, PacketRays, Ray, RaySoa, MAX_PACKET};
 use crate::{Error, Result};
 use glam::Vec3;
 use rayon::prelude::*;
 use std::path::Path;
 
-/// Which traversal kernel traces the stream.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum Kernel {
-    /// One ray at a time ([`Bvh::intersect`], [`Bvh::occluded`]).
-    #[default]
-    Single,
-    /// Consecutive rays in packets ([`Bvh::intersect_packet`], [`Bvh::occluded_packet`]).
-    Packet,
-}
+pub use crate::traverse::{packet_options, Kernel};
 
 /// The packet size used when none is given: 4x4 pixels.
 pub const DEFAULT_PACKET: usize = 16;
@@ -132,7 +125,18 @@ pub fn trace_closest_in(
             *h = Hit { t: t[i], prim: prim[i] };
         }
     };
-    trace_into(pool, rays, &mut hits, Hit::NONE, kernel, packet, |r| bvh.intersect(r), packet_hits)?;
+    let wide_hits = |r: &[Ray], out: &mut [Hit]| bvh.wide().intersect_batch(r, out);
+    let simd_hits = |p: PacketRays, size: usize, out: &mut [Hit], kernel: Kernel, sc: &mut PacketScratch| {
+        let (mut t, mut prim) = (vec![0.0f32; out.len()], vec![0u32; out.len()]);
+        let opts = packet_options(bvh, kernel);
+        bvh.wide().intersect_packets(p, size, &mut t, &mut prim, opts, sc, None);
+        for (i, h) in out.iter_mut().enumerate() {
+            *h = Hit { t: t[i], prim: prim[i] };
+        }
+    };
+    let kernels =
+        Kernels { single: |r: &Ray| bvh.intersect(r), packets: packet_hits, batch: wide_hits, simd: simd_hits };
+    trace_into(pool, rays, &mut hits, Hit::NONE, kernel, packet, kernels)?;
     Ok(hits)
 }
 
@@ -152,14 +156,35 @@ pub fn trace_occluded_in(
 ) -> Result<Vec<bool>> {
     let mut occluded = vec![false; rays.len()];
     let packet_occluded = |p: PacketRays, out: &mut [bool]| bvh.occluded_packet(p, out);
-    trace_into(pool, rays, &mut occluded, false, kernel, packet, |r| bvh.occluded(r), packet_occluded)?;
+    let wide_occluded = |r: &[Ray], out: &mut [bool]| bvh.wide().occluded_batch(r, out);
+    let simd_occluded = |p: PacketRays, size: usize, out: &mut [bool], kernel: Kernel, sc: &mut PacketScratch| {
+        bvh.wide().occluded_packets(p, size, out, packet_options(bvh, kernel), sc, None)
+    };
+    let kernels = Kernels {
+        single: |r: &Ray| bvh.occluded(r),
+        packets: packet_occluded,
+        batch: wide_occluded,
+        simd: simd_occluded,
+    };
+    trace_into(pool, rays, &mut occluded, false, kernel, packet, kernels)?;
     Ok(occluded)
 }
 
-/// Answers every ray of `rays` into `answers`, chunk by chunk on `pool`: one at a time with `single`, or in
-/// packets of `packet` consecutive rays with `packets` (each chunk copied once into structure of arrays); then
-/// answers the rays that are not [`is_valid`] with `miss`.
-#[allow(clippy::too_many_arguments)] // the two kernels and their shared settings; a struct would only rename them
+/// The ways of answering rays [`trace_into`] chooses from.
+struct Kernels<S, P, B, W> {
+    /// One ray.
+    single: S,
+    /// One packet in structure of arrays.
+    packets: P,
+    /// A run of rays with one call (one SIMD dispatch).
+    batch: B,
+    /// A run of rays in SIMD packets of a given size, with one call.
+    simd: W,
+}
+
+/// Answers every ray of `rays` into `answers`, chunk by chunk on `pool`: one at a time with `single`, in packets
+/// of `packet` consecutive rays with `packets` (each chunk copied once into structure of arrays), or a chunk at a
+/// time with `batch`; then answers the rays that are not [`is_valid`] with `miss`.
 fn trace_into<A: Copy + Send + Sync>(
     pool: &rayon::ThreadPool,
     rays: &[Ray],
@@ -167,15 +192,27 @@ fn trace_into<A: Copy + Send + Sync>(
     miss: A,
     kernel: Kernel,
     packet: usize,
-    single: impl Fn(&Ray) -> A + Sync,
-    packets: impl Fn(PacketRays, &mut [A]) + Sync,
+    k: Kernels<
+        impl Fn(&Ray) -> A + Sync,
+        impl Fn(PacketRays, &mut [A]) + Sync,
+        impl Fn(&[Ray], &mut [A]) + Sync,
+        impl Fn(PacketRays, usize, &mut [A], Kernel, &mut PacketScratch) + Sync,
+    >,
 ) -> Result<()> {
+    let Kernels { single, packets, batch, simd } = k;
     check_packet(packet)?;
+    let kernel = kernel.resolve(IntersectionTests::default())?;
     // A multiple of the packet size, so no packet straddles two chunks.
     let chunk = CHUNK.div_ceil(packet) * packet;
     pool.install(|| {
         answers.par_chunks_mut(chunk).zip(rays.par_chunks(chunk)).for_each(|(out, rays)| match kernel {
-            Kernel::Single => out.iter_mut().zip(rays).for_each(|(a, r)| *a = single(r)),
+            // `resolve` never returns `Auto`; the reference would answer alike.
+            Kernel::Single | Kernel::Auto => out.iter_mut().zip(rays).for_each(|(a, r)| *a = single(r)),
+            Kernel::Wide => batch(rays, out),
+            Kernel::WidePacket | Kernel::Hybrid => {
+                let soa = RaySoa::new(rays);
+                simd(soa.packet(0..rays.len()), packet, out, kernel, &mut PacketScratch::default())
+            }
             Kernel::Packet => {
                 let soa = RaySoa::new(rays);
                 for (k, out) in out.chunks_mut(packet).enumerate() {

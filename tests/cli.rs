@@ -53,6 +53,71 @@ fn trace(scene: &std::path::Path, rays: &std::path::Path, hits: &std::path::Path
     raystream(&[&["trace", scene, "--rays", rays, "--hits", hits][..], extra].concat())
 }
 
+#[test]
+fn trace_kernel_and_isa_are_checked_before_work() {
+    let dir = temp_dir("trace-kernel-isa");
+    let (obj, rays) = triangle_and_rays(&dir);
+    let hits = dir.join("h.bin");
+    let run = |extra: &[&str]| trace(&obj, &rays, &hits, extra);
+    for kernel in ["hybrid", "wide-packet"] {
+        let out = run(&["--kernel", kernel]);
+        assert!(out.status.success(), "--kernel {kernel}: {}", String::from_utf8_lossy(&out.stderr));
+        std::fs::remove_file(&hits).unwrap();
+    }
+    let out = run(&["--kernel", "simd"]);
+    assert_fails_before_work(&out, USAGE, "unknown kernel `simd`", &[&hits]);
+    let out = run(&["--isa", "neon9"]);
+    assert_fails_before_work(&out, USAGE, "unknown ISA 'neon9'", &[&hits]);
+    let bad_env = Command::new(env!("CARGO_BIN_EXE_raystream"))
+        .args(["trace", obj.to_str().unwrap(), "--rays", rays.to_str().unwrap(), "--hits", hits.to_str().unwrap()])
+        .env("RAYSTREAM_ISA", "avx9")
+        .output()
+        .unwrap();
+    assert_fails_before_work(&bad_env, FAILURE, "RAYSTREAM_ISA: unknown ISA 'avx9'", &[&hits]);
+    // Every path: run where this CPU has it (and named in the summary), refused before work where it does not.
+    for isa in raystream::simd::Isa::ALL {
+        let out = run(&["--isa", isa.name()]);
+        if isa.is_supported() {
+            let stdout = String::from_utf8_lossy(&out.stdout);
+            assert!(out.status.success(), "{isa}: {}", String::from_utf8_lossy(&out.stderr));
+            assert!(stdout.contains(&format!("kernel wide/{isa} (BVH8)")), "{stdout}");
+            std::fs::remove_file(&hits).unwrap();
+        } else {
+            assert_fails_before_work(&out, FAILURE, &format!("this CPU cannot run the {isa} path"), &[&hits]);
+        }
+    }
+}
+
+#[test]
+fn render_names_its_kernel_and_isa_and_refuses_what_it_cannot_run() {
+    let dir = temp_dir("render-kernel-isa");
+    let png = dir.join("out.png");
+    let render = |extra: &[&str]| {
+        raystream(&[&["render", "--width", "16", "--height", "12", "-o", png.to_str().unwrap()][..], extra].concat())
+    };
+    let out = render(&["--isa", "sse9"]);
+    assert_fails_before_work(&out, USAGE, "unknown ISA 'sse9'", &[&png]);
+    let mut images = Vec::new();
+    for (kernel, label) in [
+        ("auto", "kernel wide/"),
+        ("wide", "kernel wide/"),
+        ("packet", "kernel packet,"),
+        ("wide-packet", "kernel wide-packet"),
+        ("hybrid", "kernel hybrid"),
+    ] {
+        let out = render(&["--kernel", kernel, "--isa", "scalar"]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let line = stdout.lines().find(|l| l.starts_with("render ")).expect("a render line");
+        assert!(line.contains(label), "{kernel}: {line}");
+        if kernel == "auto" || kernel == "wide" {
+            assert!(line.contains("kernel wide/scalar,"), "{line}");
+        }
+        images.push(std::fs::read(&png).unwrap());
+    }
+    assert!(images.iter().all(|i| *i == images[0]), "the kernel changed the image");
+}
+
 /// Rays as a ray file: 8 little-endian f32 each.
 fn ray_file(path: &std::path::Path, rays: &[[f32; 8]]) {
     let bytes: Vec<u8> = rays.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
@@ -317,7 +382,7 @@ fn trace_counts_invalid_rays_and_answers_them_as_misses() {
         ],
     );
     let hits = dir.join("hits.bin");
-    for kernel in ["single", "packet"] {
+    for kernel in ["single", "packet", "wide", "auto"] {
         for occluded in [false, true] {
             let mut args = vec!["--kernel", kernel, "--packet", "4"];
             if occluded {

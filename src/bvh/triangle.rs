@@ -413,10 +413,16 @@ fn z_error_bound(max_z: f32) -> f32 {
 /// kernel calls it on the same inputs, so answers stay identical across kernels.
 ///
 #[inline(always)]
-fn refine_t(r: &RayPre, tri: &Tri, t: f32) -> f32 {
+pub(crate) fn refine_t(r: &RayPre, tri: &Tri, t: f32) -> f32 {
+    refine_t_from(&r.org, &r.dir, tri, t)
+}
+
+/// [`refine_t`] for the ray from `org` along `dir`.
+#[inline(always)]
+pub(crate) fn refine_t_from(org: &[f32; 3], dir: &[f32; 3], tri: &Tri, t: f32) -> f32 {
     let v = |k: usize| tri.v[k].map(f64::from);
     let (a, b, c) = (v(0), v(1), v(2));
-    let (o, d) = (r.org.map(f64::from), r.dir.map(f64::from));
+    let (o, d) = (org.map(f64::from), dir.map(f64::from));
     let e1 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
     let e2 = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
     let n = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
@@ -435,7 +441,7 @@ fn refine_t(r: &RayPre, tri: &Tri, t: f32) -> f32 {
 /// accepted by a rounding decision although it passes just outside an edge, nearly parallel to the plane, meets
 /// the plane far from the triangle; there `t`, a weighted mean of the corners' distances, is the better answer.
 #[inline(always)]
-fn within_corners(refined: f32, t: f32, z: [f32; 3], dz: f32) -> f32 {
+pub(crate) fn within_corners(refined: f32, t: f32, z: [f32; 3], dz: f32) -> f32 {
     let (lo, hi) = (z[0].min(z[1]).min(z[2]) - dz, z[0].max(z[1]).max(z[2]) + dz);
     if refined >= lo && refined <= hi {
         refined

@@ -4,10 +4,10 @@
 //! The arguments and the output name are checked, and the rays read and checked, before the scene is loaded and
 //! its BVH built; the thread pool is started before the timed trace, so the time is the trace's alone.
 
-use clap::ValueEnum;
-use raystream::bvh::{BuildQuality, Bvh, TraversalCounters};
+use raystream::bvh::wide::PacketScratch;
+use raystream::bvh::{BuildQuality, Bvh, IntersectionTests, TraversalCounters};
 use raystream::output::check_output_path;
-use raystream::ray::{Ray, RaySoa, MAX_PACKET};
+use raystream::ray::{Hit, Ray, RaySoa, MAX_PACKET};
 use raystream::trace::{self, Kernel};
 use raystream::Error;
 use std::path::PathBuf;
@@ -31,10 +31,17 @@ pub struct TraceArgs {
     /// Answer occlusion (any hit within [tnear, tfar]) instead of the closest hit.
     #[arg(long)]
     occluded: bool,
-    /// Traversal kernel.
-    #[arg(long, value_enum, value_name = "single|packet", default_value_t = KernelArg::Single)]
-    kernel: KernelArg,
-    /// Rays per packet for the packet kernel (consecutive rays of the file), 1 to 256.
+    /// Traversal kernel: single (binary BVH, one ray at a time: the reference), wide (BVH8, one ray at a time, a
+    /// node's children in one SIMD step), packet (binary BVH packets of --packet rays), wide-packet (BVH8
+    /// packets of --packet rays in SIMD lanes), hybrid (wide-packet that goes on ray by ray once few rays remain),
+    /// auto (the fastest: wide). The answers are the same with every kernel.
+    #[arg(long, value_name = "single|wide|packet|wide-packet|hybrid|auto", default_value = "auto")]
+    kernel: Kernel,
+    /// SIMD path of the wide kernel: `auto` takes RAYSTREAM_ISA when set, else the widest this CPU has. The
+    /// answers are the same on every path.
+    #[arg(long, value_name = "scalar|sse4.1|avx2|avx512|auto", default_value = "auto", value_parser = super::parse_isa)]
+    isa: super::IsaChoice,
+    /// Rays per packet for the packet kernels (consecutive rays of the file), 1 to 256.
     #[arg(long, value_name = "N", default_value_t = trace::DEFAULT_PACKET, value_parser = parse_packet)]
     packet: usize,
     /// Worker threads; 0 uses one per core. At most one per hardware thread: the work is CPU-bound, so more
@@ -53,14 +60,6 @@ pub struct TraceArgs {
     bvh_quality: BuildQuality,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-enum KernelArg {
-    /// One ray at a time.
-    Single,
-    /// Packets of consecutive rays.
-    Packet,
-}
-
 /// `--packet`: a ray count the packet kernels take.
 fn parse_packet(s: &str) -> Result<usize, String> {
     let n: usize = s.trim().parse().map_err(|e| format!("{e}"))?;
@@ -73,10 +72,10 @@ fn parse_packet(s: &str) -> Result<usize, String> {
 
 /// Runs `raystream trace`.
 pub fn run(args: TraceArgs) -> anyhow::Result<()> {
-    let kernel = match args.kernel {
-        KernelArg::Single => Kernel::Single,
-        KernelArg::Packet => Kernel::Packet,
-    };
+    // A kernel that is not available is refused before any work.
+    let kernel = args.kernel.resolve(IntersectionTests::default())?;
+    // The SIMD path next: a bad RAYSTREAM_ISA or a path this CPU lacks is an error before any work.
+    let arch = args.isa.arch()?;
     // The output first: a name that cannot be written, or that would overwrite an input, costs nothing to refuse.
     check_output_path(&args.hits)?;
     super::refuse_same_file("--hits", &args.hits, &[("--rays", &args.rays), ("the scene", &args.scene)])?;
@@ -106,7 +105,8 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     let load = t0.elapsed();
     say!("load  {:>9.3} s  {} triangles from {}", load.as_secs_f64(), tris.len(), args.scene.display());
 
-    let bvh = pool.install(|| Bvh::build_with(&tris, args.bvh_quality));
+    let mut bvh = pool.install(|| Bvh::build_with(&tris, args.bvh_quality));
+    bvh.set_isa(arch.isa())?;
     let s = bvh.stats();
     say!(
         "build {:>9.3} s  {}: {} nodes, {} leaves, depth {}, SAH cost {:.2}, {:.3} references per triangle, {} \
@@ -121,7 +121,24 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
         s.degenerate
     );
 
-    // Only the traces are timed: the pool is already running and the answers are written afterwards.
+    if kernel == Kernel::Wide {
+        let w = bvh.wide().stats();
+        say!(
+            "wide  {:>9.3} s  BVH{}: {} nodes ({:.1} children each), {} leaves in {} blocks of 4 ({:.2} triangles \
+             each), depth {}; SIMD path {}",
+            w.collapse_time.as_secs_f64(),
+            w.width,
+            w.nodes,
+            w.children as f64 / w.nodes.max(1) as f64,
+            w.leaves,
+            w.blocks,
+            w.triangles as f64 / w.blocks.max(1) as f64,
+            w.max_depth,
+            bvh.isa()
+        );
+    }
+    // Only the traces are timed: the pool is already running, the wide tree (if used) collapsed, and the answers
+    // are written afterwards.
     let (what, fastest) = if args.occluded {
         let (occ, fastest) =
             fastest_of(args.repeat, || trace::trace_occluded_in(&pool, &bvh, &rays, kernel, args.packet))?;
@@ -134,8 +151,19 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
         (format!("{} hits", hits.iter().filter(|h| h.is_hit()).count()), fastest)
     };
     let kernel_name = match kernel {
-        Kernel::Single => "single".to_string(),
-        Kernel::Packet => format!("packet {}", args.packet),
+        Kernel::Packet => format!("kernel packet {}", args.packet),
+        Kernel::WidePacket | Kernel::Hybrid => {
+            let o = trace::packet_options(&bvh, kernel);
+            format!(
+                "kernel {kernel}/{} {} (BVH8, {} rays per vector, single at {})",
+                bvh.isa(),
+                args.packet,
+                o.width,
+                o.single_at
+            )
+        }
+        Kernel::Wide => format!("kernel wide/{} (BVH8)", bvh.isa()),
+        k => format!("kernel {k}"),
     };
     say!(
         "trace {:>9.3} s  {} rays, {what}, {kernel_name}, {on_threads}{}: {:.2} Mrays/s",
@@ -175,13 +203,39 @@ fn fastest_of<T>(repeat: u32, mut trace: impl FnMut() -> raystream::Result<T>) -
 fn count(bvh: &Bvh, rays: &[Ray], kernel: Kernel, packet: usize, occluded: bool) -> TraversalCounters {
     let mut c = TraversalCounters::default();
     match kernel {
-        Kernel::Single => {
+        // `kernel` is resolved: never `Auto`.
+        Kernel::Single | Kernel::Auto => {
             for r in rays {
                 if occluded {
                     bvh.occluded_counted(r, &mut c);
                 } else {
                     bvh.intersect_counted(r, &mut c);
                 }
+            }
+        }
+        Kernel::Wide => {
+            if occluded {
+                bvh.wide().occluded_batch_counted(rays, &mut vec![false; rays.len()], &mut c);
+            } else {
+                bvh.wide().intersect_batch_counted(rays, &mut vec![Hit::NONE; rays.len()], &mut c);
+            }
+        }
+        Kernel::WidePacket | Kernel::Hybrid => {
+            let soa = RaySoa::new(rays);
+            let (all, opts) = (soa.packet(0..rays.len()), trace::packet_options(bvh, kernel));
+            let mut scratch = PacketScratch::default();
+            if occluded {
+                bvh.wide().occluded_packets(
+                    all,
+                    packet,
+                    &mut vec![false; rays.len()],
+                    opts,
+                    &mut scratch,
+                    Some(&mut c),
+                );
+            } else {
+                let (mut t, mut prim) = (vec![0.0; rays.len()], vec![0; rays.len()]);
+                bvh.wide().intersect_packets(all, packet, &mut t, &mut prim, opts, &mut scratch, Some(&mut c));
             }
         }
         Kernel::Packet => {

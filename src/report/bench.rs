@@ -79,13 +79,15 @@ pub fn report(
         md,
         "- settings: width {} (height keeps each scene's aspect), {} thread(s), {} timed repetition(s) per \
          configuration (medians; one more counted run per configuration for the work counters), packets {}, modes \
-         {}, BVH quality {}",
+         {}, BVH quality {}, kernel {}, SIMD path {}",
         settings.width,
         settings.threads,
         settings.reps,
         packets.join(", "),
         settings.modes.iter().map(|m| m.name()).collect::<Vec<_>>().join(", "),
-        settings.bvh_quality
+        settings.bvh_quality,
+        settings.kernel,
+        settings.isa
     );
     let _ = writeln!(
         md,
@@ -370,7 +372,7 @@ fn find_drt<'a>(
             && m.mode == mode
             && m.variant == variant
             && m.policy == policy
-            && layout.map_or(true, |l| m.layout == l || m.packet == "1x1")
+            && layout.is_none_or(|l| m.layout == l || m.packet == "1x1")
     })
 }
 
