@@ -537,7 +537,7 @@ fn measure(
 /// widest `W x H` with `W * H = spp` and `W >= H`.
 pub fn pixel_packet(spp: u32) -> Option<PacketShape> {
     let mut h = (spp as f64).sqrt() as u32;
-    while h > 1 && spp % h != 0 {
+    while h > 1 && !spp.is_multiple_of(h) {
         h -= 1;
     }
     PacketShape::new(spp / h.max(1), h.max(1))

@@ -229,7 +229,7 @@ fn make_references() {
         .unwrap_or_default();
     // RAYSTREAM_REFS=poolhall,rtrt remakes only those.
     let only = std::env::var("RAYSTREAM_REFS").ok();
-    for name in SCENES.into_iter().filter(|n| only.as_deref().map_or(true, |o| o.split(',').any(|x| x == *n))) {
+    for name in SCENES.into_iter().filter(|n| only.as_deref().is_none_or(|o| o.split(',').any(|x| x == *n))) {
         let Ok(scene) = load(name) else {
             eprintln!("skipping {name}: it does not load here");
             continue;

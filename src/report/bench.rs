@@ -371,7 +371,7 @@ fn find_drt<'a>(
             && m.mode == mode
             && m.variant == variant
             && m.policy == policy
-            && layout.map_or(true, |l| m.layout == l || m.packet == "1x1")
+            && layout.is_none_or(|l| m.layout == l || m.packet == "1x1")
     })
 }
 
