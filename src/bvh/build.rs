@@ -386,7 +386,7 @@ impl Builder<'_> {
                 let cost = acc.half_area() * self.config.blocks(cnt)
                     + right_box[k].half_area() * self.config.blocks(right_count[k]);
                 // Strict comparison: the first best split in (axis, bin) order wins, deterministically.
-                if best.map_or(true, |b| cost < b.2) {
+                if best.is_none_or(|b| cost < b.2) {
                     best = Some((axis, k, cost, acc, right_box[k]));
                 }
             }

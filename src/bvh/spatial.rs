@@ -328,7 +328,7 @@ pub(super) fn try_split(
                 continue;
             }
             let cost = acc.half_area() * b.config.blocks(cnt) + right_box[k].half_area() * b.config.blocks(rc);
-            if best.map_or(true, |s| cost < s.cost) {
+            if best.is_none_or(|s| cost < s.cost) {
                 best = Some(SpatialSplit { axis, pos: p.plane[k], cost, left: cnt, right: rc });
             }
         }
