@@ -545,3 +545,27 @@ fn readme_synopsis_is_the_help_usage_and_names_every_option() {
         }
     }
 }
+
+/// `glossy_samples` up to its documented limit (256) renders at any `--packet`: the queues grow with the branching
+/// instead of the render being refused for a queue capacity the user never set; the image does not change with it.
+#[test]
+fn the_largest_glossy_branching_renders_at_every_packet_size() {
+    let dir = temp_dir("the_largest_glossy_branching_renders_at_every_packet_size");
+    let scene = common::write(
+        &dir,
+        "glossy.toml",
+        "[camera]\neye = [0, 1, 4]\nlook_at = [0, 0.5, 0]\n[image]\nwidth = 12\nheight = 8\nspp = 1\n[render]\n\
+         glossy_samples = 256\nmax_depth = 1\n[[light]]\nposition = [0, 3, 2]\nintensity = 10\n[materials.g]\n\
+         type = \"glossy\"\nkd = 0.2\nks = 0.6\nns = 64\n[[sphere]]\ncenter = [0, 0.5, 0]\nradius = 0.5\n\
+         subdivisions = 1\nmaterial = \"g\"\n[[quad]]\norigin = [-5, 0, 5]\nu = [10, 0, 0]\nv = [0, 0, -10]\n",
+    );
+    let mut images = Vec::new();
+    for packet in ["8x8", "16x16", "1x1"] {
+        let image = dir.join(format!("{packet}.exr"));
+        let out =
+            raystream(&["render", scene.to_str().unwrap(), "-o", image.to_str().unwrap(), "-q", "--packet", packet]);
+        assert!(out.status.success(), "--packet {packet}: {}", String::from_utf8_lossy(&out.stderr));
+        images.push(std::fs::read(&image).unwrap());
+    }
+    assert!(images.windows(2).all(|w| w[0] == w[1]), "the queue capacity changed the image");
+}
