@@ -44,14 +44,9 @@ pub struct AreaEmitter {
 impl AreaEmitter {
     /// The emitter made of `triangles` (corner triples) emitting `radiance`, or `None` when they have no area.
     pub fn new(material: u32, radiance: Vec3, triangles: &[[Vec3; 3]]) -> Option<AreaEmitter> {
-        let areas: Vec<f64> = triangles
-            .iter()
-            .map(|[a, b, c]| 0.5 * (b.as_dvec3() - a.as_dvec3()).cross(c.as_dvec3() - a.as_dvec3()).length())
-            .map(|a| if a.is_finite() { a } else { 0.0 })
-            .collect();
+        let areas: Vec<f64> = triangles.iter().map(triangle_area).collect();
         let total: f64 = areas.iter().sum();
-        // Also refuses a NaN total.
-        if total.is_nan() || total <= 0.0 || !(total as f32).is_normal() {
+        if !is_usable_area(total) {
             return None;
         }
         let mut running = 0.0;
@@ -108,6 +103,23 @@ impl AreaEmitter {
             distance * distance / (cos_light * self.area)
         }
     }
+}
+
+/// The area of a triangle as an emitter counts it: in `f64`, and 0 when it is not finite (a triangle whose area
+/// overflows cannot be sampled).
+pub(crate) fn triangle_area([a, b, c]: &[Vec3; 3]) -> f64 {
+    let area = 0.5 * (b.as_dvec3() - a.as_dvec3()).cross(c.as_dvec3() - a.as_dvec3()).length();
+    if area.is_finite() {
+        area
+    } else {
+        0.0
+    }
+}
+
+/// True when an emitter's total area (a sum of [`triangle_area`]s) can be sampled: positive, and a normal `f32`
+/// so that its density `1 / area` is finite. Also false for a NaN total.
+pub(crate) fn is_usable_area(total: f64) -> bool {
+    total > 0.0 && (total as f32).is_normal()
 }
 
 /// Barycentric weights `(b0, b1)` of the first two corners for a uniform point of a triangle, from `(u, v)` in

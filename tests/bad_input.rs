@@ -493,3 +493,41 @@ fn hand_built_packet_shapes_out_of_range_are_errors() {
         assert!(err.contains(&format!("packet {width}x{height}")), "{width}x{height}: {err}");
     }
 }
+
+/// An area light that emits nothing, or whose corners leave no area to sample once placed (a tiny quad far from the
+/// origin, whose corners round together in 32-bit floats; a huge one, whose area overflows), is an error at its
+/// line, not a render-time error naming no file.
+#[test]
+fn area_lights_without_radiance_or_usable_area() {
+    let quad = |origin: &str, u: &str, v: &str, radiance: &str| {
+        format!("{SCENE}[[light]]\ntype = \"quad\"\norigin = {origin}\nu = {u}\nv = {v}\nradiance = {radiance}\n")
+    };
+    // SCENE has 6 lines: [[light]] is line 7, radiance line 12.
+    let msg =
+        check(toml_error(&quad("[0, 3, 0]", "[1, 0, 0]", "[0, 0, 1]", "0")), Path::new("scenes/bad.toml"), Some(12));
+    assert!(msg.contains("radiance is 0"), "{msg}");
+    for (origin, u, v) in
+        [("[1000, 3, 0]", "[1e-5, 0, 0]", "[0, 0, 1e-5]"), ("[0, 3, 0]", "[1e20, 0, 0]", "[0, 0, 1e20]")]
+    {
+        let msg = check(toml_error(&quad(origin, u, v, "1")), Path::new("scenes/bad.toml"), Some(7));
+        assert!(msg.contains("no usable area"), "{msg}");
+    }
+    let triangle = format!("{SCENE}[[light]]\ntype = \"triangle\"\ncorners = [[0, 3, 0], [1, 3, 0], [0, 3, 1]]\nradiance = 1\ntransform = {{ scale = 1e-4, translate = [1e6, 0, 0] }}\n");
+    let msg = check(toml_error(&triangle), Path::new("scenes/bad.toml"), Some(7));
+    assert!(msg.contains("no usable area"), "{msg}");
+}
+
+/// OBJ faces whose MTL has `Ke` but that have no area (degenerate faces, which no ray can hit) light nothing: the
+/// material is not made a light, with a warning naming the OBJ, instead of a render-time error naming no file.
+#[test]
+fn emissive_faces_without_area_are_no_light() {
+    let dir = temp_dir("emissive_faces_without_area_are_no_light");
+    write(&dir, "m.mtl", "newmtl white\nKd 0.7 0.7 0.7\nnewmtl lamp\nKd 0 0 0\nKe 5 5 5\n");
+    let text = format!("mtllib m.mtl\n{TRIANGLE}v 0 3 0\nusemtl white\nf 1 2 3\nusemtl lamp\nf 4 4 4\n");
+    let obj = write(&dir, "m.obj", &text);
+    let scene = load_scene(&obj).expect("a degenerate emitter is no error");
+    assert_eq!(scene.lights.len(), 1, "only the bare OBJ's point light: {:?}", scene.lights);
+    let warning = scene.warnings.iter().find(|w| w.contains("lamp")).expect("a warning about the lamp");
+    assert!(warning.starts_with(&obj.display().to_string()) && warning.contains("no area"), "{warning}");
+    raystream::render::Renderer::new(&scene).expect("the scene renders");
+}

@@ -435,7 +435,7 @@ impl<'a> Builder<'a> {
             background: spec.background.map_or(Vec3::ZERO, |c| c.0),
             warnings: self.warnings,
         };
-        scene.add_emitters();
+        scene.add_emitters_of_file(self.path);
         if scene.lights.is_empty() {
             scene.warnings.push(format!(
                 "{}: no [[light]] and no emissive material: only the background will be visible",
@@ -531,9 +531,24 @@ impl<'a> Builder<'a> {
             }
         };
         let radiance = s.radiance.map_or(Vec3::ZERO, |c| c.0);
+        if radiance == Vec3::ZERO {
+            let line = self.key_line(l.span(), "radiance");
+            let msg = "radiance is 0: an area light must emit (remove the [[light]] to switch it off)";
+            return Err(Error::at_line(self.path, line, msg));
+        }
         let material = self.materials.len() as u32;
         self.materials.push(NamedMaterial { name: format!("light {number}"), material: Material::emitter(radiance) });
+        let first = self.geometry.len();
         self.add(piece, &[material], s.transform.as_ref())?;
+        // Checked where it is placed: corners that round together in 32 bits (a tiny light far from the origin) or
+        // an area that overflows leave nothing to sample.
+        let area: f64 =
+            (first..self.geometry.len()).map(|t| crate::light::triangle_area(&self.geometry.triangle(t))).sum();
+        if !crate::light::is_usable_area(area) {
+            let msg = "the light has no usable area once placed: its corners round to a line in 32-bit floats or its \
+                       area overflows";
+            return Err(Error::at_line(self.path, self.entry_line, msg));
+        }
         Ok(Light::Area(AreaLight { material }))
     }
 

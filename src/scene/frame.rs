@@ -64,6 +64,6 @@ pub(crate) fn scene_around(mesh: ObjMesh, path: &Path) -> Result<Scene> {
         background: Vec3::ZERO,
         warnings: mesh.warnings,
     };
-    scene.add_emitters();
+    scene.add_emitters_of_file(path);
     Ok(scene)
 }

@@ -457,6 +457,35 @@ impl Scene {
         }
     }
 
+    /// [`Scene::add_emitters`] for a loader of `file`: an emissive material whose triangles all lack area (degenerate
+    /// faces, which no ray can hit) would light nothing and could not be sampled, so it is not made a light, and a
+    /// warning naming `file` says so.
+    pub(crate) fn add_emitters_of_file(&mut self, file: &Path) {
+        let before = self.lights.len();
+        self.add_emitters();
+        if self.lights.len() == before {
+            return;
+        }
+        let mut area = vec![0.0f64; self.materials.len()];
+        for t in 0..self.geometry.len() {
+            if let Some(sum) = area.get_mut(self.geometry.material_of[t] as usize) {
+                *sum += crate::light::triangle_area(&self.geometry.triangle(t));
+            }
+        }
+        for light in self.lights.split_off(before) {
+            match &light {
+                Light::Area(a) if !crate::light::is_usable_area(area[a.material as usize]) => {
+                    self.warnings.push(format!(
+                        "{}: material `{}` emits light but its triangles have no area: it is not a light",
+                        file.display(),
+                        self.materials[a.material as usize].name
+                    ));
+                }
+                _ => self.lights.push(light),
+            }
+        }
+    }
+
     /// Parses a TOML scene file's text. `scene_path` names the file in errors, and its directory is the base of
     /// relative mesh paths (see `docs/scene-format.md`); the file itself is not read.
     pub fn from_toml_str(text: &str, scene_path: &Path) -> Result<Scene> {
