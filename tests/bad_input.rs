@@ -517,6 +517,27 @@ fn area_lights_without_radiance_or_usable_area() {
     assert!(msg.contains("no usable area"), "{msg}");
 }
 
+/// A Phong exponent beyond `MAX_PHONG_EXPONENT` (10^6) is refused at its line, in a scene file and in an MTL: far
+/// beyond it `cos^ns` overflows and the lobe's light would silently be lost.
+#[test]
+fn phong_exponent_out_of_range() {
+    for (value, ok) in [("1e6", true), ("1e7", false), ("-1", false), ("1e30", false)] {
+        let text = SCENE.replace("type = \"diffuse\"", &format!("type = \"glossy\"\nns = {value}"));
+        match Scene::from_toml_str(&text, Path::new("scenes/bad.toml")) {
+            Ok(_) => assert!(ok, "ns {value} accepted"),
+            Err(e) => {
+                assert!(!ok, "ns {value} refused: {e}");
+                assert!(check(e, Path::new("scenes/bad.toml"), Some(3)).contains("ns"));
+            }
+        }
+    }
+    let dir = temp_dir("phong_exponent_out_of_range");
+    write(&dir, "m.mtl", "newmtl a\nKd 0.5 0.5 0.5\nNs 1e30\n");
+    let obj = write(&dir, "m.obj", &format!("mtllib m.mtl\n{TRIANGLE}usemtl a\nf 1 2 3\n"));
+    let msg = check(load_obj(&obj).expect_err("Ns 1e30 accepted"), &dir.join("m.mtl"), Some(3));
+    assert!(msg.contains("Ns takes one finite number in [0, 1e6]"), "{msg}");
+}
+
 /// OBJ faces whose MTL has `Ke` but that have no area (degenerate faces, which no ray can hit) light nothing: the
 /// material is not made a light, with a warning naming the OBJ, instead of a render-time error naming no file.
 #[test]

@@ -19,8 +19,8 @@ use super::obj::{load_obj, DEFAULT_MATERIAL_NAME};
 use super::shapes::{self, MAX_CHECKER_TILES, MAX_SPHERE_LEVEL};
 use super::{
     frame, lines, AreaLight, Camera, Dielectric, Geometry, Glossy, ImageSettings, Light, Material, Mirror,
-    NamedMaterial, Phong, PointLight, Scene, TreeSettings, MAX_BRANCHING, MAX_DEPTH_LIMIT, MAX_IMAGE_SIDE, MAX_SAMPLES,
-    MAX_SPP,
+    NamedMaterial, Phong, PointLight, Scene, TreeSettings, MAX_BRANCHING, MAX_DEPTH_LIMIT, MAX_IMAGE_SIDE,
+    MAX_PHONG_EXPONENT, MAX_SAMPLES, MAX_SPP,
 };
 use crate::{Error, Result};
 
@@ -582,8 +582,9 @@ impl<'a> Builder<'a> {
             return Err(Error::at_line(self.path, line, format!("key `{key}` does not apply to a `{kind}` material")));
         }
         let rgb = |c: Option<Rgb>, d: f32| c.map_or(Vec3::splat(d), |c| c.0);
-        if let Some(ns) = s.ns.as_ref().filter(|ns| ns.get_ref().0 < 0.0) {
-            return Err(self.at(ns, "ns must not be negative"));
+        if let Some(ns) = s.ns.as_ref().filter(|ns| !(0.0..=MAX_PHONG_EXPONENT).contains(&ns.get_ref().0)) {
+            let msg = format!("ns {} is out of range: it must be in [0, {MAX_PHONG_EXPONENT:e}]", ns.get_ref().0);
+            return Err(self.at(ns, msg));
         }
         if let Some(ior) = s.ior.as_ref().filter(|ior| ior.get_ref().0 <= 0.0) {
             return Err(self.at(ior, "ior must be positive"));

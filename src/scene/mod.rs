@@ -381,6 +381,9 @@ pub const MAX_SPP: u32 = 65536;
 pub const MAX_DEPTH_LIMIT: u32 = 1000;
 /// Largest `light_samples` or `glossy_samples` accepted.
 pub const MAX_BRANCHING: u32 = 256;
+/// Largest Phong exponent (`ns`, MTL `Ns`) accepted. A lobe of exponent 10^6 is a mirror to within a milliradian;
+/// much beyond 10^8, `cos^ns` of a cosine that rounds a hair above 1 overflows and the lobe's light is lost.
+pub const MAX_PHONG_EXPONENT: f32 = 1e6;
 
 impl Default for ImageSettings {
     /// 640x480 at one sample per pixel.

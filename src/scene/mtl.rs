@@ -42,9 +42,9 @@ fn check_line(line: &str) -> std::result::Result<(), String> {
     match key {
         "newmtl" if args.is_empty() => Err("newmtl needs a material name".into()),
         "Ka" | "Kd" | "Ks" | "Ke" | "Tf" => colour(key, &args),
-        "Ns" => number(key, &args, 0.0, f32::INFINITY),
-        "Ni" => number(key, &args, f32::MIN_POSITIVE, f32::INFINITY),
-        "d" | "Tr" => number(key, &args, 0.0, 1.0),
+        "Ns" => number(key, &args, "in [0, 1e6]", |x| (0.0..=super::MAX_PHONG_EXPONENT).contains(&x)),
+        "Ni" => number(key, &args, "greater than 0", |x| x >= f32::MIN_POSITIVE),
+        "d" | "Tr" => number(key, &args, "in [0, 1]", |x| (0.0..=1.0).contains(&x)),
         "illum" => match args.as_slice() {
             [n] if n.parse::<u8>().is_ok_and(|n| n <= 10) => Ok(()),
             _ => Err(format!("illum takes one integer 0..=10, found `{}`", args.join(" "))),
@@ -65,10 +65,11 @@ fn colour(key: &str, args: &[&str]) -> std::result::Result<(), String> {
     }
 }
 
-fn number(key: &str, args: &[&str], lo: f32, hi: f32) -> std::result::Result<(), String> {
+/// One finite number for which `ok` holds, described as `range` in the error.
+fn number(key: &str, args: &[&str], range: &str, ok: impl Fn(f32) -> bool) -> std::result::Result<(), String> {
     match parse(args).as_deref() {
-        Some(&[x]) if (lo..=hi).contains(&x) => Ok(()),
-        _ => Err(format!("{key} takes one number in [{lo}, {hi}], found `{}`", args.join(" "))),
+        Some(&[x]) if ok(x) => Ok(()),
+        _ => Err(format!("{key} takes one finite number {range}, found `{}`", args.join(" "))),
     }
 }
 
@@ -149,7 +150,20 @@ mod tests {
 
     #[test]
     fn checks_ranges() {
-        for bad in ["Ns -1", "Ni 0", "d 2", "Tr x", "illum 11", "illum", "map_Kd", "newmtl", "Ks nan 0 0"] {
+        for bad in [
+            "Ns -1",
+            "Ns 2e6",
+            "Ns inf",
+            "Ni 0",
+            "Ni inf",
+            "d 2",
+            "Tr x",
+            "illum 11",
+            "illum",
+            "map_Kd",
+            "newmtl",
+            "Ks nan 0 0",
+        ] {
             assert!(check_line(bad).is_err(), "{bad} accepted");
         }
         for good in ["", "# c", "Ns 0", "Ni 1.33", "d 0.5", "illum 7", "map_Kd a.png", "Pr 0.5"] {
