@@ -651,7 +651,8 @@ impl<'a> Builder<'a> {
 
     fn apply(&self, t: &TransformSpec, piece: &mut Geometry) -> Result<()> {
         let scale = t.scale.as_ref().map_or(Vec3::ONE, |s| s.get_ref().0);
-        if let Some(s) = t.scale.as_ref().filter(|_| scale.x * scale.y * scale.z == 0.0) {
+        // Per axis, not by the product, which underflows to 0 for small scales that are fine.
+        if let Some(s) = t.scale.as_ref().filter(|_| scale.cmpeq(Vec3::ZERO).any()) {
             return Err(self.at(s, "scale must not be zero on any axis"));
         }
         let r = t.rotate.map_or(Vec3::ZERO, |r| r.0 * std::f32::consts::PI / 180.0);
@@ -666,7 +667,7 @@ impl<'a> Builder<'a> {
             *n = (rotation * (*n / scale)).normalize_or_zero();
         }
         // A mirroring scale turns counter-clockwise faces clockwise; swapping two corners keeps them facing out.
-        if scale.x * scale.y * scale.z < 0.0 {
+        if scale.cmplt(Vec3::ZERO).bitmask().count_ones() % 2 == 1 {
             for tri in piece.indices.iter_mut().chain(&mut piece.normal_indices) {
                 tri.swap(1, 2);
             }
