@@ -552,3 +552,16 @@ fn emissive_faces_without_area_are_no_light() {
     assert!(warning.starts_with(&obj.display().to_string()) && warning.contains("no area"), "{warning}");
     raystream::render::Renderer::new(&scene).expect("the scene renders");
 }
+
+/// A finite but absurd lens is refused at its line rather than rendering every camera ray as a silent miss: an
+/// aperture whose rim rays' lengths overflow, a focus distance whose focus points overflow or underflow. A large but
+/// representable one is fine.
+#[test]
+fn lenses_whose_camera_rays_overflow() {
+    let camera = |lens: &str| format!("{SCENE}[camera]\neye = [0, 0, 4]\nlook_at = [0, 0, 0]\n{lens}\n");
+    for lens in ["aperture = 1e30", "aperture = 0.1\nfocus_distance = 3e38", "aperture = 0.1\nfocus_distance = 1e-30"] {
+        let msg = check(toml_error(&camera(lens)), Path::new("scenes/bad.toml"), Some(10));
+        assert!(msg.contains("overflow"), "{lens}: {msg}");
+    }
+    Scene::from_toml_str(&camera("aperture = 1e6\nfocus_distance = 1e9"), Path::new("ok.toml")).expect("a wide lens");
+}

@@ -410,7 +410,11 @@ impl<'a> Builder<'a> {
         let (mut image, spp_given) = self.image(spec.image.as_ref())?;
         let tree = self.tree(spec.render.as_ref())?;
         let camera = match &spec.camera {
-            Some(c) => self.camera(c)?,
+            Some(c) => {
+                let camera = self.camera(c)?;
+                self.check_lens(c, &camera, &image)?;
+                camera
+            }
             None => frame::checked_frame(lo, hi, image.aspect(), self.path)?.0,
         };
         for NamedMaterial { name, material } in &self.materials {
@@ -785,6 +789,36 @@ impl<'a> Builder<'a> {
             return Err(self.at(f, "focus_distance must be positive"));
         }
         Ok(Camera { eye, look_at, up, fov_y, aperture, focus_distance })
+    }
+
+    /// Refuses a finite but absurd lens (`aperture` or `focus_distance` near the 32-bit range) whose camera rays
+    /// would overflow: from the rim of the lens through the image's corners, their direction must stay a unit vector,
+    /// or every camera ray would be a silent miss.
+    fn check_lens(&self, c: &Spanned<CameraSpec>, camera: &Camera, image: &ImageSettings) -> Result<()> {
+        if camera.aperture <= 0.0 {
+            return Ok(());
+        }
+        let frame = crate::generate::CameraFrame::new(camera, image.width, image.height);
+        let (w, h) = (image.width as f32, image.height as f32);
+        let corners = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h), (w / 2.0, h / 2.0)];
+        let rim = [(0.0, 0.5), (1.0, 0.5), (0.5, 0.0), (0.5, 1.0), (0.5, 0.5)];
+        let overflows = corners.iter().any(|&(x, y)| {
+            let d = frame.direction(x, y);
+            rim.iter().any(|&(u, v)| {
+                let (origin, dir) = frame.thin_lens(d, u, v);
+                !origin.is_finite() || !dir.is_finite() || (dir.length() - 1.0).abs() > 1e-3
+            })
+        });
+        if overflows {
+            let s = c.get_ref();
+            let at = s.aperture.as_ref().map(|a| a.span()).or(s.focus_distance.as_ref().map(|f| f.span()));
+            let msg = format!(
+                "aperture {} with focus_distance {} makes camera rays overflow 32-bit floats",
+                camera.aperture, camera.focus_distance
+            );
+            return Err(Error::at_line(self.path, self.line(at.unwrap_or(c.span())), msg));
+        }
+        Ok(())
     }
 
     /// The image settings, and whether the file gave `spp` (without it, [`Builder::build`] picks one).
