@@ -642,3 +642,16 @@ fn mirrors_reflect_emitters_with_one_ray_each() {
     let reflections = out.stats.by_type()[RayType::Reflection.index()];
     assert_eq!((reflections.rays, reflections.hits), (9, 9));
 }
+
+/// A bare OBJ gets 1 spp when it samples nothing and 16 when its `Ke` faces are area lights, as a scene file
+/// without `spp` does.
+#[test]
+fn a_bare_obj_with_emissive_faces_is_sampled_at_16_spp() {
+    let dir = temp_dir("drt", "bare-obj-spp");
+    write(&dir, "m.mtl", "newmtl matte\nKd 0.5 0.5 0.5\nnewmtl lamp\nKd 0 0 0\nKe 4 4 4\n");
+    let faces = "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 2 0\nusemtl matte\nf 1 2 3\n";
+    let plain = raystream::scene::load_scene(&write(&dir, "plain.obj", faces)).unwrap();
+    assert_eq!((plain.image.spp, plain.lights.len()), (1, 1));
+    let lit = raystream::scene::load_scene(&write(&dir, "lit.obj", &format!("{faces}usemtl lamp\nf 2 4 3\n"))).unwrap();
+    assert_eq!((lit.image.spp, lit.lights.len()), (16, 2));
+}

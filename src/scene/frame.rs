@@ -48,8 +48,8 @@ pub(crate) fn checked_frame(lo: Vec3, hi: Vec3, aspect: f32, path: &Path) -> Res
     Ok((camera, light))
 }
 
-/// The scene for a bare OBJ: its materials, a framing camera and light, 640x480 at 1 spp, default tree limits and
-/// a black background.
+/// The scene for a bare OBJ: its materials, a framing camera and light, 640x480 at 1 spp (16 when its `Ke` faces
+/// are area lights), default tree limits and a black background.
 pub(crate) fn scene_around(mesh: ObjMesh, path: &Path) -> Result<Scene> {
     let image = ImageSettings::default();
     let (lo, hi) = mesh.geometry.bounds().ok_or_else(|| Error::invalid(path, "the mesh has no triangles"))?;
@@ -65,5 +65,9 @@ pub(crate) fn scene_around(mesh: ObjMesh, path: &Path) -> Result<Scene> {
         warnings: mesh.warnings,
     };
     scene.add_emitters_of_file(path);
+    // As for a scene file without `spp`: Ke faces (soft shadows) are sampled, and one sample would leave them noise.
+    if crate::plan::Effects::of(&scene).samples_anything() {
+        scene.image.spp = super::file::DEFAULT_DISTRIBUTION_SPP;
+    }
     Ok(scene)
 }
