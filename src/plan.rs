@@ -213,6 +213,13 @@ impl RenderPlan {
         }
     }
 
+    /// The queue capacity a render of this plan needs with camera packets of `packet_rays` rays: `base`, or more
+    /// when a batch of one packet would not leave room in a queue for `branching` children of each of its rays
+    /// (`glossy_samples` above `base / packet_rays`). The capacity never changes the image.
+    pub fn queue_capacity(&self, base: usize, packet_rays: usize) -> usize {
+        base.max((self.branching as usize).saturating_mul(packet_rays))
+    }
+
     /// The queued ray types, as types.
     pub fn queue_types(&self) -> Vec<RayType> {
         RayType::ALL.into_iter().filter(|k| self.queues.iter().any(|q| q == k.name())).collect()

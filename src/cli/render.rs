@@ -141,8 +141,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     // A batch of one camera packet must leave room in a queue for `branching` children of each of its rays, so
     // `glossy_samples` up to its limit works at any `--packet`: the queues grow with the branching instead of the
     // render being refused (the image does not depend on the capacity).
-    let default_capacity = RenderOptions::default().queue_capacity;
-    let queue_capacity = default_capacity.max(renderer.plan().branching as usize * args.packet.rays());
+    let queue_capacity = renderer.plan().queue_capacity(RenderOptions::default().queue_capacity, args.packet.rays());
     let options = RenderOptions {
         packet: args.packet,
         layout: args.layout,
