@@ -559,8 +559,12 @@ fn emissive_faces_without_area_are_no_light() {
 #[test]
 fn lenses_whose_camera_rays_overflow() {
     let camera = |lens: &str| format!("{SCENE}[camera]\neye = [0, 0, 4]\nlook_at = [0, 0, 0]\n{lens}\n");
-    for lens in ["aperture = 1e30", "aperture = 0.1\nfocus_distance = 3e38", "aperture = 0.1\nfocus_distance = 1e-30"] {
-        let msg = check(toml_error(&camera(lens)), Path::new("scenes/bad.toml"), Some(10));
+    for (lens, line) in [
+        ("aperture = 1e30", 10),
+        ("aperture = 0.1\nfocus_distance = 3e38", 11),
+        ("aperture = 0.1\nfocus_distance = 1e-30", 11),
+    ] {
+        let msg = check(toml_error(&camera(lens)), Path::new("scenes/bad.toml"), Some(line));
         assert!(msg.contains("overflow"), "{lens}: {msg}");
     }
     Scene::from_toml_str(&camera("aperture = 1e6\nfocus_distance = 1e9"), Path::new("ok.toml")).expect("a wide lens");

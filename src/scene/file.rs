@@ -141,6 +141,16 @@ impl<'de> Deserialize<'de> for Rgb {
     }
 }
 
+/// `x` for an error message: in scientific notation when very large or small, so that `1e30` does not print as
+/// thirty-one digits.
+fn short(x: f32) -> String {
+    if x != 0.0 && !(1e-4..1e6).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
 // ---------------------------------------------------------------------------------------------------------------
 // The file's structure.
 
@@ -587,7 +597,8 @@ impl<'a> Builder<'a> {
         }
         let rgb = |c: Option<Rgb>, d: f32| c.map_or(Vec3::splat(d), |c| c.0);
         if let Some(ns) = s.ns.as_ref().filter(|ns| !(0.0..=MAX_PHONG_EXPONENT).contains(&ns.get_ref().0)) {
-            let msg = format!("ns {} is out of range: it must be in [0, {MAX_PHONG_EXPONENT:e}]", ns.get_ref().0);
+            let msg =
+                format!("ns {} is out of range: it must be in [0, {MAX_PHONG_EXPONENT:e}]", short(ns.get_ref().0));
             return Err(self.at(ns, msg));
         }
         if let Some(ior) = s.ior.as_ref().filter(|ior| ior.get_ref().0 <= 0.0) {
@@ -798,23 +809,29 @@ impl<'a> Builder<'a> {
         if camera.aperture <= 0.0 {
             return Ok(());
         }
-        let frame = crate::generate::CameraFrame::new(camera, image.width, image.height);
         let (w, h) = (image.width as f32, image.height as f32);
         let corners = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h), (w / 2.0, h / 2.0)];
         let rim = [(0.0, 0.5), (1.0, 0.5), (0.5, 0.0), (0.5, 1.0), (0.5, 0.5)];
-        let overflows = corners.iter().any(|&(x, y)| {
-            let d = frame.direction(x, y);
-            rim.iter().any(|&(u, v)| {
-                let (origin, dir) = frame.thin_lens(d, u, v);
-                !origin.is_finite() || !dir.is_finite() || (dir.length() - 1.0).abs() > 1e-3
+        let overflows = |camera: &Camera| {
+            let frame = crate::generate::CameraFrame::new(camera, image.width, image.height);
+            corners.iter().any(|&(x, y)| {
+                let d = frame.direction(x, y);
+                rim.iter().any(|&(u, v)| {
+                    let (origin, dir) = frame.thin_lens(d, u, v);
+                    !origin.is_finite() || !dir.is_finite() || (dir.length() - 1.0).abs() > 1e-3
+                })
             })
-        });
-        if overflows {
+        };
+        if overflows(camera) {
             let s = c.get_ref();
-            let at = s.aperture.as_ref().map(|a| a.span()).or(s.focus_distance.as_ref().map(|f| f.span()));
+            // Blame the focus distance when the same lens focused on look_at would be fine.
+            let at_look_at = Camera { focus_distance: (camera.look_at - camera.eye).length(), ..camera.clone() };
+            let focus = s.focus_distance.as_ref().filter(|_| !overflows(&at_look_at)).map(|f| f.span());
+            let at = focus.or(s.aperture.as_ref().map(|a| a.span()));
             let msg = format!(
                 "aperture {} with focus_distance {} makes camera rays overflow 32-bit floats",
-                camera.aperture, camera.focus_distance
+                short(camera.aperture),
+                short(camera.focus_distance)
             );
             return Err(Error::at_line(self.path, self.line(at.unwrap_or(c.span())), msg));
         }
