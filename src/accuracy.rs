@@ -159,8 +159,11 @@ fn prepare(scene: &Scene, plan: &Plan, setting: &Setting) -> (Scene, RenderOptio
 
 /// One render of `scene` with `setting`: the image, its render time (BVH build excluded) and the rays traced.
 fn render(scene: &Scene, plan: &Plan, setting: &Setting) -> Result<(Image, f64, u64)> {
-    let (s, options) = prepare(scene, plan, setting);
-    let out = Renderer::new(&s)?.render(&Policy::RayType, &options)?;
+    let (s, mut options) = prepare(scene, plan, setting);
+    let renderer = Renderer::new(&s)?;
+    // The queues grow with the plan's branching, as `render`'s do; the capacity never changes the image.
+    options.queue_capacity = renderer.plan().queue_capacity(options.queue_capacity, options.packet.rays());
+    let out = renderer.render(&Policy::RayType, &options)?;
     Ok((out.image, out.elapsed.as_secs_f64(), out.stats.total_rays()))
 }
 

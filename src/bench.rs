@@ -162,10 +162,12 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
             let mut renderer = Renderer::with_build_quality(&scene, settings.bvh_quality)?;
             renderer.set_isa(settings.isa)?;
             let configs = configs(settings);
-            let base = |packet| RenderOptions {
+            let base = |packet: PacketShape| RenderOptions {
                 packet,
                 threads: settings.threads,
                 kernel: settings.kernel,
+                // The queues grow with the plan's branching, as `render`'s do; the capacity never changes the image.
+                queue_capacity: renderer.plan().queue_capacity(RenderOptions::default().queue_capacity, packet.rays()),
                 ..RenderOptions::default()
             };
             // Repetitions interleave the configurations, and each uncounted render is followed by a counted one, so
@@ -245,9 +247,12 @@ impl Config {
 
     /// The paper's packet tracer ([`Kernel::Packet`]): the DRT tables are about packet lanes per node visit, which
     /// the single-ray kernels do not have.
-    fn options(self, threads: usize, count_work: bool) -> RenderOptions {
+    /// The queues grow with the plan's branching (see [`crate::plan::RenderPlan::queue_capacity`]), so scenes with
+    /// many glossy children bench at every packet size; the capacity never changes the image.
+    fn options(self, renderer: &Renderer, threads: usize, count_work: bool) -> RenderOptions {
         let (packet, layout, kernel) = (self.packet, self.layout, Kernel::Packet);
-        RenderOptions { packet, layout, threads, count_work, kernel, ..RenderOptions::default() }
+        let queue_capacity = renderer.plan().queue_capacity(RenderOptions::default().queue_capacity, packet.rays());
+        RenderOptions { packet, layout, threads, count_work, kernel, queue_capacity, ..RenderOptions::default() }
     }
 }
 
@@ -493,8 +498,8 @@ fn measure(
     let mut counted = Vec::new();
     for rep in 0..reps {
         for (k, c) in configs.iter().enumerate() {
-            seconds[k].push(renderer.render(&c.policy, &c.options(threads, false))?.elapsed.as_secs_f64());
-            let o = renderer.render(&c.policy, &c.options(threads, true))?;
+            seconds[k].push(renderer.render(&c.policy, &c.options(renderer, threads, false))?.elapsed.as_secs_f64());
+            let o = renderer.render(&c.policy, &c.options(renderer, threads, true))?;
             counted_seconds[k].push(o.elapsed.as_secs_f64());
             if rep == 0 {
                 counted.push(o);
@@ -661,7 +666,7 @@ pub fn run_drt(scenes: &[BenchScene], settings: &DrtSettings, log: &mut dyn FnMu
             let r = Renderer::new(&s)?;
             for policy in [Policy::RayType, Policy::Runs] {
                 let c = samples(policy, sweep_packet);
-                let o = r.render(&c.policy, &c.options(threads, true))?;
+                let o = r.render(&c.policy, &c.options(&r, threads, true))?;
                 let t = o.stats.total();
                 log(&format!(
                     "{:<15} fig. 7 {:<15} {value:>7}: {:<9} {:.1} box, {:.1} prim per ray",

@@ -493,3 +493,79 @@ fn hand_built_packet_shapes_out_of_range_are_errors() {
         assert!(err.contains(&format!("packet {width}x{height}")), "{width}x{height}: {err}");
     }
 }
+
+/// An area light that emits nothing, or whose corners leave no area to sample once placed (a tiny quad far from the
+/// origin, whose corners round together in 32-bit floats; a huge one, whose area overflows), is an error at its
+/// line, not a render-time error naming no file.
+#[test]
+fn area_lights_without_radiance_or_usable_area() {
+    let quad = |origin: &str, u: &str, v: &str, radiance: &str| {
+        format!("{SCENE}[[light]]\ntype = \"quad\"\norigin = {origin}\nu = {u}\nv = {v}\nradiance = {radiance}\n")
+    };
+    // SCENE has 6 lines: [[light]] is line 7, radiance line 12.
+    let msg =
+        check(toml_error(&quad("[0, 3, 0]", "[1, 0, 0]", "[0, 0, 1]", "0")), Path::new("scenes/bad.toml"), Some(12));
+    assert!(msg.contains("radiance is 0"), "{msg}");
+    for (origin, u, v) in
+        [("[1000, 3, 0]", "[1e-5, 0, 0]", "[0, 0, 1e-5]"), ("[0, 3, 0]", "[1e20, 0, 0]", "[0, 0, 1e20]")]
+    {
+        let msg = check(toml_error(&quad(origin, u, v, "1")), Path::new("scenes/bad.toml"), Some(7));
+        assert!(msg.contains("no usable area"), "{msg}");
+    }
+    let triangle = format!("{SCENE}[[light]]\ntype = \"triangle\"\ncorners = [[0, 3, 0], [1, 3, 0], [0, 3, 1]]\nradiance = 1\ntransform = {{ scale = 1e-4, translate = [1e6, 0, 0] }}\n");
+    let msg = check(toml_error(&triangle), Path::new("scenes/bad.toml"), Some(7));
+    assert!(msg.contains("no usable area"), "{msg}");
+}
+
+/// A Phong exponent beyond `MAX_PHONG_EXPONENT` (10^6) is refused at its line, in a scene file and in an MTL: far
+/// beyond it `cos^ns` overflows and the lobe's light would silently be lost.
+#[test]
+fn phong_exponent_out_of_range() {
+    for (value, ok) in [("1e6", true), ("1e7", false), ("-1", false), ("1e30", false)] {
+        let text = SCENE.replace("type = \"diffuse\"", &format!("type = \"glossy\"\nns = {value}"));
+        match Scene::from_toml_str(&text, Path::new("scenes/bad.toml")) {
+            Ok(_) => assert!(ok, "ns {value} accepted"),
+            Err(e) => {
+                assert!(!ok, "ns {value} refused: {e}");
+                assert!(check(e, Path::new("scenes/bad.toml"), Some(3)).contains("ns"));
+            }
+        }
+    }
+    let dir = temp_dir("phong_exponent_out_of_range");
+    write(&dir, "m.mtl", "newmtl a\nKd 0.5 0.5 0.5\nNs 1e30\n");
+    let obj = write(&dir, "m.obj", &format!("mtllib m.mtl\n{TRIANGLE}usemtl a\nf 1 2 3\n"));
+    let msg = check(load_obj(&obj).expect_err("Ns 1e30 accepted"), &dir.join("m.mtl"), Some(3));
+    assert!(msg.contains("Ns takes one finite number in [0, 1e6]"), "{msg}");
+}
+
+/// OBJ faces whose MTL has `Ke` but that have no area (degenerate faces, which no ray can hit) light nothing: the
+/// material is not made a light, with a warning naming the OBJ, instead of a render-time error naming no file.
+#[test]
+fn emissive_faces_without_area_are_no_light() {
+    let dir = temp_dir("emissive_faces_without_area_are_no_light");
+    write(&dir, "m.mtl", "newmtl white\nKd 0.7 0.7 0.7\nnewmtl lamp\nKd 0 0 0\nKe 5 5 5\n");
+    let text = format!("mtllib m.mtl\n{TRIANGLE}v 0 3 0\nusemtl white\nf 1 2 3\nusemtl lamp\nf 4 4 4\n");
+    let obj = write(&dir, "m.obj", &text);
+    let scene = load_scene(&obj).expect("a degenerate emitter is no error");
+    assert_eq!(scene.lights.len(), 1, "only the bare OBJ's point light: {:?}", scene.lights);
+    let warning = scene.warnings.iter().find(|w| w.contains("lamp")).expect("a warning about the lamp");
+    assert!(warning.starts_with(&obj.display().to_string()) && warning.contains("no area"), "{warning}");
+    raystream::render::Renderer::new(&scene).expect("the scene renders");
+}
+
+/// A finite but absurd lens is refused at its line rather than rendering every camera ray as a silent miss: an
+/// aperture whose rim rays' lengths overflow, a focus distance whose focus points overflow or underflow. A large but
+/// representable one is fine.
+#[test]
+fn lenses_whose_camera_rays_overflow() {
+    let camera = |lens: &str| format!("{SCENE}[camera]\neye = [0, 0, 4]\nlook_at = [0, 0, 0]\n{lens}\n");
+    for (lens, line) in [
+        ("aperture = 1e30", 10),
+        ("aperture = 0.1\nfocus_distance = 3e38", 11),
+        ("aperture = 0.1\nfocus_distance = 1e-30", 11),
+    ] {
+        let msg = check(toml_error(&camera(lens)), Path::new("scenes/bad.toml"), Some(line));
+        assert!(msg.contains("overflow"), "{lens}: {msg}");
+    }
+    Scene::from_toml_str(&camera("aperture = 1e6\nfocus_distance = 1e9"), Path::new("ok.toml")).expect("a wide lens");
+}

@@ -19,8 +19,8 @@ use super::obj::{load_obj, DEFAULT_MATERIAL_NAME};
 use super::shapes::{self, MAX_CHECKER_TILES, MAX_SPHERE_LEVEL};
 use super::{
     frame, lines, AreaLight, Camera, Dielectric, Geometry, Glossy, ImageSettings, Light, Material, Mirror,
-    NamedMaterial, Phong, PointLight, Scene, TreeSettings, MAX_BRANCHING, MAX_DEPTH_LIMIT, MAX_IMAGE_SIDE, MAX_SAMPLES,
-    MAX_SPP,
+    NamedMaterial, Phong, PointLight, Scene, TreeSettings, MAX_BRANCHING, MAX_DEPTH_LIMIT, MAX_IMAGE_SIDE,
+    MAX_PHONG_EXPONENT, MAX_SAMPLES, MAX_SPP,
 };
 use crate::{Error, Result};
 
@@ -138,6 +138,16 @@ impl<'de> Deserialize<'de> for Rgb {
             return Err(de::Error::custom(format!("colour {v} has a negative component")));
         }
         Ok(Rgb(v))
+    }
+}
+
+/// `x` for an error message: in scientific notation when very large or small, so that `1e30` does not print as
+/// thirty-one digits.
+fn short(x: f32) -> String {
+    if x != 0.0 && !(1e-4..1e6).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
     }
 }
 
@@ -410,7 +420,11 @@ impl<'a> Builder<'a> {
         let (mut image, spp_given) = self.image(spec.image.as_ref())?;
         let tree = self.tree(spec.render.as_ref())?;
         let camera = match &spec.camera {
-            Some(c) => self.camera(c)?,
+            Some(c) => {
+                let camera = self.camera(c)?;
+                self.check_lens(c, &camera, &image)?;
+                camera
+            }
             None => frame::checked_frame(lo, hi, image.aspect(), self.path)?.0,
         };
         for NamedMaterial { name, material } in &self.materials {
@@ -435,7 +449,7 @@ impl<'a> Builder<'a> {
             background: spec.background.map_or(Vec3::ZERO, |c| c.0),
             warnings: self.warnings,
         };
-        scene.add_emitters();
+        scene.add_emitters_of_file(self.path);
         if scene.lights.is_empty() {
             scene.warnings.push(format!(
                 "{}: no [[light]] and no emissive material: only the background will be visible",
@@ -531,9 +545,24 @@ impl<'a> Builder<'a> {
             }
         };
         let radiance = s.radiance.map_or(Vec3::ZERO, |c| c.0);
+        if radiance == Vec3::ZERO {
+            let line = self.key_line(l.span(), "radiance");
+            let msg = "radiance is 0: an area light must emit (remove the [[light]] to switch it off)";
+            return Err(Error::at_line(self.path, line, msg));
+        }
         let material = self.materials.len() as u32;
         self.materials.push(NamedMaterial { name: format!("light {number}"), material: Material::emitter(radiance) });
+        let first = self.geometry.len();
         self.add(piece, &[material], s.transform.as_ref())?;
+        // Checked where it is placed: corners that round together in 32 bits (a tiny light far from the origin) or
+        // an area that overflows leave nothing to sample.
+        let area: f64 =
+            (first..self.geometry.len()).map(|t| crate::light::triangle_area(&self.geometry.triangle(t))).sum();
+        if !crate::light::is_usable_area(area) {
+            let msg = "the light has no usable area once placed: its corners round to a line in 32-bit floats or its \
+                       area overflows";
+            return Err(Error::at_line(self.path, self.entry_line, msg));
+        }
         Ok(Light::Area(AreaLight { material }))
     }
 
@@ -567,8 +596,10 @@ impl<'a> Builder<'a> {
             return Err(Error::at_line(self.path, line, format!("key `{key}` does not apply to a `{kind}` material")));
         }
         let rgb = |c: Option<Rgb>, d: f32| c.map_or(Vec3::splat(d), |c| c.0);
-        if let Some(ns) = s.ns.as_ref().filter(|ns| ns.get_ref().0 < 0.0) {
-            return Err(self.at(ns, "ns must not be negative"));
+        if let Some(ns) = s.ns.as_ref().filter(|ns| !(0.0..=MAX_PHONG_EXPONENT).contains(&ns.get_ref().0)) {
+            let msg =
+                format!("ns {} is out of range: it must be in [0, {MAX_PHONG_EXPONENT:e}]", short(ns.get_ref().0));
+            return Err(self.at(ns, msg));
         }
         if let Some(ior) = s.ior.as_ref().filter(|ior| ior.get_ref().0 <= 0.0) {
             return Err(self.at(ior, "ior must be positive"));
@@ -635,7 +666,8 @@ impl<'a> Builder<'a> {
 
     fn apply(&self, t: &TransformSpec, piece: &mut Geometry) -> Result<()> {
         let scale = t.scale.as_ref().map_or(Vec3::ONE, |s| s.get_ref().0);
-        if let Some(s) = t.scale.as_ref().filter(|_| scale.x * scale.y * scale.z == 0.0) {
+        // Per axis, not by the product, which underflows to 0 for small scales that are fine.
+        if let Some(s) = t.scale.as_ref().filter(|_| scale.cmpeq(Vec3::ZERO).any()) {
             return Err(self.at(s, "scale must not be zero on any axis"));
         }
         let r = t.rotate.map_or(Vec3::ZERO, |r| r.0 * std::f32::consts::PI / 180.0);
@@ -650,7 +682,7 @@ impl<'a> Builder<'a> {
             *n = (rotation * (*n / scale)).normalize_or_zero();
         }
         // A mirroring scale turns counter-clockwise faces clockwise; swapping two corners keeps them facing out.
-        if scale.x * scale.y * scale.z < 0.0 {
+        if scale.cmplt(Vec3::ZERO).bitmask().count_ones() % 2 == 1 {
             for tri in piece.indices.iter_mut().chain(&mut piece.normal_indices) {
                 tri.swap(1, 2);
             }
@@ -768,6 +800,42 @@ impl<'a> Builder<'a> {
             return Err(self.at(f, "focus_distance must be positive"));
         }
         Ok(Camera { eye, look_at, up, fov_y, aperture, focus_distance })
+    }
+
+    /// Refuses a finite but absurd lens (`aperture` or `focus_distance` near the 32-bit range) whose camera rays
+    /// would overflow: from the rim of the lens through the image's corners, their direction must stay a unit vector,
+    /// or every camera ray would be a silent miss.
+    fn check_lens(&self, c: &Spanned<CameraSpec>, camera: &Camera, image: &ImageSettings) -> Result<()> {
+        if camera.aperture <= 0.0 {
+            return Ok(());
+        }
+        let (w, h) = (image.width as f32, image.height as f32);
+        let corners = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h), (w / 2.0, h / 2.0)];
+        let rim = [(0.0, 0.5), (1.0, 0.5), (0.5, 0.0), (0.5, 1.0), (0.5, 0.5)];
+        let overflows = |camera: &Camera| {
+            let frame = crate::generate::CameraFrame::new(camera, image.width, image.height);
+            corners.iter().any(|&(x, y)| {
+                let d = frame.direction(x, y);
+                rim.iter().any(|&(u, v)| {
+                    let (origin, dir) = frame.thin_lens(d, u, v);
+                    !origin.is_finite() || !dir.is_finite() || (dir.length() - 1.0).abs() > 1e-3
+                })
+            })
+        };
+        if overflows(camera) {
+            let s = c.get_ref();
+            // Blame the focus distance when the same lens focused on look_at would be fine.
+            let at_look_at = Camera { focus_distance: (camera.look_at - camera.eye).length(), ..camera.clone() };
+            let focus = s.focus_distance.as_ref().filter(|_| !overflows(&at_look_at)).map(|f| f.span());
+            let at = focus.or(s.aperture.as_ref().map(|a| a.span()));
+            let msg = format!(
+                "aperture {} with focus_distance {} makes camera rays overflow 32-bit floats",
+                short(camera.aperture),
+                short(camera.focus_distance)
+            );
+            return Err(Error::at_line(self.path, self.line(at.unwrap_or(c.span())), msg));
+        }
+        Ok(())
     }
 
     /// The image settings, and whether the file gave `spp` (without it, [`Builder::build`] picks one).

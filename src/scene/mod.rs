@@ -381,6 +381,9 @@ pub const MAX_SPP: u32 = 65536;
 pub const MAX_DEPTH_LIMIT: u32 = 1000;
 /// Largest `light_samples` or `glossy_samples` accepted.
 pub const MAX_BRANCHING: u32 = 256;
+/// Largest Phong exponent (`ns`, MTL `Ns`) accepted. A lobe of exponent 10^6 is a mirror to within a milliradian;
+/// much beyond 10^8, `cos^ns` of a cosine that rounds a hair above 1 overflows and the lobe's light is lost.
+pub const MAX_PHONG_EXPONENT: f32 = 1e6;
 
 impl Default for ImageSettings {
     /// 640x480 at one sample per pixel.
@@ -453,6 +456,35 @@ impl Scene {
             let named = self.lights.iter().any(|l| matches!(l, Light::Area(a) if a.material as usize == m));
             if used[m] && !named && material.material.emission() != Vec3::ZERO {
                 self.lights.push(Light::Area(AreaLight { material: m as u32 }));
+            }
+        }
+    }
+
+    /// [`Scene::add_emitters`] for a loader of `file`: an emissive material whose triangles all lack area (degenerate
+    /// faces, which no ray can hit) would light nothing and could not be sampled, so it is not made a light, and a
+    /// warning naming `file` says so.
+    pub(crate) fn add_emitters_of_file(&mut self, file: &Path) {
+        let before = self.lights.len();
+        self.add_emitters();
+        if self.lights.len() == before {
+            return;
+        }
+        let mut area = vec![0.0f64; self.materials.len()];
+        for t in 0..self.geometry.len() {
+            if let Some(sum) = area.get_mut(self.geometry.material_of[t] as usize) {
+                *sum += crate::light::triangle_area(&self.geometry.triangle(t));
+            }
+        }
+        for light in self.lights.split_off(before) {
+            match &light {
+                Light::Area(a) if !crate::light::is_usable_area(area[a.material as usize]) => {
+                    self.warnings.push(format!(
+                        "{}: material `{}` emits light but its triangles have no area: it is not a light",
+                        file.display(),
+                        self.materials[a.material as usize].name
+                    ));
+                }
+                _ => self.lights.push(light),
             }
         }
     }
