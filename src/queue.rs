@@ -65,24 +65,49 @@ fn slot(kind: RayType) -> usize {
 }
 
 /// All queues of one tile: for each depth, one queue per type the plan queues, allocated when first used.
+///
+/// Only the plan's types have places: a Whitted scene's depth holds its shadow, reflection and refraction queues
+/// and no empty area-shadow or glossy ones. Finding the deepest queue and counting the rays in flight (once per
+/// batch) therefore look at no queue of an effect the scene does not use, and, from a bound on the deepest
+/// non-empty depth, at no depth above the rays in flight: with `max_depth = 50` and rays at depth 3, three
+/// levels, not fifty-one.
 pub struct QueueSet<'a> {
     arena: &'a Bump,
     capacity: usize,
-    kinds: [bool; 6],
-    levels: bumpalo::collections::Vec<'a, [Option<RayQueue<'a>>; 6]>,
+    /// The plan's queued types in drain order (a prefix of [`QUEUED_TYPES`] filtered by the plan).
+    order: [RayType; 6],
+    /// How many of `order` are in use: the queues per depth.
+    per_depth: usize,
+    /// `place[slot(kind)]`: where `kind` is in `order`, if the plan queues it.
+    place: [Option<u8>; 6],
+    /// The queues, depth after depth, `per_depth` each.
+    queues: bumpalo::collections::Vec<'a, Option<RayQueue<'a>>>,
+    /// No queue deeper than this holds a ray: raised by [`QueueSet::queue`] (the only way rays get in), lowered
+    /// by [`QueueSet::deepest`] to the depth it finds.
+    deepest_bound: usize,
     peak: usize,
 }
 
 impl<'a> QueueSet<'a> {
     /// Queues for depths `0..=max_depth` and the types `kinds`, each holding at most `capacity` rays.
     pub fn new_in(max_depth: u32, capacity: usize, kinds: &[RayType], arena: &'a Bump) -> Self {
-        let levels =
-            bumpalo::collections::Vec::from_iter_in((0..=max_depth).map(|_| std::array::from_fn(|_| None)), arena);
-        let mut allowed = [false; 6];
-        for &k in kinds {
-            allowed[slot(k)] = true;
+        let mut order = [RayType::Shadow; 6];
+        let mut place = [None; 6];
+        let mut per_depth = 0;
+        for kind in QUEUED_TYPES.into_iter().filter(|k| kinds.contains(k)) {
+            order[per_depth] = kind;
+            place[slot(kind)] = Some(per_depth as u8);
+            per_depth += 1;
         }
-        QueueSet { arena, capacity, kinds: allowed, levels, peak: 0 }
+        let slots = (max_depth as usize + 1) * per_depth;
+        let queues = bumpalo::collections::Vec::from_iter_in((0..slots).map(|_| None), arena);
+        QueueSet { arena, capacity, order, per_depth, place, queues, deepest_bound: 0, peak: 0 }
+    }
+
+    /// True when the set has a queue for `kind` rays.
+    #[inline]
+    pub fn has(&self, kind: RayType) -> bool {
+        kind != RayType::Primary && self.place[slot(kind)].is_some()
     }
 
     /// The queue for `kind` rays at `depth`.
@@ -92,24 +117,39 @@ impl<'a> QueueSet<'a> {
     /// what can be spawned, so such a ray is a bug.
     pub fn queue(&mut self, depth: u32, kind: RayType) -> &mut RayQueue<'a> {
         let (arena, capacity) = (self.arena, self.capacity);
-        assert!(self.kinds[slot(kind)], "no {} queue: the render plan left it out", kind.name());
-        self.levels[depth as usize][slot(kind)].get_or_insert_with(|| RayQueue::new_in(capacity, arena))
+        let Some(place) = self.place[slot(kind)] else {
+            panic!("no {} queue: the render plan left it out", kind.name());
+        };
+        self.deepest_bound = self.deepest_bound.max(depth as usize);
+        self.queues[depth as usize * self.per_depth + place as usize]
+            .get_or_insert_with(|| RayQueue::new_in(capacity, arena))
+    }
+
+    /// The queues of depths `0..=deepest_bound`, depth after depth: all that can hold rays.
+    fn live_queues(&self) -> &[Option<RayQueue<'a>>] {
+        let end = ((self.deepest_bound + 1) * self.per_depth).min(self.queues.len());
+        &self.queues[..end]
     }
 
     /// The deepest non-empty queue, shadow types first within a depth.
-    pub fn deepest(&self) -> Option<(u32, RayType)> {
-        self.levels.iter().enumerate().rev().find_map(|(depth, level)| {
-            QUEUED_TYPES
-                .into_iter()
-                .zip(level)
-                .find(|(_, q)| q.as_ref().is_some_and(|q| !q.rays.is_empty()))
-                .map(|(kind, _)| (depth as u32, kind))
-        })
+    pub fn deepest(&mut self) -> Option<(u32, RayType)> {
+        let non_empty = |q: &Option<RayQueue<'_>>| q.as_ref().is_some_and(|q| !q.rays.is_empty());
+        // Within a depth the first non-empty queue in drain order wins, so search backwards for the last
+        // non-empty queue, then take its depth's first.
+        let Some(last) = self.live_queues().iter().rposition(non_empty) else {
+            self.deepest_bound = 0;
+            return None;
+        };
+        let depth = last / self.per_depth;
+        self.deepest_bound = depth;
+        let level = &self.queues[depth * self.per_depth..last + 1];
+        let first = level.iter().position(non_empty).expect("the level holds the non-empty queue `last`");
+        Some((depth as u32, self.order[first]))
     }
 
     /// Rays waiting in all queues.
     pub fn waiting(&self) -> usize {
-        self.levels.iter().flatten().flatten().map(|q| q.rays.len()).sum()
+        self.live_queues().iter().flatten().map(|q| q.rays.len()).sum()
     }
 
     /// Records the current number of waiting rays plus `in_hand` (the batch being processed) in the peak.
@@ -132,5 +172,90 @@ impl<'a> QueueSet<'a> {
     /// children into one queue: what keeps the children of a whole batch within `capacity`.
     pub fn batch_size(capacity: usize, branching: u32) -> usize {
         (capacity / branching.max(1) as usize).max(1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3;
+
+    use super::*;
+    use crate::rng::PathKey;
+    use crate::stream::MediumStack;
+
+    fn ray(depth: u16, kind: RayType, pixel: u32) -> RayRecord {
+        RayRecord {
+            origin: Vec3::ZERO,
+            direction: Vec3::X,
+            tnear: 0.0,
+            tfar: f32::INFINITY,
+            weight: Vec3::ONE,
+            pixel,
+            sample: 0,
+            depth,
+            kind,
+            medium: MediumStack::VACUUM,
+            run: 0,
+            key: PathKey::ROOT,
+            lobe_pdf: 0.0,
+        }
+    }
+
+    #[test]
+    fn only_the_plans_types_have_queues() {
+        let arena = Bump::new();
+        let queues = QueueSet::new_in(4, 8, &[RayType::Refraction, RayType::Shadow], &arena);
+        let has: Vec<_> = QUEUED_TYPES.into_iter().filter(|&k| queues.has(k)).collect();
+        assert_eq!(has, [RayType::Shadow, RayType::Refraction]);
+        assert!(!queues.has(RayType::Primary));
+    }
+
+    #[test]
+    #[should_panic(expected = "no glossy-reflection queue")]
+    fn a_type_outside_the_plan_is_a_bug() {
+        let arena = Bump::new();
+        let mut queues = QueueSet::new_in(4, 8, &[RayType::Reflection], &arena);
+        queues.queue(1, RayType::GlossyReflection);
+    }
+
+    /// Deepest first, shadow types first within a depth, and the bound on the deepest non-empty depth follows the
+    /// rays down and up again.
+    #[test]
+    fn deepest_queue_first_then_shadows_first_within_a_depth() {
+        let arena = Bump::new();
+        let kinds = [RayType::Shadow, RayType::Reflection, RayType::Refraction];
+        let mut queues = QueueSet::new_in(50, 8, &kinds, &arena);
+        assert_eq!(queues.deepest(), None);
+        queues.queue(2, RayType::Refraction).push(ray(2, RayType::Refraction, 0));
+        queues.queue(2, RayType::Shadow).push(ray(2, RayType::Shadow, 1));
+        queues.queue(1, RayType::Reflection).push(ray(1, RayType::Reflection, 2));
+        queues.queue(7, RayType::Reflection).push(ray(7, RayType::Reflection, 3));
+        assert_eq!(queues.waiting(), 4);
+        let mut out = RayStream::with_capacity_in(8, &arena);
+        let mut order = Vec::new();
+        while let Some((depth, kind)) = queues.deepest() {
+            order.push((depth, kind));
+            queues.queue(depth, kind).rays.pop_batch_into(8, &mut out);
+            if (depth, kind) == (2, RayType::Shadow) {
+                // A child deeper than everything waiting, spawned after the bound came down to depth 2.
+                queues.queue(3, RayType::Reflection).push(ray(3, RayType::Reflection, 4));
+            }
+        }
+        let expected = [
+            (7, RayType::Reflection),
+            (2, RayType::Shadow),
+            (3, RayType::Reflection),
+            (2, RayType::Refraction),
+            (1, RayType::Reflection),
+        ];
+        assert_eq!(order, expected);
+        assert_eq!(queues.waiting(), 0);
+    }
+
+    #[test]
+    fn a_plan_without_queues_has_nothing_waiting() {
+        let arena = Bump::new();
+        let mut queues = QueueSet::new_in(3, 8, &[], &arena);
+        assert_eq!((queues.deepest(), queues.waiting()), (None, 0));
     }
 }

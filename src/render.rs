@@ -131,6 +131,8 @@ pub struct Renderer {
     bvh: Bvh,
     shading: ShadingScene,
     plan: RenderPlan,
+    /// The plan's queued types, looked up once rather than by name for every tile.
+    queue_kinds: Vec<RayType>,
     frame: CameraFrame,
     image: ImageSettings,
     tree: TreeSettings,
@@ -167,10 +169,12 @@ impl Renderer {
         let start = Instant::now();
         let bvh = Bvh::build(&g.triangles());
         let build_time = start.elapsed();
+        let plan = RenderPlan::new(scene);
         Ok(Renderer {
             bvh,
             shading,
-            plan: RenderPlan::new(scene),
+            queue_kinds: plan.queue_types(),
+            plan,
             frame: CameraFrame::new(&scene.camera, width, height),
             image: scene.image.clone(),
             tree: scene.tree.clone(),
@@ -375,7 +379,7 @@ impl Renderer {
                 LightSource::Point(_) => RayType::Shadow,
                 LightSource::Area(_) => RayType::AreaShadow,
             };
-            if !self.plan.has_queue(shadow) {
+            if !work.queues.has(shadow) {
                 continue;
             }
             let samples = scene.samples_of(l);
@@ -497,9 +501,8 @@ impl<'a> TileWork<'a> {
     fn new_in(renderer: &Renderer, options: &RenderOptions, tile: Tile, arena: &'a Bump) -> Self {
         let capacity = options.queue_capacity;
         let batch = QueueSet::batch_size(capacity, renderer.plan.branching);
-        let kinds = renderer.plan.queue_types();
         TileWork {
-            queues: QueueSet::new_in(renderer.tree.max_depth, capacity, &kinds, arena),
+            queues: QueueSet::new_in(renderer.tree.max_depth, capacity, &renderer.queue_kinds, arena),
             batch: RayStream::with_capacity_in(batch, arena),
             packets: BVec::with_capacity_in(batch, arena),
             hits: HitStream::with_capacity_in(batch, arena),

@@ -147,6 +147,18 @@ pub fn spawn_shadows(
     Ok(())
 }
 
+/// The first of `n` parents that `spawns` a `kind` child, or `None`, without looking at a single parent when the
+/// plan has no `kind` queue: a kind of an effect the scene does not use costs no pass over the batch. (The shading
+/// stage, derived from the same scene, never makes such a child; debug builds check it.)
+#[inline]
+fn first_spawn(n: usize, kind: RayType, queues: &QueueSet<'_>, spawns: impl Fn(usize) -> bool) -> Option<usize> {
+    if !queues.has(kind) {
+        debug_assert!(!(0..n).any(&spawns), "a {} child, which the render plan has no queue for", kind.name());
+        return None;
+    }
+    (0..n).position(spawns)
+}
+
 /// Spawns the reflection and refraction rays of child slot `k` that [`crate::shade::scatter`] left in `shaded`,
 /// into the queues of `depth + 1` (which the deepest-first schedule guarantees are empty, and the batch size
 /// guarantees are large enough for every slot), pruned by the attenuation cutoff. Nothing is spawned from
@@ -183,12 +195,12 @@ pub fn spawn_children(
     let (dir, weight, kinds, pdf) =
         (shaded.reflect_dir(), shaded.reflect_weight(), shaded.reflect_kind(), shaded.reflect_pdf());
     for kind in [RayType::Reflection, RayType::GlossyReflection] {
-        let spawns = |i: &usize| material[*i] != NO_MATERIAL && kinds[*i] == kind && worth_tracing(weight[*i], cutoff);
-        if !(0..parents.len()).any(|i| spawns(&i)) {
+        let spawns = |i: usize| material[i] != NO_MATERIAL && kinds[i] == kind && worth_tracing(weight[i], cutoff);
+        let Some(first) = first_spawn(parents.len(), kind, queues, spawns) else {
             continue;
-        }
+        };
         let queue = queues.queue(depth + 1, kind);
-        for i in (0..parents.len()).filter(spawns) {
+        for i in (first..parents.len()).filter(|&i| spawns(i)) {
             let origin = offset_origin_scaled(position[i], normal[i], extent[i]);
             let mut ray = child(i, kind, origin, dir[i], weight[i]);
             ray.lobe_pdf = pdf[i];
@@ -198,12 +210,12 @@ pub fn spawn_children(
     let (dir, weight, kinds, medium) =
         (shaded.refract_dir(), shaded.refract_weight(), shaded.refract_kind(), shaded.refract_medium());
     for kind in [RayType::Refraction, RayType::GlossyRefraction] {
-        let spawns = |i: &usize| material[*i] != NO_MATERIAL && kinds[*i] == kind && worth_tracing(weight[*i], cutoff);
-        if !(0..parents.len()).any(|i| spawns(&i)) {
+        let spawns = |i: usize| material[i] != NO_MATERIAL && kinds[i] == kind && worth_tracing(weight[i], cutoff);
+        let Some(first) = first_spawn(parents.len(), kind, queues, spawns) else {
             continue;
-        }
+        };
         let queue = queues.queue(depth + 1, kind);
-        for i in (0..parents.len()).filter(spawns) {
+        for i in (first..parents.len()).filter(|&i| spawns(i)) {
             let origin = offset_origin_scaled(position[i], -normal[i], extent[i]);
             let mut ray = child(i, kind, origin, dir[i], weight[i]);
             ray.medium = medium[i];

@@ -188,6 +188,18 @@ macro_rules! soa_stream {
                 $( self.$cfield.truncate(len); )*
             }
 
+            /// Moves rays `start..` to the end of `out`, column by column (a copy of each column's tail, not a
+            /// record per ray), keeping their order; this stream keeps the first `start`.
+            pub fn move_tail_into(&mut self, start: usize, out: &mut $stream<'_>) {
+                $(
+                    out.$x.extend_from_slice(&self.$x[start..]);
+                    out.$y.extend_from_slice(&self.$y[start..]);
+                    out.$z.extend_from_slice(&self.$z[start..]);
+                )*
+                $( out.$cfield.extend_from_slice(&self.$cfield[start..]); )*
+                self.truncate(start);
+            }
+
             /// Appends one ray.
             #[inline]
             pub fn push(&mut self, r: $record) {
@@ -306,10 +318,7 @@ impl<'a> RayStream<'a> {
     pub fn pop_batch_into(&mut self, count: usize, out: &mut RayStream<'_>) {
         out.clear();
         let start = self.len().saturating_sub(count);
-        for i in start..self.len() {
-            out.push(self.get(i));
-        }
-        self.truncate(start);
+        self.move_tail_into(start, out);
     }
 
     /// The geometric part of rays `range` as a packet view for the traversal kernels.
