@@ -8,7 +8,8 @@
 # Arguments go to `raystream bench --drt`. Steps:
 # 1. `raystream bench --drt`: Tables 2 and 3 and Figure 7 (docs/bench-drt/drt-report.md, drt-results.json,
 #    fig7_*.svg);
-# 2. scripts/whitted_cost.py: the Whitted scenes with main's binary (no distribution effects) and this tree's:
+# 2. scripts/whitted_cost.py: the Whitted scenes with the binary of 1155df0 (main before distribution ray tracing)
+#    and this tree's:
 #    render time and callgrind instruction counts (docs/bench-drt/whitted-cost.md);
 # 3. the scenes' renders for the docs (docs/scenes/*.png).
 set -euo pipefail
@@ -17,7 +18,7 @@ unset RUSTFLAGS
 cargo build --release --quiet
 echo "load before: $(cut -d' ' -f1-3 /proc/loadavg)"
 ./target/release/raystream bench --drt --out docs/bench-drt "$@"
-python3 scripts/whitted_cost.py --old main --out docs/bench-drt/whitted-cost.md
+python3 scripts/whitted_cost.py --old 1155df0 --out docs/bench-drt/whitted-cost.md
 mkdir -p docs/scenes
 for s in poolhall rtrt conference-drt; do
   if ./target/release/raystream render "scenes/$s.toml" --width 320 --height 240 --spp 32 -q -o "docs/scenes/$s.png"; then

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""Does a disabled effect cost nothing? Renders the Whitted scenes with an old raystream (default: the commit where
-distribution effects were not yet there) and with this tree's, and writes a Markdown report:
+"""Does a disabled effect cost nothing? Renders the Whitted scenes with an old raystream (default: 1155df0, main's
+last commit before distribution ray tracing) and with this tree's, and writes a Markdown report:
 
 - render time (the `render` line of `raystream render`, BVH build and loading excluded), one thread, 1 spp, in
   interleaved pairs (old, new, old, new, ...; the order flips every pair), medians and the median of per-pair
@@ -12,7 +12,7 @@ distribution effects were not yet there) and with this tree's, and writes a Mark
 Both binaries are built in release mode with the default build (no RUSTFLAGS): the old one from `git archive OLD`
 into target/whitted-cost/ (kept, so reruns are quick), the new one as target/release/raystream.
 
-    python3 scripts/whitted_cost.py --old main --out docs/bench-drt/whitted-cost.md
+    python3 scripts/whitted_cost.py --old 1155df0 --out docs/bench-drt/whitted-cost.md
 """
 
 import argparse
@@ -90,7 +90,8 @@ def loadavg():
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--old", default="main", help="the revision to compare with (default: main)")
+    ap.add_argument("--old", default="1155df0",
+                    help="the revision to compare with (default: 1155df0, main before distribution ray tracing)")
     ap.add_argument("--reps", type=int, default=7, help="timed pairs per scene (default 7)")
     ap.add_argument("--width", type=int, default=320, help="timed image width (height keeps 4:3)")
     ap.add_argument("--cg-width", type=int, default=96, help="callgrind image width (height keeps 4:3)")
