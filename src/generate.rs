@@ -5,6 +5,7 @@ use glam::Vec3;
 
 use crate::film::Tile;
 use crate::rng::{sample_2d, Dimension, PathKey};
+use crate::scene::motion::CameraMotion;
 use crate::scene::Camera;
 use crate::stream::{MediumStack, Packet, RayRecord, RayStream, RayType};
 
@@ -175,6 +176,55 @@ impl CameraFrame {
     }
 }
 
+/// Where a render's camera rays come from: the camera frame, the sampler key of the scene's frame
+/// ([`PathKey::frame_root`]), and for camera motion blur the camera over the shutter, interpolated at each camera
+/// ray's time ([`Dimension::Time`]).
+#[derive(Clone, Debug)]
+pub struct CameraView {
+    frame: CameraFrame,
+    root: PathKey,
+    blur: Option<(CameraMotion, Camera)>,
+}
+
+impl CameraView {
+    /// A still camera, keyed as a still: the camera of every render before animations.
+    pub fn still(frame: CameraFrame) -> CameraView {
+        CameraView { frame, root: PathKey::ROOT, blur: None }
+    }
+
+    /// The view of `scene` at `width` x `height`: its camera frame, its frame's key, and its camera motion when
+    /// `blur` (the plan's `motion_blur`: the shutter is open and the camera moves over it).
+    pub fn new(scene: &crate::scene::Scene, width: u32, height: u32, blur: bool) -> CameraView {
+        CameraView {
+            frame: CameraFrame::new(&scene.camera, width, height),
+            root: PathKey::frame_root(scene.frame),
+            blur: scene.camera_motion.clone().filter(|_| blur).map(|m| (m, scene.camera.clone())),
+        }
+    }
+
+    /// The camera frame at the frame's time (for a blurred camera, at the time the scene's camera was posed).
+    pub fn frame(&self) -> &CameraFrame {
+        &self.frame
+    }
+
+    /// True when every camera ray samples a time.
+    pub fn blurs(&self) -> bool {
+        self.blur.is_some()
+    }
+
+    /// The camera frame at time `u` in `[0, 1)` of the shutter interval.
+    #[inline]
+    fn frame_at(&self, u: f32) -> CameraFrame {
+        match &self.blur {
+            Some((motion, base)) => {
+                let t = motion.open + (motion.close - motion.open) * u;
+                CameraFrame::new(&motion.camera_at(t, base), self.frame.width, self.frame.height)
+            }
+            None => self.frame,
+        }
+    }
+}
+
 /// Shirley and Chiu's concentric map from `[0, 1)^2` to the unit disc: area-preserving, and it keeps strata
 /// compact (pbrt's `SampleUniformDiskConcentric`).
 #[inline]
@@ -195,8 +245,9 @@ pub fn concentric_disk(u: f32, v: f32) -> [f32; 2] {
 ///
 /// Every ray is a pure function of its pixel and sample index: through the pixel centre at one sample per pixel,
 /// else at a stratified sub-pixel position ([`Dimension::PixelJitter`]); from the eye for a pinhole, else from a
-/// stratified lens point ([`Dimension::Lens`]). Its path key is [`PathKey::ROOT`]. The layout and the batch size
-/// change which rays travel together, never a ray.
+/// stratified lens point ([`Dimension::Lens`]); with camera motion blur, from the camera at a stratified time of the
+/// shutter ([`Dimension::Time`]). Its path key is the frame's root key ([`PathKey::frame_root`], [`PathKey::ROOT`]
+/// for a still). The layout and the batch size change which rays travel together, never a ray.
 pub struct CameraBatches {
     tile: Tile,
     samples: std::ops::Range<u32>,
@@ -230,23 +281,24 @@ impl CameraBatches {
     /// Fills `rays` and `packets` (cleared first) with the next batch; false when every ray has been generated.
     pub fn next_batch(
         &mut self,
-        frame: &CameraFrame,
+        view: &CameraView,
         rays: &mut RayStream<'_>,
         packets: &mut BVec<'_, Packet>,
     ) -> bool {
         rays.clear();
         packets.clear();
-        if frame.has_lens() {
-            self.fill::<true>(frame, rays, packets);
-        } else {
-            self.fill::<false>(frame, rays, packets);
+        match (view.frame.has_lens(), view.blurs()) {
+            (true, true) => self.fill::<true, true>(view, rays, packets),
+            (true, false) => self.fill::<true, false>(view, rays, packets),
+            (false, true) => self.fill::<false, true>(view, rays, packets),
+            (false, false) => self.fill::<false, false>(view, rays, packets),
         }
         !rays.is_empty()
     }
 
-    fn fill<const LENS: bool>(
+    fn fill<const LENS: bool, const TIME: bool>(
         &mut self,
-        frame: &CameraFrame,
+        view: &CameraView,
         rays: &mut RayStream<'_>,
         packets: &mut BVec<'_, Packet>,
     ) {
@@ -264,7 +316,7 @@ impl CameraBatches {
                     let start = rays.len() as u32;
                     for y in tile.y0 + by..tile.y0 + by + h {
                         for x in tile.x0 + bx..tile.x0 + bx + w {
-                            rays.push(self.ray::<LENS>(frame, x, y, sample, packets.len() as u32));
+                            rays.push(self.ray::<LENS, TIME>(view, x, y, sample, packets.len() as u32));
                         }
                     }
                     packets.push(Packet { start, len: rays.len() as u32 - start });
@@ -282,7 +334,7 @@ impl CameraBatches {
                     let (x, y) = (tile.x0 + pixel % tile.width, tile.y0 + pixel / tile.width);
                     let start = rays.len() as u32;
                     for sample in first..first + n {
-                        rays.push(self.ray::<LENS>(frame, x, y, sample, packets.len() as u32));
+                        rays.push(self.ray::<LENS, TIME>(view, x, y, sample, packets.len() as u32));
                     }
                     packets.push(Packet { start, len: n });
                     self.cursor = if first + n == self.samples.end {
@@ -296,13 +348,28 @@ impl CameraBatches {
     }
 
     #[inline]
-    fn ray<const LENS: bool>(&self, frame: &CameraFrame, x: u32, y: u32, sample: u32, run: u32) -> RayRecord {
-        let pixel = y * frame.width + x;
-        let (jx, jy) =
-            if self.spp <= 1 { (0.5, 0.5) } else { sample_2d(pixel, sample, PathKey::ROOT, Dimension::PixelJitter) };
+    fn ray<const LENS: bool, const TIME: bool>(
+        &self,
+        view: &CameraView,
+        x: u32,
+        y: u32,
+        sample: u32,
+        run: u32,
+    ) -> RayRecord {
+        let root = view.root;
+        let pixel = y * view.frame.width + x;
+        // The camera at the ray's time; only a blurred camera draws one.
+        let moved;
+        let frame = if TIME {
+            moved = view.frame_at(sample_2d(pixel, sample, root, Dimension::Time).0);
+            &moved
+        } else {
+            &view.frame
+        };
+        let (jx, jy) = if self.spp <= 1 { (0.5, 0.5) } else { sample_2d(pixel, sample, root, Dimension::PixelJitter) };
         let d = frame.direction(x as f32 + jx, y as f32 + jy);
         let (origin, direction) = if LENS {
-            let (u, v) = sample_2d(pixel, sample, PathKey::ROOT, Dimension::Lens);
+            let (u, v) = sample_2d(pixel, sample, root, Dimension::Lens);
             frame.thin_lens(d, u, v)
         } else {
             (frame.eye, d)
@@ -319,7 +386,7 @@ impl CameraBatches {
             kind: RayType::Primary,
             medium: MediumStack::VACUUM,
             run,
-            key: PathKey::ROOT,
+            key: root,
             lobe_pdf: 0.0,
         }
     }
@@ -329,7 +396,7 @@ impl CameraBatches {
 /// `shape`-sized pixel block after another, and records each block as a packet: the one-batch case of
 /// [`CameraBatches`] in the pixels layout, for callers that want one sample's rays at once.
 pub fn camera_rays(
-    frame: &CameraFrame,
+    frame: &CameraView,
     tile: Tile,
     sample: u32,
     spp: u32,
@@ -417,7 +484,7 @@ mod tests {
 
     fn all_rays(layout: PacketLayout, samples: std::ops::Range<u32>, batch: usize, aperture: f32) -> Vec<RayRecord> {
         let arena = Bump::new();
-        let frame = CameraFrame::new(&camera(aperture, 3.0), 20, 12);
+        let frame = CameraView::still(CameraFrame::new(&camera(aperture, 3.0), 20, 12));
         let tile = Tile { x0: 4, y0: 2, width: 13, height: 7 };
         let shape = PacketShape::new(4, 2).unwrap();
         let mut batches = CameraBatches::new(tile, samples.clone(), 16, layout, shape, batch);

@@ -34,6 +34,10 @@ pub struct Effects {
     pub refraction: bool,
     /// More than one sample per pixel (stratified sub-pixel positions).
     pub antialiasing: bool,
+    /// Camera motion blur: the shutter is open and the camera moves while it is, so each camera ray samples a time
+    /// and is traced from the camera at that time.
+    #[serde(default)]
+    pub motion_blur: bool,
 }
 
 impl Effects {
@@ -75,17 +79,18 @@ impl Effects {
                 }),
             refraction: secondary && any(|m| matches!(m, Material::Dielectric(d) if !d.is_rough())),
             antialiasing: scene.image.spp > 1,
+            motion_blur: scene.camera_motion.as_ref().is_some_and(|m| m.blurs()),
         }
     }
 
     /// True when a distribution effect is on (anything but mirrors, refraction and antialiasing): what makes a scene
     /// file without `spp` render at [`crate::scene::file::DEFAULT_DISTRIBUTION_SPP`].
     pub fn samples_anything(&self) -> bool {
-        self.depth_of_field || self.soft_shadows || self.glossy_reflection || self.glossy_refraction
+        self.depth_of_field || self.soft_shadows || self.glossy_reflection || self.glossy_refraction || self.motion_blur
     }
 
     /// Every effect with its name, in the order the plan prints them.
-    pub fn named(&self) -> [(&'static str, bool); 7] {
+    pub fn named(&self) -> [(&'static str, bool); 8] {
         [
             ("depth of field", self.depth_of_field),
             ("soft shadows", self.soft_shadows),
@@ -94,6 +99,7 @@ impl Effects {
             ("mirror reflection", self.mirror_reflection),
             ("refraction", self.refraction),
             ("antialiasing", self.antialiasing),
+            ("motion blur", self.motion_blur),
         ]
     }
 }
@@ -124,7 +130,7 @@ pub struct RenderPlan {
     /// Glossy children per glossy or rough-dielectric hit (1 without such materials).
     pub glossy_samples: u32,
     /// The sample dimensions drawn, by name: `pixel` (with `antialiasing`), `lens`, `light` (one per area light),
-    /// `bounce` (glossy directions and microfacet normals).
+    /// `bounce` (glossy directions and microfacet normals), `time` (with `motion_blur`).
     pub dimensions: Vec<String>,
     /// The queued ray types that exist, in queue order (shadow types first at each depth).
     pub queues: Vec<String>,
@@ -194,6 +200,9 @@ impl RenderPlan {
         }
         if glossy {
             dimensions.push("bounce".to_string());
+        }
+        if effects.motion_blur {
+            dimensions.push("time".to_string());
         }
         RenderPlan {
             effects,
@@ -281,7 +290,7 @@ mod tests {
         assert_eq!(
             plan.summary().lines().next().unwrap(),
             "effects on: mirror reflection, refraction; off: depth of field, soft shadows, glossy reflection, \
-             glossy refraction, antialiasing"
+             glossy refraction, antialiasing, motion blur"
         );
     }
 
@@ -316,7 +325,7 @@ mod tests {
         assert_eq!(plan.shared_points, SharedPoints { camera_origin: false, shadow_endpoint: false });
         assert!(plan.summary().starts_with(
             "effects on: depth of field, soft shadows, glossy reflection, glossy refraction, antialiasing; off: \
-             mirror reflection, refraction"
+             mirror reflection, refraction, motion blur"
         ));
         // No secondary rays at depth 0.
         scene.tree.max_depth = 0;

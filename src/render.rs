@@ -24,7 +24,7 @@ use rayon::prelude::*;
 use crate::bvh::{BoxTest, BuildQuality, Bvh, IntersectionTests, TriangleTest};
 use crate::error::{Error, Result};
 use crate::film::{Image, Tile, TileFilm};
-use crate::generate::{CameraBatches, CameraFrame, PacketLayout, PacketShape};
+use crate::generate::{CameraBatches, CameraView, PacketLayout, PacketShape};
 use crate::light::LightSource;
 use crate::plan::RenderPlan;
 use crate::policy::{assemble_checked, AssemblyPolicy};
@@ -156,7 +156,7 @@ pub struct Renderer {
     plan: RenderPlan,
     /// The plan's queued types, looked up once rather than by name for every tile.
     queue_kinds: Vec<RayType>,
-    frame: CameraFrame,
+    camera: CameraView,
     image: ImageSettings,
     tree: TreeSettings,
     build_time: Duration,
@@ -199,12 +199,13 @@ impl Renderer {
         let bvh = Bvh::build_with(&g.triangles(), quality);
         let build_time = start.elapsed();
         let plan = RenderPlan::new(scene);
+        let camera = CameraView::new(scene, width, height, plan.effects.motion_blur);
         Ok(Renderer {
             bvh,
             shading,
             queue_kinds: plan.queue_types(),
             plan,
-            frame: CameraFrame::new(&scene.camera, width, height),
+            camera,
             image: scene.image.clone(),
             tree: scene.tree.clone(),
             build_time,
@@ -365,7 +366,7 @@ impl Renderer {
         let spp = self.image.spp;
         let mut camera =
             CameraBatches::new(tile, samples.start..samples.end, spp, options.layout, options.packet, batch);
-        while camera.next_batch(&self.frame, &mut work.batch, &mut work.packets) {
+        while camera.next_batch(&self.camera, &mut work.batch, &mut work.packets) {
             self.process_batch::<P, COUNT>(policy, options, 0, RayType::Primary, &mut work)?;
             while let Some((depth, kind)) = work.queues.deepest() {
                 if kind.is_shadow() {

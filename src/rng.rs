@@ -38,7 +38,7 @@ pub enum Dimension {
     PixelJitter,
     /// Position on the lens, for depth of field (two values).
     Lens,
-    /// Time within the shutter interval, for motion blur (reserved).
+    /// Time within the shutter interval, for camera motion blur (one value used).
     Time,
     /// A point on area light `l` (two values; the first also picks the triangle).
     Light(u32),
@@ -69,6 +69,17 @@ pub struct PathKey(u64);
 impl PathKey {
     /// The key of every camera ray (the digits of pi, so that it is no special value of the hash).
     pub const ROOT: PathKey = PathKey(0x243f_6a88_85a3_08d3);
+
+    /// The camera rays' key in frame `frame` of an animation, so that noise does not repeat from frame to frame.
+    /// A still (no frame) keeps [`PathKey::ROOT`], and so renders exactly as before animations existed.
+    #[inline]
+    pub fn frame_root(frame: Option<u32>) -> PathKey {
+        match frame {
+            None => PathKey::ROOT,
+            // Hashed as a child of a slot no ray type uses (kind 0xFF), so no frame's key is a ray's key.
+            Some(f) => PathKey(mix64(PathKey::ROOT.0 ^ mix64((0xFFu64 << 32 | u64::from(f)).wrapping_add(1)))),
+        }
+    }
 
     /// The key of this ray's child of type `kind` in slot `index` (the light and sample number of a shadow ray, the
     /// child number of a glossy ray, 0 for the one reflection or refraction of a mirror or smooth glass).

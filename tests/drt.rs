@@ -433,7 +433,7 @@ fn the_command_line_prints_and_records_the_plan() {
     assert!(
         stdout.contains(
             "plan   effects on: soft shadows, glossy reflection, antialiasing; off: depth of field, glossy \
-             refraction, mirror reflection, refraction\n"
+             refraction, mirror reflection, refraction, motion blur\n"
         ),
         "{stdout}"
     );

@@ -14,6 +14,10 @@ use serde::de::{self, Deserializer, SeqAccess, Visitor};
 use serde::Deserialize;
 use toml::Spanned;
 
+use super::motion::{
+    frame_path, Animation, CameraKey, CameraMotion, CameraPath, EntryMotion, KeyedTransform, MeshSequence, Placement,
+    Shutter, TransformKey,
+};
 use super::mtl::{make_glossy, MtlReflection};
 use super::obj::{load_obj, DEFAULT_MATERIAL_NAME};
 use super::shapes::{self, MAX_CHECKER_TILES, MAX_SPHERE_LEVEL};
@@ -26,6 +30,8 @@ use crate::{Error, Result};
 
 /// Vertical field of view when `[camera]` gives none, in degrees.
 pub const DEFAULT_FOV_Y: f32 = 45.0;
+/// Furthest a shutter may open or close from its frame's time, in frames.
+pub const MAX_SHUTTER: f32 = 1.0;
 /// Icosphere subdivision level of a `[[sphere]]` without `subdivisions` (20,480 triangles).
 pub const DEFAULT_SPHERE_LEVEL: u32 = 5;
 /// Checkerboard tiles per side without `tiles`.
@@ -38,8 +44,18 @@ pub const DEFAULT_DISTRIBUTION_SPP: u32 = 16;
 
 /// Parses and builds a scene file's text; see [`Scene::from_toml_str`].
 pub(crate) fn parse_scene(text: &str, path: &Path) -> Result<Scene> {
+    parse_animated(text, path).map(|(scene, _)| scene)
+}
+
+/// Parses and builds a scene file's text with its animation; see [`super::load_animated`].
+pub(crate) fn parse_animated(text: &str, path: &Path) -> Result<(Scene, Animation)> {
     let spec: SceneSpec = toml::from_str(text).map_err(|e| toml_error(path, text, &e))?;
     Builder::new(path, text, &spec)?.build(&spec)
+}
+
+/// The pinhole camera of a key (no lens).
+fn key_camera(k: &CameraKey) -> Camera {
+    Camera { eye: k.eye, look_at: k.look_at, up: k.up, fov_y: k.fov_y, aperture: 0.0, focus_distance: 1.0 }
 }
 
 fn toml_error(path: &Path, text: &str, e: &toml::de::Error) -> Error {
@@ -160,6 +176,7 @@ struct SceneSpec {
     root: Option<String>,
     background: Option<Rgb>,
     camera: Option<Spanned<CameraSpec>>,
+    animation: Option<Spanned<AnimationSpec>>,
     image: Option<Spanned<ImageSpec>>,
     render: Option<RenderSpec>,
     #[serde(default)]
@@ -181,12 +198,42 @@ struct SceneSpec {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct CameraSpec {
-    eye: V3,
-    look_at: V3,
+    eye: Option<V3>,
+    look_at: Option<V3>,
     up: Option<V3>,
     fov_y: Option<Spanned<F>>,
     aperture: Option<Spanned<F>>,
     focus_distance: Option<Spanned<F>>,
+    #[serde(default)]
+    key: Vec<Spanned<CameraKeySpec>>,
+}
+
+/// A `[[camera.key]]`: the camera at one time of its path.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CameraKeySpec {
+    time: Spanned<F>,
+    eye: V3,
+    look_at: V3,
+    up: Option<Spanned<V3>>,
+    fov_y: Option<Spanned<F>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AnimationSpec {
+    frames: Option<Spanned<[u32; 2]>>,
+    shutter: Option<Spanned<[F; 2]>>,
+}
+
+/// A `[[mesh.key]]` (or any geometry entry's): its keyed transform at one time.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TransformKeySpec {
+    time: Spanned<F>,
+    translate: Option<V3>,
+    scale: Option<Spanned<Splat>>,
+    rotate: Option<V3>,
 }
 
 #[derive(Deserialize)]
@@ -255,6 +302,9 @@ struct MeshSpec {
     smooth: Option<bool>,
     reflection: Option<Spanned<String>>,
     transform: Option<TransformSpec>,
+    frames: Option<Spanned<[u32; 2]>>,
+    #[serde(default)]
+    key: Vec<Spanned<TransformKeySpec>>,
 }
 
 #[derive(Deserialize)]
@@ -266,6 +316,8 @@ struct SphereSpec {
     subdivisions: Option<Spanned<u32>>,
     smooth: Option<bool>,
     transform: Option<TransformSpec>,
+    #[serde(default)]
+    key: Vec<Spanned<TransformKeySpec>>,
 }
 
 #[derive(Deserialize)]
@@ -276,6 +328,8 @@ struct CheckerSpec {
     tiles: Option<Spanned<u32>>,
     materials: [Spanned<String>; 2],
     transform: Option<TransformSpec>,
+    #[serde(default)]
+    key: Vec<Spanned<TransformKeySpec>>,
 }
 
 #[derive(Deserialize)]
@@ -285,6 +339,8 @@ struct BoxSpec {
     size: Spanned<Splat>,
     material: Option<Spanned<String>>,
     transform: Option<TransformSpec>,
+    #[serde(default)]
+    key: Vec<Spanned<TransformKeySpec>>,
 }
 
 #[derive(Deserialize)]
@@ -295,6 +351,8 @@ struct QuadSpec {
     v: V3,
     material: Option<Spanned<String>>,
     transform: Option<TransformSpec>,
+    #[serde(default)]
+    key: Vec<Spanned<TransformKeySpec>>,
 }
 
 /// A geometry-making entry, for building them all in file order.
@@ -352,6 +410,10 @@ struct Builder<'a> {
     warnings: Vec<String>,
     /// First line of the geometry entry being built, for errors about the entry as a whole.
     entry_line: usize,
+    /// The moving entries.
+    entries: Vec<EntryMotion>,
+    /// The frame the scene is posed at as a still: the first of `[animation] frames`, or 0.
+    still: u32,
 }
 
 impl<'a> Builder<'a> {
@@ -368,6 +430,8 @@ impl<'a> Builder<'a> {
             geometry: Geometry::default(),
             warnings: Vec::new(),
             entry_line: 1,
+            entries: Vec::new(),
+            still: 0,
         };
         let mut named: Vec<(&String, &Spanned<MaterialSpec>)> = spec.materials.iter().collect();
         named.sort_by_key(|(_, m)| m.span().start);
@@ -397,7 +461,9 @@ impl<'a> Builder<'a> {
         Error::at_line(self.path, self.line(value.span()), message)
     }
 
-    fn build(mut self, spec: &SceneSpec) -> Result<Scene> {
+    fn build(mut self, spec: &SceneSpec) -> Result<(Scene, Animation)> {
+        let (frames, shutter) = self.animation(spec.animation.as_ref())?;
+        self.still = frames.map_or(0, |f| f.0);
         for (span, item) in in_file_order(spec) {
             self.entry_line = self.line(span.clone());
             match item {
@@ -419,13 +485,20 @@ impl<'a> Builder<'a> {
         };
         let (mut image, spp_given) = self.image(spec.image.as_ref())?;
         let tree = self.tree(spec.render.as_ref())?;
-        let camera = match &spec.camera {
+        let (camera, path) = match &spec.camera {
+            Some(c) if !c.get_ref().key.is_empty() => {
+                let (base, path) = self.camera_path(c)?;
+                for k in path.keys() {
+                    self.check_lens(c, &path.camera_at(k.time, &base), &image)?;
+                }
+                (path.camera_at(self.still as f32, &base), Some(path))
+            }
             Some(c) => {
                 let camera = self.camera(c)?;
                 self.check_lens(c, &camera, &image)?;
-                camera
+                (camera, None)
             }
-            None => frame::checked_frame(lo, hi, image.aspect(), self.path)?.0,
+            None => (frame::checked_frame(lo, hi, image.aspect(), self.path)?.0, None),
         };
         for NamedMaterial { name, material } in &self.materials {
             if let Material::Glossy(g) = material {
@@ -448,7 +521,24 @@ impl<'a> Builder<'a> {
             tree,
             background: spec.background.map_or(Vec3::ZERO, |c| c.0),
             warnings: self.warnings,
+            frame: None,
+            camera_motion: path.as_ref().map(|path| CameraMotion {
+                path: path.clone(),
+                open: self.still as f32 + shutter.open,
+                close: self.still as f32 + shutter.close,
+            }),
         };
+        if shutter.close > shutter.open && !self.entries.is_empty() {
+            scene.warnings.push(format!(
+                "{}: the shutter is open but objects are posed at each frame's time: object motion blur needs time \
+                 in the BVH, which raystream does not have yet (only the camera is blurred)",
+                self.path.display()
+            ));
+        }
+        let animation = Animation { camera: path, shutter, frames, entries: self.entries };
+        // The still is posed at its frame: keyed entries move off their rest pose.
+        animation.pose(&mut scene, self.still, &super::motion::Deformations::default());
+        scene.frame = None;
         scene.add_emitters_of_file(self.path);
         if scene.lights.is_empty() {
             scene.warnings.push(format!(
@@ -461,7 +551,138 @@ impl<'a> Builder<'a> {
             image.spp = DEFAULT_DISTRIBUTION_SPP.min(u32::try_from(fits).unwrap_or(u32::MAX)).max(1);
             scene.image = image;
         }
-        Ok(scene)
+        Ok((scene, animation))
+    }
+
+    /// `[animation]`: the frame range and the shutter.
+    fn animation(&self, spec: Option<&Spanned<AnimationSpec>>) -> Result<(Option<(u32, u32)>, Shutter)> {
+        let Some(a) = spec else { return Ok((None, Shutter::default())) };
+        let a = a.get_ref();
+        let frames = match &a.frames {
+            Some(f) if f.get_ref()[0] > f.get_ref()[1] => {
+                let [first, last] = *f.get_ref();
+                return Err(self.at(f, format!("frames [{first}, {last}]: the first frame is after the last")));
+            }
+            Some(f) => Some((f.get_ref()[0], f.get_ref()[1])),
+            None => None,
+        };
+        let shutter = match &a.shutter {
+            Some(sh) => {
+                let [open, close] = sh.get_ref().map(|x| x.0);
+                if !(open <= close) || open.abs() > MAX_SHUTTER || close.abs() > MAX_SHUTTER {
+                    let msg = format!(
+                        "shutter [{open}, {close}] must open no later than it closes, both within                          {MAX_SHUTTER} frames of the frame's time"
+                    );
+                    return Err(self.at(sh, msg));
+                }
+                Shutter { open, close }
+            }
+            None => Shutter::default(),
+        };
+        Ok((frames, shutter))
+    }
+
+    /// A keyed `[camera]`: the lens from the table, the path from its `[[camera.key]]`s, each checked at its line.
+    fn camera_path(&self, c: &Spanned<CameraSpec>) -> Result<(Camera, CameraPath)> {
+        let s = c.get_ref();
+        if s.eye.is_some() || s.look_at.is_some() {
+            let msg = "a keyed camera takes eye and look_at from its [[camera.key]] tables, not from [camera]";
+            let key = if s.eye.is_some() { "eye" } else { "look_at" };
+            return Err(Error::at_line(self.path, self.key_line(c.span(), key), msg));
+        }
+        let up = s.up.map_or(Vec3::Y, |u| u.0);
+        let fov_y = s.fov_y.as_ref().map_or(DEFAULT_FOV_Y, |f| f.get_ref().0);
+        if let Some(f) = s.fov_y.as_ref().filter(|_| !(fov_y > 0.0 && fov_y < 180.0)) {
+            return Err(self.at(f, format!("fov_y {fov_y} is out of range: it must be in (0, 180) degrees")));
+        }
+        let mut keys = Vec::with_capacity(s.key.len());
+        for k in &s.key {
+            let ks = k.get_ref();
+            let key = CameraKey {
+                time: ks.time.get_ref().0,
+                eye: ks.eye.0,
+                look_at: ks.look_at.0,
+                up: ks.up.as_ref().map_or(up, |u| u.get_ref().0),
+                fov_y: ks.fov_y.as_ref().map_or(fov_y, |f| f.get_ref().0),
+            };
+            if let Some(f) = ks.fov_y.as_ref().filter(|_| !(key.fov_y > 0.0 && key.fov_y < 180.0)) {
+                let msg = format!("fov_y {} is out of range: it must be in (0, 180) degrees", key.fov_y);
+                return Err(self.at(f, msg));
+            }
+            if key.look_at == key.eye {
+                return Err(self.at(k, "camera key: eye and look_at are the same point"));
+            }
+            if super::motion::degenerate(&Camera { aperture: 0.0, focus_distance: 1.0, ..key_camera(&key) }) {
+                let line = ks.up.as_ref().map_or(self.line(k.span()), |u| self.line(u.span()));
+                return Err(Error::at_line(self.path, line, "camera key: up is zero or parallel to the view direction"));
+            }
+            if let Some(before) = keys.last().filter(|b: &&CameraKey| !(key.time > b.time)) {
+                let msg = format!("camera key time {} is not after the key before it ({})", key.time, before.time);
+                return Err(self.at(&ks.time, msg));
+            }
+            keys.push(key);
+        }
+        let path = CameraPath::new(keys, s.focus_distance.is_none()).map_err(|m| self.at(&s.key[0], m))?;
+        if let Some((i, t)) = path.first_degenerate(64) {
+            let msg = format!(
+                "the camera path between this key and the next has no view at time {t}: eye meets look_at or up                  turns parallel to the view"
+            );
+            return Err(self.at(&s.key[i], msg));
+        }
+        let aperture = s.aperture.as_ref().map_or(0.0, |a| a.get_ref().0);
+        if let Some(a) = s.aperture.as_ref().filter(|_| aperture < 0.0) {
+            return Err(self.at(a, "aperture must not be negative"));
+        }
+        let focus_distance = s.focus_distance.as_ref().map_or(1.0, |f| f.get_ref().0);
+        if let Some(f) = s.focus_distance.as_ref().filter(|_| focus_distance <= 0.0) {
+            return Err(self.at(f, "focus_distance must be positive"));
+        }
+        let first = path.keys()[0];
+        Ok((Camera { aperture, focus_distance, ..key_camera(&first) }, path))
+    }
+
+    /// An entry's `[[...key]]` tables as a keyed transform, checked at their lines.
+    fn keyed_transform(&self, keys: &[Spanned<TransformKeySpec>]) -> Result<Option<KeyedTransform>> {
+        if keys.is_empty() {
+            return Ok(None);
+        }
+        let mut out: Vec<TransformKey> = Vec::with_capacity(keys.len());
+        for k in keys {
+            let ks = k.get_ref();
+            let scale = ks.scale.as_ref().map_or(Vec3::ONE, |s| s.get_ref().0);
+            if let Some(sc) = ks.scale.as_ref().filter(|_| scale.min_element() <= 0.0) {
+                return Err(self.at(sc, "a keyed scale must be positive on every axis (mirror with the entry's transform)"));
+            }
+            let key = TransformKey {
+                time: ks.time.get_ref().0,
+                translate: ks.translate.map_or(Vec3::ZERO, |v| v.0),
+                rotate: ks.rotate.map_or(Vec3::ZERO, |v| v.0),
+                scale,
+            };
+            if let Some(before) = out.last().filter(|b| !(key.time > b.time)) {
+                let msg = format!("key time {} is not after the key before it ({})", key.time, before.time);
+                return Err(self.at(&ks.time, msg));
+            }
+            out.push(key);
+        }
+        KeyedTransform::new(out).map(Some).map_err(|m| self.at(&keys[0], m))
+    }
+
+    /// Records the entry just added (`added`: its vertex and normal ranges) as moving, if it is keyed or a sequence.
+    fn moving(
+        &mut self,
+        keys: &[Spanned<TransformKeySpec>],
+        added: (Range<usize>, Range<usize>),
+        sequence: Option<MeshSequence>,
+    ) -> Result<()> {
+        let transform = self.keyed_transform(keys)?;
+        if transform.is_none() && sequence.is_none() {
+            return Ok(());
+        }
+        let (positions, normals) = added;
+        let rest = (self.geometry.positions[positions.clone()].to_vec(), self.geometry.normals[normals.clone()].to_vec());
+        self.entries.push(EntryMotion { positions, normals, transform, sequence, rest, line: self.entry_line });
+        Ok(())
     }
 
     /// One `[[light]]` table: a point light, or an area light whose geometry and material are added to the scene.
@@ -644,7 +865,13 @@ impl<'a> Builder<'a> {
     }
 
     /// Transforms `piece` and appends it, mapping its local material slots through `slots`.
-    fn add(&mut self, mut piece: Geometry, slots: &[u32], transform: Option<&TransformSpec>) -> Result<()> {
+    /// Returns the ranges of the scene's positions and normals the entry took.
+    fn add(
+        &mut self,
+        mut piece: Geometry,
+        slots: &[u32],
+        transform: Option<&TransformSpec>,
+    ) -> Result<(Range<usize>, Range<usize>)> {
         if let Some(t) = transform {
             self.apply(t, &mut piece)?;
         }
@@ -660,11 +887,12 @@ impl<'a> Builder<'a> {
             return Err(Error::invalid(self.path, "the scene has more than 2^32 vertices"));
         }
         // Slots come from the shape or the OBJ loader, which only use slots they declared.
+        let (p0, n0) = (self.geometry.positions.len(), self.geometry.normals.len());
         self.geometry.append(&piece, |m| slots.get(m as usize).copied().unwrap_or(0));
-        Ok(())
+        Ok((p0..self.geometry.positions.len(), n0..self.geometry.normals.len()))
     }
 
-    fn apply(&self, t: &TransformSpec, piece: &mut Geometry) -> Result<()> {
+    fn placement(&self, t: &TransformSpec) -> Result<Placement> {
         let scale = t.scale.as_ref().map_or(Vec3::ONE, |s| s.get_ref().0);
         // Per axis, not by the product, which underflows to 0 for small scales that are fine.
         if let Some(s) = t.scale.as_ref().filter(|_| scale.cmpeq(Vec3::ZERO).any()) {
@@ -673,13 +901,19 @@ impl<'a> Builder<'a> {
         let r = t.rotate.map_or(Vec3::ZERO, |r| r.0 * std::f32::consts::PI / 180.0);
         let rotation = Quat::from_rotation_z(r.z) * Quat::from_rotation_y(r.y) * Quat::from_rotation_x(r.x);
         let matrix = Mat4::from_scale_rotation_translation(scale, rotation, t.translate.map_or(Vec3::ZERO, |v| v.0));
-        for p in &mut piece.positions {
-            *p = matrix.transform_point3(*p);
-        }
+        Ok(Placement { matrix, rotation, scale })
+    }
+
+    fn apply(&self, t: &TransformSpec, piece: &mut Geometry) -> Result<()> {
+        let placement = self.placement(t)?;
+        let scale = placement.scale;
         // Normals go through the inverse transpose of the linear part, which for rotate-after-scale is the rotation
         // after the inverse scale. One that degenerates becomes zero, which shades its triangle flat.
+        for p in &mut piece.positions {
+            *p = placement.matrix.transform_point3(*p);
+        }
         for n in &mut piece.normals {
-            *n = (rotation * (*n / scale)).normalize_or_zero();
+            *n = (placement.rotation * (*n / scale)).normalize_or_zero();
         }
         // A mirroring scale turns counter-clockwise faces clockwise; swapping two corners keeps them facing out.
         if scale.cmplt(Vec3::ZERO).bitmask().count_ones() % 2 == 1 {
@@ -691,7 +925,32 @@ impl<'a> Builder<'a> {
     }
 
     fn mesh(&mut self, m: &MeshSpec) -> Result<()> {
-        let path = self.base.join(m.path.get_ref());
+        let pattern = self.base.join(m.path.get_ref());
+        let sequence = match (&m.frames, m.path.get_ref().contains('#')) {
+            (None, false) => None,
+            (None, true) => {
+                let msg = format!(
+                    "mesh path {} has a `#` frame pattern but no `frames = [first, last]`",
+                    m.path.get_ref()
+                );
+                return Err(self.at(&m.path, msg));
+            }
+            (Some(f), false) => {
+                let msg = "`frames` needs a mesh path with a `#` run for the frame number, e.g. wave.####.obj";
+                return Err(self.at(f, msg));
+            }
+            (Some(f), true) => {
+                let [first, last] = *f.get_ref();
+                if first > last {
+                    return Err(self.at(f, format!("frames [{first}, {last}]: the first frame is after the last")));
+                }
+                Some((first, last))
+            }
+        };
+        let path = match sequence {
+            Some((first, last)) => frame_path(&pattern, self.still.clamp(first, last)).unwrap_or(pattern.clone()),
+            None => pattern.clone(),
+        };
         // A mesh the scene names but that cannot be opened is the scene's error: say where it is named, what it
         // says, and where that led, since relative paths go through the scene's directory and `root`. Errors in
         // the mesh's contents name the mesh's own file and line.
@@ -729,7 +988,23 @@ impl<'a> Builder<'a> {
                 (first..self.materials.len() as u32).collect()
             }
         };
-        self.add(obj.geometry, &slots, m.transform.as_ref())
+        let sequence = match sequence {
+            None => None,
+            Some((first, last)) => Some(MeshSequence {
+                pattern,
+                first,
+                last,
+                placement: m.transform.as_ref().map_or(Ok(Placement::IDENTITY), |t| self.placement(t))?,
+                smooth: m.smooth != Some(false),
+                reference: path.clone(),
+                vertices: obj.geometry.positions.len(),
+                indices: obj.geometry.indices.clone(),
+                normal_indices: obj.geometry.normal_indices.clone(),
+                normals: obj.geometry.normals.len(),
+            }),
+        };
+        let added = self.add(obj.geometry, &slots, m.transform.as_ref())?;
+        self.moving(&m.key, added, sequence)
     }
 
     fn sphere(&mut self, s: &SphereSpec) -> Result<()> {
@@ -745,7 +1020,8 @@ impl<'a> Builder<'a> {
         if s.smooth == Some(false) {
             sphere.flatten();
         }
-        self.add(sphere, &[id], s.transform.as_ref())
+        let added = self.add(sphere, &[id], s.transform.as_ref())?;
+        self.moving(&s.key, added, None)
     }
 
     fn checker(&mut self, c: &CheckerSpec) -> Result<()> {
@@ -757,7 +1033,8 @@ impl<'a> Builder<'a> {
             ok.then_some(*t.get_ref()).ok_or_else(|| self.at(t, format!("tiles must be 1..={MAX_CHECKER_TILES}")))
         })?;
         let slots = [self.material_id(Some(&c.materials[0]))?, self.material_id(Some(&c.materials[1]))?];
-        self.add(shapes::checkerboard(c.center.0, c.size.get_ref().0, tiles), &slots, c.transform.as_ref())
+        let added = self.add(shapes::checkerboard(c.center.0, c.size.get_ref().0, tiles), &slots, c.transform.as_ref())?;
+        self.moving(&c.key, added, None)
     }
 
     fn cuboid(&mut self, b: &BoxSpec) -> Result<()> {
@@ -766,7 +1043,8 @@ impl<'a> Builder<'a> {
             return Err(self.at(&b.size, "size must be positive on every axis"));
         }
         let id = self.material_id(b.material.as_ref())?;
-        self.add(shapes::cuboid(b.center.0, size), &[id], b.transform.as_ref())
+        let added = self.add(shapes::cuboid(b.center.0, size), &[id], b.transform.as_ref())?;
+        self.moving(&b.key, added, None)
     }
 
     fn quad(&mut self, q: &QuadSpec) -> Result<()> {
@@ -774,12 +1052,17 @@ impl<'a> Builder<'a> {
             return Err(Error::at_line(self.path, self.entry_line, "quad edges u and v are parallel or zero"));
         }
         let id = self.material_id(q.material.as_ref())?;
-        self.add(shapes::quad(q.origin.0, q.u.0, q.v.0), &[id], q.transform.as_ref())
+        let added = self.add(shapes::quad(q.origin.0, q.u.0, q.v.0), &[id], q.transform.as_ref())?;
+        self.moving(&q.key, added, None)
     }
 
     fn camera(&self, c: &Spanned<CameraSpec>) -> Result<Camera> {
         let s = c.get_ref();
-        let (eye, look_at, up) = (s.eye.0, s.look_at.0, s.up.map_or(Vec3::Y, |u| u.0));
+        let (Some(eye), Some(look_at)) = (s.eye, s.look_at) else {
+            let missing = if s.eye.is_none() { "eye" } else { "look_at" };
+            return Err(self.at(c, format!("[camera] needs `{missing}` (or [[camera.key]] tables for a path)")));
+        };
+        let (eye, look_at, up) = (eye.0, look_at.0, s.up.map_or(Vec3::Y, |u| u.0));
         let view = look_at - eye;
         if view.length_squared() == 0.0 {
             return Err(self.at(c, "camera eye and look_at are the same point"));

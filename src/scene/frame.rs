@@ -63,6 +63,8 @@ pub(crate) fn scene_around(mesh: ObjMesh, path: &Path) -> Result<Scene> {
         tree: TreeSettings::default(),
         background: Vec3::ZERO,
         warnings: mesh.warnings,
+        frame: None,
+        camera_motion: None,
     };
     scene.add_emitters_of_file(path);
     // As for a scene file without `spp`: Ke faces (soft shadows) are sampled, and one sample would leave them noise.

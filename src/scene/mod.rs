@@ -353,12 +353,21 @@ pub struct Scene {
     pub background: Vec3,
     /// Non-fatal findings of the loader (a missing MTL, dropped faces), one line each, for the CLI to print.
     pub warnings: Vec<String>,
+    /// The frame of an animation the scene is posed at, which keys the sampler
+    /// ([`crate::rng::PathKey::frame_root`]) so that noise differs from frame to frame; `None` for a still, which
+    /// renders exactly as a scene without motion always has.
+    pub frame: Option<u32>,
+    /// The camera over the frame's shutter when it is keyed ([`motion::CameraMotion`]): with the shutter open and
+    /// the camera moving, each camera ray is traced from the camera at its own time (camera motion blur).
+    /// [`Scene::camera`] is the camera at the frame's time.
+    pub camera_motion: Option<motion::CameraMotion>,
 }
 
 mod builtin;
 pub mod file;
 mod frame;
 mod lines;
+pub mod motion;
 mod mtl;
 pub mod obj;
 pub mod shapes;
@@ -501,6 +510,18 @@ impl Scene {
         let mesh = obj::load_obj(path)?;
         frame::scene_around(mesh, path)
     }
+}
+
+/// Loads a scene and its [`motion::Animation`] (empty for a bare OBJ or a scene without motion): the scene is
+/// posed as a still at the first frame of `[animation] frames` (frame 0 without it), and the animation poses it
+/// at any other frame ([`motion::Animation::pose`]).
+pub fn load_animated(path: &Path) -> Result<(Scene, motion::Animation)> {
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    if ext.as_deref() == Some("toml") {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        return file::parse_animated(&text, path);
+    }
+    Ok((load_scene(path)?, motion::Animation::default()))
 }
 
 /// Loads a scene from a file, by extension: `.toml` is a scene file, `.obj` a bare OBJ framed automatically

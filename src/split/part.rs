@@ -189,7 +189,8 @@ pub struct Part {
 pub fn scene_hash(scene: &Scene) -> u64 {
     // Destructured in full, so that a field added to `Scene` or `Geometry` fails to compile here until it is hashed
     // or excused.
-    let Scene { geometry, materials, lights, camera, image: _, tree: _, background, warnings: _ } = scene;
+    let Scene { geometry, materials, lights, camera, image: _, tree: _, background, warnings: _, frame, camera_motion } =
+        scene;
     let Geometry { positions, indices, material_of, normals, normal_indices } = geometry;
     let mut hash = Fnv1a(0xcbf2_9ce4_8422_2325);
     fn bits(v: &[glam::Vec3]) -> impl Iterator<Item = u32> + '_ {
@@ -201,6 +202,10 @@ pub fn scene_hash(scene: &Scene) -> u64 {
     hash.words(normals.len(), bits(normals));
     hash.words(normal_indices.len(), normal_indices.iter().flatten().copied());
     let _ = write!(hash, "{materials:?}\n{lights:?}\n{camera:?}\n{background:?}");
+    // A still hashes as it always has; a frame of an animation, or a camera over a shutter, is another image.
+    if frame.is_some() || camera_motion.is_some() {
+        let _ = write!(hash, "\n{frame:?}\n{camera_motion:?}");
+    }
     hash.0
 }
 

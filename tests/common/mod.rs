@@ -15,6 +15,8 @@ pub fn empty_scene(eye: Vec3, look_at: Vec3, width: u32, height: u32) -> Scene {
         tree: TreeSettings::default(),
         background: Vec3::ZERO,
         warnings: Vec::new(),
+        frame: None,
+        camera_motion: None,
     }
 }
 
