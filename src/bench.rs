@@ -689,3 +689,128 @@ pub fn run_drt(scenes: &[BenchScene], settings: &DrtSettings, log: &mut dyn FnMu
     }
     Ok(results)
 }
+
+// ---------------------------------------------------------------------------------------------------------------
+// Camera paths (issue 11 §4): the sweep at several frames along a scene's animation, so that policy comparisons are
+// not tuned to one view.
+
+/// One frame of a camera-path benchmark.
+#[derive(Clone, Debug, Serialize)]
+pub struct PathFrame {
+    /// The frame number (the animation's time).
+    pub frame: u32,
+    /// What the frame did to the BVH: `build`, `rebuild` (the geometry moved) or `kept` (only the camera moved).
+    pub bvh_update: String,
+    /// Seconds of that update.
+    pub bvh_update_seconds: f64,
+    /// Every configuration of [`configs`] at this frame (`variant` is `frame N`).
+    pub measurements: Vec<Measurement>,
+}
+
+/// `count` frames spread evenly over `first..=last` (both ends included when `count >= 2`), without repeats.
+pub fn path_frames(first: u32, last: u32, count: u32) -> Vec<u32> {
+    let span = u64::from(last.saturating_sub(first));
+    let mut out: Vec<u32> = (0..u64::from(count.max(1)))
+        .map(|k| first + if count <= 1 { 0 } else { (span * k / u64::from(count - 1)) as u32 })
+        .collect();
+    out.dedup();
+    out
+}
+
+/// Runs the sweep of [`run`] (policies and packet sizes, one mode: the scene as it is, `DRT` when it samples
+/// anything, else `WRT`) at each of `frames` of `animation` posing `bs.scene`, the BVH rebuilt only when the geometry
+/// moved. `deformations` holds the mesh-sequence files of those frames ([`Animation::load_sequences`]).
+///
+/// [`Animation::load_sequences`]: crate::scene::motion::Animation::load_sequences
+pub fn run_camera_path(
+    bs: &BenchScene,
+    animation: &crate::scene::motion::Animation,
+    deformations: &crate::scene::motion::Deformations,
+    frames: &[u32],
+    settings: &BenchSettings,
+    log: &mut dyn FnMut(&str),
+) -> Result<Vec<PathFrame>> {
+    if settings.reps == 0 || settings.width == 0 || frames.is_empty() {
+        return Err(Error::Setting("bench: the camera path needs a frame, a width and a repetition".into()));
+    }
+    RenderOptions { kernel: settings.kernel, ..RenderOptions::default() }.resolved_kernel_checked()?;
+    crate::simd::Arch::require(settings.isa)?;
+    let mut scene = resized(&bs.scene, settings.width);
+    let mut renderer: Option<Renderer> = None;
+    let mut out = Vec::with_capacity(frames.len());
+    for &frame in frames {
+        let moved = animation.pose(&mut scene, frame, deformations);
+        let start = std::time::Instant::now();
+        let update = match &mut renderer {
+            Some(r) if !moved => {
+                r.set_view(&scene)?;
+                "kept"
+            }
+            slot => {
+                let first = slot.is_none();
+                let mut r = Renderer::with_build_quality(&scene, settings.bvh_quality)?;
+                r.set_isa(settings.isa)?;
+                *slot = Some(r);
+                if first {
+                    "build"
+                } else {
+                    "rebuild"
+                }
+            }
+        };
+        let update_seconds = start.elapsed().as_secs_f64();
+        let renderer = renderer.as_ref().expect("set above");
+        let mode = if renderer.plan().effects.samples_anything() { Mode::Drt } else { Mode::Wrt };
+        let configs = configs(settings);
+        let base = |packet: PacketShape| RenderOptions {
+            packet,
+            threads: settings.threads,
+            kernel: settings.kernel,
+            queue_capacity: renderer.plan().queue_capacity(RenderOptions::default().queue_capacity, packet.rays()),
+            ..RenderOptions::default()
+        };
+        let mut measurements = Vec::with_capacity(configs.len());
+        for &(policy, packet) in &configs {
+            let mut seconds = Vec::with_capacity(settings.reps);
+            for _ in 0..settings.reps {
+                seconds.push(renderer.render(&policy, &base(packet))?.elapsed.as_secs_f64());
+            }
+            let counted = renderer.render(&policy, &RenderOptions { count_work: true, ..base(packet) })?;
+            let med = median(&seconds).expect("reps >= 1");
+            let rays = counted.stats.total_rays();
+            measurements.push(Measurement {
+                scene: bs.name.clone(),
+                width: scene.image.width,
+                height: scene.image.height,
+                mode,
+                policy: policy.name().to_string(),
+                packet: packet.to_string(),
+                packet_rays: packet.rays(),
+                spp: scene.image.spp,
+                layout: PacketLayout::Pixels.name().to_string(),
+                variant: format!("frame {frame}"),
+                seconds,
+                median_seconds: med,
+                rays,
+                mrays_per_s: rays as f64 / med.max(1e-12) / 1e6,
+                counted_seconds: counted.elapsed.as_secs_f64(),
+                stats: counted.stats,
+                bvh: renderer.bvh().stats().into(),
+            });
+        }
+        let best = measurements.iter().max_by(|a, b| a.mrays_per_s.total_cmp(&b.mrays_per_s));
+        if let Some(b) = best {
+            log(&format!(
+                "{:<16} frame {frame:>5} (BVH {update} {update_seconds:.3} s): best {} {} at {:.3} Mrays/s",
+                bs.name, b.policy, b.packet, b.mrays_per_s
+            ));
+        }
+        out.push(PathFrame {
+            frame,
+            bvh_update: update.to_string(),
+            bvh_update_seconds: update_seconds,
+            measurements,
+        });
+    }
+    Ok(out)
+}

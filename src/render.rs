@@ -226,6 +226,22 @@ impl Renderer {
         self.bvh.set_isa(isa)
     }
 
+    /// Takes `scene`'s camera, frame, shutter and image settings, and the plan they make, keeping the BVH and the
+    /// shading tables: for a frame of an animation in which only the camera moved. `scene` must have the geometry,
+    /// materials and lights the renderer was built from.
+    ///
+    /// # Errors
+    /// [`Error::Setting`] when the image settings are out of range.
+    pub fn set_view(&mut self, scene: &Scene) -> Result<()> {
+        scene.image.validate().map_err(Error::Setting)?;
+        let plan = RenderPlan::new(scene);
+        self.camera = CameraView::new(scene, scene.image.width, scene.image.height, plan.effects.motion_blur);
+        self.queue_kinds = plan.queue_types();
+        self.plan = plan;
+        self.image = scene.image.clone();
+        Ok(())
+    }
+
     /// What the render does: the effects the scene calls for, the sample dimensions, branching and queues.
     pub fn plan(&self) -> &RenderPlan {
         &self.plan

@@ -440,7 +440,31 @@ pub struct StatsFile {
     /// ([`crate::plan::RenderPlan`]); absent in files from before it existed.
     #[serde(default)]
     pub plan: Option<crate::plan::RenderPlan>,
-    /// The statistics, as [`RenderOutput::stats`](crate::render::RenderOutput::stats) returns them.
+    /// The statistics, as [`RenderOutput::stats`](crate::render::RenderOutput::stats) returns them; for an image
+    /// sequence (`render --frames`), every frame's summed.
+    pub stats: Stats,
+    /// For an image sequence, one record per frame in frame order; empty (and absent from the JSON) for a still.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub frames: Vec<FrameRecord>,
+}
+
+/// One frame of an image sequence in a [`StatsFile`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FrameRecord {
+    /// The frame number.
+    pub frame: u32,
+    /// The image written.
+    pub file: String,
+    /// Wall-clock seconds of the frame's render.
+    pub render_seconds: f64,
+    /// What the frame did to the BVH: `build` (the first frame), `rebuild` (the geometry moved) or `kept` (only the
+    /// camera moved).
+    pub bvh_update: String,
+    /// Seconds that update took (building the BVH and shading tables, or only the view).
+    pub bvh_update_seconds: f64,
+    /// The frame's plan: its effects (motion blur in the frames where the camera moves) and sample dimensions.
+    pub plan: crate::plan::RenderPlan,
+    /// The frame's statistics.
     pub stats: Stats,
 }
 

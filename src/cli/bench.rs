@@ -58,6 +58,15 @@ pub struct BenchArgs {
     #[arg(long, alias = "bvh", value_name = "fast|medium|high", default_value_t = BuildQuality::default(),
           value_parser = super::parse_quality)]
     bvh_quality: BuildQuality,
+    /// Benchmark along a camera path instead: the scene file SCENE (a .toml with [[camera.key]] tables, moving
+    /// geometry too if it has some) at --path-frames frames spread evenly over its [animation] frames (or its
+    /// camera keys' span), every policy and packet size at each frame; writes camera-path.md (per-frame Mrays/s,
+    /// the BVH update of each frame, averages over the path) and camera-path.json.
+    #[arg(long, value_name = "SCENE", conflicts_with_all = ["drt", "scenes"])]
+    camera_path: Option<PathBuf>,
+    /// Frames of --camera-path to measure, spread evenly over the path [default: 8; with --quick, 3].
+    #[arg(long, value_name = "N", requires = "camera_path", value_parser = super::u32_in_1_to(10_000))]
+    path_frames: Option<u32>,
 }
 
 /// The distribution scenes of `raystream bench --drt`, in the order of the paper's Table 2.
@@ -72,6 +81,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
 fn run_inner(args: BenchArgs) -> Result<(), Error> {
     if args.drt {
         return run_drt(args);
+    }
+    if let Some(path) = args.camera_path.clone() {
+        return run_camera_path(args, &path);
     }
     // The report folder first: a bad --out should not cost a sweep to discover.
     report::check_folder(&args.out, REPORT_FILES)?;
@@ -104,6 +116,44 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
     );
     let ms = bench::run(&scenes, &settings, &mut |line| eprintln!("{line}"))?;
     let files = report::bench::report(&machine, &settings, &notes, &ms);
+    for path in report::write_files(&args.out, &files)? {
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// `raystream bench --camera-path SCENE`.
+fn run_camera_path(args: BenchArgs, path: &Path) -> Result<(), Error> {
+    report::check_folder(&args.out, report::path::PATH_REPORT_FILES)?;
+    let isa = args.isa.arch()?.isa();
+    RenderOptions { kernel: args.kernel, ..Default::default() }.resolved_kernel_checked()?;
+    let (scene, animation) = raystream::scene::load_animated(path)?;
+    let Some(camera) = &animation.camera else {
+        return Err(Error::invalid(path, "has no camera path: --camera-path needs [[camera.key]] tables"));
+    };
+    let (first, last) = animation.frames.unwrap_or_else(|| {
+        let (a, b) = camera.span();
+        (a.max(0.0).floor() as u32, b.max(0.0).ceil() as u32)
+    });
+    let frames = bench::path_frames(first, last, args.path_frames.unwrap_or(if args.quick { 3 } else { 8 }));
+    let deformations = animation.load_sequences(*frames.first().unwrap_or(&0)..frames.last().map_or(1, |l| l + 1))?;
+    let settings = BenchSettings {
+        width: args.width.unwrap_or(if args.quick { 32 } else { 256 }),
+        reps: args.reps.unwrap_or(if args.quick { 1 } else { 3 }),
+        threads: super::resolve_threads(args.threads),
+        packets: PacketShape::SQUARES.to_vec(),
+        modes: vec![],
+        quick: args.quick,
+        bvh_quality: args.bvh_quality,
+        kernel: args.kernel,
+        isa,
+    };
+    let machine = Machine::detect();
+    eprintln!("bench --camera-path {} on {} ({} cores), frames {frames:?}", path.display(), machine.cpu, machine.cores);
+    let name = path.file_stem().map_or("?".into(), |s| s.to_string_lossy().into_owned());
+    let bs = BenchScene { name: name.clone(), scene };
+    let results = bench::run_camera_path(&bs, &animation, &deformations, &frames, &settings, &mut |l| eprintln!("{l}"))?;
+    let files = report::path::path_report(&machine, &settings, &name, &results);
     for path in report::write_files(&args.out, &files)? {
         println!("wrote {}", path.display());
     }

@@ -12,6 +12,7 @@ macro_rules! say {
 
 pub mod accuracy;
 pub mod bench;
+pub mod frames;
 pub mod merge;
 pub mod part;
 pub mod render;

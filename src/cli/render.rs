@@ -23,64 +23,71 @@ use raystream::traverse::Kernel;
 #[derive(clap::Args)]
 pub struct RenderArgs {
     /// Scene file (.toml) or bare Wavefront OBJ; the embedded Whitted scene when omitted.
-    scene: Option<PathBuf>,
+    pub(crate) scene: Option<PathBuf>,
     /// Output image; the extension picks the format (.exr linear float, .png 8-bit sRGB).
     #[arg(short, long, value_name = "FILE", default_value = "raystream.png")]
-    output: PathBuf,
+    pub(crate) output: PathBuf,
     /// Image width in pixels, 1 to 16384 (overrides the scene).
     #[arg(long, value_name = "W", value_parser = super::u32_in_1_to(MAX_IMAGE_SIDE))]
-    width: Option<u32>,
+    pub(crate) width: Option<u32>,
     /// Image height in pixels, 1 to 16384 (overrides the scene).
     #[arg(long, value_name = "H", value_parser = super::u32_in_1_to(MAX_IMAGE_SIDE))]
-    height: Option<u32>,
+    pub(crate) height: Option<u32>,
     /// Samples per pixel, 1 to 65536 (overrides the scene).
     #[arg(long, value_name = "N", value_parser = super::u32_in_1_to(MAX_SPP))]
-    spp: Option<u32>,
+    pub(crate) spp: Option<u32>,
     /// Camera-ray packet in pixels, and the largest packet of secondary rays: any WxH of at most 256 rays with
     /// sides of at most 32 (a tile's side), e.g. 1x1, 4x4, 8x8, 16x16, 32x8.
     #[arg(long, value_name = "WxH", default_value = "8x8", value_parser = parse_packet)]
-    packet: PacketShape,
+    pub(crate) packet: PacketShape,
     /// What a camera-ray packet holds: pixels (a WxH block of pixels at one sample each) or samples (up to W*H
     /// samples of one pixel, the paper's Table 3: 4, 16, 64 spp as 2x2, 4x4, 8x8 packets).
     #[arg(long, value_name = "pixels|samples", default_value = "pixels")]
-    layout: PacketLayout,
+    pub(crate) layout: PacketLayout,
     /// How secondary rays are grouped into packets: ray-type, runs or single.
     #[arg(long, value_name = "ray-type|runs|single", default_value = "ray-type")]
-    policy: Policy,
+    pub(crate) policy: Policy,
     /// Traversal kernel: single, wide, packet, wide-packet (SIMD packets over the BVH8), hybrid (SIMD packets
     /// that go on ray by ray once few rays remain) or auto (the fastest: wide). The image is the same with every
     /// kernel.
     #[arg(long, value_name = "single|wide|packet|wide-packet|hybrid|auto", default_value = "auto")]
-    kernel: Kernel,
+    pub(crate) kernel: Kernel,
     /// SIMD path of the wide kernel: `auto` takes RAYSTREAM_ISA when set, else the widest this CPU has. The
     /// image is the same on every path.
     #[arg(long, value_name = "scalar|sse4.1|avx2|avx512|auto", default_value = "auto", value_parser = super::parse_isa)]
-    isa: super::IsaChoice,
+    pub(crate) isa: super::IsaChoice,
     /// Worker threads; 0 uses one per core. At most one per hardware thread: the work is CPU-bound, so more
     /// threads could not run at once and would only add scheduling. A larger number is lowered, with a warning.
     #[arg(long, value_name = "N", default_value_t = 0)]
-    threads: usize,
+    pub(crate) threads: usize,
     /// BVH build quality: fast, medium or high (spatial splits); docs/bvh.md measures what each costs and gives.
     #[arg(long, alias = "bvh", value_name = "fast|medium|high", default_value_t = BuildQuality::default(),
           value_parser = super::parse_quality)]
-    bvh_quality: BuildQuality,
+    pub(crate) bvh_quality: BuildQuality,
     /// Count the work (box and primitive tests, packet occupancy, stage times) and write every statistic to FILE
     /// as JSON. Implies --count.
     #[arg(long, value_name = "FILE")]
-    stats: Option<PathBuf>,
+    pub(crate) stats: Option<PathBuf>,
     /// Count the work and show it in the per-depth table (a separate build of the render loop; without it the
     /// counting code is not run at all). Implies --verbose.
     #[arg(long)]
-    count: bool,
+    pub(crate) count: bool,
     /// Show the full table per bounce depth and ray type after the summary.
     #[arg(short, long, conflicts_with = "quiet")]
-    verbose: bool,
+    pub(crate) verbose: bool,
     /// Print nothing but errors.
     #[arg(short, long)]
-    quiet: bool,
+    pub(crate) quiet: bool,
+    /// Render frames A..B (B exclusive; A..=B includes B; N is one frame) of the scene's animation as a numbered
+    /// sequence: `-o out.exr` writes out.0001.exr, out.0002.exr, ... (four digits or more), and a run of `#` in the
+    /// file name (`-o shot.###.png`) puts the number there, zero-padded to the run's length. Each frame has its own
+    /// sampler key, so noise differs from frame to frame.
+    #[arg(long, value_name = "A..B", value_parser = super::frames::parse_frames,
+          conflicts_with_all = ["crop", "samples", "part"])]
+    pub(crate) frames: Option<std::ops::Range<u32>>,
     /// A part of a split render: --crop, --samples, --part, --split.
     #[command(flatten)]
-    part: super::part::PartArgs,
+    pub(crate) part: super::part::PartArgs,
 }
 
 /// The rule `--packet` follows: [`PacketShape`]'s (at most [`raystream::ray::MAX_PACKET`] rays), and no side
@@ -115,6 +122,9 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let arch = args.isa.arch()?;
     RenderOptions { kernel: args.kernel, ..RenderOptions::default() }.resolved_kernel_checked()?;
     let threads = if args.quiet { super::capped_threads(args.threads).0 } else { super::resolve_threads(args.threads) };
+    if let Some(frames) = args.frames.clone() {
+        return super::frames::run(&args, frames, threads, arch);
+    }
 
     let load_start = Instant::now();
     let mut scene = match &args.scene {
@@ -202,6 +212,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             ray_types: RayType::ALL.map(|k| k.name().to_string()).to_vec(),
             plan: Some(renderer.plan().clone()),
             stats: output.stats.clone(),
+            frames: Vec::new(),
         };
         report.write(path)?;
     }
@@ -212,7 +223,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
 }
 
 /// Renders `chunks` (the whole image when `None`), with a progress bar on stderr when it is a terminal.
-fn render_with_bar(
+pub(crate) fn render_with_bar(
     renderer: &Renderer,
     args: &RenderArgs,
     options: &RenderOptions,
@@ -242,7 +253,7 @@ fn render_with_bar(
 }
 
 /// The depths at which rays were traced, compactly: `depth 0` or `depths 0-12`.
-fn depths_reached(max: Option<u32>) -> String {
+pub(crate) fn depths_reached(max: Option<u32>) -> String {
     match max {
         None => "no rays".to_string(),
         Some(0) => "depth 0".to_string(),
@@ -251,7 +262,7 @@ fn depths_reached(max: Option<u32>) -> String {
 }
 
 /// The kernel as the summary names it: with its SIMD path when it has one (`wide/avx2`).
-fn kernel_label(kernel: Kernel, isa: raystream::simd::Isa) -> String {
+pub(crate) fn kernel_label(kernel: Kernel, isa: raystream::simd::Isa) -> String {
     match kernel {
         Kernel::Wide | Kernel::WidePacket | Kernel::Hybrid => format!("{kernel}/{isa}"),
         k => k.to_string(),

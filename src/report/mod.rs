@@ -8,6 +8,7 @@
 pub mod accuracy;
 pub mod bench;
 pub mod machine;
+pub mod path;
 pub mod svg;
 
 use std::path::{Path, PathBuf};

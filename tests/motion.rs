@@ -1,0 +1,313 @@
+//! Motion (issue 11 §1, camera motion blur of §2): camera paths, keyed transforms and mesh sequences in the scene
+//! format, frames keyed in the sampler, and camera motion blur through a per-ray time.
+
+use std::path::{Path, PathBuf};
+
+use raystream::policy::Policy;
+use raystream::render::{RenderOptions, Renderer};
+use raystream::scene::motion::{Animation, Deformations};
+use raystream::scene::{default_scene, Scene, DEFAULT_SCENE_TOML};
+
+fn parse(toml: &str) -> raystream::Result<Scene> {
+    Scene::from_toml_str(toml, Path::new("motion.toml"))
+}
+
+fn parse_animated(toml: &str, dir: &Path) -> raystream::Result<(Scene, Animation)> {
+    let path = dir.join("scene.toml");
+    std::fs::write(&path, toml).unwrap();
+    raystream::scene::load_animated(&path)
+}
+
+fn render(scene: &Scene, policy: &Policy, options: &RenderOptions) -> Vec<f32> {
+    Renderer::new(scene).unwrap().render(policy, options).unwrap().image.rgb
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("raystream-motion-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The default scene's text with `[camera]` replaced by `camera` and `extra` added.
+fn whitted_with(camera: &str, extra: &str) -> String {
+    let text = DEFAULT_SCENE_TOML;
+    let start = text.find("[camera]").unwrap();
+    let end = text.find("[image]").unwrap();
+    format!("{}{camera}\n{}{extra}", &text[..start], &text[end..])
+}
+
+/// A camera sliding sideways by `dx` over frames 0 to 1, and a shutter.
+fn sliding(dx: f32, shutter: &str) -> String {
+    whitted_with(
+        &format!(
+            "[camera]\nfov_y = 45\n[[camera.key]]\ntime = 0\neye = [0, 1.5, 2.5]\nlook_at = [0, 0.9, -3.5]\n\
+             [[camera.key]]\ntime = 1\neye = [{dx}, 1.5, 2.5]\nlook_at = [{dx}, 0.9, -3.5]\n"
+        ),
+        &format!("\n[animation]\nshutter = {shutter}\n"),
+    )
+}
+
+fn small(mut scene: Scene, width: u32, height: u32, spp: u32) -> Scene {
+    (scene.image.width, scene.image.height, scene.image.spp) = (width, height, spp);
+    scene
+}
+
+/// A shutter over a camera that does not move adds nothing: no time dimension, the same image bit for bit, and a
+/// still without motion renders as main always has (its frame key is the still's).
+#[test]
+fn a_static_scene_with_a_shutter_renders_identically_to_one_without() {
+    let still = small(default_scene(), 40, 30, 4);
+    let shuttered = small(parse(&whitted_with_shutter()).unwrap(), 40, 30, 4);
+    let plan = Renderer::new(&shuttered).unwrap().plan().clone();
+    assert!(!plan.effects.motion_blur && !plan.dimensions.iter().any(|d| d == "time"), "{plan:?}");
+    let options = RenderOptions { threads: 1, ..RenderOptions::default() };
+    assert!(render(&still, &Policy::RayType, &options) == render(&shuttered, &Policy::RayType, &options));
+    // A keyed camera whose keys are all the same place is a still camera too.
+    let same = small(parse(&sliding(0.0, "[0, 0.5]")).unwrap(), 40, 30, 4);
+    assert!(!Renderer::new(&same).unwrap().plan().effects.motion_blur);
+    assert!(render(&still, &Policy::RayType, &options) == render(&same, &Policy::RayType, &options));
+}
+
+fn whitted_with_shutter() -> String {
+    format!("{DEFAULT_SCENE_TOML}\n[animation]\nshutter = [0.0, 0.5]\n")
+}
+
+/// Frames key the sampler: two frames of a still scene differ in their noise (not in what they show), a frame
+/// differs from the still, and a scene that samples nothing (1 spp through pixel centres) is the same at every
+/// frame.
+#[test]
+fn each_frame_has_its_own_noise() {
+    let options = RenderOptions { threads: 1, ..RenderOptions::default() };
+    let mut scene = small(default_scene(), 32, 24, 4);
+    let still = render(&scene, &Policy::RayType, &options);
+    scene.frame = Some(1);
+    let one = render(&scene, &Policy::RayType, &options);
+    scene.frame = Some(2);
+    let two = render(&scene, &Policy::RayType, &options);
+    assert!(still != one && one != two && still != two);
+    let mean = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len() as f64;
+    assert!((mean(&one) - mean(&two)).abs() < 0.02 * mean(&one), "frames differ by more than noise");
+    let mut centres = small(default_scene(), 32, 24, 1);
+    let a = render(&centres, &Policy::RayType, &options);
+    centres.frame = Some(7);
+    assert!(a == render(&centres, &Policy::RayType, &options));
+}
+
+/// Camera blur keeps the image identical whatever the policy, packet size and layout, thread count and kernel,
+/// with depth of field and antialiasing drawn beside the time.
+#[test]
+fn camera_blur_is_identical_across_policies_packets_layouts_threads_and_kernels() {
+    use raystream::generate::{PacketLayout, PacketShape};
+    use raystream::traverse::Kernel;
+    let text = sliding(0.6, "[0, 1]").replace("fov_y = 45\n", "fov_y = 45\naperture = 0.05\n");
+    let scene = small(parse(&text).unwrap(), 24, 18, 4);
+    let renderer = Renderer::new(&scene).unwrap();
+    let plan = renderer.plan();
+    assert!(plan.effects.motion_blur && plan.effects.depth_of_field);
+    assert_eq!(plan.dimensions, ["pixel", "lens", "time"]);
+    assert!(plan.summary().contains("motion blur"), "{}", plan.summary());
+    let options = |packet: u32, threads: usize, layout: PacketLayout, kernel: Kernel| RenderOptions {
+        packet: PacketShape::new(packet, packet).unwrap(),
+        threads,
+        layout,
+        kernel,
+        ..RenderOptions::default()
+    };
+    let reference = renderer.render(&Policy::Single, &options(1, 1, PacketLayout::Pixels, Kernel::Single)).unwrap();
+    for (policy, packet, threads, layout, kernel) in [
+        (Policy::RayType, 8, 2, PacketLayout::Pixels, Kernel::Auto),
+        (Policy::Runs, 4, 1, PacketLayout::Samples, Kernel::Packet),
+        (Policy::RayType, 2, 2, PacketLayout::Samples, Kernel::WidePacket),
+        (Policy::Runs, 16, 2, PacketLayout::Pixels, Kernel::Hybrid),
+    ] {
+        let out = renderer.render(&policy, &options(packet, threads, layout, kernel)).unwrap();
+        assert!(out.image.rgb == reference.image.rgb, "{policy:?} {packet} {threads} {layout} {kernel}");
+    }
+    // And the blur is there: the image is not the still's at the shutter's opening.
+    let mut still = scene.clone();
+    still.camera_motion = None;
+    let unblurred = Renderer::new(&still).unwrap().render(&Policy::RayType, &RenderOptions::default()).unwrap();
+    assert!(unblurred.image.rgb != reference.image.rgb);
+}
+
+/// The mean of `image` per pixel over `images`.
+fn average(images: &[Vec<f32>]) -> Vec<f32> {
+    let n = images.len() as f32;
+    (0..images[0].len()).map(|i| images.iter().map(|im| im[i]).sum::<f32>() / n).collect()
+}
+
+fn mean_abs_difference(a: &[f32], b: &[f32]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| f64::from((x - y).abs())).sum::<f64>() / a.len() as f64
+}
+
+/// Camera motion blur converges to the average of stills at the times the shutter is open: a blurred render at
+/// 256 spp against the mean of 64 stills at evenly spread times of the shutter (each at 64 spp), as the per-pixel
+/// mean absolute difference, well below the difference either has from a still at mid-shutter. The negative control
+/// (stills over half the shutter) must fail the same bound, so passing means the blur spans the shutter it says.
+#[test]
+fn a_camera_blurred_render_converges_to_the_average_of_stills_at_the_sampled_times() {
+    // A diffuse scene (no glass, no mirror) so that nothing but pixel and time is sampled; the camera slides 0.5
+    // units over the shutter: the spheres' edges smear over several pixels.
+    let text = sliding(0.5, "[0, 1]")
+        .replace("type = \"dielectric\"\nior = 1.5", "type = \"diffuse\"\nkd = 0.6")
+        .replace("type = \"mirror\"\nkr = [0.90, 0.90, 0.90]", "type = \"diffuse\"\nkd = 0.3");
+    let (width, height) = (32, 24);
+    let blurred_scene = small(parse(&text).unwrap(), width, height, 256);
+    let motion = blurred_scene.camera_motion.clone().unwrap();
+    let options = RenderOptions { threads: 2, ..RenderOptions::default() };
+    let blurred = render(&blurred_scene, &Policy::RayType, &options);
+    let still_at = |t: f32| {
+        let mut s = small(blurred_scene.clone(), width, height, 64);
+        s.camera = motion.camera_at(t, &blurred_scene.camera);
+        s.camera_motion = None;
+        render(&s, &Policy::RayType, &options)
+    };
+    let stills = |open: f32, close: f32| {
+        let k = 64;
+        average(&(0..k).map(|i| still_at(open + (close - open) * (i as f32 + 0.5) / k as f32)).collect::<Vec<_>>())
+    };
+    let expected = stills(0.0, 1.0);
+    let mid = still_at(0.5);
+    let (error, spread) = (mean_abs_difference(&blurred, &expected), mean_abs_difference(&mid, &expected));
+    eprintln!("blurred against the stills' mean: {error:.5}; a still at mid-shutter: {spread:.5}");
+    assert!(spread > 0.01, "the camera moves too little for the test to mean anything: {spread}");
+    assert!(error < 0.15 * spread, "the blurred render is {error} from the stills' mean (a still is {spread})");
+    // Whole-image means agree to half a percent.
+    let mean = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len() as f64;
+    assert!((mean(&blurred) - mean(&expected)).abs() < 0.005 * mean(&expected));
+    // Negative control: a shutter half as long is not what the blurred render averaged.
+    let half = stills(0.0, 0.5);
+    let wrong = mean_abs_difference(&blurred, &half);
+    assert!(wrong > 0.15 * spread, "a half shutter passes too: {wrong}");
+}
+
+/// Bad motion input is refused at its line with one line naming the file.
+#[test]
+fn bad_motion_input_is_refused_at_its_line() {
+    let key = |t: &str, eye: &str, up: &str| {
+        format!("[[camera.key]]\ntime = {t}\neye = {eye}\nlook_at = [0, 0.9, -3.5]\n{up}")
+    };
+    let camera = |keys: &[String]| format!("[camera]\n{}", keys.concat());
+    let err = |text: String| parse(&text).unwrap_err().to_string();
+    let one = camera(&[key("0", "[0, 1, 2]", "")]);
+    assert_eq!(
+        err(whitted_with(&one, "")),
+        "motion.toml:16: a camera path needs at least 2 keys, not 1 (a still camera is [camera] eye and look_at)"
+    );
+    let backwards = camera(&[key("2", "[0, 1, 2]", ""), key("1", "[1, 1, 2]", "")]);
+    assert_eq!(err(whitted_with(&backwards, "")), "motion.toml:21: camera key time 1 is not after the key before it (2)");
+    let nan = camera(&[key("0", "[0, 1, 2]", ""), key("nan", "[1, 1, 2]", "")]);
+    assert!(err(whitted_with(&nan, "")).starts_with("motion.toml:21: "), "{}", err(whitted_with(&nan, "")));
+    let zero_up = camera(&[key("0", "[0, 1, 2]", "up = [0, 0, 0]\n"), key("1", "[1, 1, 2]", "")]);
+    assert_eq!(
+        err(whitted_with(&zero_up, "")),
+        "motion.toml:20: camera key: up is zero or parallel to the view direction"
+    );
+    let both = format!("[camera]\neye = [0, 1, 2]\n{}{}", key("0", "[0, 1, 2]", ""), key("1", "[1, 1, 2]", ""));
+    assert_eq!(
+        err(whitted_with(&both, "")),
+        "motion.toml:15: a keyed camera takes eye and look_at from its [[camera.key]] tables, not from [camera]"
+    );
+    // Up turning through the view direction between two keys that are each fine.
+    let flip = camera(&[key("0", "[0, 1, 2]", "up = [1, 0.001, 0]\n"), key("1", "[0, 1, 2]", "up = [-1, 0.001, 0]\n")]);
+    assert!(err(whitted_with(&flip, "")).contains("has no view at time"), "{}", err(whitted_with(&flip, "")));
+    let shutter = whitted_with_shutter().replace("[0.0, 0.5]", "[0.5, 0.0]");
+    assert!(err(shutter).contains("shutter [0.5, 0] must open no later than it closes"));
+    let frames = format!("{DEFAULT_SCENE_TOML}\n[animation]\nframes = [5, 2]\n");
+    assert!(err(frames).ends_with("frames [5, 2]: the first frame is after the last"));
+    let scale = format!("{DEFAULT_SCENE_TOML}\n[[sphere.key]]\ntime = 0\nscale = 0\n[[sphere.key]]\ntime = 1\n");
+    assert!(err(scale.clone()).contains("a keyed scale must be positive"), "{}", err(scale));
+    let lone = format!("{DEFAULT_SCENE_TOML}\n[[sphere.key]]\ntime = 0\n");
+    assert!(err(lone).contains("a keyed transform needs at least 2 keys, not 1"));
+}
+
+/// A keyed transform moves its entry's vertices, and the moved triangles are what a rebuilt renderer traces.
+#[test]
+fn keyed_transforms_pose_their_entry_at_each_frame() {
+    let dir = temp_dir("keyed");
+    let text = format!(
+        "{DEFAULT_SCENE_TOML}\n[[sphere.key]]\ntime = 0\n[[sphere.key]]\ntime = 10\ntranslate = [1, 0, 0]\n\
+         rotate = [0, 90, 0]\n"
+    );
+    let (mut scene, animation) = parse_animated(&text, &dir).unwrap();
+    assert_eq!(animation.entries.len(), 1);
+    let e = animation.entries[0].clone();
+    let rest = scene.geometry.positions[e.positions.clone()].to_vec();
+    assert!(!animation.pose(&mut scene, 0, &Deformations::default()), "frame 0 is the rest pose");
+    assert!(animation.pose(&mut scene, 10, &Deformations::default()));
+    let moved = &scene.geometry.positions[e.positions.clone()];
+    let centre = |v: &[glam::Vec3]| v.iter().copied().sum::<glam::Vec3>() / v.len() as f32;
+    // The glass sphere (last in the file, centre (-0.55, 1, -2.6)) turned 90 degrees about y and shifted by x.
+    let expected = glam::Quat::from_rotation_y(std::f32::consts::FRAC_PI_2) * centre(&rest) + glam::Vec3::X;
+    assert!((centre(moved) - expected).length() < 1e-3, "{} against {expected}", centre(moved));
+    // Past the last key the pose holds.
+    let at_ten = moved.to_vec();
+    assert!(!animation.pose(&mut scene, 30, &Deformations::default()));
+    assert!(scene.geometry.positions[e.positions.clone()] == at_ten[..]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn sheet(dy: f32, extra_vertex: bool) -> String {
+    let mut s = format!("v 0 {dy} 0\nv 1 {dy} 0\nv 0 {dy} 1\nv 1 {dy} 1\n");
+    if extra_vertex {
+        s.push_str("v 5 5 5\n");
+    }
+    s.push_str("f 1 3 4\nf 1 4 2\n");
+    s
+}
+
+/// A mesh sequence reads one OBJ per frame; every file must have the topology of the first, and the error names
+/// the file that does not.
+#[test]
+fn mesh_sequences_deform_and_refuse_other_topologies_by_file() {
+    let dir = temp_dir("sequence");
+    for f in 1..=3 {
+        std::fs::write(dir.join(format!("sheet.{f:03}.obj")), sheet(f as f32, false)).unwrap();
+    }
+    std::fs::write(dir.join("sheet.004.obj"), sheet(4.0, true)).unwrap();
+    let text = |frames: &str| {
+        format!(
+            "{}\n[[mesh]]\npath = \"sheet.###.obj\"\nframes = {frames}\n\n[animation]\nframes = [2, 3]\n",
+            DEFAULT_SCENE_TOML
+        )
+    };
+    let (mut scene, animation) = parse_animated(&text("[1, 3]"), &dir).unwrap();
+    let e = animation.entries[0].clone();
+    // The still is posed at [animation]'s first frame: sheet.002.obj.
+    assert!(scene.geometry.positions[e.positions.clone()].iter().all(|p| p.y == 2.0));
+    let deformations = animation.load_sequences(1..6).unwrap();
+    assert!(animation.pose(&mut scene, 3, &deformations));
+    assert!(scene.geometry.positions[e.positions.clone()].iter().all(|p| p.y == 3.0));
+    // Frame 5 is past the sequence's last file: the last holds.
+    assert!(!animation.pose(&mut scene, 5, &deformations));
+    assert_eq!(animation.sequence_files(1..6).len(), 3);
+    // sheet.004.obj has an extra vertex.
+    let (_, animation) = parse_animated(&text("[1, 4]"), &dir).unwrap();
+    let e = animation.load_sequences(1..5).unwrap_err().to_string();
+    assert!(e.starts_with(&format!("{}: 5 vertices and 2 triangles, but ", dir.join("sheet.004.obj").display())), "{e}");
+    assert!(e.contains("sheet.002.obj has 4 and 2"), "{e}");
+    // A missing file.
+    let (_, animation) = parse_animated(&text("[1, 9]"), &dir).unwrap();
+    let e = animation.load_sequences(1..10).unwrap_err().to_string();
+    assert!(e.contains("sheet.005.obj"), "{e}");
+    // `#` without frames and frames without `#`.
+    let e = parse_animated(&text("[1, 3]").replace("frames = [1, 3]\n", ""), &dir).unwrap_err().to_string();
+    assert!(e.contains("has a `#` frame pattern but no `frames = [first, last]`"), "{e}");
+    let e = parse_animated(&text("[1, 3]").replace("sheet.###.obj", "sheet.001.obj"), &dir).unwrap_err().to_string();
+    assert!(e.contains("`frames` needs a mesh path with a `#` run"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The shipped motion scenes load, and their animations say what moves.
+#[test]
+fn the_shipped_motion_scenes_load() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/motion");
+    let (fly, animation) = raystream::scene::load_animated(&root.join("flythrough.toml")).unwrap();
+    assert!(animation.camera.is_some() && !animation.geometry_moves());
+    assert!(Renderer::new(&small(fly, 8, 6, 1)).unwrap().plan().effects.motion_blur);
+    let (_, animation) = raystream::scene::load_animated(&root.join("wave.toml")).unwrap();
+    assert_eq!(animation.entries.len(), 2);
+    assert_eq!(animation.sequence_files(1..25).len(), 24);
+    animation.load_sequences(1..25).unwrap();
+}
