@@ -21,7 +21,7 @@ use bumpalo::collections::Vec as BVec;
 use bumpalo::Bump;
 use rayon::prelude::*;
 
-use crate::bvh::{BoxTest, BuildQuality, Bvh, IntersectionTests, TriangleTest};
+use crate::bvh::{BoxTest, BuildQuality, Bvh, IntersectionTests, TriangleTest, UpdatePolicy, UpdateReport};
 use crate::error::{Error, Result};
 use crate::film::{Image, Tile, TileFilm};
 use crate::generate::{CameraBatches, CameraFrame, PacketLayout, PacketShape};
@@ -160,17 +160,20 @@ pub struct Renderer {
     image: ImageSettings,
     tree: TreeSettings,
     build_time: Duration,
+    update_policy: UpdatePolicy,
 }
 
-impl Renderer {
-    /// Builds the BVH (at the default [`BuildQuality`]) and shading tables for `scene`, after checking its
-    /// settings.
-    pub fn new(scene: &Scene) -> Result<Renderer> {
-        Renderer::with_build_quality(scene, BuildQuality::default())
-    }
+/// Everything a [`Renderer`] holds but its BVH, prepared from a scene after checking it.
+struct Prepared {
+    shading: ShadingScene,
+    plan: RenderPlan,
+    frame: CameraFrame,
+    image: ImageSettings,
+    tree: TreeSettings,
+}
 
-    /// [`Renderer::new`] with the BVH built at `quality`.
-    pub fn with_build_quality(scene: &Scene, quality: BuildQuality) -> Result<Renderer> {
+impl Prepared {
+    fn new(scene: &Scene) -> Result<Prepared> {
         scene.image.validate().map_err(Error::Setting)?;
         scene.tree.validate().map_err(Error::Setting)?;
         let ImageSettings { width, height, .. } = scene.image;
@@ -194,21 +197,95 @@ impl Renderer {
         if g.indices.iter().flatten().any(|&v| v as usize >= g.positions.len()) {
             return Err(Error::Setting("a triangle names a vertex the scene does not have".into()));
         }
-        let shading = ShadingScene::new(scene)?;
-        let start = Instant::now();
-        let bvh = Bvh::build_with(&g.triangles(), quality);
-        let build_time = start.elapsed();
-        let plan = RenderPlan::new(scene);
-        Ok(Renderer {
-            bvh,
-            shading,
-            queue_kinds: plan.queue_types(),
-            plan,
+        Ok(Prepared {
+            shading: ShadingScene::new(scene)?,
+            plan: RenderPlan::new(scene),
             frame: CameraFrame::new(&scene.camera, width, height),
             image: scene.image.clone(),
             tree: scene.tree.clone(),
-            build_time,
         })
+    }
+
+    fn into_renderer(self, bvh: Bvh, build_time: Duration, update_policy: UpdatePolicy) -> Renderer {
+        let Prepared { shading, plan, frame, image, tree } = self;
+        Renderer { bvh, shading, queue_kinds: plan.queue_types(), plan, frame, image, tree, build_time, update_policy }
+    }
+}
+
+impl Renderer {
+    /// Builds the BVH (at the default [`BuildQuality`]) and shading tables for `scene`, after checking its
+    /// settings.
+    pub fn new(scene: &Scene) -> Result<Renderer> {
+        Renderer::with_build_quality(scene, BuildQuality::default())
+    }
+
+    /// [`Renderer::new`] with the BVH built at `quality`.
+    pub fn with_build_quality(scene: &Scene, quality: BuildQuality) -> Result<Renderer> {
+        let prepared = Prepared::new(scene)?;
+        let start = Instant::now();
+        let bvh = Bvh::build_with(&scene.geometry.triangles(), quality);
+        let build_time = start.elapsed();
+        Ok(prepared.into_renderer(bvh, build_time, UpdatePolicy::default()))
+    }
+
+    /// Moves to `scene`, a later frame of the scene this renderer was made from: the same triangles (count and
+    /// order; their corners, the camera, materials, lights and settings may all differ). The BVH is refit, or
+    /// rebuilt when its SAH cost has grown past the renderer's [`Renderer::update_policy`] ([`Bvh::update`]); the shading tables, lights, plan
+    /// and camera are prepared again from `scene`. Nothing is reloaded. On error the renderer is unchanged.
+    ///
+    /// # Errors
+    /// [`Error::Setting`] when `scene` has another number of triangles than the renderer's, a vertex position that
+    /// is not finite (named by its index), or anything [`Renderer::new`] refuses.
+    ///
+    /// # Example
+    /// ```
+    /// use raystream::policy::Policy;
+    /// use raystream::render::{RenderOptions, Renderer};
+    ///
+    /// let mut scene = raystream::scene::default_scene();
+    /// scene.image.width = 32;
+    /// scene.image.height = 24;
+    /// let mut renderer = Renderer::new(&scene)?;
+    /// for frame in 1..4 {
+    ///     // Lift the whole scene a little each frame (a real animation would move some vertices).
+    ///     let lifted: Vec<_> = scene.geometry.positions.iter().map(|p| *p + glam::Vec3::Y * 0.01).collect();
+    ///     scene.set_positions(&lifted)?;
+    ///     let report = renderer.update(&scene)?;
+    ///     println!("frame {frame}: {:?} in {:?}", report.action, report.refit_time + report.rebuild_time);
+    ///     renderer.render(&Policy::RayType, &RenderOptions::default())?;
+    /// }
+    /// # Ok::<(), raystream::Error>(())
+    /// ```
+    pub fn update(&mut self, scene: &Scene) -> Result<UpdateReport> {
+        let (had, has) = (self.shading.corners.len(), scene.geometry.len());
+        if had != has {
+            return Err(Error::Setting(format!(
+                "the scene has {has} triangles and the renderer {had}: an update moves the same triangles; make a new \
+                 Renderer for other geometry"
+            )));
+        }
+        if let Some((i, p)) = scene.geometry.positions.iter().enumerate().find(|(_, p)| !p.is_finite()) {
+            return Err(Error::Setting(format!("vertex {i}: position {p} is not finite")));
+        }
+        let prepared = Prepared::new(scene)?;
+        let report = self.bvh.update(&scene.geometry.triangles(), self.update_policy)?;
+        let Prepared { shading, plan, frame, image, tree } = prepared;
+        (self.shading, self.queue_kinds, self.plan, self.frame) = (shading, plan.queue_types(), plan, frame);
+        (self.image, self.tree) = (image, tree);
+        if report.rebuilt() {
+            self.build_time = report.rebuild_time;
+        }
+        Ok(report)
+    }
+
+    /// When [`Renderer::update`] rebuilds the BVH rather than refit it; the default is [`UpdatePolicy::default`].
+    pub fn update_policy(&self) -> UpdatePolicy {
+        self.update_policy
+    }
+
+    /// Sets when [`Renderer::update`] rebuilds the BVH.
+    pub fn set_update_policy(&mut self, policy: UpdatePolicy) {
+        self.update_policy = policy;
     }
 
     /// The scene's BVH.

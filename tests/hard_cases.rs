@@ -1,6 +1,10 @@
 //! The hard-case suite: inputs that break naive ray tracers, each with why it is hard and what failure it guards
 //! against. Every case runs in every kernel (single ray; packets of 2x2, 4x4, 8x8 and 16x16) and, where it renders,
 //! with every assembly policy; a failure is reported with the case's name.
+//!
+//! The suite runs twice: on trees built over each case's geometry, and on a moving mesh: trees built over the
+//! geometry warped out of shape, then refit through three deformation steps back onto it ([`Bvh::refit`],
+//! [`Renderer::update`]). The answers must be the same bit for bit.
 
 mod common;
 
@@ -125,6 +129,84 @@ const CASES: &[Case] = &[
 
 #[test]
 fn hard_cases() {
+    run_cases();
+}
+
+#[test]
+fn hard_cases_on_a_moving_mesh() {
+    MOVING.set(true);
+    run_cases();
+}
+
+thread_local! {
+    /// This thread runs the suite on refit trees ([`tree_for`], [`renderer_for`]).
+    static MOVING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Deformation steps the moving mesh goes through before it reaches the case's geometry.
+const STEPS: u32 = 3;
+
+/// `p` warped by deformation step `k` of the moving mesh (0: not at all): a smooth, non-rigid warp by a fraction of
+/// the geometry's size `size` around `center`, so shared vertices move together and boxes change shape.
+fn warp(p: Vec3, k: u32, center: Vec3, size: f32) -> Vec3 {
+    if k == 0 || !p.is_finite() {
+        return p;
+    }
+    let (q, s) = ((p - center) / size, k as f32);
+    p + size * 0.15 * s * Vec3::new((3.0 * q.y + s).sin(), (2.0 * q.z - s).sin(), (4.0 * q.x + 0.5 * s).sin())
+}
+
+/// The centre and size of the finite points of `points`.
+fn extent(points: impl Iterator<Item = Vec3>) -> (Vec3, f32) {
+    let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+    for p in points.filter(|p| p.is_finite()) {
+        (lo, hi) = (lo.min(p), hi.max(p));
+    }
+    if lo.x > hi.x {
+        return (Vec3::ZERO, 1.0);
+    }
+    ((lo + hi) * 0.5, (hi - lo).max_element().max(f32::MIN_POSITIVE))
+}
+
+/// The tree the kernels trace `tris` through: built over them, or on the moving mesh, built over them warped and
+/// refit step by step onto them.
+fn tree_for(tris: &[[Vec3; 3]]) -> Result<Bvh, String> {
+    if !MOVING.get() {
+        return Ok(Bvh::build(tris));
+    }
+    let (c, size) = extent(tris.iter().flatten().copied());
+    let at = |k: u32| -> Vec<[Vec3; 3]> { tris.iter().map(|t| t.map(|p| warp(p, k, c, size))).collect() };
+    let mut bvh = Bvh::build(&at(STEPS));
+    bvh.wide();
+    for k in (0..STEPS).rev() {
+        bvh.refit(&at(k)).map_err(|e| format!("refit to step {k}: {e}"))?;
+    }
+    Ok(bvh)
+}
+
+/// The renderer of `scene`: made from it, or on the moving mesh, made from it warped and updated step by step onto
+/// it (refit only, whatever the SAH says).
+fn renderer_for(scene: &Scene) -> Result<Renderer, String> {
+    if !MOVING.get() {
+        return Renderer::new(scene).map_err(|e| e.to_string());
+    }
+    let (c, size) = extent(scene.geometry.positions.iter().copied());
+    let mut s = scene.clone();
+    let at = |k: u32| -> Vec<Vec3> { scene.geometry.positions.iter().map(|&p| warp(p, k, c, size)).collect() };
+    s.geometry.positions = at(STEPS);
+    let mut renderer = Renderer::new(&s).map_err(|e| e.to_string())?;
+    renderer.set_update_policy(raystream::bvh::UpdatePolicy::REFIT);
+    for k in (0..STEPS).rev() {
+        s.geometry.positions = at(k);
+        let report = renderer.update(&s).map_err(|e| format!("update to step {k}: {e}"))?;
+        if report.rebuilt() {
+            return Err(format!("update to step {k} rebuilt: {report:?}"));
+        }
+    }
+    Ok(renderer)
+}
+
+fn run_cases() {
     let mut failures = Vec::new();
     for case in CASES {
         if let Err(e) = (case.run)() {
@@ -141,7 +223,7 @@ const PACKETS: [usize; 4] = [4, 16, 64, 256];
 /// Traces `rays` in every kernel (the wide one on every SIMD path this machine has) and checks that all agree bit for bit with brute force, closest hit and occlusion.
 /// Returns the hits.
 fn all_kernels(tris: &[[Vec3; 3]], rays: &[Ray]) -> Result<Vec<Hit>, String> {
-    let bvh = Bvh::build(tris);
+    let bvh = tree_for(tris)?;
     let reference: Vec<Hit> = rays.iter().map(|r| brute_force_intersect(tris, r, TriangleTest::Watertight)).collect();
     let ref_occ: Vec<bool> = rays.iter().map(|r| brute_force_occluded(tris, r, TriangleTest::Watertight)).collect();
     let mut kernels = vec![(Kernel::Single, 1, Isa::Scalar)];
@@ -487,7 +569,7 @@ fn closest_f64(tris: &[[Vec3; 3]], r: &Ray) -> f64 {
 /// Every policy with every camera packet (1x1 runs the single-ray kernel throughout, the others the packet
 /// kernel); checks the images agree bit for bit, that nothing non-finite reached the film, and returns one render.
 fn render_everywhere(scene: &Scene) -> Result<RenderOutput, String> {
-    let renderer = Renderer::new(scene).map_err(|e| e.to_string())?;
+    let renderer = renderer_for(scene)?;
     let opts = |p: u32| RenderOptions { packet: PacketShape::new(p, p).unwrap(), threads: 1, ..Default::default() };
     let reference = renderer.render(&Policy::Single, &opts(1)).map_err(|e| e.to_string())?;
     for policy in Policy::ALL {

@@ -29,7 +29,7 @@ const BINS: usize = 32;
 /// Largest leaf; larger sets are always split. Two blocks of four: what the wide kernels test in one 8-lane step.
 const MAX_LEAF: usize = 8;
 /// SAH cost of a traversal step (testing the two children's boxes), relative to one triangle (or block) test.
-const COST_TRAVERSAL: f32 = 1.0;
+pub(super) const COST_TRAVERSAL: f32 = 1.0;
 /// Subtrees smaller than this are built on the current thread.
 const PARALLEL_SUBTREE: usize = 4096;
 /// Nodes with more references than this bin in parallel.
@@ -69,6 +69,8 @@ pub(crate) struct Built {
     pub(crate) tris: Vec<Tri>,
     pub(crate) scale: f32,
     pub(crate) stats: BuildStats,
+    /// The triangles left out as degenerate, in increasing order: a refit must rebuild if one becomes valid.
+    pub(crate) dropped: Vec<u32>,
 }
 
 /// A box with SIMD corners (the fourth lane is 0 and never read).
@@ -635,5 +637,10 @@ pub(crate) fn build(triangles: &[[Vec3; 3]], quality: BuildQuality) -> Built {
         quality,
         build_time: start.elapsed(),
     };
-    Built { pairs, tris, scale, stats }
+    let dropped = if degenerate == 0 {
+        Vec::new()
+    } else {
+        (0..triangles.len() as u32).into_par_iter().filter(|&i| is_degenerate(&triangles[i as usize])).collect()
+    };
+    Built { pairs, tris, scale, stats, dropped }
 }

@@ -28,12 +28,14 @@ mod aabb;
 mod build;
 mod node;
 mod packet;
+mod refit;
 mod single;
 mod spatial;
 mod triangle;
 pub mod wide;
 
 pub use node::Node;
+pub use refit::{RebuildReason, RefitError, RefitStats, UpdateAction, UpdatePolicy, UpdateReport};
 pub use wide::{Bvh4, Bvh8, WideBvh};
 
 use crate::ray::{Hit, PacketRays, Ray};
@@ -233,6 +235,8 @@ pub struct Bvh {
     /// Largest coordinate magnitude in the tree, for the culling slack (see `RayPre::new`).
     scale: f32,
     stats: BuildStats,
+    /// The triangles the build left out as degenerate (increasing): [`Bvh::refit`] cannot place them.
+    dropped: Vec<u32>,
     /// The wide tree of [`Bvh::wide`], collapsed from this one on first use.
     wide: std::sync::OnceLock<Bvh8>,
     /// The SIMD path of the wide tree's kernels ([`Bvh::set_isa`]).
@@ -255,6 +259,7 @@ impl Bvh {
             tris: b.tris,
             scale: b.scale,
             stats: b.stats,
+            dropped: b.dropped,
             wide: std::sync::OnceLock::new(),
             arch: crate::simd::Arch::from_env_or_best(),
         }

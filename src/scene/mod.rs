@@ -442,6 +442,25 @@ impl TreeSettings {
 }
 
 impl Scene {
+    /// Moves the scene's vertices to `positions` (world space, one per [`Geometry::positions`] entry, in the same
+    /// order): a deformation that keeps the triangles, their materials and shading normals. Pass the scene to
+    /// [`Renderer::update`](crate::render::Renderer::update) to refit the renderer's BVH to it.
+    ///
+    /// # Errors
+    /// [`Error::Setting`](crate::Error::Setting) when `positions` has another length than the scene's vertex
+    /// list, or a position that is not finite (named by its index). The scene is then unchanged.
+    pub fn set_positions(&mut self, positions: &[Vec3]) -> Result<()> {
+        let (had, given) = (self.geometry.positions.len(), positions.len());
+        if had != given {
+            return Err(Error::Setting(format!("{given} vertex positions given for a scene of {had} vertices")));
+        }
+        if let Some((i, p)) = positions.iter().enumerate().find(|(_, p)| !p.is_finite()) {
+            return Err(Error::Setting(format!("vertex {i}: position {p} is not finite")));
+        }
+        self.geometry.positions.copy_from_slice(positions);
+        Ok(())
+    }
+
     /// Adds an [`Light::Area`] for every material with non-zero emission that some triangle uses and no light names
     /// yet, in material order. The loaders call it, so emissive MTL (`Ke`) and TOML (`emission`) materials light the
     /// scene; a scene built in code calls it to get the same.

@@ -63,6 +63,7 @@ mod collapse;
 mod kernel;
 mod lanes;
 mod packet;
+mod refit;
 
 pub use packet::{PacketOptions, PacketScratch, PacketWidth, HYBRID_SINGLE_AT};
 
