@@ -699,7 +699,8 @@ pub fn run_drt(scenes: &[BenchScene], settings: &DrtSettings, log: &mut dyn FnMu
 pub struct PathFrame {
     /// The frame number (the animation's time).
     pub frame: u32,
-    /// What the frame did to the BVH: `build`, `rebuild` (the geometry moved) or `kept` (only the camera moved).
+    /// What the frame did to the BVH: `build`, `refit` or `rebuild` with the SAH ratio (the geometry moved), or
+    /// `kept` (only the camera moved): [`crate::render::FrameUpdate::label`].
     pub bvh_update: String,
     /// Seconds of that update.
     pub bvh_update_seconds: f64,
@@ -740,25 +741,12 @@ pub fn run_camera_path(
     let mut out = Vec::with_capacity(frames.len());
     for &frame in frames {
         let moved = animation.pose(&mut scene, frame, deformations);
-        let start = std::time::Instant::now();
-        let update = match &mut renderer {
-            Some(r) if !moved => {
-                r.set_view(&scene)?;
-                "kept"
-            }
-            slot => {
-                let first = slot.is_none();
-                let mut r = Renderer::with_build_quality(&scene, settings.bvh_quality)?;
-                r.set_isa(settings.isa)?;
-                *slot = Some(r);
-                if first {
-                    "build"
-                } else {
-                    "rebuild"
-                }
-            }
-        };
-        let update_seconds = start.elapsed().as_secs_f64();
+        let first = renderer.is_none();
+        let update = crate::render::follow_frame(&mut renderer, &scene, moved, settings.bvh_quality)?;
+        if first {
+            renderer.as_mut().expect("built").set_isa(settings.isa)?;
+        }
+        let (update, update_seconds) = (update.label(), update.time.as_secs_f64());
         let renderer = renderer.as_ref().expect("set above");
         let mode = if renderer.plan().effects.samples_anything() { Mode::Drt } else { Mode::Wrt };
         let configs = configs(settings);
@@ -807,7 +795,7 @@ pub fn run_camera_path(
         }
         out.push(PathFrame {
             frame,
-            bvh_update: update.to_string(),
+            bvh_update: update,
             bvh_update_seconds: update_seconds,
             measurements,
         });

@@ -457,11 +457,19 @@ pub struct FrameRecord {
     pub file: String,
     /// Wall-clock seconds of the frame's render.
     pub render_seconds: f64,
-    /// What the frame did to the BVH: `build` (the first frame), `rebuild` (the geometry moved) or `kept` (only the
-    /// camera moved).
+    /// What the frame did to the BVH: `build` (the first frame), `refit (SAH ratio R)` or `rebuild (...)` with
+    /// its reason (the geometry moved: [`crate::render::Renderer::update`]), or `kept` (only the camera moved).
     pub bvh_update: String,
-    /// Seconds that update took (building the BVH and shading tables, or only the view).
+    /// Seconds the whole update took (BVH and shading tables, or only the view).
     pub bvh_update_seconds: f64,
+    /// Seconds refitting (0 without a refit).
+    pub refit_seconds: f64,
+    /// Seconds rebuilding after a refit was refused (0 without one; the first frame's build is in
+    /// `bvh_update_seconds`).
+    pub rebuild_seconds: f64,
+    /// SAH cost of the BVH after a refit or rebuild, in its quality's leaf units; absent when the BVH was built or
+    /// kept.
+    pub sah_cost: Option<f32>,
     /// The frame's plan: its effects (motion blur in the frames where the camera moves) and sample dimensions.
     pub plan: crate::plan::RenderPlan,
     /// The frame's statistics.

@@ -8,12 +8,12 @@
 use std::io::IsTerminal;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use raystream::output::{check_output_path, write_image, ImageFormat};
 use raystream::policy::AssemblyPolicy;
-use raystream::render::{RenderOptions, Renderer};
+use raystream::render::{follow_frame, FrameUpdate, RenderOptions, Renderer};
 use raystream::scene::motion::{frame_path, Animation};
 use raystream::scene::{load_animated, Scene};
 use raystream::stats::{FrameRecord, StatsFile};
@@ -74,8 +74,7 @@ fn digits(frames: &Range<u32>) -> usize {
 struct FrameRun {
     frame: u32,
     file: PathBuf,
-    update: &'static str,
-    update_time: Duration,
+    update: FrameUpdate,
     output: raystream::render::ChunksOutput,
     plan: raystream::plan::RenderPlan,
 }
@@ -165,10 +164,8 @@ pub fn run(args: &RenderArgs, frames: Range<u32>, threads: usize, arch: raystrea
     let mut options = None;
     for (frame, file) in frames.clone().zip(&files) {
         let moved = animation.pose(&mut scene, frame, &deformations);
-        let start = Instant::now();
-        let update = pool.install(|| update_renderer(&mut renderer, &scene, moved, args.bvh_quality))?;
-        let update_time = start.elapsed();
-        let r = renderer.as_mut().expect("update_renderer leaves a renderer");
+        let update = pool.install(|| follow_frame(&mut renderer, &scene, moved, args.bvh_quality))?;
+        let r = renderer.as_mut().expect("follow_frame leaves a renderer");
         r.set_isa(arch.isa())?;
         let opts = frame_options(args, r, threads);
         let progress = |done: usize, total: usize| {
@@ -179,7 +176,7 @@ pub fn run(args: &RenderArgs, frames: Range<u32>, threads: usize, arch: raystrea
         let output = r.render_chunks_with_progress(&args.policy, &opts, &[r.whole()], &progress)?;
         let image = output.sums.resolve();
         write_image(file, image.width, image.height, &image.rgb)?;
-        let run = FrameRun { frame, file: file.clone(), update, update_time, output, plan: r.plan().clone() };
+        let run = FrameRun { frame, file: file.clone(), update, output, plan: r.plan().clone() };
         if !args.quiet {
             let line = frame_line(&run);
             match &bar {
@@ -223,27 +220,6 @@ pub fn run(args: &RenderArgs, frames: Range<u32>, threads: usize, arch: raystrea
     Ok(())
 }
 
-/// Brings the renderer to `scene`'s frame: the first frame builds it, a frame whose geometry moved rebuilds the
-/// BVH, and a frame where only the camera moved keeps it ([`Renderer::set_view`]). Returns what was done.
-fn update_renderer(
-    renderer: &mut Option<Renderer>,
-    scene: &Scene,
-    geometry_moved: bool,
-    quality: raystream::bvh::BuildQuality,
-) -> raystream::Result<&'static str> {
-    match renderer {
-        Some(r) if !geometry_moved => {
-            r.set_view(scene)?;
-            Ok("kept")
-        }
-        _ => {
-            let first = renderer.is_none();
-            *renderer = Some(Renderer::with_build_quality(scene, quality)?);
-            Ok(if first { "build" } else { "rebuild" })
-        }
-    }
-}
-
 /// The render options of a frame: the command line's, with the queues sized for the frame's plan.
 fn frame_options(args: &RenderArgs, renderer: &Renderer, threads: usize) -> RenderOptions {
     let queue_capacity = renderer.plan().queue_capacity(RenderOptions::default().queue_capacity, args.packet.rays());
@@ -258,7 +234,7 @@ fn frame_options(args: &RenderArgs, renderer: &Renderer, threads: usize) -> Rend
     }
 }
 
-/// `frame 0003  render 0.412 s, BVH rebuild 0.010 s: 123456 rays, 3.00 Mrays/s, motion blur -> out.0003.exr`.
+/// `frame 0003  render 0.412 s, BVH refit (SAH ratio 1.020) 0.010 s: 123456 rays, 3.00 Mrays/s, motion blur -> out.0003.exr`.
 fn frame_line(run: &FrameRun) -> String {
     let seconds = run.output.elapsed.as_secs_f64();
     let rays = run.output.stats.total_rays();
@@ -266,8 +242,8 @@ fn frame_line(run: &FrameRun) -> String {
     format!(
         "frame {:>5}  render {seconds:>7.3} s, BVH {} {:.3} s: {rays} rays, {:.2} Mrays/s, {}{blur} -> {}",
         run.frame,
-        run.update,
-        run.update_time.as_secs_f64(),
+        run.update.label(),
+        run.update.time.as_secs_f64(),
         rays as f64 / seconds.max(1e-9) / 1e6,
         super::render::depths_reached(run.output.stats.max_depth_reached()),
         run.file.display()
@@ -309,8 +285,11 @@ fn write_stats(
                 frame: r.frame,
                 file: r.file.display().to_string(),
                 render_seconds: r.output.elapsed.as_secs_f64(),
-                bvh_update: r.update.to_string(),
-                bvh_update_seconds: r.update_time.as_secs_f64(),
+                bvh_update: r.update.label(),
+                bvh_update_seconds: r.update.time.as_secs_f64(),
+                refit_seconds: r.update.report.map_or(0.0, |u| u.refit_time.as_secs_f64()),
+                rebuild_seconds: r.update.report.map_or(0.0, |u| u.rebuild_time.as_secs_f64()),
+                sah_cost: r.update.report.map(|u| u.sah_cost),
                 plan: r.plan.clone(),
                 stats: r.output.stats.clone(),
             })
