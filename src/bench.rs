@@ -793,12 +793,7 @@ pub fn run_camera_path(
                 bs.name, b.policy, b.packet, b.mrays_per_s
             ));
         }
-        out.push(PathFrame {
-            frame,
-            bvh_update: update,
-            bvh_update_seconds: update_seconds,
-            measurements,
-        });
+        out.push(PathFrame { frame, bvh_update: update, bvh_update_seconds: update_seconds, measurements });
     }
     Ok(out)
 }

@@ -279,12 +279,7 @@ impl CameraBatches {
     }
 
     /// Fills `rays` and `packets` (cleared first) with the next batch; false when every ray has been generated.
-    pub fn next_batch(
-        &mut self,
-        view: &CameraView,
-        rays: &mut RayStream<'_>,
-        packets: &mut BVec<'_, Packet>,
-    ) -> bool {
+    pub fn next_batch(&mut self, view: &CameraView, rays: &mut RayStream<'_>, packets: &mut BVec<'_, Packet>) -> bool {
         rays.clear();
         packets.clear();
         match (view.frame.has_lens(), view.blurs()) {

@@ -33,7 +33,7 @@ enum Command {
                         [--layout pixels|samples] [--policy ray-type|runs|single]
                         [--kernel single|wide|packet|wide-packet|hybrid|auto] [--isa scalar|sse4.1|avx2|avx512|auto]
                         [--threads N] [--stats FILE] [--count] [-v | -q] [--crop x0,y0,x1,y1]... [--samples A..B]...
-                        [--part I/N]... [--split samples|tiles] [--bvh-quality fast|medium|high]")]
+                        [--part I/N]... [--split samples|tiles] [--bvh-quality fast|medium|high] [--frames A..B]")]
     Render(cli::render::RenderArgs),
     /// Trace an externally given ray set through raystream's BVH and write the answers.
     #[command(
@@ -53,7 +53,7 @@ enum Command {
     #[command(override_usage = "raystream bench [--out OUT] [--scenes SCENES] [--width WIDTH] [--reps REPS] \
                                 [--threads THREADS] [--kernel single|wide|packet|wide-packet|hybrid|auto] \
                                 [--isa scalar|sse4.1|avx2|avx512|auto] [--quick] [--drt] \
-                                [--bvh-quality fast|medium|high]")]
+                                [--bvh-quality fast|medium|high] [--camera-path SCENE] [--path-frames N]")]
     Bench(cli::bench::BenchArgs),
     /// Merge the part files of a split render (render --crop/--samples/--part) into the image, exactly.
     #[command(override_usage = "raystream merge PARTS... -o FILE [--partial] [-q]")]

@@ -193,21 +193,24 @@ fn bad_motion_input_is_refused_at_its_line() {
     let one = camera(&[key("0", "[0, 1, 2]", "")]);
     assert_eq!(
         err(whitted_with(&one, "")),
-        "motion.toml:16: a camera path needs at least 2 keys, not 1 (a still camera is [camera] eye and look_at)"
+        "motion.toml:11: a camera path needs at least 2 keys, not 1 (a still camera is [camera] eye and look_at)"
     );
     let backwards = camera(&[key("2", "[0, 1, 2]", ""), key("1", "[1, 1, 2]", "")]);
-    assert_eq!(err(whitted_with(&backwards, "")), "motion.toml:21: camera key time 1 is not after the key before it (2)");
+    assert_eq!(
+        err(whitted_with(&backwards, "")),
+        "motion.toml:16: camera key time 1 is not after the key before it (2)"
+    );
     let nan = camera(&[key("0", "[0, 1, 2]", ""), key("nan", "[1, 1, 2]", "")]);
-    assert!(err(whitted_with(&nan, "")).starts_with("motion.toml:21: "), "{}", err(whitted_with(&nan, "")));
+    assert!(err(whitted_with(&nan, "")).starts_with("motion.toml:16: "), "{}", err(whitted_with(&nan, "")));
     let zero_up = camera(&[key("0", "[0, 1, 2]", "up = [0, 0, 0]\n"), key("1", "[1, 1, 2]", "")]);
     assert_eq!(
         err(whitted_with(&zero_up, "")),
-        "motion.toml:20: camera key: up is zero or parallel to the view direction"
+        "motion.toml:15: camera key: up is zero or parallel to the view direction"
     );
     let both = format!("[camera]\neye = [0, 1, 2]\n{}{}", key("0", "[0, 1, 2]", ""), key("1", "[1, 1, 2]", ""));
     assert_eq!(
         err(whitted_with(&both, "")),
-        "motion.toml:15: a keyed camera takes eye and look_at from its [[camera.key]] tables, not from [camera]"
+        "motion.toml:11: a keyed camera takes eye and look_at from its [[camera.key]] tables, not from [camera]"
     );
     // Up turning through the view direction between two keys that are each fine.
     let flip = camera(&[key("0", "[0, 1, 2]", "up = [1, 0.001, 0]\n"), key("1", "[0, 1, 2]", "up = [-1, 0.001, 0]\n")]);
@@ -249,11 +252,10 @@ fn keyed_transforms_pose_their_entry_at_each_frame() {
 }
 
 fn sheet(dy: f32, extra_vertex: bool) -> String {
-    let mut s = format!("v 0 {dy} 0\nv 1 {dy} 0\nv 0 {dy} 1\nv 1 {dy} 1\n");
+    let mut s = format!("v 0 {dy} 0\nv 1 {dy} 0\nv 0 {dy} 1\nv 1 {dy} 1\nf 1 3 4\nf 1 4 2\n");
     if extra_vertex {
-        s.push_str("v 5 5 5\n");
+        s.push_str("v 5 5 5\nf 1 2 5\n");
     }
-    s.push_str("f 1 3 4\nf 1 4 2\n");
     s
 }
 
@@ -285,7 +287,10 @@ fn mesh_sequences_deform_and_refuse_other_topologies_by_file() {
     // sheet.004.obj has an extra vertex.
     let (_, animation) = parse_animated(&text("[1, 4]"), &dir).unwrap();
     let e = animation.load_sequences(1..5).unwrap_err().to_string();
-    assert!(e.starts_with(&format!("{}: 5 vertices and 2 triangles, but ", dir.join("sheet.004.obj").display())), "{e}");
+    assert!(
+        e.starts_with(&format!("{}: 5 vertices and 3 triangles, but ", dir.join("sheet.004.obj").display())),
+        "{e}"
+    );
     assert!(e.contains("sheet.002.obj has 4 and 2"), "{e}");
     // A missing file.
     let (_, animation) = parse_animated(&text("[1, 9]"), &dir).unwrap();

@@ -152,7 +152,8 @@ fn run_camera_path(args: BenchArgs, path: &Path) -> Result<(), Error> {
     eprintln!("bench --camera-path {} on {} ({} cores), frames {frames:?}", path.display(), machine.cpu, machine.cores);
     let name = path.file_stem().map_or("?".into(), |s| s.to_string_lossy().into_owned());
     let bs = BenchScene { name: name.clone(), scene };
-    let results = bench::run_camera_path(&bs, &animation, &deformations, &frames, &settings, &mut |l| eprintln!("{l}"))?;
+    let results =
+        bench::run_camera_path(&bs, &animation, &deformations, &frames, &settings, &mut |l| eprintln!("{l}"))?;
     let files = report::path::path_report(&machine, &settings, &name, &results);
     for path in report::write_files(&args.out, &files)? {
         println!("wrote {}", path.display());

@@ -32,7 +32,8 @@ pub fn parse_frames(s: &str) -> Result<Range<u32>, String> {
     };
     let range = if let Some((a, b)) = s.split_once("..=") {
         let (a, b) = (number(a)?, number(b)?);
-        let end = b.checked_add(1).ok_or_else(|| format!("{s}: frame {b} is the largest number; it has no successor"))?;
+        let end =
+            b.checked_add(1).ok_or_else(|| format!("{s}: frame {b} is the largest number; it has no successor"))?;
         if b < a {
             return Err(format!("{s} is empty: the last frame comes before the first"));
         }

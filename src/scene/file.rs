@@ -569,7 +569,7 @@ impl<'a> Builder<'a> {
         let shutter = match &a.shutter {
             Some(sh) => {
                 let [open, close] = sh.get_ref().map(|x| x.0);
-                if !(open <= close) || open.abs() > MAX_SHUTTER || close.abs() > MAX_SHUTTER {
+                if open > close || open.abs() > MAX_SHUTTER || close.abs() > MAX_SHUTTER {
                     let msg = format!(
                         "shutter [{open}, {close}] must open no later than it closes, both within                          {MAX_SHUTTER} frames of the frame's time"
                     );
@@ -614,9 +614,13 @@ impl<'a> Builder<'a> {
             }
             if super::motion::degenerate(&Camera { aperture: 0.0, focus_distance: 1.0, ..key_camera(&key) }) {
                 let line = ks.up.as_ref().map_or(self.line(k.span()), |u| self.line(u.span()));
-                return Err(Error::at_line(self.path, line, "camera key: up is zero or parallel to the view direction"));
+                return Err(Error::at_line(
+                    self.path,
+                    line,
+                    "camera key: up is zero or parallel to the view direction",
+                ));
             }
-            if let Some(before) = keys.last().filter(|b: &&CameraKey| !(key.time > b.time)) {
+            if let Some(before) = keys.last().filter(|b: &&CameraKey| key.time <= b.time) {
                 let msg = format!("camera key time {} is not after the key before it ({})", key.time, before.time);
                 return Err(self.at(&ks.time, msg));
             }
@@ -651,7 +655,9 @@ impl<'a> Builder<'a> {
             let ks = k.get_ref();
             let scale = ks.scale.as_ref().map_or(Vec3::ONE, |s| s.get_ref().0);
             if let Some(sc) = ks.scale.as_ref().filter(|_| scale.min_element() <= 0.0) {
-                return Err(self.at(sc, "a keyed scale must be positive on every axis (mirror with the entry's transform)"));
+                return Err(
+                    self.at(sc, "a keyed scale must be positive on every axis (mirror with the entry's transform)")
+                );
             }
             let key = TransformKey {
                 time: ks.time.get_ref().0,
@@ -659,7 +665,7 @@ impl<'a> Builder<'a> {
                 rotate: ks.rotate.map_or(Vec3::ZERO, |v| v.0),
                 scale,
             };
-            if let Some(before) = out.last().filter(|b| !(key.time > b.time)) {
+            if let Some(before) = out.last().filter(|b| key.time <= b.time) {
                 let msg = format!("key time {} is not after the key before it ({})", key.time, before.time);
                 return Err(self.at(&ks.time, msg));
             }
@@ -680,7 +686,8 @@ impl<'a> Builder<'a> {
             return Ok(());
         }
         let (positions, normals) = added;
-        let rest = (self.geometry.positions[positions.clone()].to_vec(), self.geometry.normals[normals.clone()].to_vec());
+        let rest =
+            (self.geometry.positions[positions.clone()].to_vec(), self.geometry.normals[normals.clone()].to_vec());
         self.entries.push(EntryMotion { positions, normals, transform, sequence, rest, line: self.entry_line });
         Ok(())
     }
@@ -929,10 +936,8 @@ impl<'a> Builder<'a> {
         let sequence = match (&m.frames, m.path.get_ref().contains('#')) {
             (None, false) => None,
             (None, true) => {
-                let msg = format!(
-                    "mesh path {} has a `#` frame pattern but no `frames = [first, last]`",
-                    m.path.get_ref()
-                );
+                let msg =
+                    format!("mesh path {} has a `#` frame pattern but no `frames = [first, last]`", m.path.get_ref());
                 return Err(self.at(&m.path, msg));
             }
             (Some(f), false) => {
@@ -1033,7 +1038,8 @@ impl<'a> Builder<'a> {
             ok.then_some(*t.get_ref()).ok_or_else(|| self.at(t, format!("tiles must be 1..={MAX_CHECKER_TILES}")))
         })?;
         let slots = [self.material_id(Some(&c.materials[0]))?, self.material_id(Some(&c.materials[1]))?];
-        let added = self.add(shapes::checkerboard(c.center.0, c.size.get_ref().0, tiles), &slots, c.transform.as_ref())?;
+        let added =
+            self.add(shapes::checkerboard(c.center.0, c.size.get_ref().0, tiles), &slots, c.transform.as_ref())?;
         self.moving(&c.key, added, None)
     }
 

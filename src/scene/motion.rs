@@ -164,7 +164,9 @@ impl CameraPath {
                 keys.len()
             ));
         }
-        if let Some(w) = keys.windows(2).find(|w| !(w[1].time > w[0].time)) {
+        if let Some(w) =
+            keys.windows(2).find(|w| w[1].time.partial_cmp(&w[0].time) != Some(std::cmp::Ordering::Greater))
+        {
             return Err(format!("key times must increase: {} follows {}", w[1].time, w[0].time));
         }
         Ok(CameraPath { keys, focus_on_look_at })
@@ -198,16 +200,17 @@ impl CameraPath {
         let k = &self.keys;
         let range = keys_shaping(|i| k[i].time, k.len(), a, b);
         let first = k[range.start];
-        k[range].iter().any(|key| {
-            (key.eye, key.look_at, key.up, key.fov_y) != (first.eye, first.look_at, first.up, first.fov_y)
-        })
+        k[range]
+            .iter()
+            .any(|key| (key.eye, key.look_at, key.up, key.fov_y) != (first.eye, first.look_at, first.up, first.fov_y))
     }
 
     /// The first time, sampling each segment at `steps` points, where the interpolated camera has no valid frame
     /// (eye on look-at, up zero or parallel to the view, fov out of (0, 180)): the keys can all be fine while the
     /// spline between them passes through such a camera.
     pub fn first_degenerate(&self, steps: u32) -> Option<(usize, f32)> {
-        let base = Camera { eye: Vec3::ZERO, look_at: Vec3::Z, up: Vec3::Y, fov_y: 45.0, aperture: 0.0, focus_distance: 1.0 };
+        let base =
+            Camera { eye: Vec3::ZERO, look_at: Vec3::Z, up: Vec3::Y, fov_y: 45.0, aperture: 0.0, focus_distance: 1.0 };
         for i in 0..self.keys.len() - 1 {
             let (t0, t1) = (self.keys[i].time, self.keys[i + 1].time);
             for s in 0..=steps {
@@ -256,7 +259,9 @@ impl KeyedTransform {
         if keys.len() < 2 {
             return Err(format!("a keyed transform needs at least 2 keys, not {}", keys.len()));
         }
-        if let Some(w) = keys.windows(2).find(|w| !(w[1].time > w[0].time)) {
+        if let Some(w) =
+            keys.windows(2).find(|w| w[1].time.partial_cmp(&w[0].time) != Some(std::cmp::Ordering::Greater))
+        {
             return Err(format!("key times must increase: {} follows {}", w[1].time, w[0].time));
         }
         Ok(KeyedTransform { keys })
@@ -491,11 +496,8 @@ impl Animation {
         scene.frame = Some(frame);
         if let Some(path) = &self.camera {
             scene.camera = path.camera_at(t, &scene.camera);
-            scene.camera_motion = Some(CameraMotion {
-                path: path.clone(),
-                open: t + self.shutter.open,
-                close: t + self.shutter.close,
-            });
+            scene.camera_motion =
+                Some(CameraMotion { path: path.clone(), open: t + self.shutter.open, close: t + self.shutter.close });
         }
         let mut changed = false;
         for (k, e) in self.entries.iter().enumerate() {
@@ -533,7 +535,8 @@ mod tests {
     fn the_path_passes_through_its_keys_and_holds_outside_them() {
         let keys = vec![key(1.0, Vec3::ZERO), key(5.0, Vec3::X), key(9.0, Vec3::new(1.0, 2.0, 0.0))];
         let path = CameraPath::new(keys.clone(), true).unwrap();
-        let base = Camera { eye: Vec3::ZERO, look_at: Vec3::Z, up: Vec3::Y, fov_y: 45.0, aperture: 0.0, focus_distance: 1.0 };
+        let base =
+            Camera { eye: Vec3::ZERO, look_at: Vec3::Z, up: Vec3::Y, fov_y: 45.0, aperture: 0.0, focus_distance: 1.0 };
         for k in &keys {
             assert_eq!(path.camera_at(k.time, &base).eye, k.eye);
         }
