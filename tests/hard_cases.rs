@@ -10,7 +10,10 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use raystream::bvh::{brute_force_intersect, brute_force_occluded, BoxTest, Bvh, IntersectionTests, TriangleTest};
+use raystream::bvh::{
+    brute_force_intersect, brute_force_occluded, is_degenerate, BoxTest, Bvh, IntersectionTests, RebuildReason,
+    TriangleTest, UpdateAction, UpdatePolicy,
+};
 use raystream::generate::PacketShape;
 use raystream::policy::Policy;
 use raystream::queue::QueueSet;
@@ -175,7 +178,12 @@ fn tree_for(tris: &[[Vec3; 3]]) -> Result<Bvh, String> {
         return Ok(Bvh::build(tris));
     }
     let (c, size) = extent(tris.iter().flatten().copied());
-    let at = |k: u32| -> Vec<[Vec3; 3]> { tris.iter().map(|t| t.map(|p| warp(p, k, c, size))).collect() };
+    // A triangle the warp would collapse (a tiny one far out, rounded) stays where it is: a tree built without
+    // it could not be refit onto it.
+    let at = |k: u32| -> Vec<[Vec3; 3]> {
+        let keep = |t: &[Vec3; 3], w: [Vec3; 3]| if is_degenerate(&w) && !is_degenerate(t) { *t } else { w };
+        tris.iter().map(|t| keep(t, t.map(|p| warp(p, k, c, size)))).collect()
+    };
     let mut bvh = Bvh::build(&at(STEPS));
     bvh.wide();
     for k in (0..STEPS).rev() {
@@ -185,7 +193,7 @@ fn tree_for(tris: &[[Vec3; 3]]) -> Result<Bvh, String> {
 }
 
 /// The renderer of `scene`: made from it, or on the moving mesh, made from it warped and updated step by step onto
-/// it (refit only, whatever the SAH says).
+/// it (refit whatever the SAH says; rebuilt only where the warp collapsed a triangle that then opens up again).
 fn renderer_for(scene: &Scene) -> Result<Renderer, String> {
     if !MOVING.get() {
         return Renderer::new(scene).map_err(|e| e.to_string());
@@ -195,11 +203,11 @@ fn renderer_for(scene: &Scene) -> Result<Renderer, String> {
     let at = |k: u32| -> Vec<Vec3> { scene.geometry.positions.iter().map(|&p| warp(p, k, c, size)).collect() };
     s.geometry.positions = at(STEPS);
     let mut renderer = Renderer::new(&s).map_err(|e| e.to_string())?;
-    renderer.set_update_policy(raystream::bvh::UpdatePolicy::REFIT);
+    renderer.set_update_policy(UpdatePolicy::REFIT);
     for k in (0..STEPS).rev() {
         s.geometry.positions = at(k);
         let report = renderer.update(&s).map_err(|e| format!("update to step {k}: {e}"))?;
-        if report.rebuilt() {
+        if report.action == UpdateAction::Rebuild(RebuildReason::Degraded) {
             return Err(format!("update to step {k} rebuilt: {report:?}"));
         }
     }

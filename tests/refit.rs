@@ -91,8 +91,14 @@ fn blob(rings: u32, center: Vec3, radius: f32) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     for r in 0..rings {
         for s in 0..segments {
             let (a, b, c, d) = (v(r, s), v(r, s + 1), v(r + 1, s + 1), v(r + 1, s));
-            idx.push([a, b, c]);
-            idx.push([a, c, d]);
+            // The poles' copies coincide: those triangles would be degenerate at the build and revive once the
+            // copies move apart (a case of its own, below).
+            if r != 0 {
+                idx.push([a, b, c]);
+            }
+            if r != rings - 1 {
+                idx.push([a, c, d]);
+            }
         }
     }
     (pos, idx)

@@ -23,6 +23,12 @@
 //!
 //! Triangles with zero area or a non-finite coordinate ([`is_degenerate`]) are left out of the tree: they cannot be
 //! hit.
+//!
+//! # Deforming geometry
+//!
+//! [`Bvh::refit`] moves a built tree to new corners of the same triangles, keeping its topology; [`Bvh::update`]
+//! refits and rebuilds instead when the refit tree's SAH cost has grown past an [`UpdatePolicy`]'s threshold
+//! (measured in docs/refit.md). The exactness above holds on refit trees too (`tests/refit.rs`).
 
 mod aabb;
 mod build;
