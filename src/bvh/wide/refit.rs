@@ -68,11 +68,9 @@ impl<const N: usize> WideBvh<N> {
     /// The union of node `i`'s child boxes.
     fn node_box(&self, i: usize) -> Box3 {
         let p = &self.nodes[i].planes;
-        let mut b = Box3::EMPTY;
-        for lane in 0..N {
-            b.lo = b.lo.min(Vec3A::new(p[0][lane], p[1][lane], p[2][lane]));
-            b.hi = b.hi.max(Vec3A::new(p[3][lane], p[4][lane], p[5][lane]));
-        }
-        b
+        (0..N).fold(Box3::EMPTY, |b, lane| Box3 {
+            lo: b.lo.min(Vec3A::new(p[0][lane], p[1][lane], p[2][lane])),
+            hi: b.hi.max(Vec3A::new(p[3][lane], p[4][lane], p[5][lane])),
+        })
     }
 }
