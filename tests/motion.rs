@@ -213,7 +213,7 @@ fn bad_motion_input_is_refused_at_its_line() {
         "motion.toml:11: a keyed camera takes eye and look_at from its [[camera.key]] tables, not from [camera]"
     );
     // Up turning through the view direction between two keys that are each fine.
-    let flip = camera(&[key("0", "[0, 1, 2]", "up = [1, 0.001, 0]\n"), key("1", "[0, 1, 2]", "up = [-1, 0.001, 0]\n")]);
+    let flip = camera(&[key("0", "[0, 0.9, 2]", "up = [0, 1, 1]\n"), key("1", "[0, 0.9, 2]", "up = [0, -1, 1]\n")]);
     assert!(err(whitted_with(&flip, "")).contains("has no view at time"), "{}", err(whitted_with(&flip, "")));
     let shutter = whitted_with_shutter().replace("[0.0, 0.5]", "[0.5, 0.0]");
     assert!(err(shutter).contains("shutter [0.5, 0] must open no later than it closes"));

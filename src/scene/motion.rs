@@ -380,7 +380,7 @@ impl MeshSequence {
             return Err(crate::Error::invalid(
                 file,
                 format!(
-                    "{} vertices and {} triangles, but {reference} has {} and {}: every file of a mesh sequence                      needs the same topology",
+                    "{} vertices and {} triangles, but {reference} has {} and {}: every file of a mesh sequence needs the same topology",
                     g.positions.len(),
                     g.indices.len(),
                     self.vertices,
