@@ -294,7 +294,7 @@ fn mesh_sequences_deform_and_refuse_other_topologies_by_file() {
     assert!(e.contains("sheet.002.obj has 4 and 2"), "{e}");
     // A missing file.
     let (_, animation) = parse_animated(&text("[1, 9]"), &dir).unwrap();
-    let e = animation.load_sequences(1..10).unwrap_err().to_string();
+    let e = animation.load_sequences(5..10).unwrap_err().to_string();
     assert!(e.contains("sheet.005.obj"), "{e}");
     // `#` without frames and frames without `#`.
     let e = parse_animated(&text("[1, 3]").replace("frames = [1, 3]\n", ""), &dir).unwrap_err().to_string();
