@@ -182,7 +182,7 @@ fn args() -> Result<Args, String> {
     let mut a = Args {
         bunny: "../shared/scenes/bunny/bunny.obj".into(),
         conference: "../shared/scenes/conference/conference.obj".into(),
-        frames: 24,
+        frames: 12,
         rounds: 3,
         width: 320,
         height: 240,
