@@ -14,7 +14,7 @@ use crate::bvh::BuildQuality;
 use crate::error::{Error, Result};
 use crate::generate::{PacketLayout, PacketShape};
 use crate::policy::{AssemblyPolicy, Policy};
-use crate::render::{RenderOptions, Renderer};
+use crate::render::{RenderOptions, RenderOutput, Renderer};
 use crate::scene::{Dielectric, Geometry, Light, Material, Phong, PointLight, Scene};
 use crate::simd::Isa;
 use crate::stats::{median, BvhSummary, Stats};
@@ -43,6 +43,94 @@ impl Mode {
     }
 }
 
+/// Which clock a benchmark's timings are read from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BenchClock {
+    /// Wall-clock time of the render.
+    #[default]
+    Wall,
+    /// CPU time of the render's worker threads, summed ([`RenderOutput::cpu`]): on a machine shared with other
+    /// work it leaves out the time the render's threads waited for a core. On one thread it is the render's
+    /// time on the core it had; on more it is the total work, not the time to the image.
+    Cpu,
+}
+
+impl BenchClock {
+    /// The name `--clock` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            BenchClock::Wall => "wall",
+            BenchClock::Cpu => "cpu",
+        }
+    }
+
+    /// The seconds of `out` on this clock.
+    ///
+    /// # Errors
+    /// [`Error::Setting`] for the CPU clock where the system does not give the threads' CPU time.
+    pub fn seconds(self, out: &RenderOutput) -> Result<f64> {
+        match self {
+            BenchClock::Wall => Ok(out.elapsed.as_secs_f64()),
+            BenchClock::Cpu => out.cpu.map(|d| d.as_secs_f64()).ok_or_else(|| {
+                Error::Setting(
+                    "bench: this system does not give threads' CPU time (/proc/thread-self/schedstat)".into(),
+                )
+            }),
+        }
+    }
+}
+
+impl std::str::FromStr for BenchClock {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<BenchClock, String> {
+        match s {
+            "wall" => Ok(BenchClock::Wall),
+            "cpu" => Ok(BenchClock::Cpu),
+            _ => Err(format!("unknown clock `{s}` (expected wall or cpu)")),
+        }
+    }
+}
+
+/// The kernels a benchmark traces with: one for packets, one for the single-ray baseline, so that packets are
+/// measured against the fastest single-ray kernel and not against their own kernel fed one ray at a time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct BenchKernels {
+    /// The kernel of every configuration whose packets hold more than one ray (camera packets of *single@P*
+    /// included).
+    #[serde(serialize_with = "kernel_name")]
+    pub packets: Kernel,
+    /// The kernel of the single-ray baseline (1x1).
+    #[serde(serialize_with = "kernel_name")]
+    pub single: Kernel,
+}
+
+impl BenchKernels {
+    /// SIMD packets with the hybrid's fall-back to single rays ([`Kernel::Hybrid`], the fastest packet kernel
+    /// measured in docs/kernels.md) against the BVH8 single-ray kernel ([`Kernel::Wide`], the fastest single-ray
+    /// kernel).
+    pub const FASTEST: BenchKernels = BenchKernels { packets: Kernel::Hybrid, single: Kernel::Wide };
+
+    /// The kernel a configuration with packets of `rays` rays traces with.
+    pub fn for_packet(self, rays: usize) -> Kernel {
+        if rays > 1 {
+            self.packets
+        } else {
+            self.single
+        }
+    }
+}
+
+impl Default for BenchKernels {
+    fn default() -> Self {
+        BenchKernels::FASTEST
+    }
+}
+
+fn kernel_name<S: serde::Serializer>(k: &Kernel, s: S) -> std::result::Result<S::Ok, S::Error> {
+    s.serialize_str(k.name())
+}
+
 /// A scene to benchmark, with the name the report gives it.
 pub struct BenchScene {
     /// Short name (the file stem).
@@ -69,11 +157,13 @@ pub struct BenchSettings {
     pub quick: bool,
     /// The quality every scene's BVH is built at.
     pub bvh_quality: BuildQuality,
-    /// The traversal kernel of every render. [`Kernel::Packet`] is the paper's packet tracer, whose occupancy
-    /// the figures show; the single-ray kernels leave the packet counters at 0.
-    pub kernel: Kernel,
-    /// The SIMD path of the wide kernel.
+    /// The traversal kernels: packets, and the single-ray baseline. The packet kernels count lanes (occupancy);
+    /// the single-ray kernels leave the packet counters at 0.
+    pub kernels: BenchKernels,
+    /// The SIMD path of the BVH8 kernels.
     pub isa: Isa,
+    /// The clock of the timings.
+    pub clock: BenchClock,
 }
 
 /// One configuration's results.
@@ -91,6 +181,9 @@ pub struct Measurement {
     pub policy: String,
     /// Packet shape, `WxH`.
     pub packet: String,
+    /// The traversal kernel the configuration ran, resolved, with its SIMD path for the BVH8 kernels
+    /// (`hybrid/avx512`).
+    pub kernel: String,
     /// Rays in the packet shape.
     pub packet_rays: usize,
     /// Samples per pixel.
@@ -100,7 +193,7 @@ pub struct Measurement {
     /// Which table the measurement belongs to when a scene and mode appear more than once: empty for the main
     /// tables, `paper` for the conference room at the paper's settings, `table3` for Table 3.
     pub variant: String,
-    /// Render seconds of every timed (uncounted) repetition.
+    /// Render seconds of every timed (uncounted) repetition, on the run's clock ([`BenchClock`]).
     pub seconds: Vec<f64>,
     /// Median of `seconds`.
     pub median_seconds: f64,
@@ -146,7 +239,9 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
     if scenes.is_empty() || settings.modes.is_empty() {
         return Err(Error::Setting("bench: no scene or no mode to measure".into()));
     }
-    RenderOptions { kernel: settings.kernel, ..RenderOptions::default() }.resolved_kernel_checked()?;
+    for kernel in [settings.kernels.packets, settings.kernels.single] {
+        RenderOptions { kernel, ..RenderOptions::default() }.resolved_kernel_checked()?;
+    }
     crate::simd::Arch::require(settings.isa)?;
     let mut out = Vec::new();
     for bs in scenes {
@@ -165,7 +260,7 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
             let base = |packet: PacketShape| RenderOptions {
                 packet,
                 threads: settings.threads,
-                kernel: settings.kernel,
+                kernel: settings.kernels.for_packet(packet.rays()),
                 // The queues grow with the plan's branching, as `render`'s do; the capacity never changes the image.
                 queue_capacity: renderer.plan().queue_capacity(RenderOptions::default().queue_capacity, packet.rays()),
                 ..RenderOptions::default()
@@ -178,9 +273,9 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
             let mut counted_seconds = vec![Vec::new(); configs.len()];
             for rep in 0..settings.reps {
                 for (k, &(policy, packet)) in configs.iter().enumerate() {
-                    seconds[k].push(renderer.render(&policy, &base(packet))?.elapsed.as_secs_f64());
+                    seconds[k].push(settings.clock.seconds(&renderer.render(&policy, &base(packet))?)?);
                     let o = renderer.render(&policy, &RenderOptions { count_work: true, ..base(packet) })?;
-                    counted_seconds[k].push(o.elapsed.as_secs_f64());
+                    counted_seconds[k].push(settings.clock.seconds(&o)?);
                     if rep == 0 {
                         counted.push(o);
                     }
@@ -198,6 +293,7 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
                     mode,
                     policy: policy.name().to_string(),
                     packet: packet.to_string(),
+                    kernel: base(packet).resolved_kernel().label(renderer.bvh().isa()),
                     packet_rays: packet.rays(),
                     spp: scene.image.spp,
                     layout: PacketLayout::Pixels.name().to_string(),
@@ -211,13 +307,15 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
                     bvh: renderer.bvh().stats().into(),
                 };
                 log(&format!(
-                    "{:<16} {} {:<9} {:>5}: {:>7.3} Mrays/s (median of {})",
+                    "{:<16} {} {:<9} {:>5} {:<14}: {:>7.3} Mrays/s (median of {}, {} clock)",
                     m.scene,
                     m.mode.name(),
                     m.policy,
                     m.packet,
+                    m.kernel,
                     m.mrays_per_s,
-                    settings.reps
+                    settings.reps,
+                    settings.clock.name()
                 ));
                 out.push(m);
             }
@@ -245,12 +343,12 @@ impl Config {
     pub const SINGLE: Config =
         Config { policy: Policy::Single, packet: PacketShape { width: 1, height: 1 }, layout: PacketLayout::Pixels };
 
-    /// The paper's packet tracer ([`Kernel::Packet`]): the DRT tables are about packet lanes per node visit, which
-    /// the single-ray kernels do not have.
+    /// The render options of this configuration: the packet kernel of `kernels` for packets, its single-ray
+    /// kernel for the 1x1 baseline.
     /// The queues grow with the plan's branching (see [`crate::plan::RenderPlan::queue_capacity`]), so scenes with
     /// many glossy children bench at every packet size; the capacity never changes the image.
-    fn options(self, renderer: &Renderer, threads: usize, count_work: bool) -> RenderOptions {
-        let (packet, layout, kernel) = (self.packet, self.layout, Kernel::Packet);
+    fn options(self, renderer: &Renderer, kernels: BenchKernels, threads: usize, count_work: bool) -> RenderOptions {
+        let (packet, layout, kernel) = (self.packet, self.layout, kernels.for_packet(self.packet.rays()));
         let queue_capacity = renderer.plan().queue_capacity(RenderOptions::default().queue_capacity, packet.rays());
         RenderOptions { packet, layout, threads, count_work, kernel, queue_capacity, ..RenderOptions::default() }
     }
@@ -435,6 +533,10 @@ pub struct DrtSettings {
     pub sweep_spp: u32,
     /// Whether this is a `--quick` smoke run.
     pub quick: bool,
+    /// The traversal kernels of every render (Figure 7's counted renders take the packet kernel).
+    pub kernels: BenchKernels,
+    /// The clock of the timings.
+    pub clock: BenchClock,
 }
 
 fn packet_name<S: serde::Serializer>(p: &PacketShape, s: S) -> std::result::Result<S::Ok, S::Error> {
@@ -454,6 +556,8 @@ impl DrtSettings {
             sweep_width: if quick { 16 } else { 64 },
             sweep_spp: if quick { 4 } else { 16 },
             quick,
+            kernels: BenchKernels::FASTEST,
+            clock: BenchClock::Wall,
         }
     }
 }
@@ -489,18 +593,19 @@ fn measure(
     mode: Mode,
     variant: &str,
     configs: &[Config],
-    reps: usize,
-    threads: usize,
+    settings: &DrtSettings,
     log: &mut dyn FnMut(&str),
 ) -> Result<Vec<Measurement>> {
+    let (reps, threads, kernels, clock) = (settings.reps, settings.threads, settings.kernels, settings.clock);
     let mut seconds = vec![Vec::new(); configs.len()];
     let mut counted_seconds = vec![Vec::new(); configs.len()];
     let mut counted = Vec::new();
     for rep in 0..reps {
         for (k, c) in configs.iter().enumerate() {
-            seconds[k].push(renderer.render(&c.policy, &c.options(renderer, threads, false))?.elapsed.as_secs_f64());
-            let o = renderer.render(&c.policy, &c.options(renderer, threads, true))?;
-            counted_seconds[k].push(o.elapsed.as_secs_f64());
+            seconds[k]
+                .push(clock.seconds(&renderer.render(&c.policy, &c.options(renderer, kernels, threads, false))?)?);
+            let o = renderer.render(&c.policy, &c.options(renderer, kernels, threads, true))?;
+            counted_seconds[k].push(clock.seconds(&o)?);
             if rep == 0 {
                 counted.push(o);
             }
@@ -517,6 +622,7 @@ fn measure(
             mode,
             policy: c.policy.name().to_string(),
             packet: c.packet.to_string(),
+            kernel: c.options(renderer, kernels, threads, false).resolved_kernel().label(renderer.bvh().isa()),
             packet_rays: c.packet.rays(),
             spp: scene.image.spp,
             layout: c.layout.name().to_string(),
@@ -569,7 +675,10 @@ pub fn run_drt(scenes: &[BenchScene], settings: &DrtSettings, log: &mut dyn FnMu
     if scenes.is_empty() {
         return Err(Error::Setting("bench: no scene to measure".into()));
     }
-    let (reps, threads) = (settings.reps, settings.threads);
+    let threads = settings.threads;
+    for kernel in [settings.kernels.packets, settings.kernels.single] {
+        RenderOptions { kernel, ..RenderOptions::default() }.resolved_kernel_checked()?;
+    }
     let drt_packet = pixel_packet(settings.spp)
         .filter(|p| p.rays() <= crate::ray::MAX_PACKET)
         .ok_or_else(|| Error::Setting(format!("bench: {} spp is not one packet of one pixel", settings.spp)))?;
@@ -590,7 +699,7 @@ pub fn run_drt(scenes: &[BenchScene], settings: &DrtSettings, log: &mut dyn FnMu
         let whitted_configs = [Config::SINGLE, pixels(Policy::Runs), pixels(Policy::RayType)];
         for (mode, s) in [(Mode::Rcs, &rcs), (Mode::Wrt, &whitted)] {
             let r = Renderer::new(s)?;
-            results.measurements.extend(measure(&r, s, &bs.name, mode, "", &whitted_configs, reps, threads, log)?);
+            results.measurements.extend(measure(&r, s, &bs.name, mode, "", &whitted_configs, settings, log)?);
         }
         let drt_configs = [
             Config::SINGLE,
@@ -598,17 +707,7 @@ pub fn run_drt(scenes: &[BenchScene], settings: &DrtSettings, log: &mut dyn FnMu
             samples(Policy::RayType, drt_packet),
             pixels(Policy::RayType),
         ];
-        results.measurements.extend(measure(
-            &renderer,
-            &drt,
-            &bs.name,
-            Mode::Drt,
-            "",
-            &drt_configs,
-            reps,
-            threads,
-            log,
-        )?);
+        results.measurements.extend(measure(&renderer, &drt, &bs.name, Mode::Drt, "", &drt_configs, settings, log)?);
         if bs.name.starts_with("conference") {
             // Table 1 of the paper: "all surfaces are reflective and we use a maximum bounce depth of 5 without ray
             // tree attenuation".
@@ -627,8 +726,7 @@ pub fn run_drt(scenes: &[BenchScene], settings: &DrtSettings, log: &mut dyn FnMu
                 Mode::Wrt,
                 "paper",
                 &whitted_configs,
-                reps,
-                threads,
+                settings,
                 log,
             )?);
             let rd = Renderer::new(&d)?;
@@ -639,8 +737,7 @@ pub fn run_drt(scenes: &[BenchScene], settings: &DrtSettings, log: &mut dyn FnMu
                 Mode::Drt,
                 "paper",
                 &drt_configs[..3],
-                reps,
-                threads,
+                settings,
                 log,
             )?);
         }
@@ -652,7 +749,7 @@ pub fn run_drt(scenes: &[BenchScene], settings: &DrtSettings, log: &mut dyn FnMu
         s.image.spp = spp;
         let r = Renderer::new(&s)?;
         let configs = [Config::SINGLE, samples(Policy::Runs, packet), samples(Policy::RayType, packet)];
-        results.measurements.extend(measure(&r, &s, &focus.name, Mode::Drt, "table3", &configs, reps, threads, log)?);
+        results.measurements.extend(measure(&r, &s, &focus.name, Mode::Drt, "table3", &configs, settings, log)?);
     }
     let base = {
         let mut s = resized(&focus.scene, settings.sweep_width);
@@ -666,7 +763,7 @@ pub fn run_drt(scenes: &[BenchScene], settings: &DrtSettings, log: &mut dyn FnMu
             let r = Renderer::new(&s)?;
             for policy in [Policy::RayType, Policy::Runs] {
                 let c = samples(policy, sweep_packet);
-                let o = r.render(&c.policy, &c.options(&r, threads, true))?;
+                let o = r.render(&c.policy, &c.options(&r, settings.kernels, threads, true))?;
                 let t = o.stats.total();
                 log(&format!(
                     "{:<15} fig. 7 {:<15} {value:>7}: {:<9} {:.1} box, {:.1} prim per ray",

@@ -59,6 +59,7 @@ pub mod accuracy;
 pub mod bench;
 pub mod bsdf;
 pub mod bvh;
+pub mod cputime;
 pub mod error;
 pub mod film;
 pub mod generate;

@@ -136,6 +136,10 @@ pub struct RenderOutput {
     pub stats: Stats,
     /// Wall-clock time of the render itself (not of loading or building).
     pub elapsed: Duration,
+    /// CPU time the worker threads spent on the render, summed over the threads (time a thread was preempted is not
+    /// counted, so on a shared machine it measures the work where the wall clock measures the wait too); `None`
+    /// where the system does not tell (see [`crate::cputime`]).
+    pub cpu: Option<Duration>,
 }
 
 /// The exact film of some chunks of a render, before the division by sample count: what a farm task returns.
@@ -147,6 +151,8 @@ pub struct ChunksOutput {
     pub stats: Stats,
     /// Wall-clock time of the render itself.
     pub elapsed: Duration,
+    /// CPU time of the worker threads on the render, as [`RenderOutput::cpu`].
+    pub cpu: Option<Duration>,
 }
 
 /// A scene prepared for rendering: its BVH built and its shading data laid out.
@@ -266,7 +272,7 @@ impl Renderer {
     ) -> Result<RenderOutput> {
         // The whole render is one chunk, so a split render and its merge go through this very code.
         let out = self.render_chunks_with_progress(policy, options, &[self.whole()], progress)?;
-        Ok(RenderOutput { image: out.sums.resolve(), stats: out.stats, elapsed: out.elapsed })
+        Ok(RenderOutput { image: out.sums.resolve(), stats: out.stats, elapsed: out.elapsed, cpu: out.cpu })
     }
 
     /// Renders `chunks` (pixel rectangles times sample ranges, out of the scene's spp) and returns their exact
@@ -329,10 +335,13 @@ impl Renderer {
         let film = Mutex::new(FilmSums::new(self.image.width, self.image.height, window));
         let stats = Mutex::new(Stats { work_counted: COUNT, ..Stats::default() });
         let done = AtomicUsize::new(0);
-        if options.resolved_kernel() == Kernel::Wide {
+        if options.resolved_kernel().uses_wide_tree() {
             // The BVH8 is collapsed on first use: here, outside the timed render.
             self.bvh.wide();
         }
+        // The pool's threads are running before the clocks start (thread creation is not timed), and their CPU
+        // time is read on each of them, before and after.
+        let cpu_start = crate::cputime::pool_threads(&pool);
         let start = Instant::now();
         pool.install(|| {
             work.par_iter().try_for_each_init(Bump::new, |arena, &(tile, samples)| {
@@ -345,9 +354,10 @@ impl Renderer {
             })
         })?;
         let elapsed = start.elapsed();
+        let cpu = crate::cputime::since(cpu_start, crate::cputime::pool_threads(&pool));
         let sums = film.into_inner().expect("no tile panicked holding the film");
         let stats = stats.into_inner().expect("no tile panicked holding the stats");
-        Ok(ChunksOutput { sums, stats, elapsed })
+        Ok(ChunksOutput { sums, stats, elapsed, cpu })
     }
 
     fn render_tile<'a, P: AssemblyPolicy, const COUNT: bool>(

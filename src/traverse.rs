@@ -52,6 +52,22 @@ impl Kernel {
     pub const ALL: [Kernel; 6] =
         [Kernel::Single, Kernel::Wide, Kernel::Packet, Kernel::WidePacket, Kernel::Hybrid, Kernel::Auto];
 
+    /// Whether the kernel walks the BVH8 ([`Bvh::wide`]), which is collapsed on first use: callers that time a
+    /// traversal collapse it before their clock starts.
+    pub fn uses_wide_tree(self) -> bool {
+        matches!(self, Kernel::Wide | Kernel::WidePacket | Kernel::Hybrid)
+    }
+
+    /// The name with the SIMD path `isa` for the BVH8 kernels (`hybrid/avx512`, `packet`): how reports and
+    /// summaries name the kernel that ran.
+    pub fn label(self, isa: crate::simd::Isa) -> String {
+        if self.uses_wide_tree() {
+            format!("{self}/{isa}")
+        } else {
+            self.to_string()
+        }
+    }
+
     /// The name `--kernel` takes.
     pub fn name(self) -> &'static str {
         match self {

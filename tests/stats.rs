@@ -8,7 +8,7 @@ mod report;
 use std::path::Path;
 use std::process::Command;
 
-use raystream::bench::{self, BenchScene, BenchSettings, Mode};
+use raystream::bench::{self, BenchClock, BenchKernels, BenchScene, BenchSettings, Mode};
 use raystream::bvh::BuildQuality;
 use report::{markdown_table, svg_series};
 
@@ -373,8 +373,9 @@ fn the_library_bench_refuses_what_the_cli_guards() {
         modes: vec![Mode::Rcs],
         quick: true,
         bvh_quality: BuildQuality::default(),
-        kernel: Kernel::Packet,
+        kernels: BenchKernels::FASTEST,
         isa: raystream::simd::Isa::Scalar,
+        clock: BenchClock::Wall,
     };
     let err = bench::run(std::slice::from_ref(&scene), &settings, &mut |_| {}).unwrap_err().to_string();
     assert!(err.contains("repetition count must be at least 1"), "{err}");
@@ -385,4 +386,10 @@ fn the_library_bench_refuses_what_the_cli_guards() {
     let ms = bench::run(std::slice::from_ref(&scene), &BenchSettings { reps: 1, ..settings }, &mut |_| {}).unwrap();
     assert_eq!(ms.len(), 4);
     assert!(ms.iter().all(|m| m.rays == ms[0].rays && m.seconds.len() == 1));
+    // The single-ray baseline on the BVH8 single-ray kernel, every packet configuration on the hybrid, both on
+    // the SIMD path asked for; the hybrid counts its packets' node visits, the single-ray kernel none.
+    let kernels: Vec<&str> = ms.iter().map(|m| m.kernel.as_str()).collect();
+    assert_eq!(kernels, ["wide/scalar", "hybrid/scalar", "hybrid/scalar", "hybrid/scalar"]);
+    assert_eq!(ms[0].stats.total().packet_nodes, 0);
+    assert!(ms[1..].iter().all(|m| m.stats.total().packet_nodes > 0 && m.stats.total().occupancy() <= 1.0));
 }

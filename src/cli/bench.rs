@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use raystream::bench::{self, BenchScene, BenchSettings, DrtSettings, Mode};
+use raystream::bench::{self, BenchClock, BenchKernels, BenchScene, BenchSettings, DrtSettings, Mode};
 use raystream::bvh::BuildQuality;
 use raystream::generate::PacketShape;
 use raystream::render::RenderOptions;
@@ -35,11 +35,20 @@ pub struct BenchArgs {
     /// threads with a warning).
     #[arg(long, default_value_t = 1)]
     threads: usize,
-    /// Traversal kernel of every render: packet (the paper's packet tracer, whose packet occupancy the figures
-    /// show), single, wide, wide-packet (SIMD packets over the BVH8), hybrid (SIMD packets that go on ray by ray
-    /// once few rays remain) or auto (the fastest: wide; it has no packet occupancy).
-    #[arg(long, value_name = "single|wide|packet|wide-packet|hybrid|auto", default_value = "packet")]
+    /// Traversal kernel of every configuration with packets: hybrid (SIMD packets over the BVH8 that go on ray by
+    /// ray once few rays remain: the fastest packet kernel), wide-packet (the same without the fall-back: pure
+    /// packet occupancy), packet (the binary BVH's packet tracer), or a single-ray kernel (single, wide, auto).
+    /// The packet kernels count lanes (occupancy).
+    #[arg(long, value_name = "single|wide|packet|wide-packet|hybrid|auto", default_value = "hybrid")]
     kernel: Kernel,
+    /// Traversal kernel of the single-ray baseline (1x1): wide (the BVH8 one ray at a time, the fastest single-ray
+    /// kernel), single (the binary BVH), or any other.
+    #[arg(long, value_name = "single|wide|packet|wide-packet|hybrid|auto", default_value = "wide")]
+    single_kernel: Kernel,
+    /// Clock of the timings: wall, or cpu (the worker threads' CPU time, which leaves out time spent waiting for
+    /// a core on a shared machine; on more than one thread it is the total work, not the time to the image).
+    #[arg(long, value_name = "wall|cpu", default_value = "wall")]
+    clock: BenchClock,
     /// SIMD path of the wide kernel: `auto` takes RAYSTREAM_ISA when set, else the widest this CPU has.
     #[arg(long, value_name = "scalar|sse4.1|avx2|avx512|auto", default_value = "auto", value_parser = super::parse_isa)]
     isa: super::IsaChoice,
@@ -76,7 +85,10 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
     // The report folder first: a bad --out should not cost a sweep to discover.
     report::check_folder(&args.out, REPORT_FILES)?;
     let isa = args.isa.arch()?.isa();
-    RenderOptions { kernel: args.kernel, ..Default::default() }.resolved_kernel_checked()?;
+    let kernels = BenchKernels { packets: args.kernel, single: args.single_kernel };
+    for kernel in [kernels.packets, kernels.single] {
+        RenderOptions { kernel, ..Default::default() }.resolved_kernel_checked()?;
+    }
     let mut notes = Vec::new();
     let scenes = match (&args.scenes, args.quick) {
         (Some(dir), _) => load_folder(dir, &mut notes)?,
@@ -91,16 +103,20 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
         modes: vec![Mode::Rcs, Mode::Wrt],
         quick: args.quick,
         bvh_quality: args.bvh_quality,
-        kernel: args.kernel,
+        kernels,
         isa,
+        clock: args.clock,
     };
     let machine = Machine::detect();
+    let resolved = |kernel| RenderOptions { kernel, ..Default::default() }.resolved_kernel().label(isa);
     eprintln!(
-        "bench on {} ({} cores), commit {}, kernel {}, isa {isa}",
+        "bench on {} ({} cores), commit {}, packets {}, single rays {}, {} clock",
         machine.cpu,
         machine.cores,
         machine.commit,
-        RenderOptions { kernel: args.kernel, ..Default::default() }.resolved_kernel()
+        resolved(kernels.packets),
+        resolved(kernels.single),
+        args.clock.name()
     );
     let ms = bench::run(&scenes, &settings, &mut |line| eprintln!("{line}"))?;
     let files = report::bench::report(&machine, &settings, &notes, &ms);
@@ -139,8 +155,18 @@ fn run_drt(args: BenchArgs) -> Result<(), Error> {
     settings.width = args.width.unwrap_or(settings.width);
     settings.reps = args.reps.unwrap_or(settings.reps);
     settings.threads = super::resolve_threads(args.threads);
+    settings.kernels = BenchKernels { packets: args.kernel, single: args.single_kernel };
+    settings.clock = args.clock;
     let machine = Machine::detect();
-    eprintln!("bench --drt on {} ({} cores), commit {}", machine.cpu, machine.cores, machine.commit);
+    eprintln!(
+        "bench --drt on {} ({} cores), commit {}, packets {}, single rays {}, {} clock",
+        machine.cpu,
+        machine.cores,
+        machine.commit,
+        settings.kernels.packets,
+        settings.kernels.single,
+        args.clock.name()
+    );
     let results = bench::run_drt(&scenes, &settings, &mut |line| eprintln!("{line}"))?;
     let files = report::bench::drt_report(&machine, &settings, &notes, &results);
     for path in report::write_files(&args.out, &files)? {

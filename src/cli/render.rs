@@ -250,14 +250,6 @@ fn depths_reached(max: Option<u32>) -> String {
     }
 }
 
-/// The kernel as the summary names it: with its SIMD path when it has one (`wide/avx2`).
-fn kernel_label(kernel: Kernel, isa: raystream::simd::Isa) -> String {
-    match kernel {
-        Kernel::Wide | Kernel::WidePacket | Kernel::Hybrid => format!("{kernel}/{isa}"),
-        k => k.to_string(),
-    }
-}
-
 /// The summary after the render: a line of timings, rays per type, and with `--verbose`, `--count` or `--stats` the
 /// full table per depth and type.
 fn print_summary(
@@ -271,11 +263,12 @@ fn print_summary(
     let seconds = output.elapsed.as_secs_f64();
     let total = stats.total_rays();
     say!(
-        "render {seconds:>8.3} s  policy {}, packet {} {}, kernel {}, {}: {total} rays, {:.2} Mrays/s, {}",
+        "render {seconds:>8.3} s  {}policy {}, packet {} {}, kernel {}, {}: {total} rays, {:.2} Mrays/s, {}",
+        output.cpu.map_or(String::new(), |c| format!("(cpu {:.3} s)  ", c.as_secs_f64())),
         args.policy.name(),
         options.packet,
         options.layout,
-        kernel_label(options.resolved_kernel(), isa),
+        options.resolved_kernel().label(isa),
         super::threads_label(options.threads),
         total as f64 / seconds.max(1e-9) / 1e6,
         depths_reached(stats.max_depth_reached())

@@ -121,7 +121,8 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
         s.degenerate
     );
 
-    if kernel == Kernel::Wide {
+    // Every BVH8 kernel collapses the tree here, before the timed traces (it is collapsed on first use).
+    if kernel.uses_wide_tree() {
         let w = bvh.wide().stats();
         say!(
             "wide  {:>9.3} s  BVH{}: {} nodes ({:.1} children each), {} leaves in {} blocks of 4 ({:.2} triangles \
@@ -141,12 +142,12 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     // are written afterwards.
     let (what, fastest) = if args.occluded {
         let (occ, fastest) =
-            fastest_of(args.repeat, || trace::trace_occluded_in(&pool, &bvh, &rays, kernel, args.packet))?;
+            fastest_of(args.repeat, &pool, || trace::trace_occluded_in(&pool, &bvh, &rays, kernel, args.packet))?;
         trace::write_occluded(&args.hits, &occ)?;
         (format!("{} occluded", occ.iter().filter(|&&o| o).count()), fastest)
     } else {
         let (hits, fastest) =
-            fastest_of(args.repeat, || trace::trace_closest_in(&pool, &bvh, &rays, kernel, args.packet))?;
+            fastest_of(args.repeat, &pool, || trace::trace_closest_in(&pool, &bvh, &rays, kernel, args.packet))?;
         trace::write_hits(&args.hits, &hits)?;
         (format!("{} hits", hits.iter().filter(|h| h.is_hit()).count()), fastest)
     };
@@ -166,11 +167,12 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
         k => format!("kernel {k}"),
     };
     say!(
-        "trace {:>9.3} s  {} rays, {what}, {kernel_name}, {on_threads}{}: {:.2} Mrays/s",
-        fastest.as_secs_f64(),
+        "trace {:>9.3} s  {}{} rays, {what}, {kernel_name}, {on_threads}{}: {:.2} Mrays/s",
+        fastest.wall.as_secs_f64(),
+        fastest.cpu.map_or(String::new(), |c| format!("(cpu {:.3} s)  ", c.as_secs_f64())),
         rays.len(),
         if args.repeat > 1 { format!(", fastest of {}", args.repeat) } else { String::new() },
-        rays.len() as f64 / fastest.as_secs_f64().max(1e-9) / 1e6
+        rays.len() as f64 / fastest.wall.as_secs_f64().max(1e-9) / 1e6
     );
     say!("wrote {}", args.hits.display());
     if args.counters {
@@ -186,15 +188,38 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs `trace` `repeat` times (at least once); returns the last answers and the fastest time.
-fn fastest_of<T>(repeat: u32, mut trace: impl FnMut() -> raystream::Result<T>) -> raystream::Result<(T, Duration)> {
-    let start = Instant::now();
-    let mut answers = trace()?;
-    let mut fastest = start.elapsed();
-    for _ in 1..repeat {
+/// The wall-clock time of a trace and the CPU time of the pool's threads during it (`None` where the system
+/// does not tell).
+#[derive(Clone, Copy)]
+struct Timing {
+    wall: Duration,
+    cpu: Option<Duration>,
+}
+
+/// Runs `trace` `repeat` times (at least once) on `pool`'s threads; returns the last answers and the timing of the
+/// fastest run (by the wall clock).
+fn fastest_of<T>(
+    repeat: u32,
+    pool: &rayon::ThreadPool,
+    mut trace: impl FnMut() -> raystream::Result<T>,
+) -> raystream::Result<(T, Timing)> {
+    let mut timed = || {
+        let cpu = raystream::cputime::pool_threads(pool);
         let start = Instant::now();
-        answers = trace()?;
-        fastest = fastest.min(start.elapsed());
+        let answers = trace()?;
+        let wall = start.elapsed();
+        Ok::<_, raystream::Error>((
+            answers,
+            Timing { wall, cpu: raystream::cputime::since(cpu, raystream::cputime::pool_threads(pool)) },
+        ))
+    };
+    let (mut answers, mut fastest) = timed()?;
+    for _ in 1..repeat {
+        let (a, t) = timed()?;
+        answers = a;
+        if t.wall < fastest.wall {
+            fastest = t;
+        }
     }
     Ok((answers, fastest))
 }

@@ -51,6 +51,21 @@ fn header(title: &str, quick: bool, machine: &Machine) -> String {
     md
 }
 
+/// The kernels the measurements ran, each with the packet sizes it ran at: `wide/avx512 (1x1); hybrid/avx512
+/// (2x2, 4x4)`.
+fn kernels_line(ms: &[Measurement]) -> String {
+    let mut kernels: Vec<(&str, Vec<&str>)> = Vec::new();
+    for m in ms {
+        match kernels.iter_mut().find(|(k, _)| *k == m.kernel) {
+            Some((_, packets)) if !packets.contains(&m.packet.as_str()) => packets.push(&m.packet),
+            Some(_) => {}
+            None => kernels.push((&m.kernel, vec![&m.packet])),
+        }
+    }
+    let parts: Vec<String> = kernels.iter().map(|(k, p)| format!("{k} ({})", p.join(", "))).collect();
+    parts.join("; ")
+}
+
 /// The files a report consists of.
 pub const REPORT_FILES: [&str; 5] =
     ["report.md", "results.json", "fig6_tests_vs_packet.svg", "fig8_tests_vs_depth.svg", "coherence.svg"];
@@ -79,16 +94,16 @@ pub fn report(
         md,
         "- settings: width {} (height keeps each scene's aspect), {} thread(s), {} timed repetition(s) per \
          configuration (medians; one more counted run per configuration for the work counters), packets {}, modes \
-         {}, BVH quality {}, kernel {}, SIMD path {}",
+         {}, BVH quality {}, {} clock",
         settings.width,
         settings.threads,
         settings.reps,
         packets.join(", "),
         settings.modes.iter().map(|m| m.name()).collect::<Vec<_>>().join(", "),
         settings.bvh_quality,
-        settings.kernel,
-        settings.isa
+        settings.clock.name()
     );
+    let _ = writeln!(md, "- kernels: {}", kernels_line(ms));
     let _ = writeln!(
         md,
         "- RCS: camera rays + shadow rays (`max_depth` 0). WRT: Whitted ray tracing to the scene's `max_depth`. \
@@ -395,21 +410,23 @@ pub fn drt_report(
         md,
         "- settings: width {} (height keeps each scene's aspect), {} thread(s), {} timed repetition(s) per \
          configuration (medians, interleaved; one counted render after each for the work counters); DRT at {} spp \
-         traced as packets of one pixel's samples; packet {}; Figure 7 at width {}, {} spp",
+         traced as packets of one pixel's samples; packet {}; Figure 7 at width {}, {} spp; {} clock",
         settings.width,
         settings.threads,
         settings.reps,
         settings.spp,
         settings.packet,
         settings.sweep_width,
-        settings.sweep_spp
+        settings.sweep_spp,
+        settings.clock.name()
     );
+    let _ = writeln!(md, "- kernels: {}; Figure 7's counted renders: {}", kernels_line(ms), settings.kernels.packets);
     let _ = writeln!(
         md,
         "- RCS and WRT render the scene's Whitted version (`raystream::bench::whitted_version`: pinhole, 1 spp, each \
          area light a point light, glossy as Phong with a mirror ray, rough glass smooth); DRT renders the scene \
          itself. Mrays/s counts every ray traced (camera, shadow, reflection, refraction, glossy) over the render's \
-         wall-clock time."
+         time on the clock named above."
     );
     for n in notes {
         let _ = writeln!(md, "- note: {n}");
