@@ -3,8 +3,8 @@
 # Figures 6 and 8) in one go, with the default build (no RUSTFLAGS: run-time SIMD dispatch), from the repository
 # root with ../shared beside it for the conference room:
 #
-#   bash scripts/bench_policy.sh                  # conference room at 512x384, 3 repetitions, CPU clock
-#   bash scripts/bench_policy.sh --width 1024     # at the harness's 1024x768 (about 4x longer)
+#   bash scripts/bench_policy.sh                  # conference room at 256x192, 3 repetitions, CPU clock
+#   bash scripts/bench_policy.sh --width 512      # at 512x384 (about 4x longer)
 #
 # Packets are traced with the hybrid kernel (SIMD packets over the BVH8, ray by ray once few rays remain), the
 # single-ray baseline with the wide kernel (the BVH8 one ray at a time), both on the widest SIMD path the CPU has;
@@ -15,9 +15,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 unset RUSTFLAGS
 cargo build --release --quiet
-mkdir -p target/bench-conference
-cp scenes/conference.toml target/bench-conference/
+mkdir -p bench-conf  # the mesh path in the scene file is relative to its folder, so a folder beside scenes/
+cp scenes/conference.toml bench-conf/
 echo "load before: $(cut -d' ' -f1-3 /proc/loadavg)"
-./target/release/raystream bench --scenes target/bench-conference --width 512 --reps 3 --clock cpu \
+./target/release/raystream bench --scenes bench-conf --width 256 --reps 3 --clock cpu \
     --kernel hybrid --single-kernel wide --out docs/bench-simd "$@"
 echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)"
