@@ -52,7 +52,8 @@ enum Command {
     /// tracing); write a report folder.
     #[command(override_usage = "raystream bench [--out OUT] [--scenes SCENES] [--width WIDTH] [--reps REPS] \
                                 [--threads THREADS] [--kernel single|wide|packet|wide-packet|hybrid|auto] \
-                                [--isa scalar|sse4.1|avx2|avx512|auto] [--quick] [--drt] \
+                                [--single-kernel single|wide|packet|wide-packet|hybrid|auto] \
+                                [--isa scalar|sse4.1|avx2|avx512|auto] [--clock wall|cpu] [--quick] [--drt] \
                                 [--bvh-quality fast|medium|high]")]
     Bench(cli::bench::BenchArgs),
     /// Merge the part files of a split render (render --crop/--samples/--part) into the image, exactly.
