@@ -5,7 +5,8 @@
 #   bash scripts/bench_drt.sh                 # width 128 (the bench's default): about an hour on a loaded 2-vCPU VM
 #   bash scripts/bench_drt.sh --width 64      # what docs/benchmarks.md shows: about 15 minutes
 #
-# Arguments go to `raystream bench --drt`. Steps:
+# Arguments go to `raystream bench --drt` (packets on the hybrid SIMD kernel and single rays on the BVH8 single-ray
+# kernel by default; `--clock cpu` for the render threads' CPU time on a shared machine). Steps:
 # 1. `raystream bench --drt`: Tables 2 and 3 and Figure 7 (docs/bench-drt/drt-report.md, drt-results.json,
 #    fig7_*.svg);
 # 2. scripts/whitted_cost.py: the Whitted scenes with the binary of 1155df0 (main before distribution ray tracing)
