@@ -74,6 +74,92 @@ pub(crate) struct RayPre {
     pub(crate) sz: f32,
 }
 
+/// [`RayPre`]'s scalar values, computed once per ray ([`RayCore::new`]) for every kernel: `RayPre` adds the SIMD
+/// copies the binary kernels' slab test reads, and the wide kernels take what their tests read straight from here.
+/// One computation for all, so every kernel sees the same bits.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct RayCore {
+    pub(crate) org: [f32; 3],
+    pub(crate) dir: [f32; 3],
+    pub(crate) rcp: [f32; 3],
+    pub(crate) org_near: [f32; 3],
+    pub(crate) org_far: [f32; 3],
+    pub(crate) neg: [bool; 3],
+    pub(crate) tnear: f32,
+    pub(crate) tfar: f32,
+    pub(crate) cull_lo: f32,
+    pub(crate) cull_hi: f32,
+    pub(crate) slack: f32,
+    /// `kx`, `ky`, `kz` of [`RayPre`].
+    pub(crate) k: [usize; 3],
+    /// `sx`, `sy`, `sz` of [`RayPre`].
+    pub(crate) shear: [f32; 3],
+}
+
+impl RayCore {
+    /// The values of [`RayPre::new`] (whose docs say why the widening).
+    #[inline(always)]
+    pub(crate) fn new<B: BoxRule>(ray: &Ray, scale: f32) -> RayCore {
+        let org = ray.origin.to_array();
+        let dir = ray.direction.to_array();
+        let rcp = [1.0 / dir[0], 1.0 / dir[1], 1.0 / dir[2]];
+        let neg = [dir[0].is_sign_negative(), dir[1].is_sign_negative(), dir[2].is_sign_negative()];
+        let ad = [dir[0].abs(), dir[1].abs(), dir[2].abs()];
+        // A NaN component never wins a comparison, so kz is always in range whatever the direction holds.
+        let kz = if ad[0] >= ad[1] && ad[0] >= ad[2] {
+            0
+        } else if ad[1] >= ad[2] {
+            1
+        } else {
+            2
+        };
+        let mut kx = if kz == 2 { 0 } else { kz + 1 };
+        let mut ky = if kx == 2 { 0 } else { kx + 1 };
+        if dir[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        let sz = 1.0 / dir[kz];
+        let (sx, sy) = (dir[kx] * sz, dir[ky] * sz);
+        let across = scale + org[kx].abs().max(org[ky].abs());
+        let along = (scale + org[kz].abs()) * sx.abs().max(sy.abs());
+        // A plain comparison (one `maxss`); a NaN origin makes the slack NaN either way, and NaN rays hit nothing.
+        let larger = if across > along { across } else { along };
+        let spatial = if B::PLAIN { 0.0 } else { larger * SLACK_REL };
+        let cull_rel = if B::PLAIN { 0.0 } else { CULL_REL };
+        let slack = spatial * sz.abs();
+        // Entering a slab through a plane moved outward by `spatial` is measuring from an origin moved inward.
+        let shift = |a: usize| if neg[a] { -spatial } else { spatial };
+        let org_near = [org[0] + shift(0), org[1] + shift(1), org[2] + shift(2)];
+        let org_far = [org[0] - shift(0), org[1] - shift(1), org[2] - shift(2)];
+        RayCore {
+            org,
+            dir,
+            rcp,
+            org_near,
+            org_far,
+            neg,
+            tnear: ray.tnear,
+            tfar: ray.tfar,
+            cull_lo: ray.tnear - ray.tnear.abs() * cull_rel - slack,
+            cull_hi: widen::<B>(ray.tfar, slack),
+            slack,
+            k: [kx, ky, kz],
+            shear: [sx, sy, sz],
+        }
+    }
+}
+
+/// The culling bound for a best distance `t` under box tests `B`, for a ray of culling slack `slack`.
+#[inline(always)]
+pub(crate) fn widen<B: BoxRule>(t: f32, slack: f32) -> f32 {
+    // Plain box tests take `t` as it is (their slack is 0; `inf * 0` would be NaN).
+    if B::PLAIN {
+        t + slack
+    } else {
+        t + t.abs() * CULL_REL + slack
+    }
+}
+
 impl RayPre {
     /// Placeholder for unused packet lanes.
     pub(crate) const UNUSED: RayPre = RayPre {
@@ -119,74 +205,53 @@ impl RayPre {
     /// with it). `D` never exceeds `scale + max |o|`, what the slack was sized by before.
     #[inline(always)]
     pub(crate) fn new<B: BoxRule>(ray: &Ray, scale: f32) -> RayPre {
-        let org = ray.origin.to_array();
-        let dir = ray.direction.to_array();
-        let rcp = [1.0 / dir[0], 1.0 / dir[1], 1.0 / dir[2]];
-        let neg = [dir[0].is_sign_negative(), dir[1].is_sign_negative(), dir[2].is_sign_negative()];
-        let ad = [dir[0].abs(), dir[1].abs(), dir[2].abs()];
-        // A NaN component never wins a comparison, so kz is always in range whatever the direction holds.
-        let kz = if ad[0] >= ad[1] && ad[0] >= ad[2] {
-            0
-        } else if ad[1] >= ad[2] {
-            1
-        } else {
-            2
-        };
-        let mut kx = if kz == 2 { 0 } else { kz + 1 };
-        let mut ky = if kx == 2 { 0 } else { kx + 1 };
-        if dir[kz] < 0.0 {
-            std::mem::swap(&mut kx, &mut ky);
+        let c = RayCore::new::<B>(ray, scale);
+        RayPre {
+            org: c.org,
+            dir: c.dir,
+            rcp: c.rcp,
+            org_near: c.org_near,
+            org_far: c.org_far,
+            neg: c.neg,
+            neg_v: BVec3A::new(c.neg[0], c.neg[1], c.neg[2]),
+            rcp_v: Vec3A::from_array(c.rcp),
+            org_near_v: Vec3A::from_array(c.org_near),
+            org_far_v: Vec3A::from_array(c.org_far),
+            tnear: c.tnear,
+            tfar: c.tfar,
+            cull_lo: c.cull_lo,
+            cull_hi: c.cull_hi,
+            slack: c.slack,
+            kx: c.k[0],
+            ky: c.k[1],
+            kz: c.k[2],
+            sx: c.shear[0],
+            sy: c.shear[1],
+            sz: c.shear[2],
         }
-        let sz = 1.0 / dir[kz];
-        let (sx, sy) = (dir[kx] * sz, dir[ky] * sz);
-        let across = scale + org[kx].abs().max(org[ky].abs());
-        let along = (scale + org[kz].abs()) * sx.abs().max(sy.abs());
-        // A plain comparison (one `maxss`); a NaN origin makes the slack NaN either way, and NaN rays hit nothing.
-        let larger = if across > along { across } else { along };
-        let spatial = if B::PLAIN { 0.0 } else { larger * SLACK_REL };
-        let cull_rel = if B::PLAIN { 0.0 } else { CULL_REL };
-        let slack = spatial * sz.abs();
-        // Entering a slab through a plane moved outward by `spatial` is measuring from an origin moved inward.
-        let shift = |a: usize| if neg[a] { -spatial } else { spatial };
-        let org_near = [org[0] + shift(0), org[1] + shift(1), org[2] + shift(2)];
-        let org_far = [org[0] - shift(0), org[1] - shift(1), org[2] - shift(2)];
-        let mut pre = RayPre {
-            org,
-            dir,
-            rcp,
-            org_near,
-            org_far,
-            neg,
-            neg_v: BVec3A::new(neg[0], neg[1], neg[2]),
-            rcp_v: Vec3A::from_array(rcp),
-            org_near_v: Vec3A::from_array(org_near),
-            org_far_v: Vec3A::from_array(org_far),
-            tnear: ray.tnear,
-            tfar: ray.tfar,
-            cull_lo: ray.tnear - ray.tnear.abs() * cull_rel - slack,
-            cull_hi: 0.0,
-            slack,
-            kx,
-            ky,
-            kz,
-            sx,
-            sy,
-            sz,
-        };
-        pre.cull_hi = pre.widen::<B>(ray.tfar);
-        pre
+    }
+
+    /// What the triangle tests read of a ray ([`Watertight::intersect`] reads nothing else): the rest is
+    /// [`RayPre::UNUSED`]'s. For kernels that keep their own per-ray data and need the scalar test rarely.
+    #[inline(always)]
+    pub(crate) fn for_triangles(
+        org: [f32; 3],
+        dir: [f32; 3],
+        k: [usize; 3],
+        shear: [f32; 3],
+        tnear: f32,
+        tfar: f32,
+    ) -> RayPre {
+        let [kx, ky, kz] = k;
+        let [sx, sy, sz] = shear;
+        RayPre { org, dir, tnear, tfar, kx, ky, kz, sx, sy, sz, ..RayPre::UNUSED }
     }
 
     /// The culling bound for a best distance `t` under box tests `B`: boxes entered later than this cannot hold a
     /// better hit.
     #[inline(always)]
     pub(crate) fn widen<B: BoxRule>(&self, t: f32) -> f32 {
-        // Plain box tests take `t` as it is (their slack is 0; `inf * 0` would be NaN).
-        if B::PLAIN {
-            t + self.slack
-        } else {
-            t + t.abs() * CULL_REL + self.slack
-        }
+        widen::<B>(t, self.slack)
     }
 }
 

@@ -7,7 +7,7 @@
 use super::lanes::{watertight, One, TriLanes, TriRay, Two};
 use super::{ChildRef, TriBlock, WideBvh, WideNode, BLOCK};
 use crate::bvh::aabb::{BoxRule, Conservative};
-use crate::bvh::triangle::{better, RayPre};
+use crate::bvh::triangle::{better, widen, RayCore, RayPre};
 use crate::bvh::{TraversalCounters, MAX_DEPTH};
 use crate::ray::{Hit, PacketRays, Ray};
 use crate::simd::{F32s, Kernel, Lanes, Mask, Simd};
@@ -47,8 +47,61 @@ impl Stack {
     }
 }
 
-/// The per-ray data of the node test, in lanes: the binary kernels' slab-test data ([`RayPre`]) splatted, and the
-/// plane indices of the entry and exit planes per axis.
+/// One ray as the single-ray walk reads it: the node test's data, the culling slack and the triangle test's data,
+/// taken from [`RayCore`] (no `RayPre`, whose SIMD copies only the binary kernels read, is built).
+#[derive(Clone, Copy)]
+pub(super) struct OneRay {
+    org_near: [f32; 3],
+    org_far: [f32; 3],
+    rcp: [f32; 3],
+    neg: [bool; 3],
+    cull_lo: f32,
+    /// The culling bound with no hit yet.
+    pub(super) cull_hi: f32,
+    slack: f32,
+    pub(super) tri: TriRay,
+}
+
+impl OneRay {
+    #[inline(always)]
+    fn new(ray: &Ray, scale: f32) -> OneRay {
+        let c = RayCore::new::<Conservative>(ray, scale);
+        OneRay {
+            org_near: c.org_near,
+            org_far: c.org_far,
+            rcp: c.rcp,
+            neg: c.neg,
+            cull_lo: c.cull_lo,
+            cull_hi: c.cull_hi,
+            slack: c.slack,
+            tri: TriRay::new(&c),
+        }
+    }
+
+    /// The same ray from a packet ray's `RayPre` (which holds the same values).
+    #[inline(always)]
+    pub(super) fn from_pre(p: &RayPre) -> OneRay {
+        OneRay {
+            org_near: p.org_near,
+            org_far: p.org_far,
+            rcp: p.rcp,
+            neg: p.neg,
+            cull_lo: p.cull_lo,
+            cull_hi: p.cull_hi,
+            slack: p.slack,
+            tri: TriRay::from_pre(p),
+        }
+    }
+
+    /// The culling bound of a best hit at `t`.
+    #[inline(always)]
+    pub(super) fn widen(&self, t: f32) -> f32 {
+        widen::<Conservative>(t, self.slack)
+    }
+}
+
+/// The per-ray data of the node test, in lanes: the binary kernels' slab-test data splatted, and the plane indices
+/// of the entry and exit planes per axis.
 pub(super) struct NodeRay<V> {
     org_near: [V; 3],
     org_far: [V; 3],
@@ -60,18 +113,31 @@ pub(super) struct NodeRay<V> {
     far: [usize; 3],
 }
 
+/// The node test's data of a ray with these slab origins, reciprocal direction, direction signs and lower culling
+/// bound (the fields of [`RayPre`] and [`RayCore`] of those names).
 #[inline(always)]
-pub(super) fn node_ray<S: Lanes<N>, const N: usize>(s: S, r: &RayPre) -> NodeRay<<S as Lanes<N>>::V> {
-    let sp = |x: f32| <S as Lanes<N>>::splat(s, x);
-    let octant = r.neg[0] as usize | (r.neg[1] as usize) << 1 | (r.neg[2] as usize) << 2;
+pub(super) fn node_ray<S: Lanes<N>, const N: usize>(
+    s: S,
+    org_near: [f32; 3],
+    org_far: [f32; 3],
+    rcp: [f32; 3],
+    neg: [bool; 3],
+    cull_lo: f32,
+) -> NodeRay<<S as Lanes<N>>::V> {
+    macro_rules! sp {
+        ($x:expr) => {
+            <S as Lanes<N>>::splat(s, $x)
+        };
+    }
+    let octant = neg[0] as usize | (neg[1] as usize) << 1 | (neg[2] as usize) << 2;
     let (near, far) = PLANES[octant];
     NodeRay {
-        org_near: r.org_near.map(sp),
-        org_far: r.org_far.map(sp),
-        rcp: r.rcp.map(sp),
-        cull_lo: sp(r.cull_lo),
-        inf: sp(f32::INFINITY),
-        exit_pad: sp(Conservative::EXIT_PAD),
+        org_near: [sp!(org_near[0]), sp!(org_near[1]), sp!(org_near[2])],
+        org_far: [sp!(org_far[0]), sp!(org_far[1]), sp!(org_far[2])],
+        rcp: [sp!(rcp[0]), sp!(rcp[1]), sp!(rcp[2])],
+        cull_lo: sp!(cull_lo),
+        inf: sp!(f32::INFINITY),
+        exit_pad: sp!(Conservative::EXIT_PAD),
         near,
         far,
     }
@@ -109,13 +175,19 @@ pub(super) fn node_test<S: Lanes<N>, const N: usize>(
     nr: &NodeRay<<S as Lanes<N>>::V>,
     cull_hi: <S as Lanes<N>>::V,
 ) -> (u32, <S as Lanes<N>>::V) {
-    let ld = |k: usize| <S as Lanes<N>>::load(s, &node.planes[k]);
-    let tnx = (ld(nr.near[0]) - nr.org_near[0]) * nr.rcp[0];
-    let tny = (ld(nr.near[1]) - nr.org_near[1]) * nr.rcp[1];
-    let tnz = (ld(nr.near[2]) - nr.org_near[2]) * nr.rcp[2];
-    let tfx = (ld(nr.far[0]) - nr.org_far[0]) * nr.rcp[0];
-    let tfy = (ld(nr.far[1]) - nr.org_far[1]) * nr.rcp[1];
-    let tfz = (ld(nr.far[2]) - nr.org_far[2]) * nr.rcp[2];
+    // Macros, not closures, here and in the other lane code: a closure is compiled without the SIMD path's target
+    // features unless it is inlined (so far it always was; a macro does not depend on that).
+    macro_rules! ld {
+        ($k:expr) => {
+            <S as Lanes<N>>::load(s, &node.planes[$k])
+        };
+    }
+    let tnx = (ld!(nr.near[0]) - nr.org_near[0]) * nr.rcp[0];
+    let tny = (ld!(nr.near[1]) - nr.org_near[1]) * nr.rcp[1];
+    let tnz = (ld!(nr.near[2]) - nr.org_near[2]) * nr.rcp[2];
+    let tfx = (ld!(nr.far[0]) - nr.org_far[0]) * nr.rcp[0];
+    let tfy = (ld!(nr.far[1]) - nr.org_far[1]) * nr.rcp[1];
+    let tfz = (ld!(nr.far[2]) - nr.org_far[2]) * nr.rcp[2];
     let entry = tnz.max(tny.max(tnx.max(nr.cull_lo)));
     let exit = tfz.min(tfy.min(tfx.min(nr.inf))) * nr.exit_pad;
     (entry.le(exit.min(cull_hi)).bits(), entry)
@@ -147,7 +219,7 @@ fn lanes(left: u32, width: usize) -> u32 {
 
 /// Closest hit among a leaf's `count` triangles, two blocks at a time, then one.
 #[inline(always)]
-pub(super) fn leaf_closest<S: Simd>(s: S, blocks: &[TriBlock], count: u32, r: &TriRay<'_>, best: &mut Hit) -> bool {
+pub(super) fn leaf_closest<S: Simd>(s: S, blocks: &[TriBlock], count: u32, r: &TriRay, best: &mut Hit) -> bool {
     let mut improved = false;
     let mut left = count;
     let mut pairs = blocks.chunks_exact(2);
@@ -172,7 +244,7 @@ pub(super) fn leaf_any<S: Simd, const COUNT: bool>(
     s: S,
     blocks: &[TriBlock],
     count: u32,
-    r: &TriRay<'_>,
+    r: &TriRay,
     c: &mut TraversalCounters,
 ) -> bool {
     let mut left = count;
@@ -239,6 +311,7 @@ fn order<const N: usize>(node: &WideNode<N>, mask: u32, d: &[f32], stack: &mut S
     node.child[near]
 }
 
+/// The closest hit of `ray` from the root.
 #[inline(always)]
 fn closest<S: Lanes<N>, const N: usize, const COUNT: bool>(
     s: S,
@@ -250,28 +323,75 @@ fn closest<S: Lanes<N>, const N: usize, const COUNT: bool>(
     if bvh.blocks.is_empty() {
         return Hit::NONE;
     }
-    let pre = RayPre::new::<Conservative>(ray, bvh.scale);
-    let tr = TriRay::new(&pre, ray, bvh.scale);
-    closest_from::<S, N, COUNT>(s, bvh, &pre, &tr, ChildRef::node(0), Hit::NONE, pre.cull_hi, stack, c)
+    let r = OneRay::new(ray, bvh.scale);
+    walk::<S, N, false, COUNT>(s, bvh, &r, ChildRef::node(0), Hit::NONE, r.cull_hi, stack, c)
 }
 
-/// The closest hit of the ray `pre` (triangle data `tr`) in the subtree `start`, given the best hit `best` found
-/// so far and its culling bound `cull_hi` (`pre.cull_hi` when there is none): the single-ray walk, also what a
-/// hybrid packet continues with once few of its rays remain.
+/// True when anything lies on `ray` within its interval, from the root.
+#[inline(always)]
+fn occluded<S: Lanes<N>, const N: usize, const COUNT: bool>(
+    s: S,
+    bvh: &WideBvh<N>,
+    ray: &Ray,
+    stack: &mut Stack,
+    c: &mut TraversalCounters,
+) -> bool {
+    if bvh.blocks.is_empty() {
+        return false;
+    }
+    let r = OneRay::new(ray, bvh.scale);
+    walk::<S, N, true, COUNT>(s, bvh, &r, ChildRef::node(0), Hit::NONE, r.cull_hi, stack, c).is_hit()
+}
+
+/// The closest hit of the ray `r` in the subtree `start`, given the best hit `best` found so far and its culling
+/// bound `cull_hi` (`r.cull_hi` when there is none): the single-ray walk, also what a hybrid packet continues with
+/// once few of its rays remain.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // One ray's whole state; a struct for it would be built and torn down per call.
 pub(super) fn closest_from<S: Lanes<N>, const N: usize, const COUNT: bool>(
     s: S,
     bvh: &WideBvh<N>,
-    pre: &RayPre,
-    tr: &TriRay<'_>,
+    r: &OneRay,
+    start: ChildRef,
+    best: Hit,
+    cull_hi: f32,
+    stack: &mut Stack,
+    c: &mut TraversalCounters,
+) -> Hit {
+    walk::<S, N, false, COUNT>(s, bvh, r, start, best, cull_hi, stack, c)
+}
+
+/// True when the ray `r` hits anything in the subtree `start`: the single-ray any-hit walk.
+#[inline(always)]
+pub(super) fn occluded_from<S: Lanes<N>, const N: usize, const COUNT: bool>(
+    s: S,
+    bvh: &WideBvh<N>,
+    r: &OneRay,
+    start: ChildRef,
+    stack: &mut Stack,
+    c: &mut TraversalCounters,
+) -> bool {
+    walk::<S, N, true, COUNT>(s, bvh, r, start, Hit::NONE, r.cull_hi, stack, c).is_hit()
+}
+
+/// The single-ray walk of the ray `r` in the subtree `start`, closest hit (`ANY = false`: the best of `best` and every hit
+/// found, culling with `cull_hi`, the bound of `best`) or any hit (`ANY = true`: a hit, not necessarily the
+/// nearest, as soon as one is found; [`Hit::NONE`] if none). One walk for both, monomorphised per `ANY`: they
+/// differ only at a leaf (the any-hit leaf stops at its first hitting group of blocks) and in the culling bound,
+/// which only a closest-hit walk tightens.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // One ray's whole state; a struct for it would be built and torn down per call.
+fn walk<S: Lanes<N>, const N: usize, const ANY: bool, const COUNT: bool>(
+    s: S,
+    bvh: &WideBvh<N>,
+    r: &OneRay,
     start: ChildRef,
     mut best: Hit,
     cull_hi: f32,
     stack: &mut Stack,
     c: &mut TraversalCounters,
 ) -> Hit {
-    let nr = node_ray::<S, N>(s, pre);
+    let nr = node_ray::<S, N>(s, r.org_near, r.org_far, r.rcp, r.neg, r.cull_lo);
     let mut cull_hi_s = cull_hi;
     let mut cull_hi = <S as Lanes<N>>::splat(s, cull_hi_s);
     let mut sp = 0;
@@ -291,86 +411,34 @@ pub(super) fn closest_from<S: Lanes<N>, const N: usize, const COUNT: bool>(
                 }
                 continue 'walk;
             }
+        } else if ANY {
+            let blocks = leaf_blocks(bvh, cur);
+            if leaf_any::<S, COUNT>(s, blocks, cur.count(), &r.tri, c) {
+                // Which triangle occludes is not the any-hit answer; a hit is.
+                return Hit { t: 0.0, prim: 0 };
+            }
         } else {
             let blocks = leaf_blocks(bvh, cur);
             if COUNT && !blocks.is_empty() {
                 c.prim_tests += cur.count() as u64;
             }
-            if leaf_closest(s, blocks, cur.count(), tr, &mut best) {
-                cull_hi_s = pre.widen::<Conservative>(best.t);
+            if leaf_closest(s, blocks, cur.count(), &r.tri, &mut best) {
+                cull_hi_s = r.widen(best.t);
                 cull_hi = <S as Lanes<N>>::splat(s, cull_hi_s);
             }
         }
         // Pop, culling entries entered beyond the best hit: `<=` keeps ties, and the widening keeps near-ties.
+        // (An any-hit walk never tightens its bound, and every stacked entry passed it when pushed.)
         loop {
             if sp == 0 {
                 return best;
             }
             let e = stack.pop(&mut sp);
-            if e.t <= cull_hi_s {
+            if ANY || e.t <= cull_hi_s {
                 cur = e.r;
                 continue 'walk;
             }
         }
-    }
-}
-
-#[inline(always)]
-fn occluded<S: Lanes<N>, const N: usize, const COUNT: bool>(
-    s: S,
-    bvh: &WideBvh<N>,
-    ray: &Ray,
-    stack: &mut Stack,
-    c: &mut TraversalCounters,
-) -> bool {
-    if bvh.blocks.is_empty() {
-        return false;
-    }
-    let pre = RayPre::new::<Conservative>(ray, bvh.scale);
-    let tr = TriRay::new(&pre, ray, bvh.scale);
-    occluded_from::<S, N, COUNT>(s, bvh, &pre, &tr, ChildRef::node(0), stack, c)
-}
-
-/// True when the ray `pre` (triangle data `tr`) hits anything in the subtree `start`: the single-ray any-hit walk.
-#[inline(always)]
-pub(super) fn occluded_from<S: Lanes<N>, const N: usize, const COUNT: bool>(
-    s: S,
-    bvh: &WideBvh<N>,
-    pre: &RayPre,
-    tr: &TriRay<'_>,
-    start: ChildRef,
-    stack: &mut Stack,
-    c: &mut TraversalCounters,
-) -> bool {
-    let nr = node_ray::<S, N>(s, pre);
-    let cull_hi = <S as Lanes<N>>::splat(s, pre.cull_hi);
-    let mut sp = 0;
-    let mut cur = start;
-    loop {
-        if !cur.is_leaf() {
-            let node = &bvh.nodes[cur.index() as usize];
-            if COUNT {
-                c.box_tests += node.children() as u64;
-            }
-            let (mask, entry) = node_test::<S, N>(s, node, &nr, cull_hi);
-            if mask != 0 {
-                if mask & (mask - 1) == 0 {
-                    cur = node.child[mask.trailing_zeros() as usize];
-                } else {
-                    cur = order(node, mask, entry.to_array().as_ref(), stack, &mut sp);
-                }
-                continue;
-            }
-        } else {
-            let blocks = leaf_blocks(bvh, cur);
-            if leaf_any::<S, COUNT>(s, blocks, cur.count(), tr, c) {
-                return true;
-            }
-        }
-        if sp == 0 {
-            return false;
-        }
-        cur = stack.pop(&mut sp).r;
     }
 }
 

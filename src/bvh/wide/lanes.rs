@@ -19,9 +19,7 @@
 
 use super::TriBlock;
 use crate::bvh::aabb::gamma;
-use crate::bvh::aabb::Conservative;
-use crate::bvh::triangle::{refine_t_from, within_corners, RayPre, TriTest, Watertight};
-use crate::ray::Ray;
+use crate::bvh::triangle::{refine_t_from, within_corners, RayCore, RayPre, TriTest, Watertight};
 use crate::simd::{F32s, Mask, Simd};
 
 /// The triangles one test covers: one block (4 lanes) or two (8 lanes).
@@ -78,11 +76,11 @@ impl<S: Simd> TriLanes<S> for Two<'_> {
     }
 }
 
-/// What the triangle test reads of a ray: [`RayPre`]'s values, copied out so that the compiler keeps them in
-/// registers rather than materialising the whole `RayPre` for every ray. The lanes that need the scalar test
-/// (rare) rebuild `RayPre` from the ray, which gives the same values.
+/// What the triangle test reads of a ray, as plain values (no `RayPre` with its SIMD copies is built, and the
+/// compiler keeps these in registers or spills them once per ray). The lanes that need the scalar test (rare) make
+/// a `RayPre` of them ([`RayPre::for_triangles`]), which gives that test the same values.
 #[derive(Clone, Copy)]
-pub(super) struct TriRay<'a> {
+pub(super) struct TriRay {
     kx: usize,
     ky: usize,
     kz: usize,
@@ -96,30 +94,52 @@ pub(super) struct TriRay<'a> {
     tfar: f32,
     org: [f32; 3],
     dir: [f32; 3],
-    ray: &'a Ray,
-    scale: f32,
 }
 
-impl<'a> TriRay<'a> {
-    /// The data of `r`, which is `RayPre::new(ray, scale)`.
+impl TriRay {
+    /// The triangle data of the ray whose per-ray values are `c`.
     #[inline(always)]
-    pub(super) fn new(r: &RayPre, ray: &'a Ray, scale: f32) -> TriRay<'a> {
+    pub(super) fn new(c: &RayCore) -> TriRay {
+        let [kx, ky, kz] = c.k;
+        let [sx, sy, sz] = c.shear;
+        let o = c.org;
         TriRay {
-            kx: r.kx,
-            ky: r.ky,
-            kz: r.kz,
-            okx: r.org[r.kx],
-            oky: r.org[r.ky],
-            okz: r.org[r.kz],
-            sx: r.sx,
-            sy: r.sy,
-            sz: r.sz,
+            kx,
+            ky,
+            kz,
+            okx: o[kx],
+            oky: o[ky],
+            okz: o[kz],
+            sx,
+            sy,
+            sz,
+            tnear: c.tnear,
+            tfar: c.tfar,
+            org: o,
+            dir: c.dir,
+        }
+    }
+
+    /// The same data from a packet ray's `RayPre` (which holds the same values).
+    #[inline(always)]
+    pub(super) fn from_pre(r: &RayPre) -> TriRay {
+        let (kx, ky, kz) = (r.kx, r.ky, r.kz);
+        let (sx, sy, sz) = (r.sx, r.sy, r.sz);
+        let o = r.org;
+        TriRay {
+            kx,
+            ky,
+            kz,
+            okx: o[kx],
+            oky: o[ky],
+            okz: o[kz],
+            sx,
+            sy,
+            sz,
             tnear: r.tnear,
             tfar: r.tfar,
-            org: r.org,
+            org: o,
             dir: r.dir,
-            ray,
-            scale,
         }
     }
 }
@@ -129,12 +149,7 @@ impl<'a> TriRay<'a> {
 /// last triangle) are left out of `valid`: their answer is known, and the cheap part of the test costs the same
 /// with or without them, but a hit in them would pay the refinement twice.
 #[inline(always)]
-pub(super) fn watertight<S: Simd, L: TriLanes<S>>(
-    s: S,
-    l: &L,
-    r: &TriRay<'_>,
-    valid: u32,
-) -> (u32, <L::V as F32s>::Array) {
+pub(super) fn watertight<S: Simd, L: TriLanes<S>>(s: S, l: &L, r: &TriRay, valid: u32) -> (u32, <L::V as F32s>::Array) {
     let (kx, ky, kz) = (r.kx, r.ky, r.kz);
     let sp = |x: f32| L::splat(s, x);
     let (okx, oky, okz) = (sp(r.okx), sp(r.oky), sp(r.okz));
@@ -216,7 +231,11 @@ pub(super) fn watertight<S: Simd, L: TriLanes<S>>(
         }
     }
     let mut m = redo;
-    let pre = if redo != 0 { Some(RayPre::new::<Conservative>(r.ray, r.scale)) } else { None };
+    let pre = if redo != 0 {
+        Some(RayPre::for_triangles(r.org, r.dir, [kx, ky, kz], [r.sx, r.sy, r.sz], r.tnear, r.tfar))
+    } else {
+        None
+    };
     while m != 0 {
         let k = m.trailing_zeros() as usize;
         m &= m - 1;

@@ -57,14 +57,16 @@
 //! one test per mask ray of each group tested (any hit: rays close at their first hit); the fallback counts as the
 //! single-ray kernels do, and so does the hybrid's single-ray part.
 
-use super::kernel::{self, closest_from, leaf_any, leaf_blocks, leaf_closest, node_ray, node_test, occluded_from};
+use super::kernel::{
+    self, closest_from, leaf_any, leaf_blocks, leaf_closest, node_ray, node_test, occluded_from, OneRay,
+};
 use super::lanes::TriRay;
 use super::{Bvh8, ChildRef, TriBlock, WideNode, BLOCK};
 use crate::bvh::aabb::{gamma, BoxRule, Conservative};
 use crate::bvh::packet::{PacketBounds, IA_PAD};
 use crate::bvh::triangle::{better, refine_t_from, within_corners, RayPre, TriTest, Watertight};
 use crate::bvh::TraversalCounters;
-use crate::ray::{Hit, PacketRays, Ray, MAX_PACKET};
+use crate::ray::{Hit, PacketRays, MAX_PACKET};
 use crate::simd::{F32s, Isa, Kernel, Lanes, Mask, Simd};
 use std::fmt;
 use std::str::FromStr;
@@ -156,7 +158,6 @@ impl PacketOptions {
 /// thread) and pass it to every call, so no packet allocates.
 pub struct PacketScratch {
     pre: Vec<RayPre>,
-    ray: Vec<Ray>,
     best: Vec<Hit>,
     /// Per-ray lane data, one column per quantity ([`col`]), padded to whole groups.
     cols: [Vec<f32>; COLS],
@@ -169,7 +170,6 @@ impl Default for PacketScratch {
     fn default() -> Self {
         PacketScratch {
             pre: Vec::with_capacity(MAX_PACKET),
-            ray: Vec::with_capacity(MAX_PACKET),
             best: Vec::with_capacity(MAX_PACKET),
             cols: std::array::from_fn(|_| Vec::with_capacity(MAX_PACKET)),
             meta: Vec::with_capacity(MAX_PACKET / 4),
@@ -584,7 +584,6 @@ fn group_tri<S: Lanes<W>, const W: usize>(
 struct Walk<'a> {
     bvh: &'a Bvh8,
     pre: &'a [RayPre],
-    ray: &'a [Ray],
     best: &'a mut [Hit],
     cols: &'a mut [Vec<f32>; COLS],
     meta: &'a [GroupMeta],
@@ -706,10 +705,10 @@ impl Walk<'_> {
     #[inline(always)]
     fn singles<S: Simd, const ANY: bool, const COUNT: bool>(&mut self, s: S, e: &Entry, c: &mut TraversalCounters) {
         for i in e.mask.iter() {
-            let (pre, scale) = (&self.pre[i], self.bvh.scale);
-            let tr = TriRay::new(pre, &self.ray[i], scale);
+            let pre = &self.pre[i];
+            let r = OneRay::from_pre(pre);
             if ANY {
-                if occluded_from::<S, N, COUNT>(s, self.bvh, pre, &tr, e.r, self.single, c) {
+                if occluded_from::<S, N, COUNT>(s, self.bvh, &r, e.r, self.single, c) {
                     self.close(i, 0);
                 }
             } else {
@@ -717,7 +716,7 @@ impl Walk<'_> {
                 // The culling bound of the best hit so far: what the lanes hold, computed (a packet that goes
                 // ray by ray from the root has no lanes).
                 let cull = if before.is_hit() { pre.widen::<Conservative>(before.t) } else { pre.cull_hi };
-                self.best[i] = closest_from::<S, N, COUNT>(s, self.bvh, pre, &tr, e.r, before, cull, self.single, c);
+                self.best[i] = closest_from::<S, N, COUNT>(s, self.bvh, &r, e.r, before, cull, self.single, c);
                 if self.best[i] != before {
                     self.improved(i);
                 }
@@ -795,7 +794,7 @@ impl Walk<'_> {
                     let l = m.trailing_zeros() as usize;
                     m &= m - 1;
                     let i = base + l;
-                    let tr = TriRay::new(&self.pre[i], &self.ray[i], self.bvh.scale);
+                    let tr = TriRay::from_pre(&self.pre[i]);
                     if ANY {
                         if leaf_any::<S, COUNT>(s, blocks, count as u32, &tr, c) {
                             self.close(i, 0);
@@ -817,11 +816,9 @@ impl Walk<'_> {
 /// Fills `sc` with the per-ray data of `rays`: the rays, their precomputation, no hits yet.
 fn setup_rays(bvh: &Bvh8, rays: &PacketRays, sc: &mut PacketScratch) {
     sc.pre.clear();
-    sc.ray.clear();
     sc.best.clear();
     for i in 0..rays.len() {
         let r = rays.ray(i);
-        sc.ray.push(r);
         sc.pre.push(RayPre::new::<Conservative>(&r, bvh.scale));
         sc.best.push(Hit::NONE);
     }
@@ -903,7 +900,6 @@ fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT
     let mut walk = Walk {
         bvh,
         pre: &sc.pre,
-        ray: &sc.ray,
         best: &mut sc.best,
         cols: &mut sc.cols,
         meta: &sc.meta,
@@ -983,7 +979,8 @@ fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT
             } else {
                 let fa = e.fa as usize;
                 let cull_fa = walk.cols[col::CULL_HI][fa];
-                let nr = node_ray::<S, N>(s, &walk.pre[fa]);
+                let p = &walk.pre[fa];
+                let nr = node_ray::<S, N>(s, p.org_near, p.org_far, p.rcp, p.neg, p.cull_lo);
                 if COUNT {
                     c.box_tests += node.children() as u64;
                 }
