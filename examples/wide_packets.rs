@@ -20,6 +20,10 @@ use raystream::simd::Isa;
 use std::path::PathBuf;
 use std::time::Instant;
 
+mod common;
+
+use common::{cpu, cpu_time};
+
 #[derive(Clone, Copy)]
 enum K {
     Wide,
@@ -62,7 +66,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let tree = Bvh8::from_bvh(&bvh);
     println!("{}: {} triangles; cpu {}; ISA {}", scene.display(), tris.len(), cpu(), tree.isa());
     #[cfg(feature = "embree")]
-    let embree = peer::Embree::new(&tris);
+    let embree = common::peer::Embree::new(&tris);
     let mut ks: Vec<(String, K)> = vec![("wide (single ray)".into(), K::Wide)];
     for &size in &sizes {
         for &width in &widths {
@@ -105,7 +109,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     run(*k, &tree, &rays[start..end], &soa, start..end, shadow, out, &mut scratch, None);
                     #[cfg(feature = "embree")]
                     if let K::Embree = k {
-                        embree.run(&rays[start..end], shadow, &mut t[start..end], &mut occ[start..end]);
+                        embree.run(&rays[start..end], shadow, true, &mut hits[start..end], &mut occ[start..end]);
                     }
                     round[i] += if use_cpu { cpu_time() - c0 } else { t0.elapsed().as_secs_f64() };
                 }
@@ -228,92 +232,4 @@ fn tiled(rays: Vec<Ray>) -> Vec<Ray> {
         }
     }
     out
-}
-
-/// This thread's CPU time in seconds (`/proc/thread-self/schedstat`: time on a CPU only); 0 where absent.
-fn cpu_time() -> f64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next().and_then(|t| t.parse::<f64>().ok()))
-        .map_or(0.0, |ns| ns * 1e-9)
-}
-
-fn cpu() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown".into())
-}
-
-/// Embree 3 (Debian's libembree3 through the `embree` crate), high-quality build as the harness does, stream
-/// mode (`rtcIntersect1M`, `rtcOccluded1M`): its fastest mode on every set of the harness.
-#[cfg(feature = "embree")]
-mod peer {
-    use embree::{CommittedScene, Device, Geometry, IntersectContext, RayHit, Scene, TriangleMesh};
-    use glam::Vec3;
-    use raystream::ray::Ray;
-
-    pub struct Embree {
-        scene: CommittedScene<'static>,
-    }
-
-    /// The device and scene live as long as the program (leaked): the committed scene borrows both.
-    fn leak<T>(x: T) -> &'static T {
-        Box::leak(Box::new(x))
-    }
-
-    fn ray(r: &Ray) -> embree::Ray {
-        let o = cgmath::Vector3::new(r.origin.x, r.origin.y, r.origin.z);
-        let d = cgmath::Vector3::new(r.direction.x, r.direction.y, r.direction.z);
-        embree::Ray::segment(o, d, r.tnear, r.tfar)
-    }
-
-    impl Embree {
-        pub fn new(tris: &[[Vec3; 3]]) -> Embree {
-            let device: &'static Device = leak(Device::new());
-            let mut mesh = TriangleMesh::unanimated(device, tris.len(), 3 * tris.len());
-            {
-                let mut v = mesh.vertex_buffer.map();
-                for (i, t) in tris.iter().enumerate() {
-                    for k in 0..3 {
-                        v[3 * i + k] = cgmath::Vector4::new(t[k].x, t[k].y, t[k].z, 0.0);
-                    }
-                }
-                let mut ix = mesh.index_buffer.map();
-                for i in 0..tris.len() {
-                    let b = 3 * i as u32;
-                    ix[i] = cgmath::Vector3::new(b, b + 1, b + 2);
-                }
-            }
-            let mut geometry = Geometry::Triangle(mesh);
-            geometry.commit();
-            let mut scene = Scene::new(device);
-            // SAFETY: FFI into Embree with the live handle of a scene this function owns, before its commit; the
-            // crate has no safe setter for the build quality, and the anchor harness builds with high quality.
-            unsafe { embree::sys::rtcSetSceneBuildQuality(scene.handle(), embree::BuildQuality::HIGH) };
-            scene.attach_geometry(geometry);
-            Embree { scene: leak(scene).commit() }
-        }
-
-        pub fn run(&self, rays: &[Ray], shadow: bool, t: &mut [f32], occ: &mut [bool]) {
-            let mut ctx = IntersectContext::incoherent();
-            if shadow {
-                let mut er: Vec<embree::Ray> = rays.iter().map(ray).collect();
-                self.scene.occluded_stream_aos(&mut ctx, &mut er);
-                for (o, x) in occ.iter_mut().zip(&er) {
-                    *o = x.tfar < 0.0;
-                }
-            } else {
-                let mut rh: Vec<RayHit> = rays.iter().map(|r| RayHit::new(ray(r))).collect();
-                self.scene.intersect_stream_aos(&mut ctx, &mut rh);
-                for (t, x) in t.iter_mut().zip(&rh) {
-                    *t = x.ray.tfar;
-                }
-            }
-        }
-    }
 }

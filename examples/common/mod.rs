@@ -1,0 +1,121 @@
+//! What the timing examples (`wide_rays`, `wide_packets`) share: the thread CPU clock, the CPU's name, and the
+//! Embree 3 peer they time on the same rays.
+
+/// This thread's CPU time in seconds (from `/proc/thread-self/schedstat`, which counts only time on a CPU, so
+/// time the thread spends preempted by other processes is not counted); 0 where that file does not exist.
+pub fn cpu_time() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|t| t.parse::<f64>().ok()))
+        .map_or(0.0, |ns| ns * 1e-9)
+}
+
+/// The CPU's model name from `/proc/cpuinfo`, or "unknown".
+pub fn cpu() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// Embree 3 (Debian's libembree3 through the `embree` crate) on the same triangles, built with high quality as the
+/// anchor harness does (`EMBREE_MEDIUM` set: medium), traced one ray at a time (`rtcIntersect1`, `rtcOccluded1`)
+/// or as a stream (`rtcIntersect1M`, `rtcOccluded1M`, incoherent).
+#[cfg(feature = "embree")]
+pub mod peer {
+    use embree::{CommittedScene, Device, Geometry, IntersectContext, RayHit, Scene, TriangleMesh};
+    use glam::Vec3;
+    use raystream::ray::{Hit, Ray};
+
+    pub struct Embree {
+        scene: CommittedScene<'static>,
+    }
+
+    /// The device and scene live as long as the program (leaked): the committed scene borrows both.
+    fn leak<T>(x: T) -> &'static T {
+        Box::leak(Box::new(x))
+    }
+
+    fn ray(r: &Ray) -> embree::Ray {
+        let o = cgmath::Vector3::new(r.origin.x, r.origin.y, r.origin.z);
+        let d = cgmath::Vector3::new(r.direction.x, r.direction.y, r.direction.z);
+        embree::Ray::segment(o, d, r.tnear, r.tfar)
+    }
+
+    impl Embree {
+        /// One mesh of `tris` (so Embree's primID is raystream's triangle index), committed; prints the build time.
+        pub fn new(tris: &[[Vec3; 3]]) -> Embree {
+            let device: &'static Device = leak(Device::new());
+            let mut mesh = TriangleMesh::unanimated(device, tris.len(), 3 * tris.len());
+            {
+                let mut v = mesh.vertex_buffer.map();
+                for (i, t) in tris.iter().enumerate() {
+                    for k in 0..3 {
+                        v[3 * i + k] = cgmath::Vector4::new(t[k].x, t[k].y, t[k].z, 0.0);
+                    }
+                }
+                let mut ix = mesh.index_buffer.map();
+                for i in 0..tris.len() {
+                    let b = 3 * i as u32;
+                    ix[i] = cgmath::Vector3::new(b, b + 1, b + 2);
+                }
+            }
+            let mut geometry = Geometry::Triangle(mesh);
+            geometry.commit();
+            let mut scene = Scene::new(device);
+            let quality = if std::env::var_os("EMBREE_MEDIUM").is_some() {
+                embree::BuildQuality::MEDIUM
+            } else {
+                embree::BuildQuality::HIGH
+            };
+            // SAFETY: FFI into Embree with the live handle of a scene this function owns, before its commit; the
+            // crate has no safe setter for the build quality, and the anchor harness builds with high quality.
+            unsafe { embree::sys::rtcSetSceneBuildQuality(scene.handle(), quality) };
+            scene.attach_geometry(geometry);
+            let t0 = std::time::Instant::now();
+            let scene = leak(scene).commit();
+            println!("embree3: {quality:?} quality build {:.3} s", t0.elapsed().as_secs_f64());
+            Embree { scene }
+        }
+
+        /// Closest hits of `rays` into `hits`, or (`shadow`) their occlusion into `occ`, one ray at a time or as
+        /// one stream.
+        pub fn run(&self, rays: &[Ray], shadow: bool, stream: bool, hits: &mut [Hit], occ: &mut [bool]) {
+            let mut ctx = IntersectContext::incoherent();
+            match (shadow, stream) {
+                (false, false) => {
+                    for (h, r) in hits.iter_mut().zip(rays) {
+                        let mut rh = RayHit::new(ray(r));
+                        self.scene.intersect(&mut ctx, &mut rh);
+                        *h = if rh.hit.hit() { Hit { t: rh.ray.tfar, prim: rh.hit.primID } } else { Hit::NONE };
+                    }
+                }
+                (true, false) => {
+                    for (o, r) in occ.iter_mut().zip(rays) {
+                        let mut er = ray(r);
+                        self.scene.occluded(&mut ctx, &mut er);
+                        *o = er.tfar < 0.0;
+                    }
+                }
+                (false, true) => {
+                    let mut rh: Vec<RayHit> = rays.iter().map(|r| RayHit::new(ray(r))).collect();
+                    self.scene.intersect_stream_aos(&mut ctx, &mut rh);
+                    for (h, x) in hits.iter_mut().zip(&rh) {
+                        *h = if x.hit.hit() { Hit { t: x.ray.tfar, prim: x.hit.primID } } else { Hit::NONE };
+                    }
+                }
+                (true, true) => {
+                    let mut er: Vec<embree::Ray> = rays.iter().map(ray).collect();
+                    self.scene.occluded_stream_aos(&mut ctx, &mut er);
+                    for (o, x) in occ.iter_mut().zip(&er) {
+                        *o = x.tfar < 0.0;
+                    }
+                }
+            }
+        }
+    }
+}
