@@ -7,6 +7,7 @@
 
 use super::aabb::{gamma, BoxRule};
 use crate::ray::Ray;
+use crate::simd::F32s;
 use glam::{BVec3A, BVec4A, Vec3A, Vec4};
 
 /// A triangle as the BVH stores it, in leaf order, with its index in the caller's triangle list.
@@ -467,6 +468,32 @@ fn t_error_bound(max_x: f32, max_y: f32, max_z: f32, max_e: f32, det: f32) -> f3
 #[inline(always)]
 fn z_error_bound(max_z: f32) -> f32 {
     gamma(3.0) * max_z
+}
+
+/// [`t_error_bound`] and [`z_error_bound`] on SIMD lanes (one triangle and ray per lane), operation for operation,
+/// so each lane has the scalar bounds' bits: from the ray-space corners `x`, `y`, `z` (corners `a`, `b`, `c` of
+/// each coordinate), the edge functions `e` and `|det|`, the bound on `t` and the bound on the corner distances.
+/// The wide kernels' single-ray and packet triangle tests both call it.
+#[inline(always)]
+pub(crate) fn error_bounds_lanes<V: F32s>(x: [V; 3], y: [V; 3], z: [V; 3], e: [V; 3], adet: V) -> (V, V) {
+    // A macro, not a closure: lane code stays free of closures (simd module docs).
+    macro_rules! largest {
+        ($v:expr) => {
+            $v[0].abs().max($v[1].abs()).max($v[2].abs())
+        };
+    }
+    let (max_x, max_y, max_z, max_e) = (largest!(x), largest!(y), largest!(z), largest!(e));
+    macro_rules! sp {
+        ($x:expr) => {
+            adet.splat_like($x)
+        };
+    }
+    let delta_z = sp!(gamma(3.0)) * max_z;
+    let delta_x = sp!(gamma(5.0)) * (max_x + max_z);
+    let delta_y = sp!(gamma(5.0)) * (max_y + max_z);
+    let delta_e = sp!(2.0) * (sp!(gamma(2.0)) * max_x * max_y + delta_y * max_x + delta_x * max_y);
+    let bound = sp!(3.0) * (sp!(gamma(3.0)) * max_e * max_z + delta_e * max_z + delta_z * max_e) / adet;
+    (bound, sp!(gamma(3.0)) * max_z)
 }
 
 /// The hit distance recomputed in double precision as the ray's distance to the triangle's plane, for a ray the

@@ -190,6 +190,8 @@ pub trait F32s: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Se
     fn flip_sign(self, by: Self) -> Self;
     /// Bitwise OR of the lanes' representations.
     fn or(self, o: Self) -> Self;
+    /// `x` in every lane, as a vector of this type (holding one proves the path, so no token is needed).
+    fn splat_like(self, x: f32) -> Self;
     /// The lanes' sign bits as a mask, lane 0 in bit 0 (NaN lanes give their sign bit too).
     fn signs(self) -> u32;
     /// `self == o` per lane (false for NaN).

@@ -70,6 +70,10 @@ impl<V: F32s<Array = [f32; 8]>> F32s for Pair<V> {
         Pair(self.0.or(o.0), self.1.or(o.1))
     }
     #[inline(always)]
+    fn splat_like(self, x: f32) -> Self {
+        Pair(self.0.splat_like(x), self.1.splat_like(x))
+    }
+    #[inline(always)]
     fn signs(self) -> u32 {
         self.0.signs() | self.1.signs() << 8
     }

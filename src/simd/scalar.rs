@@ -110,6 +110,10 @@ macro_rules! scalar_lanes {
                 self.zip(by, |a, s| f32::from_bits(a.to_bits() ^ (s.to_bits() & 0x8000_0000)))
             }
             #[inline(always)]
+            fn splat_like(self, x: f32) -> $name {
+                $name([x; $n])
+            }
+            #[inline(always)]
             fn or(self, o: $name) -> $name {
                 self.zip(o, |a, b| f32::from_bits(a.to_bits() | b.to_bits()))
             }

@@ -136,73 +136,130 @@ impl Mask for SseMask {
     }
 }
 
-impl F32s for Sse4 {
-    const LANES: usize = 4;
-    type Array = [f32; 4];
-    type Mask = SseMask;
-    #[inline(always)]
-    fn min(self, o: Sse4) -> Sse4 {
-        // SAFETY: both operands exist, so the CPU has SSE (module docs). `minps` is `a < b ? a : b`.
-        Sse4(unsafe { _mm_min_ps(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn max(self, o: Sse4) -> Sse4 {
-        // SAFETY: as above. `maxps` is `a > b ? a : b`.
-        Sse4(unsafe { _mm_max_ps(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn abs(self) -> Sse4 {
+/// An SSE compare of `a` and `b` with predicate `P` (the `_CMP_*` names of the AVX compares, which SSE has as
+/// one function each).
+macro_rules! sse_cmp {
+    ($a:expr, $b:expr, _CMP_EQ_OQ) => {
+        // SAFETY: both operands exist, so the CPU has SSE (module docs).
+        SseMask(unsafe { _mm_cmpeq_ps($a, $b) })
+    };
+    // `cmpneqps` is unordered: true for NaN, like Rust's `!=`.
+    ($a:expr, $b:expr, _CMP_NEQ_UQ) => {
         // SAFETY: as above.
-        Sse4(unsafe { _mm_andnot_ps(_mm_set1_ps(-0.0), self.0) })
-    }
-    #[inline(always)]
-    fn flip_sign(self, by: Sse4) -> Sse4 {
+        SseMask(unsafe { _mm_cmpneq_ps($a, $b) })
+    };
+    ($a:expr, $b:expr, _CMP_LT_OQ) => {
         // SAFETY: as above.
-        Sse4(unsafe { _mm_xor_ps(self.0, _mm_and_ps(by.0, _mm_set1_ps(-0.0))) })
-    }
-    #[inline(always)]
-    fn or(self, o: Sse4) -> Sse4 {
+        SseMask(unsafe { _mm_cmplt_ps($a, $b) })
+    };
+    ($a:expr, $b:expr, _CMP_LE_OQ) => {
         // SAFETY: as above.
-        Sse4(unsafe { _mm_or_ps(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn signs(self) -> u32 {
+        SseMask(unsafe { _mm_cmple_ps($a, $b) })
+    };
+    ($a:expr, $b:expr, _CMP_GT_OQ) => {
         // SAFETY: as above.
-        unsafe { _mm_movemask_ps(self.0) as u32 }
-    }
-    #[inline(always)]
-    fn eq(self, o: Sse4) -> SseMask {
-        // SAFETY: as above.
-        SseMask(unsafe { _mm_cmpeq_ps(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn ne(self, o: Sse4) -> SseMask {
-        // SAFETY: as above. `cmpneqps` is unordered: true for NaN, like Rust's `!=`.
-        SseMask(unsafe { _mm_cmpneq_ps(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn lt(self, o: Sse4) -> SseMask {
-        // SAFETY: as above.
-        SseMask(unsafe { _mm_cmplt_ps(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn le(self, o: Sse4) -> SseMask {
-        // SAFETY: as above.
-        SseMask(unsafe { _mm_cmple_ps(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn gt(self, o: Sse4) -> SseMask {
-        // SAFETY: as above.
-        SseMask(unsafe { _mm_cmpgt_ps(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn to_array(self) -> [f32; 4] {
-        let mut a = [0.0; 4];
-        // SAFETY: `a` is valid for writing four floats (unaligned store); the CPU has SSE (module docs).
-        unsafe { _mm_storeu_ps(a.as_mut_ptr(), self.0) };
-        a
-    }
+        SseMask(unsafe { _mm_cmpgt_ps($a, $b) })
+    };
 }
+
+/// [`F32s`] for a lane type that is one register (`$ty(register)`), every operation one intrinsic (or two, for
+/// `abs` and `flip_sign`) of that width: `$cmp` is the width's compare macro (predicate in, `$mask` out), the
+/// rest are the width's `min`, `max`, `and`, `andnot`, `xor`, `or`, `set1`, `movemask` and unaligned store.
+///
+/// Soundness of every `unsafe` block it expands to: `self` and `o` exist, so the CPU has the instructions of
+/// their width (module docs). `min`/`max` are `a < b ? a : b` and `a > b ? a : b` on every width (`minps`,
+/// `vminps`).
+macro_rules! float_lanes {
+    (
+        $ty:ident, $n:literal, $mask:ident, $cmp:ident,
+        $min:ident, $max:ident, $and:ident, $andnot:ident, $xor:ident, $or:ident, $set1:ident, $movemask:ident,
+        $storeu:ident
+    ) => {
+        impl F32s for $ty {
+            const LANES: usize = $n;
+            type Array = [f32; $n];
+            type Mask = $mask;
+            #[inline(always)]
+            fn min(self, o: $ty) -> $ty {
+                // SAFETY: see the macro's docs.
+                $ty(unsafe { $min(self.0, o.0) })
+            }
+            #[inline(always)]
+            fn max(self, o: $ty) -> $ty {
+                // SAFETY: see the macro's docs.
+                $ty(unsafe { $max(self.0, o.0) })
+            }
+            #[inline(always)]
+            fn abs(self) -> $ty {
+                // SAFETY: see the macro's docs.
+                $ty(unsafe { $andnot($set1(-0.0), self.0) })
+            }
+            #[inline(always)]
+            fn flip_sign(self, by: $ty) -> $ty {
+                // SAFETY: see the macro's docs.
+                $ty(unsafe { $xor(self.0, $and(by.0, $set1(-0.0))) })
+            }
+            #[inline(always)]
+            fn or(self, o: $ty) -> $ty {
+                // SAFETY: see the macro's docs.
+                $ty(unsafe { $or(self.0, o.0) })
+            }
+            #[inline(always)]
+            fn splat_like(self, x: f32) -> $ty {
+                // SAFETY: see the macro's docs (`self` proves the width).
+                $ty(unsafe { $set1(x) })
+            }
+            #[inline(always)]
+            fn signs(self) -> u32 {
+                // SAFETY: see the macro's docs.
+                unsafe { $movemask(self.0) as u32 }
+            }
+            #[inline(always)]
+            fn eq(self, o: $ty) -> $mask {
+                $cmp!(self.0, o.0, _CMP_EQ_OQ)
+            }
+            #[inline(always)]
+            fn ne(self, o: $ty) -> $mask {
+                $cmp!(self.0, o.0, _CMP_NEQ_UQ)
+            }
+            #[inline(always)]
+            fn lt(self, o: $ty) -> $mask {
+                $cmp!(self.0, o.0, _CMP_LT_OQ)
+            }
+            #[inline(always)]
+            fn le(self, o: $ty) -> $mask {
+                $cmp!(self.0, o.0, _CMP_LE_OQ)
+            }
+            #[inline(always)]
+            fn gt(self, o: $ty) -> $mask {
+                $cmp!(self.0, o.0, _CMP_GT_OQ)
+            }
+            #[inline(always)]
+            fn to_array(self) -> [f32; $n] {
+                let mut a = [0.0; $n];
+                // SAFETY: `a` is valid for writing its floats (unaligned store); see the macro's docs.
+                unsafe { $storeu(a.as_mut_ptr(), self.0) };
+                a
+            }
+        }
+    };
+}
+
+float_lanes!(
+    Sse4,
+    4,
+    SseMask,
+    sse_cmp,
+    _mm_min_ps,
+    _mm_max_ps,
+    _mm_and_ps,
+    _mm_andnot_ps,
+    _mm_xor_ps,
+    _mm_or_ps,
+    _mm_set1_ps,
+    _mm_movemask_ps,
+    _mm_storeu_ps
+);
 
 #[inline(always)]
 fn sse_splat(x: f32) -> Sse4 {
@@ -279,6 +336,10 @@ impl F32s for Sse8 {
     #[inline(always)]
     fn or(self, o: Sse8) -> Sse8 {
         Sse8(self.0.or(o.0), self.1.or(o.1))
+    }
+    #[inline(always)]
+    fn splat_like(self, x: f32) -> Sse8 {
+        Sse8(self.0.splat_like(x), self.1.splat_like(x))
     }
     #[inline(always)]
     fn signs(self) -> u32 {
@@ -376,68 +437,21 @@ macro_rules! avx_cmp {
     };
 }
 
-impl F32s for Avx8 {
-    const LANES: usize = 8;
-    type Array = [f32; 8];
-    type Mask = AvxMask;
-    #[inline(always)]
-    fn min(self, o: Avx8) -> Avx8 {
-        // SAFETY: both operands exist, so the CPU has AVX2 (module docs). `vminps` is `a < b ? a : b`.
-        Avx8(unsafe { _mm256_min_ps(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn max(self, o: Avx8) -> Avx8 {
-        // SAFETY: as above. `vmaxps` is `a > b ? a : b`.
-        Avx8(unsafe { _mm256_max_ps(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn abs(self) -> Avx8 {
-        // SAFETY: as above.
-        Avx8(unsafe { _mm256_andnot_ps(_mm256_set1_ps(-0.0), self.0) })
-    }
-    #[inline(always)]
-    fn flip_sign(self, by: Avx8) -> Avx8 {
-        // SAFETY: as above.
-        Avx8(unsafe { _mm256_xor_ps(self.0, _mm256_and_ps(by.0, _mm256_set1_ps(-0.0))) })
-    }
-    #[inline(always)]
-    fn or(self, o: Avx8) -> Avx8 {
-        // SAFETY: both operands exist, so the CPU has AVX2 (module docs).
-        Avx8(unsafe { _mm256_or_ps(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn signs(self) -> u32 {
-        // SAFETY: as above.
-        unsafe { _mm256_movemask_ps(self.0) as u32 }
-    }
-    #[inline(always)]
-    fn eq(self, o: Avx8) -> AvxMask {
-        avx_cmp!(self.0, o.0, _CMP_EQ_OQ)
-    }
-    #[inline(always)]
-    fn ne(self, o: Avx8) -> AvxMask {
-        avx_cmp!(self.0, o.0, _CMP_NEQ_UQ)
-    }
-    #[inline(always)]
-    fn lt(self, o: Avx8) -> AvxMask {
-        avx_cmp!(self.0, o.0, _CMP_LT_OQ)
-    }
-    #[inline(always)]
-    fn le(self, o: Avx8) -> AvxMask {
-        avx_cmp!(self.0, o.0, _CMP_LE_OQ)
-    }
-    #[inline(always)]
-    fn gt(self, o: Avx8) -> AvxMask {
-        avx_cmp!(self.0, o.0, _CMP_GT_OQ)
-    }
-    #[inline(always)]
-    fn to_array(self) -> [f32; 8] {
-        let mut a = [0.0; 8];
-        // SAFETY: `a` is valid for writing eight floats (unaligned store); the CPU has AVX2 (module docs).
-        unsafe { _mm256_storeu_ps(a.as_mut_ptr(), self.0) };
-        a
-    }
-}
+float_lanes!(
+    Avx8,
+    8,
+    AvxMask,
+    avx_cmp,
+    _mm256_min_ps,
+    _mm256_max_ps,
+    _mm256_and_ps,
+    _mm256_andnot_ps,
+    _mm256_xor_ps,
+    _mm256_or_ps,
+    _mm256_set1_ps,
+    _mm256_movemask_ps,
+    _mm256_storeu_ps
+);
 
 /// The tokens that prove AVX: [`Avx2`] and [`Avx512`]. Sealed: only this module implements it, only for tokens.
 trait AvxToken: Copy {}
@@ -538,68 +552,21 @@ macro_rules! k_cmp {
     };
 }
 
-impl F32s for Avx512F8 {
-    const LANES: usize = 8;
-    type Array = [f32; 8];
-    type Mask = KMask8;
-    #[inline(always)]
-    fn min(self, o: Avx512F8) -> Avx512F8 {
-        // SAFETY: both operands exist, so the CPU has AVX-512 (module docs). `vminps` is `a < b ? a : b`.
-        Avx512F8(unsafe { _mm256_min_ps(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn max(self, o: Avx512F8) -> Avx512F8 {
-        // SAFETY: as above. `vmaxps` is `a > b ? a : b`.
-        Avx512F8(unsafe { _mm256_max_ps(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn abs(self) -> Avx512F8 {
-        // SAFETY: as above.
-        Avx512F8(unsafe { _mm256_andnot_ps(_mm256_set1_ps(-0.0), self.0) })
-    }
-    #[inline(always)]
-    fn flip_sign(self, by: Avx512F8) -> Avx512F8 {
-        // SAFETY: as above.
-        Avx512F8(unsafe { _mm256_xor_ps(self.0, _mm256_and_ps(by.0, _mm256_set1_ps(-0.0))) })
-    }
-    #[inline(always)]
-    fn or(self, o: Avx512F8) -> Avx512F8 {
-        // SAFETY: both operands exist, so the CPU has AVX-512 (module docs).
-        Avx512F8(unsafe { _mm256_or_ps(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn signs(self) -> u32 {
-        // SAFETY: as above.
-        unsafe { _mm256_movemask_ps(self.0) as u32 }
-    }
-    #[inline(always)]
-    fn eq(self, o: Avx512F8) -> KMask8 {
-        k_cmp!(self.0, o.0, _CMP_EQ_OQ)
-    }
-    #[inline(always)]
-    fn ne(self, o: Avx512F8) -> KMask8 {
-        k_cmp!(self.0, o.0, _CMP_NEQ_UQ)
-    }
-    #[inline(always)]
-    fn lt(self, o: Avx512F8) -> KMask8 {
-        k_cmp!(self.0, o.0, _CMP_LT_OQ)
-    }
-    #[inline(always)]
-    fn le(self, o: Avx512F8) -> KMask8 {
-        k_cmp!(self.0, o.0, _CMP_LE_OQ)
-    }
-    #[inline(always)]
-    fn gt(self, o: Avx512F8) -> KMask8 {
-        k_cmp!(self.0, o.0, _CMP_GT_OQ)
-    }
-    #[inline(always)]
-    fn to_array(self) -> [f32; 8] {
-        let mut a = [0.0; 8];
-        // SAFETY: `a` is valid for writing eight floats (unaligned store); the CPU has AVX-512 (module docs).
-        unsafe { _mm256_storeu_ps(a.as_mut_ptr(), self.0) };
-        a
-    }
-}
+float_lanes!(
+    Avx512F8,
+    8,
+    KMask8,
+    k_cmp,
+    _mm256_min_ps,
+    _mm256_max_ps,
+    _mm256_and_ps,
+    _mm256_andnot_ps,
+    _mm256_xor_ps,
+    _mm256_or_ps,
+    _mm256_set1_ps,
+    _mm256_movemask_ps,
+    _mm256_storeu_ps
+);
 
 impl Simd for Avx512 {
     const ISA: Isa = Isa::Avx512;

@@ -18,8 +18,7 @@
 //! every operand is finite: a NaN corner or edge function makes `det` or the scaled distance, and so `t`, NaN.
 
 use super::TriBlock;
-use crate::bvh::aabb::gamma;
-use crate::bvh::triangle::{refine_t_from, within_corners, RayCore, RayPre, TriTest, Watertight};
+use crate::bvh::triangle::{error_bounds_lanes, refine_t_from, within_corners, RayCore, RayPre, TriTest, Watertight};
 use crate::simd::{F32s, Mask, Simd};
 
 /// The triangles one test covers: one block (4 lanes) or two (8 lanes).
@@ -190,19 +189,9 @@ pub(super) fn watertight<S: Simd, L: TriLanes<S>>(s: S, l: &L, r: &TriRay, valid
     let mut front_only = 0;
     let (mut z, mut dz) = ([zero.to_array(); 3], zero.to_array());
     if mask != 0 {
-        let max_x = ax.abs().max(bx.abs()).max(cx.abs());
-        let max_y = ay.abs().max(by.abs()).max(cy.abs());
-        let max_z = az.abs().max(bz.abs()).max(cz.abs());
-        let max_e = u.abs().max(v.abs()).max(w.abs());
         // `t_error_bound` and `z_error_bound` of the scalar test, operation for operation.
-        let g = |n: f32| sp(gamma(n));
-        let delta_z = g(3.0) * max_z;
-        let delta_x = g(5.0) * (max_x + max_z);
-        let delta_y = g(5.0) * (max_y + max_z);
-        let delta_e = sp(2.0) * (g(2.0) * max_x * max_y + delta_y * max_x + delta_x * max_y);
-        let bound = sp(3.0) * (g(3.0) * max_e * max_z + delta_e * max_z + delta_z * max_e) / adet;
+        let (bound, dzv) = error_bounds_lanes([ax, bx, cx], [ay, by, cy], [az, bz, cz], [u, v, w], adet);
         let by_bound = t.gt(bound).bits();
-        let dzv = g(3.0) * max_z;
         let in_front = (az.gt(dzv) & bz.gt(dzv) & cz.gt(dzv)).bits();
         mask &= by_bound | in_front;
         front_only = mask & !by_bound;

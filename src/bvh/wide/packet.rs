@@ -62,9 +62,9 @@ use super::kernel::{
 };
 use super::lanes::TriRay;
 use super::{Bvh8, ChildRef, TriBlock, WideNode, BLOCK};
-use crate::bvh::aabb::{gamma, BoxRule, Conservative};
+use crate::bvh::aabb::{BoxRule, Conservative};
 use crate::bvh::packet::{PacketBounds, IA_PAD};
-use crate::bvh::triangle::{better, refine_t_from, within_corners, RayPre, TriTest, Watertight};
+use crate::bvh::triangle::{better, error_bounds_lanes, refine_t_from, within_corners, RayPre, TriTest, Watertight};
 use crate::bvh::TraversalCounters;
 use crate::ray::{Hit, PacketRays, MAX_PACKET};
 use crate::simd::{F32s, Isa, Kernel, Lanes, Mask, Simd};
@@ -522,23 +522,9 @@ fn group_tri<S: Lanes<W>, const W: usize>(
     let mut front_only = 0;
     let (mut z, mut dz) = ([zero.to_array(); 3], zero.to_array());
     if mask != 0 {
-        let max_x = ax.abs().max(bx.abs()).max(cx.abs());
-        let max_y = ay.abs().max(by.abs()).max(cy.abs());
-        let max_z = az.abs().max(bz.abs()).max(cz.abs());
-        let max_e = u.abs().max(vv.abs()).max(w.abs());
         // `t_error_bound` and `z_error_bound` of the scalar test, operation for operation.
-        macro_rules! g {
-            ($n:expr) => {
-                sp!(gamma($n))
-            };
-        }
-        let delta_z = g!(3.0) * max_z;
-        let delta_x = g!(5.0) * (max_x + max_z);
-        let delta_y = g!(5.0) * (max_y + max_z);
-        let delta_e = sp!(2.0) * (g!(2.0) * max_x * max_y + delta_y * max_x + delta_x * max_y);
-        let bound = sp!(3.0) * (g!(3.0) * max_e * max_z + delta_e * max_z + delta_z * max_e) / adet;
+        let (bound, dzv) = error_bounds_lanes([ax, bx, cx], [ay, by, cy], [az, bz, cz], [u, vv, w], adet);
         let by_bound = t.gt(bound).bits();
-        let dzv = g!(3.0) * max_z;
         let in_front = (az.gt(dzv) & bz.gt(dzv) & cz.gt(dzv)).bits();
         mask &= by_bound | in_front;
         front_only = mask & !by_bound;
