@@ -831,7 +831,9 @@ pub fn run_camera_path(
     if settings.reps == 0 || settings.width == 0 || frames.is_empty() {
         return Err(Error::Setting("bench: the camera path needs a frame, a width and a repetition".into()));
     }
-    RenderOptions { kernel: settings.kernel, ..RenderOptions::default() }.resolved_kernel_checked()?;
+    for kernel in [settings.kernels.packets, settings.kernels.single] {
+        RenderOptions { kernel, ..RenderOptions::default() }.resolved_kernel_checked()?;
+    }
     crate::simd::Arch::require(settings.isa)?;
     let mut scene = resized(&bs.scene, settings.width);
     let mut renderer: Option<Renderer> = None;
@@ -850,7 +852,7 @@ pub fn run_camera_path(
         let base = |packet: PacketShape| RenderOptions {
             packet,
             threads: settings.threads,
-            kernel: settings.kernel,
+            kernel: settings.kernels.for_packet(packet.rays()),
             queue_capacity: renderer.plan().queue_capacity(RenderOptions::default().queue_capacity, packet.rays()),
             ..RenderOptions::default()
         };
@@ -858,7 +860,7 @@ pub fn run_camera_path(
         for &(policy, packet) in &configs {
             let mut seconds = Vec::with_capacity(settings.reps);
             for _ in 0..settings.reps {
-                seconds.push(renderer.render(&policy, &base(packet))?.elapsed.as_secs_f64());
+                seconds.push(settings.clock.seconds(&renderer.render(&policy, &base(packet))?)?);
             }
             let counted = renderer.render(&policy, &RenderOptions { count_work: true, ..base(packet) })?;
             let med = median(&seconds).expect("reps >= 1");
@@ -870,6 +872,7 @@ pub fn run_camera_path(
                 mode,
                 policy: policy.name().to_string(),
                 packet: packet.to_string(),
+                kernel: base(packet).resolved_kernel().label(renderer.bvh().isa()),
                 packet_rays: packet.rays(),
                 spp: scene.image.spp,
                 layout: PacketLayout::Pixels.name().to_string(),
