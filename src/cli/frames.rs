@@ -209,7 +209,7 @@ pub fn run(args: &RenderArgs, frames: Range<u32>, threads: usize, arch: raystrea
             args.policy.name(),
             options.packet,
             options.layout,
-            super::render::kernel_label(options.resolved_kernel(), renderer.bvh().isa()),
+            options.resolved_kernel().label(renderer.bvh().isa()),
             super::threads_label(options.threads),
             rays as f64 / seconds.max(1e-9) / 1e6,
         );
