@@ -142,7 +142,10 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
 fn run_camera_path(args: BenchArgs, path: &Path) -> Result<(), Error> {
     report::check_folder(&args.out, report::path::PATH_REPORT_FILES)?;
     let isa = args.isa.arch()?.isa();
-    RenderOptions { kernel: args.kernel, ..Default::default() }.resolved_kernel_checked()?;
+    let kernels = BenchKernels { packets: args.kernel, single: args.single_kernel };
+    for kernel in [kernels.packets, kernels.single] {
+        RenderOptions { kernel, ..Default::default() }.resolved_kernel_checked()?;
+    }
     let (scene, animation) = raystream::scene::load_animated(path)?;
     let Some(camera) = &animation.camera else {
         return Err(Error::invalid(path, "has no camera path: --camera-path needs [[camera.key]] tables"));
@@ -161,8 +164,9 @@ fn run_camera_path(args: BenchArgs, path: &Path) -> Result<(), Error> {
         modes: vec![],
         quick: args.quick,
         bvh_quality: args.bvh_quality,
-        kernel: args.kernel,
+        kernels,
         isa,
+        clock: args.clock,
     };
     let machine = Machine::detect();
     eprintln!("bench --camera-path {} on {} ({} cores), frames {frames:?}", path.display(), machine.cpu, machine.cores);

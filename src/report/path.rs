@@ -22,7 +22,7 @@ pub fn path_report(
     let _ = writeln!(md, "# Camera path: {scene}\n");
     let _ = writeln!(
         md,
-        "{} ({} cores), commit {}; {} frames of the scene's animation{}, {}x{} at {} spp ({}), kernel {}, {} \
+        "{} ({} cores), commit {}; {} frames of the scene's animation{}, {}x{} at {} spp ({}), packets on {}, single rays on {}, {} clock, {} \
          thread(s), median of {} repetition(s) per configuration and frame.{}\n",
         machine.cpu,
         machine.cores,
@@ -36,7 +36,9 @@ pub fn path_report(
         first.map_or(0, |m| m.height),
         first.map_or(0, |m| m.spp),
         first.map_or("?", |m| m.mode.name()),
-        settings.kernel,
+        raystream::render::RenderOptions { kernel: settings.kernels.packets, ..Default::default() }.resolved_kernel().label(settings.isa),
+        raystream::render::RenderOptions { kernel: settings.kernels.single, ..Default::default() }.resolved_kernel().label(settings.isa),
+        settings.clock.name(),
         settings.threads,
         settings.reps,
         if settings.quick { " A --quick smoke run: its numbers mean little." } else { "" }
