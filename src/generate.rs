@@ -4,7 +4,7 @@ use bumpalo::collections::Vec as BVec;
 use glam::Vec3;
 
 use crate::film::Tile;
-use crate::rng::{sample_2d, Dimension, PathKey};
+use crate::rng::{Dimension, PathKey, Sampler};
 use crate::scene::Camera;
 use crate::stream::{MediumStack, Packet, RayRecord, RayStream, RayType};
 
@@ -204,6 +204,7 @@ pub struct CameraBatches {
     layout: PacketLayout,
     shape: PacketShape,
     batch: usize,
+    sampler: Sampler,
     /// Pixels layout: the sample index and the next block (row-major over the tile's blocks).
     /// Samples layout: the next pixel (row-major over the tile) and the next sample index.
     cursor: (u32, u32),
@@ -224,7 +225,21 @@ impl CameraBatches {
             PacketLayout::Pixels => (samples.start, 0),
             PacketLayout::Samples => (0, samples.start),
         };
-        CameraBatches { tile, samples, spp, layout, shape, batch: batch.max(shape.rays()), cursor: start }
+        CameraBatches {
+            tile,
+            samples,
+            spp,
+            layout,
+            shape,
+            batch: batch.max(shape.rays()),
+            sampler: Sampler::default(),
+            cursor: start,
+        }
+    }
+
+    /// The same batches with sub-pixel and lens positions from `sampler` (the default is Owen-scrambled Sobol').
+    pub fn with_sampler(self, sampler: Sampler) -> Self {
+        CameraBatches { sampler, ..self }
     }
 
     /// Fills `rays` and `packets` (cleared first) with the next batch; false when every ray has been generated.
@@ -295,14 +310,20 @@ impl CameraBatches {
         }
     }
 
+    /// A camera ray's values of `dimension`: one per pixel sample, `spp` in all.
+    #[inline]
+    fn sample_2d(&self, pixel: u32, sample: u32, dimension: Dimension) -> (f32, f32) {
+        self.sampler.sample_2d(pixel, sample, self.spp, PathKey::ROOT, dimension)
+    }
+
     #[inline]
     fn ray<const LENS: bool>(&self, frame: &CameraFrame, x: u32, y: u32, sample: u32, run: u32) -> RayRecord {
         let pixel = y * frame.width + x;
         let (jx, jy) =
-            if self.spp <= 1 { (0.5, 0.5) } else { sample_2d(pixel, sample, PathKey::ROOT, Dimension::PixelJitter) };
+            if self.spp <= 1 { (0.5, 0.5) } else { self.sample_2d(pixel, sample, Dimension::PixelJitter) };
         let d = frame.direction(x as f32 + jx, y as f32 + jy);
         let (origin, direction) = if LENS {
-            let (u, v) = sample_2d(pixel, sample, PathKey::ROOT, Dimension::Lens);
+            let (u, v) = self.sample_2d(pixel, sample, Dimension::Lens);
             frame.thin_lens(d, u, v)
         } else {
             (frame.eye, d)
@@ -344,6 +365,7 @@ pub fn camera_rays(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::sample_2d;
     use bumpalo::Bump;
 
     fn camera(aperture: f32, focus_distance: f32) -> Camera {

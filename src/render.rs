@@ -290,7 +290,7 @@ impl Renderer {
         chunks: &[Chunk],
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<ChunksOutput> {
-        let ImageSettings { width, height, spp } = self.image;
+        let ImageSettings { width, height, spp, .. } = self.image;
         let whole = Chunk::full(width, height, spp);
         if let Some(c) = chunks.iter().find(|c| !c.within(&whole)) {
             return Err(Error::Setting(format!("{c} reaches outside the {width}x{height} image at {spp} spp")));
@@ -364,7 +364,8 @@ impl Renderer {
         // key, so samples `a..b` here are exactly samples `a..b` of a whole render.
         let spp = self.image.spp;
         let mut camera =
-            CameraBatches::new(tile, samples.start..samples.end, spp, options.layout, options.packet, batch);
+            CameraBatches::new(tile, samples.start..samples.end, spp, options.layout, options.packet, batch)
+                .with_sampler(self.shading.sampler);
         while camera.next_batch(&self.frame, &mut work.batch, &mut work.packets) {
             self.process_batch::<P, COUNT>(policy, options, 0, RayType::Primary, &mut work)?;
             while let Some((depth, kind)) = work.queues.deepest() {

@@ -40,7 +40,7 @@ use crate::bsdf;
 use crate::film::TileFilm;
 use crate::light::{LightSource, Lights};
 use crate::ray::Hit;
-use crate::rng::{sample_2d, Dimension};
+use crate::rng::{Dimension, Sampler};
 use crate::scene::{Dielectric, Glossy, Material, Mirror, Phong, Scene};
 use crate::spawn::offset_origin_scaled;
 use crate::stream::{HitStream, MediumStack, RayStream, RayType};
@@ -72,6 +72,10 @@ pub struct ShadingScene {
     pub glossy_samples: u32,
     /// The deepest bounce: hits there spawn no children, so their light samples take the whole lobe.
     pub max_depth: u32,
+    /// The render's sampler ([`crate::rng::Sampler`]).
+    pub sampler: Sampler,
+    /// Samples per pixel of the whole render: with a kind's branching, how many values a sampler key draws.
+    pub spp: u32,
 }
 
 impl ShadingScene {
@@ -109,6 +113,8 @@ impl ShadingScene {
             light_samples: scene.tree.light_samples,
             glossy_samples: scene.tree.glossy_samples,
             max_depth: scene.tree.max_depth,
+            sampler: Sampler::new(scene.image.sampler, scene.image.width),
+            spp: scene.image.spp,
         })
     }
 
@@ -557,11 +563,12 @@ fn light_area_light(
     out: &mut Shaded<'_>,
 ) {
     let samples = scene.light_samples;
+    let count = scene.spp * samples;
     let (lights, children) = (samples as f32, f.children as f32);
     for &i in group {
         let i = i as usize;
         let index = rays.sample()[i].wrapping_mul(samples).wrapping_add(j);
-        let (u, v) = sample_2d(rays.pixel()[i], index, rays.key()[i], Dimension::Light(l as u32));
+        let (u, v) = scene.sampler.sample_2d(rays.pixel()[i], index, count, rays.key()[i], Dimension::Light(l as u32));
         let y = e.sample(u, v);
         let (w, d, p, n) = (rays.weight()[i], out.incoming[i], out.position[i], out.shading_normal[i]);
         let n_geo = out.normal[i];
@@ -621,13 +628,14 @@ fn scatter_mirror(m: &Mirror, group: &[u32], rays: &RayStream<'_>, out: &mut Sha
 /// `ks (ns + 2) / (ns + 1) cos / M`; one below the surface is dropped.
 fn scatter_glossy(scene: &ShadingScene, m: &Glossy, k: u32, group: &[u32], rays: &RayStream<'_>, out: &mut Shaded<'_>) {
     let children = scene.glossy_samples;
+    let count = scene.spp * children;
     let share = 1.0 / children as f32;
     for &i in group {
         let i = i as usize;
         let (d, n, n_geo) = (out.incoming[i], out.shading_normal[i], out.normal[i]);
         let mirror = keep_side(reflect(d, n), n_geo);
         let index = rays.sample()[i].wrapping_mul(children).wrapping_add(k);
-        let (u, v) = sample_2d(rays.pixel()[i], index, rays.key()[i], Dimension::Bounce);
+        let (u, v) = scene.sampler.sample_2d(rays.pixel()[i], index, count, rays.key()[i], Dimension::Bounce);
         let wo = bsdf::sample_phong_lobe(mirror, m.ns, u, v);
         let cos = n.dot(wo);
         if cos <= 0.0 || n_geo.dot(wo) <= 0.0 {
@@ -721,12 +729,13 @@ fn scatter_rough_dielectric(
     out: &mut Shaded<'_>,
 ) {
     let children = scene.glossy_samples;
+    let count = scene.spp * children;
     let (a, share) = (m.microfacet_exponent(), 1.0 / children as f32);
     for &i in group {
         let i = i as usize;
         let (w, d, n, n_geo) = (rays.weight()[i] * m.tint, out.incoming[i], out.shading_normal[i], out.normal[i]);
         let index = rays.sample()[i].wrapping_mul(children).wrapping_add(k);
-        let (u, v) = sample_2d(rays.pixel()[i], index, rays.key()[i], Dimension::Bounce);
+        let (u, v) = scene.sampler.sample_2d(rays.pixel()[i], index, count, rays.key()[i], Dimension::Bounce);
         let facet = bsdf::sample_microfacet(n, a, u, v);
         let wo = -d;
         let cos_o = wo.dot(facet);

@@ -412,6 +412,10 @@ pub struct StatsFile {
     pub height: u32,
     /// Samples per pixel.
     pub spp: u32,
+    /// The sampler's versioned name ([`crate::rng::SamplerKind::name`]); empty in files written before it was
+    /// recorded.
+    #[serde(default)]
+    pub sampler: String,
     /// Assembly policy name.
     pub policy: String,
     /// Packet shape, `WxH`.

@@ -73,7 +73,7 @@ impl PartArgs {
     /// The chunks to render for `image` (the scene's, after the command line's overrides), or `None` for the
     /// whole image. Errors say which option does not fit the image.
     pub fn chunks(&self, image: &ImageSettings) -> anyhow::Result<Option<Vec<Chunk>>> {
-        let ImageSettings { width, height, spp } = *image;
+        let ImageSettings { width, height, spp, .. } = *image;
         if !self.part.is_empty() {
             let mut chunks = Vec::new();
             for spec in &self.part {

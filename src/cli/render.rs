@@ -13,7 +13,7 @@ use raystream::generate::{PacketLayout, PacketShape};
 use raystream::output::{check_output_path, write_image, ImageFormat};
 use raystream::policy::{AssemblyPolicy, Policy};
 use raystream::render::{ChunksOutput, RenderOptions, Renderer};
-use raystream::scene::{default_scene, load_scene, ImageSettings, MAX_IMAGE_SIDE, MAX_SPP};
+use raystream::scene::{default_scene, load_scene, ImageSettings, SamplerKind, MAX_IMAGE_SIDE, MAX_SPP};
 use raystream::split::part::{write_part, PartHeader};
 use raystream::split::Chunk;
 use raystream::stream::RayType;
@@ -36,6 +36,11 @@ pub struct RenderArgs {
     /// Samples per pixel, 1 to 65536 (overrides the scene).
     #[arg(long, value_name = "N", value_parser = super::u32_in_1_to(MAX_SPP))]
     spp: Option<u32>,
+    /// The sampler of every random number (overrides the scene's `sampler`): sobol (Owen-scrambled Sobol', the
+    /// default), stratified (jittered strata, interleaved over 4x4 pixel tiles) or independent. docs/sampling.md
+    /// measures them.
+    #[arg(long, value_name = "sobol|stratified|independent")]
+    sampler: Option<SamplerKind>,
     /// Camera-ray packet in pixels, and the largest packet of secondary rays: any WxH of at most 256 rays with
     /// sides of at most 32 (a tile's side), e.g. 1x1, 4x4, 8x8, 16x16, 32x8.
     #[arg(long, value_name = "WxH", default_value = "8x8", value_parser = parse_packet)]
@@ -109,7 +114,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     }
     // With every image setting given, their product can be checked before loading too.
     if let (Some(width), Some(height), Some(spp)) = (args.width, args.height, args.spp) {
-        ImageSettings { width, height, spp }.validate().map_err(anyhow::Error::msg)?;
+        ImageSettings { width, height, spp, sampler: SamplerKind::default() }.validate().map_err(anyhow::Error::msg)?;
     }
     // The kernel and SIMD path: one this build or CPU lacks is refused before loading.
     let arch = args.isa.arch()?;
@@ -124,6 +129,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     scene.image.width = args.width.unwrap_or(scene.image.width);
     scene.image.height = args.height.unwrap_or(scene.image.height);
     scene.image.spp = args.spp.unwrap_or(scene.image.spp);
+    scene.image.sampler = args.sampler.unwrap_or(scene.image.sampler);
     let load_time = load_start.elapsed();
     let chunks = args.part.chunks(&scene.image)?;
     let scene_name = args.scene.as_ref().map_or("the default scene".to_string(), |p| p.display().to_string());
@@ -132,12 +138,13 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             eprintln!("warning: {warning}");
         }
         say!(
-            "load   {:>8.3} s  {scene_name}: {} triangles, {}x{} at {} spp",
+            "load   {:>8.3} s  {scene_name}: {} triangles, {}x{} at {} spp, sampler {}",
             load_time.as_secs_f64(),
             scene.geometry.len(),
             scene.image.width,
             scene.image.height,
-            scene.image.spp
+            scene.image.spp,
+            scene.image.sampler.name()
         );
     }
 
@@ -191,6 +198,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             width: scene.image.width,
             height: scene.image.height,
             spp: scene.image.spp,
+            sampler: scene.image.sampler.name().to_string(),
             policy: args.policy.name().to_string(),
             packet: args.packet.to_string(),
             layout: args.layout.to_string(),

@@ -195,6 +195,7 @@ struct ImageSpec {
     width: Option<Spanned<u32>>,
     height: Option<Spanned<u32>>,
     spp: Option<Spanned<u32>>,
+    sampler: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]
@@ -854,6 +855,9 @@ impl<'a> Builder<'a> {
                 }
                 *slot = *v.get_ref();
             }
+        }
+        if let Some(name) = &s.sampler {
+            image.sampler = name.get_ref().parse().map_err(|m: String| self.at(name, m))?;
         }
         image.validate().map_err(|m| self.at(spec, m))?;
         Ok((image, s.spp.is_some()))

@@ -5,6 +5,8 @@
 
 use glam::Vec3;
 
+pub use crate::rng::SamplerKind;
+
 /// Materials, the closed set the shade stage dispatches on once per batch.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Material {
@@ -197,6 +199,8 @@ pub struct ImageSettings {
     pub height: u32,
     /// Samples per pixel. One sample goes through the pixel centre; more are jittered, keyed by pixel and sample.
     pub spp: u32,
+    /// The sampler that draws every random number of the render (`sampler = "sobol"` in `[image]`).
+    pub sampler: SamplerKind,
 }
 
 /// The shape of the ray tree: how deep it goes, where it is pruned, and how much it branches.
@@ -386,9 +390,9 @@ pub const MAX_BRANCHING: u32 = 256;
 pub const MAX_PHONG_EXPONENT: f32 = 1e6;
 
 impl Default for ImageSettings {
-    /// 640x480 at one sample per pixel.
+    /// 640x480 at one sample per pixel, the default sampler.
     fn default() -> Self {
-        ImageSettings { width: 640, height: 480, spp: 1 }
+        ImageSettings { width: 640, height: 480, spp: 1, sampler: SamplerKind::default() }
     }
 }
 

@@ -52,7 +52,7 @@ pub const FORMAT: &str = "raystream-part 1";
 pub struct PartHeader {
     /// The raystream version that rendered it.
     pub version: String,
-    /// The sampler that chose its samples ([`crate::rng::SAMPLER`]).
+    /// The sampler that chose its samples ([`crate::rng::SamplerKind::name`]).
     pub sampler: String,
     /// [`scene_hash`] of the scene, as 16 hex digits.
     pub scene: String,
@@ -74,7 +74,7 @@ impl PartHeader {
     pub fn new(scene: &Scene, options: &RenderOptions, chunks: Vec<Chunk>) -> PartHeader {
         PartHeader {
             version: env!("CARGO_PKG_VERSION").to_string(),
-            sampler: crate::rng::SAMPLER.to_string(),
+            sampler: scene.image.sampler.name().to_string(),
             scene: format!("{:016x}", scene_hash(scene)),
             width: scene.image.width,
             height: scene.image.height,

@@ -11,7 +11,7 @@ pub fn empty_scene(eye: Vec3, look_at: Vec3, width: u32, height: u32) -> Scene {
         materials: Vec::new(),
         lights: Vec::new(),
         camera: Camera { eye, look_at, up: Vec3::Y, fov_y: 40.0, aperture: 0.0, focus_distance: 1.0 },
-        image: ImageSettings { width, height, spp: 1 },
+        image: ImageSettings { width, height, spp: 1, sampler: Default::default() },
         tree: TreeSettings::default(),
         background: Vec3::ZERO,
         warnings: Vec::new(),
