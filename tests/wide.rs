@@ -135,7 +135,7 @@ fn every_isa_path_is_tested() {
 
 #[test]
 fn soups_agree_with_brute_force() {
-    let mut rng = Pcg::new(11);
+    let mut rng = Pcg32::new(11);
     for (n, degenerate) in [(1, false), (2, false), (5, false), (7, true), (50, false), (300, true), (3000, true)] {
         let tris = soup(&mut rng, n, degenerate);
         let rays = random_rays(&mut rng, 500, 1.0);
@@ -146,11 +146,11 @@ fn soups_agree_with_brute_force() {
 
 #[test]
 fn camera_rays_agree_with_brute_force() {
-    let mut rng = Pcg::new(12);
+    let mut rng = Pcg32::new(12);
     let tris = soup(&mut rng, 4000, true);
     let mut rays = Vec::new();
     for k in 0..4 {
-        let eye = rng.dir() * 3.0;
+        let eye = rng.direction() * 3.0;
         rays.extend(camera_rays(&mut rng, 256, eye, k % 2 == 1));
     }
     let hits = check_brute_force(&tris, &rays, "camera rays");
@@ -292,7 +292,7 @@ fn hard_case_degenerate_and_slivers() {
 /// Hard case: the same soup at scales 1e-4 and 1e6 and far from the origin; culling slack must scale with it.
 #[test]
 fn hard_case_scale_and_offset() {
-    let mut rng = Pcg::new(13);
+    let mut rng = Pcg32::new(13);
     let base = soup(&mut rng, 600, false);
     let rays = random_rays(&mut rng, 300, 1.0);
     for (scale, offset) in [(1e-4f32, Vec3::ZERO), (1e6, Vec3::ZERO), (1.0, Vec3::new(1e5, -3e4, 7e4))] {
@@ -316,7 +316,7 @@ fn hard_case_scale_and_offset() {
 /// Hard case: NaN, infinite, zero and reversed rays give the reference answer (mostly misses) and do not panic.
 #[test]
 fn hard_case_nan_and_degenerate_rays() {
-    let mut rng = Pcg::new(14);
+    let mut rng = Pcg32::new(14);
     let tris = soup(&mut rng, 500, true);
     let (nan, inf) = (f32::NAN, f32::INFINITY);
     let rays = [
@@ -365,7 +365,7 @@ fn coincident_triangles_and_deep_trees() {
     // The copies again at higher indices, so the winner is not simply the first triangle of the first leaf.
     tris.extend(vec![[Vec3::ZERO, Vec3::X, Vec3::Y]; 50]);
     let r = Ray { origin: Vec3::new(0.2, 0.2, -1.0), direction: Vec3::Z, tnear: 0.0, tfar: f32::INFINITY };
-    let mut rng = Pcg::new(15);
+    let mut rng = Pcg32::new(15);
     let mut rays = vec![r];
     rays.extend(random_rays(&mut rng, 300, 1.0));
     check_brute_force(&tris, &rays, "coincident triangles");
@@ -383,7 +383,7 @@ fn built_in_scenes() {
     let scene = raystream::scene::default_scene();
     let tris = scene.geometry.triangles();
     let bvh = Bvh::build(&tris);
-    let mut rng = Pcg::new(16);
+    let mut rng = Pcg32::new(16);
     let (lo, hi) = scene.geometry.bounds().expect("the default scene has geometry");
     let c = (lo + hi) * 0.5;
     let mut rays = camera_rays(&mut rng, 4096, scene.camera.eye, true);
@@ -392,7 +392,7 @@ fn built_in_scenes() {
         r.direction = (c - scene.camera.eye).normalize() + (r.direction - r.direction.dot(Vec3::Y) * Vec3::Y) * 0.3;
     }
     for _ in 0..2048 {
-        rays.push(ray(lo + (hi - lo) * Vec3::new(rng.f(), rng.f(), rng.f()), rng.dir()));
+        rays.push(ray(lo + (hi - lo) * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()), rng.direction()));
     }
     let hits = check_binary(&bvh, &rays, "default scene");
     assert!(hits > rays.len() / 4, "only {hits} hits");
@@ -424,10 +424,10 @@ fn real_scenes_when_present() {
     let (lo, hi) =
         bunny.iter().flatten().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(l, h), v| (l.min(*v), h.max(*v)));
     let (c, r) = ((lo + hi) * 0.5, (hi - lo).max_element());
-    let mut rng = Pcg::new(17);
+    let mut rng = Pcg32::new(17);
     let mut rays = Vec::new();
     for _ in 0..8 {
-        let eye = c + rng.dir() * 2.0 * r;
+        let eye = c + rng.direction() * 2.0 * r;
         let fwd = (c - eye).normalize();
         let right = fwd.cross(Vec3::Y).normalize();
         let up = right.cross(fwd);
@@ -437,7 +437,7 @@ fn real_scenes_when_present() {
         }
     }
     for _ in 0..1024 {
-        rays.push(ray(c + rng.vec(-0.5, 0.5) * r, rng.dir()));
+        rays.push(ray(c + rng.vec3(-0.5, 0.5) * r, rng.direction()));
     }
     let hits = check_binary(&bvh, &rays, "bunny");
     assert!(hits > rays.len() / 4, "bunny: only {hits} hits");
@@ -464,7 +464,7 @@ fn real_scenes_when_present() {
 /// The same tree on every ISA path does the same work: identical counters, ray by ray.
 #[test]
 fn counters_are_the_same_on_every_isa_path() {
-    let mut rng = Pcg::new(18);
+    let mut rng = Pcg32::new(18);
     let tris = soup(&mut rng, 3000, true);
     let bvh = Bvh::build(&tris);
     let mut rays = random_rays(&mut rng, 400, 1.0);

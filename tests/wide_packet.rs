@@ -87,7 +87,7 @@ fn ray(origin: Vec3, direction: Vec3) -> Ray {
 
 #[test]
 fn soups_and_camera_packets_agree_with_brute_force() {
-    let mut rng = Pcg::new(81);
+    let mut rng = Pcg32::new(81);
     let tris = soup(&mut rng, 600, true);
     let mut rays = camera_rays(&mut rng, 256, Vec3::new(0.2, 0.4, -3.0), false);
     rays.extend(camera_rays(&mut rng, 256, Vec3::new(0.0, 0.0, 0.0), true));
@@ -98,12 +98,12 @@ fn soups_and_camera_packets_agree_with_brute_force() {
 
 #[test]
 fn grid_faces_in_slab_planes() {
-    let mut rng = Pcg::new(82);
+    let mut rng = Pcg32::new(82);
     let tris = grid_boxes();
     let mut rays = Vec::new();
     // Packets whose rays run along box faces: every origin on a grid plane, one direction per packet.
     for p in 0..16 {
-        let d = if p % 2 == 0 { Vec3::new(1.0, 0.0, 0.0) } else { rng.dir() };
+        let d = if p % 2 == 0 { Vec3::new(1.0, 0.0, 0.0) } else { rng.direction() };
         for k in 0..16 {
             rays.push(ray(Vec3::new(-2.0, (k / 4) as f32 * 0.5 - 1.0, (k % 4) as f32 * 0.5 - 1.0), d));
         }
@@ -115,7 +115,7 @@ fn grid_faces_in_slab_planes() {
 fn built_in_scene() {
     let scene = raystream::scene::default_scene();
     let tris = scene.geometry.triangles();
-    let mut rng = Pcg::new(83);
+    let mut rng = Pcg32::new(83);
     let (lo, hi) = scene.geometry.bounds().expect("the default scene has geometry");
     let c = (lo + hi) * 0.5;
     let mut rays = camera_rays(&mut rng, 1024, scene.camera.eye, false);
@@ -124,10 +124,10 @@ fn built_in_scene() {
     }
     // Secondary-like rays: from points in the scene, any direction, with shadow-ray intervals.
     for i in 0..512 {
-        let o = lo + (hi - lo) * Vec3::new(rng.f(), rng.f(), rng.f());
+        let o = lo + (hi - lo) * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
         rays.push(Ray {
             origin: o,
-            direction: rng.dir(),
+            direction: rng.direction(),
             tnear: 1e-3,
             tfar: if i % 2 == 0 { 0.5 } else { f32::INFINITY },
         });
@@ -141,7 +141,7 @@ fn built_in_scene() {
 #[test]
 fn hard_cases() {
     let mut tris = Vec::new();
-    let mut rng = Pcg::new(84);
+    let mut rng = Pcg32::new(84);
     for k in 0..40 {
         let c = Vec3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), 2.0e4 + k as f32);
         let s = 10f32.powi(-(k % 4)) * 0.05;

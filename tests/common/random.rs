@@ -1,59 +1,22 @@
-//! Deterministic random scenes and rays for the kernel tests: a PCG32 generator (no rand crate), triangle soups,
-//! axis-aligned grids, random and camera rays, and an OBJ loader in face order.
+//! Deterministic random scenes and rays for the kernel tests, drawn from the library's test-data generator
+//! [`Pcg32`] (no rand crate): triangle soups, axis-aligned grids, random and camera rays, and an OBJ loader in face
+//! order.
 //!
 //! Included by path (`#[path = "common/random.rs"] mod random;`) by the test files that need it.
 #![allow(dead_code)] // each test binary uses its own subset of these helpers
 
 use glam::Vec3;
 use raystream::ray::Ray;
+pub use raystream::rng::Pcg32;
 use std::path::Path;
 
-/// PCG32 (O'Neill), so the tests need no rand crate and are the same on every run.
-pub struct Pcg(pub u64);
-
-impl Pcg {
-    pub fn new(seed: u64) -> Pcg {
-        let mut p = Pcg(seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407));
-        p.next();
-        p
-    }
-    pub fn next(&mut self) -> u32 {
-        let old = self.0;
-        self.0 = old.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        let x = (((old >> 18) ^ old) >> 27) as u32;
-        x.rotate_right((old >> 59) as u32)
-    }
-    /// Uniform in [0, 1).
-    pub fn f(&mut self) -> f32 {
-        (self.next() >> 8) as f32 / (1u32 << 24) as f32
-    }
-    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.f()
-    }
-    pub fn vec(&mut self, lo: f32, hi: f32) -> Vec3 {
-        Vec3::new(self.range(lo, hi), self.range(lo, hi), self.range(lo, hi))
-    }
-    pub fn dir(&mut self) -> Vec3 {
-        loop {
-            let v = self.vec(-1.0, 1.0);
-            let l = v.length_squared();
-            if l > 1e-4 && l <= 1.0 {
-                return v / l.sqrt();
-            }
-        }
-    }
-    pub fn below(&mut self, n: u32) -> u32 {
-        self.next() % n
-    }
-}
-
 /// Triangles scattered in [-1, 1]^3, sizes from slivers to large, a share of them degenerate when asked.
-pub fn soup(rng: &mut Pcg, n: usize, degenerate: bool) -> Vec<[Vec3; 3]> {
+pub fn soup(rng: &mut Pcg32, n: usize, degenerate: bool) -> Vec<[Vec3; 3]> {
     (0..n)
         .map(|i| {
-            let c = rng.vec(-1.0, 1.0);
+            let c = rng.vec3(-1.0, 1.0);
             let size = 0.02 * 10f32.powf(rng.range(-1.0, 1.5));
-            let mut t = [c + rng.dir() * size, c + rng.dir() * size, c + rng.dir() * size];
+            let mut t = [c + rng.direction() * size, c + rng.direction() * size, c + rng.direction() * size];
             if degenerate && i % 7 == 3 {
                 match rng.below(4) {
                     0 => t[2] = t[0],
@@ -91,17 +54,17 @@ pub fn grid_boxes() -> Vec<[Vec3; 3]> {
 }
 
 /// Rays from inside a box of half-size `scale` in any direction, and from outside aimed into it, with a mix of
-/// intervals.
-pub fn random_rays(rng: &mut Pcg, n: usize, scale: f32) -> Vec<Ray> {
+/// intervals (tnear 0 or above, tfar finite, infinite or `f32::MAX`).
+pub fn random_rays(rng: &mut Pcg32, n: usize, scale: f32) -> Vec<Ray> {
     (0..n)
         .map(|i| {
             let (origin, direction) = if i % 2 == 0 {
                 // From inside the soup's box, any direction.
-                (rng.vec(-scale, scale), rng.dir() * rng.range(0.5, 2.0))
+                (rng.vec3(-scale, scale), rng.direction() * rng.range(0.5, 2.0))
             } else {
                 // From outside, aimed at a point inside.
-                let o = rng.dir() * 3.0 * scale;
-                (o, rng.vec(-scale, scale) - o)
+                let o = rng.direction() * 3.0 * scale;
+                (o, rng.vec3(-scale, scale) - o)
             };
             let (tnear, tfar) = match i % 5 {
                 0 => (0.0, f32::INFINITY),
@@ -116,9 +79,9 @@ pub fn random_rays(rng: &mut Pcg, n: usize, scale: f32) -> Vec<Ray> {
 }
 
 /// Rays from one eye through a grid on an image plane: what a 16x16 tile of a camera makes.
-pub fn camera_rays(rng: &mut Pcg, n: usize, eye: Vec3, mixed_signs: bool) -> Vec<Ray> {
+pub fn camera_rays(rng: &mut Pcg32, n: usize, eye: Vec3, mixed_signs: bool) -> Vec<Ray> {
     let side = (n as f32).sqrt().ceil() as usize;
-    let centre = if mixed_signs { Vec3::ZERO } else { rng.vec(-0.5, 0.5) };
+    let centre = if mixed_signs { Vec3::ZERO } else { rng.vec3(-0.5, 0.5) };
     let fwd = (centre - eye).normalize();
     let right = fwd.cross(Vec3::Y).normalize();
     let up = right.cross(fwd);
