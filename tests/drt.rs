@@ -11,7 +11,7 @@ use raystream::generate::PacketShape;
 use raystream::plan::RenderPlan;
 use raystream::policy::Policy;
 use raystream::render::{RenderOptions, RenderOutput, Renderer};
-use raystream::scene::{AreaLight, Dielectric, Glossy, Light, Material, Scene};
+use raystream::scene::{AreaLight, Dielectric, Glossy, Light, Material, SamplerKind, Scene};
 use raystream::stream::RayType;
 
 fn render(scene: &Scene) -> RenderOutput {
@@ -452,6 +452,58 @@ fn the_command_line_prints_and_records_the_plan() {
     assert_eq!(rays("shadow") + rays("reflection") + rays("refraction"), 0);
 }
 
+/// The sampler comes from the scene's `[image] sampler` key or `render --sampler` (which wins); the summary and the
+/// JSON statistics name it; a bad value is one error line naming the file and line, or the flag, before any work.
+#[test]
+fn the_sampler_is_chosen_by_the_scene_or_the_command_line() {
+    let dir = temp_dir("drt", "sampler");
+    let scene = |sampler: &str| {
+        format!(
+            "[camera]\neye = [0, 1, 4]\nlook_at = [0, 0, 0]\n[image]\nwidth = 8\nheight = 6\nspp = 3\n\
+             sampler = \"{sampler}\"\n[[quad]]\norigin = [-5, 0, 5]\nu = [10, 0, 0]\nv = [0, 0, -10]\n"
+        )
+    };
+    let good = write(&dir, "good.toml", &scene("stratified"));
+    assert_eq!(raystream::scene::load_scene(&good).unwrap().image.sampler, SamplerKind::Stratified);
+    let bad = write(&dir, "bad.toml", &scene("halton"));
+    let err = raystream::scene::load_scene(&bad).err().unwrap().to_string();
+    assert!(
+        err.ends_with("bad.toml:8: unknown sampler 'halton' (expected sobol, stratified or independent)")
+            && !err.contains('\n'),
+        "{err}"
+    );
+    let run = |scene: &std::path::Path, extra: &[&str]| {
+        let (image, stats) = (dir.join("out.png"), dir.join("stats.json"));
+        let _ = std::fs::remove_file(&image);
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_raystream"))
+            .args(["render", scene.to_str().unwrap(), "-o", image.to_str().unwrap(), "--stats"])
+            .args([stats.to_str().unwrap(), "--threads", "1"])
+            .args(extra)
+            .output()
+            .unwrap();
+        let json = std::fs::read_to_string(&stats).ok().map(|t| serde_json::from_str::<serde_json::Value>(&t).unwrap());
+        (out, json, image.exists())
+    };
+    for (extra, name) in [(&[][..], "stratified-interleaved-1"), (&["--sampler", "independent"][..], "independent-1")] {
+        let (out, json, _) = run(&good, extra);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let stdout = String::from_utf8(out.stdout).unwrap();
+        assert!(stdout.contains(&format!("8x6 at 3 spp, sampler {name}\n")), "{stdout}");
+        assert_eq!(json.unwrap()["sampler"], name);
+    }
+    let _ = std::fs::remove_file(dir.join("stats.json"));
+    for (scene, extra, needle) in [
+        (&bad, &[][..], "bad.toml:8: unknown sampler 'halton'"),
+        (&good, &["--sampler", "sobel"][..], "invalid value 'sobel' for '--sampler"),
+    ] {
+        let (out, json, image) = run(scene, extra);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let errors: Vec<&str> = stderr.lines().filter(|l| l.starts_with("error")).collect();
+        assert!(!out.status.success() && errors.len() == 1 && errors[0].contains(needle), "{stderr}");
+        assert!(json.is_none() && !image && out.stdout.is_empty(), "work was done: {stderr}");
+    }
+}
+
 /// The mixed scene with every distribution effect on: a thin lens, a quad area light beside the point lights, the
 /// wall glossy (Phong lobe, exponent 64), the inner glass sphere frosted, two light samples and two glossy
 /// children per hit.
@@ -480,12 +532,24 @@ fn bits(rgb: &[f32]) -> Vec<u32> {
 }
 
 /// With every distribution effect on, the image is the same bit for bit whatever the policy, packet size and
-/// layout, thread count, tile size and queue capacity, and the rays in flight stay within the stated bound.
+/// layout, thread count, tile size and queue capacity, and the rays in flight stay within the stated bound; with
+/// every sampler (the others on a third of the cases, for time), each giving its own image.
 #[test]
 fn distribution_images_are_identical_across_policies_packets_layouts_threads_and_tiles() {
+    let mut images = Vec::new();
+    for kind in SamplerKind::ALL {
+        let mut scene = drt_scene(24, 20, 4);
+        scene.image.sampler = kind;
+        images.push(identical_across_schedules(&scene, if kind == SamplerKind::default() { 1 } else { 3 }));
+    }
+    assert!(images[0] != images[1] && images[1] != images[2] && images[0] != images[2], "the samplers agree");
+}
+
+/// Renders `scene` with every `step`-th schedule of the test above; checks they agree bit for bit and the rays in
+/// flight stay within the bound, and returns the image's bits.
+fn identical_across_schedules(scene: &Scene, step: usize) -> Vec<u32> {
     use raystream::generate::PacketLayout;
-    let scene = drt_scene(24, 20, 4);
-    let renderer = Renderer::new(&scene).unwrap();
+    let renderer = Renderer::new(scene).unwrap();
     let plan = renderer.plan();
     assert_eq!(
         plan.queues,
@@ -518,30 +582,36 @@ fn distribution_images_are_identical_across_policies_packets_layouts_threads_and
         cases.push((Policy::Runs, one(4, 2, PacketLayout::Samples, tile_size, queue_capacity)));
         cases.push((Policy::RayType, one(2, 1, PacketLayout::Pixels, tile_size, queue_capacity)));
     }
-    for (policy, opts) in &cases {
+    let sampler = scene.image.sampler;
+    for (policy, opts) in cases.iter().step_by(step) {
         let out = renderer.render(policy, opts).unwrap();
-        assert!(bits(&out.image.rgb) == bits(&reference.image.rgb), "image differs: {policy:?}, {opts:?}");
-        assert_eq!(out.stats.total_rays(), reference.stats.total_rays(), "{policy:?}, {opts:?}");
+        assert!(bits(&out.image.rgb) == bits(&reference.image.rgb), "image differs: {sampler}, {policy:?}, {opts:?}");
+        assert_eq!(out.stats.total_rays(), reference.stats.total_rays(), "{sampler}, {policy:?}, {opts:?}");
         let bound = renderer.in_flight_bound(opts) as u64;
         assert!(out.stats.peak_rays_in_flight <= bound, "{} > {bound}: {opts:?}", out.stats.peak_rays_in_flight);
     }
+    bits(&reference.image.rgb)
 }
 
 /// Rendering sample ranges on their own and merging them gives the whole render bit for bit with every
-/// distribution effect on: no sample value depends on which samples a part renders.
+/// distribution effect on and every sampler (6 spp: a count the stratified sampler cannot square): no sample
+/// value depends on which samples a part renders.
 #[test]
 fn distribution_sample_ranges_merge_to_the_whole_render() {
     use raystream::split::{Chunk, FilmSums, Region, SampleRange};
-    let scene = drt_scene(20, 14, 6);
-    let renderer = Renderer::new(&scene).unwrap();
-    let opts = RenderOptions { threads: 2, ..RenderOptions::default() };
-    let whole = renderer.render(&Policy::RayType, &opts).unwrap().image;
-    let mut merged = FilmSums::new(20, 14, Region::full(20, 14));
-    for (s0, s1) in [(3, 6), (0, 1), (1, 3)] {
-        let chunk = Chunk { region: Region::full(20, 14), samples: SampleRange::new(s0, s1).unwrap() };
-        merged.add(&renderer.render_chunks(&Policy::Runs, &opts, &[chunk]).unwrap().sums).unwrap();
+    for kind in SamplerKind::ALL {
+        let mut scene = drt_scene(20, 14, 6);
+        scene.image.sampler = kind;
+        let renderer = Renderer::new(&scene).unwrap();
+        let opts = RenderOptions { threads: 2, ..RenderOptions::default() };
+        let whole = renderer.render(&Policy::RayType, &opts).unwrap().image;
+        let mut merged = FilmSums::new(20, 14, Region::full(20, 14));
+        for (s0, s1) in [(3, 6), (0, 1), (1, 3)] {
+            let chunk = Chunk { region: Region::full(20, 14), samples: SampleRange::new(s0, s1).unwrap() };
+            merged.add(&renderer.render_chunks(&Policy::Runs, &opts, &[chunk]).unwrap().sums).unwrap();
+        }
+        assert_eq!(bits(&merged.resolve().rgb), bits(&whole.rgb), "{kind}");
     }
-    assert_eq!(bits(&merged.resolve().rgb), bits(&whole.rgb));
 }
 
 /// The bound on rays in flight counts the branching: a deep scene whose every hit sends `glossy_samples`

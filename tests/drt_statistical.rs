@@ -1,8 +1,8 @@
 //! The distribution scenes against high-spp references, pixel by pixel, as Mitsuba 3 tests its renders (issue 9
 //! §6; ../shared/docs/drt-notes.md §5), with the machinery of `tests/common/stats.rs`.
 //!
-//! **The references** (`tests/data/refs/`): each scene at `REF_WIDTH` pixels wide (the pool hall at
-//! `POOLHALL_WIDTH`), rendered as `REF_BATCHES` batches of `SPP_PER_BATCH` samples (samples `k * SPP_PER_BATCH ..` of
+//! **The references** (`tests/data/refs/`): each scene at `stats::REF_WIDTH` pixels wide (the pool hall
+//! at `stats::POOLHALL_WIDTH`), rendered as `REF_BATCHES` batches of `SPP_PER_BATCH` samples (samples `k * SPP_PER_BATCH ..` of
 //! one long render, so 2,048 spp in all); per pixel and channel the batches' mean and variance, as EXRs, and a JSON
 //! file saying how they were made. They take minutes (a release build on the loaded 2-vCPU machine: conference-drt
 //! 135 s, rtrt 41 s, poolhall 68 s), so they are made by a command and committed (40 KB per scene, 165 KB for the
@@ -39,15 +39,10 @@ use std::path::{Path, PathBuf};
 
 use raystream::policy::Policy;
 use raystream::render::{RenderOptions, Renderer};
-use raystream::scene::{load_scene, Light, Material, Scene};
+use raystream::scene::{load_scene, Light, Material, SamplerKind, Scene};
 use raystream::split::{Chunk, SampleRange};
 use stats::{Comparison, ImageTest, PixelMoments, MITSUBA_FAILED_FRACTION};
 
-/// Image width of references and tests; the height keeps the scene's aspect.
-const REF_WIDTH: u32 = 48;
-/// The pool hall's width: its depth of field blurs by a fraction of a pixel at 48 pixels wide, too little for the
-/// per-pixel test to see a lens sampler gone wrong.
-const POOLHALL_WIDTH: u32 = 96;
 /// Samples per pixel of one batch.
 const SPP_PER_BATCH: u32 = 16;
 /// Batches in a reference.
@@ -78,14 +73,6 @@ fn scene_hash(path: &Path) -> String {
     format!("{h:016x}")
 }
 
-/// scenes/NAME's scene at its reference's size.
-fn small(name: &str, mut scene: Scene) -> Scene {
-    let width = if name == "poolhall" { POOLHALL_WIDTH } else { REF_WIDTH };
-    let aspect = scene.image.height as f64 / scene.image.width as f64;
-    scene.image.width = width;
-    scene.image.height = ((width as f64 * aspect).round() as u32).max(1);
-    scene
-}
 
 /// Batches `first..first + count` of `scene` (each `SPP_PER_BATCH` samples), as moments.
 fn render_batches(scene: &Scene, first: u32, count: u32) -> PixelMoments {
@@ -111,7 +98,7 @@ fn render_samples(renderer: &Renderer, samples: SampleRange) -> Vec<f32> {
 fn sample_ranges_add_up_to_the_full_render() {
     // The batches are slices of one render, distribution effects and all: rendering samples 0..8 and 8..16
     // separately and averaging gives the 16-sample render, to the film's rounding (2^-28 fixed point, then f32).
-    let mut scene = small("rtrt", load("rtrt").unwrap());
+    let mut scene = stats::at_reference_size("rtrt", load("rtrt").unwrap());
     scene.image.width = 24;
     scene.image.height = 18;
     scene.image.spp = 16;
@@ -147,7 +134,7 @@ fn compare(name: &str, change: impl Fn(&mut Scene)) -> ImageTest {
         "scenes/{name}.toml changed since its reference was made: check the change, then remake the references \
          (`cargo test --release --test drt_statistical -- --ignored make_references`)"
     );
-    let mut scene = small(name, load(name).unwrap());
+    let mut scene = stats::at_reference_size(name, load(name).unwrap());
     change(&mut scene);
     let test = render_batches(&scene, REF_BATCHES, TEST_BATCHES);
     ImageTest::compare(&test, &reference, Comparison::ReferenceVariance, FAMILY_ALPHA)
@@ -208,6 +195,15 @@ fn rtrt_matches_its_reference() {
     });
 }
 
+/// The stratified, interleaved sampler renders the same images in expectation: its renders pass against the
+/// references made with Sobol' points (the negative controls above already show the test's power).
+#[test]
+fn the_stratified_sampler_matches_the_references() {
+    for name in ["poolhall", "rtrt"] {
+        compare(name, |s| s.image.sampler = SamplerKind::Stratified).assert_passed(&format!("drt-{name}-stratified"));
+    }
+}
+
 #[test]
 fn conference_drt_matches_its_reference() {
     match load("conference-drt") {
@@ -235,7 +231,7 @@ fn make_references() {
             continue;
         };
         let start = std::time::Instant::now();
-        let m = render_batches(&small(name, scene), 0, REF_BATCHES);
+        let m = render_batches(&stats::at_reference_size(name, scene), 0, REF_BATCHES);
         let made = serde_json::json!({
             "by": "cargo test --release --test drt_statistical -- --ignored make_references",
             "scene": format!("scenes/{name}.toml"),

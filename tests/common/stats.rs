@@ -871,3 +871,19 @@ impl Chi2Outcome {
         );
     }
 }
+
+/// Image width of the distribution scenes' references (`tests/data/refs`) and of the renders compared with them;
+/// the height keeps the scene's aspect.
+pub const REF_WIDTH: u32 = 48;
+/// The pool hall's width: its depth of field blurs by a fraction of a pixel at 48 pixels wide, too little for the
+/// per-pixel test to see a lens sampler gone wrong.
+pub const POOLHALL_WIDTH: u32 = 96;
+
+/// scenes/NAME's scene at its reference's size.
+pub fn at_reference_size(name: &str, mut scene: raystream::scene::Scene) -> raystream::scene::Scene {
+    let width = if name == "poolhall" { POOLHALL_WIDTH } else { REF_WIDTH };
+    let aspect = scene.image.height as f64 / scene.image.width as f64;
+    scene.image.width = width;
+    scene.image.height = ((width as f64 * aspect).round() as u32).max(1);
+    scene
+}
