@@ -279,27 +279,34 @@ pub fn strata_grid(count: u32) -> (u32, u32) {
 
 /// Element `i` of a pseudo-random permutation of `0..n` chosen by `seed`: a bijection of the `b`-bit integers
 /// (`2^b >= n`, the smallest), applied again until the result falls below `n` ("cycle walking", which keeps it a
-/// bijection of `0..n`); fewer than two rounds on average. Each step of the bijection is invertible on `b` bits:
-/// xor or add a constant, multiply by an odd one, xor with the value shifted right.
+/// bijection of `0..n`); fewer than two walks on average. The bijection is an eight-round Feistel network on the
+/// value's low and high bits, each round xoring one half with a hash of the other and the seed, so that
+/// consecutive indices land far apart: a run of sample indices (a chunk of a split render) is then a random
+/// subset of the strata, not a cluster of them.
 #[inline]
 fn permute(i: u32, n: u32, seed: u64) -> u32 {
+    // Four rounds leave small permutations visibly non-uniform (element 0 of 5 lands on 0 or 1 a fifth more often
+    // than on the others); eight do not.
+    const ROUNDS: u64 = 8;
     if n <= 1 {
         return 0;
     }
     let bits = 32 - (n - 1).leading_zeros();
-    let mask = u32::MAX >> (32 - bits);
-    let shift = bits.div_ceil(2);
-    let (a, b) = (seed as u32, (seed >> 32) as u32);
-    let mut v = i & mask;
+    let low_bits = bits / 2;
+    let low_mask = (1u32 << low_bits) - 1;
+    let high_mask = ((1u64 << (bits - low_bits)) - 1) as u32;
+    let mut v = i;
     loop {
-        v = (v ^ a) & mask;
-        v = v.wrapping_mul(b | 1) & mask;
-        v ^= v >> shift;
-        v = v.wrapping_add(b >> 7) & mask;
-        v = v.wrapping_mul(0x2c1b_3c6d | (a >> 24) << 1) & mask;
-        v ^= v >> shift;
-        v = v.wrapping_mul(0x297a_2d39) & mask;
-        v ^= v >> shift.div_ceil(2);
+        let (mut low, mut high) = (v & low_mask, v >> low_bits);
+        for round in 0..ROUNDS {
+            let key = seed ^ round.wrapping_add(1).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+            if round % 2 == 0 {
+                high ^= mix64(key ^ u64::from(low)) as u32 & high_mask;
+            } else {
+                low ^= mix64(key ^ u64::from(high)) as u32 & low_mask;
+            }
+        }
+        v = (high << low_bits) | low;
         if v < n {
             return v;
         }
@@ -625,7 +632,10 @@ mod tests {
                 for (ox, oy) in [(T, 0), (0, T), (2 * T, 3 * T)] {
                     let there = pixel_points(x + ox, y + oy, count, path, dim);
                     assert_eq!(sorted(here.clone()), sorted(there.clone()), "count {count}: ({x}, {y}) + ({ox}, {oy})");
-                    assert_ne!(here, there, "count {count}: the sample order should be the pixel's own");
+                    // (Of 4 or 7 samples two pixels may share an order by chance, 1 in 24 or 5040.)
+                    if count >= 16 {
+                        assert_ne!(here, there, "count {count}: the sample order should be the pixel's own");
+                    }
                 }
                 for (ox, oy) in [(1, 0), (0, 1), (1, 1), (T - 1, 0)] {
                     let there = pixel_points(x + ox, y + oy, count, path, dim);
@@ -695,9 +705,12 @@ mod tests {
             let [iid, stratified, sobol] =
                 [SamplerKind::Independent, SamplerKind::Stratified, SamplerKind::Sobol].map(|k| analytic_rmse(k, spp, 4096));
             eprintln!("spp {spp:>4}: independent {iid:?}, stratified {stratified:?}, sobol {sobol:?}");
-            for k in 0..2 {
-                assert!(stratified[k] < iid[k] && sobol[k] < iid[k], "spp {spp}, integrand {k}");
+            // At 4 spp the 2x2 grid gains nothing on the smooth integrand, which is symmetric about the cells'
+            // common corner: from 16 on it must.
+            for k in usize::from(spp == 4)..2 {
+                assert!(stratified[k] < iid[k], "spp {spp}, integrand {k}");
             }
+            assert!(sobol[0] < iid[0] && sobol[1] < iid[1], "spp {spp}");
             if spp == 256 {
                 // Jittered strata gain less than Sobol' on the smooth integrand (8x here, 40x for Sobol'): the
                 // Sobol' net is stratified in 256 strata along each axis too, the 16x16 grid only in 16.

@@ -552,7 +552,7 @@ impl ImageTest {
 /// A folder for a failing test's diagnostic files, under cargo's per-target temporary directory.
 pub fn failure_dir(name: &str) -> PathBuf {
     let safe: String = name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' }).collect();
-    Path::new(env!("CARGO_TARGET_TMPDIR")).join("drt-failures").join(safe)
+    Path::new(option_env!("CARGO_TARGET_TMPDIR").unwrap_or("target/tmp")).join("drt-failures").join(safe)
 }
 
 fn to_f32(v: &[f64]) -> Vec<f32> {
