@@ -71,19 +71,30 @@ fn main() {
     let mut csv = String::from("case,sampler,spp,rmse,floor\n");
     let machine = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|c| c.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap().trim().to_string()))
+        .and_then(|c| {
+            c.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap().trim().to_string())
+        })
         .unwrap_or_else(|| "unknown CPU".into());
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    writeln!(md, "Made by `scripts/sampling.sh` (`cargo run --release --example sampling`) on {machine}, {cores} threads.\n").unwrap();
+    writeln!(
+        md,
+        "Made by `scripts/sampling.sh` (`cargo run --release --example sampling`) on {machine}, {cores} threads.\n"
+    )
+    .unwrap();
 
     // Analytic integrands.
     writeln!(md, "### Analytic integrands ({ANALYTIC_PIXELS} pixels, RMSE of the pixel estimate)\n").unwrap();
-    writeln!(md, "| spp | smooth: independent | stratified | sobol | edge: independent | stratified | sobol |").unwrap();
+    writeln!(md, "| spp | smooth: independent | stratified | sobol | edge: independent | stratified | sobol |")
+        .unwrap();
     writeln!(md, "|---:|---:|---:|---:|---:|---:|---:|").unwrap();
     for spp in SPP {
         let r = KINDS.map(|k| analytic_rmse(k, spp, ANALYTIC_PIXELS));
-        writeln!(md, "| {spp} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.3e} |", r[0][0], r[1][0], r[2][0], r[0][1], r[1][1], r[2][1])
-            .unwrap();
+        writeln!(
+            md,
+            "| {spp} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.3e} |",
+            r[0][0], r[1][0], r[2][0], r[0][1], r[1][1], r[2][1]
+        )
+        .unwrap();
         for (k, kind) in KINDS.iter().enumerate() {
             writeln!(csv, "smooth,{kind},{spp},{:e},0", r[k][0]).unwrap();
             writeln!(csv, "edge,{kind},{spp},{:e},0", r[k][1]).unwrap();
@@ -115,7 +126,8 @@ fn main() {
             floor2.sqrt()
         )
         .unwrap();
-        writeln!(md, "| spp | independent | stratified | sobol | stratified / independent | sobol / independent |").unwrap();
+        writeln!(md, "| spp | independent | stratified | sobol | stratified / independent | sobol / independent |")
+            .unwrap();
         writeln!(md, "|---:|---:|---:|---:|---:|---:|").unwrap();
         for spp in SPP {
             let r = KINDS.map(|kind| {
@@ -124,8 +136,16 @@ fn main() {
                     / img.len() as f64;
                 (mse - floor2).max(0.0).sqrt()
             });
-            writeln!(md, "| {spp} | {:.3e} | {:.3e} | {:.3e} | {:.2} | {:.2} |", r[0], r[1], r[2], r[1] / r[0], r[2] / r[0])
-                .unwrap();
+            writeln!(
+                md,
+                "| {spp} | {:.3e} | {:.3e} | {:.3e} | {:.2} | {:.2} |",
+                r[0],
+                r[1],
+                r[2],
+                r[1] / r[0],
+                r[2] / r[0]
+            )
+            .unwrap();
             for (k, kind) in KINDS.iter().enumerate() {
                 writeln!(csv, "{name},{kind},{spp},{:e},{:e}", r[k], floor2.sqrt()).unwrap();
             }

@@ -319,8 +319,7 @@ impl CameraBatches {
     #[inline]
     fn ray<const LENS: bool>(&self, frame: &CameraFrame, x: u32, y: u32, sample: u32, run: u32) -> RayRecord {
         let pixel = y * frame.width + x;
-        let (jx, jy) =
-            if self.spp <= 1 { (0.5, 0.5) } else { self.sample_2d(pixel, sample, Dimension::PixelJitter) };
+        let (jx, jy) = if self.spp <= 1 { (0.5, 0.5) } else { self.sample_2d(pixel, sample, Dimension::PixelJitter) };
         let d = frame.direction(x as f32 + jx, y as f32 + jy);
         let (origin, direction) = if LENS {
             let (u, v) = self.sample_2d(pixel, sample, Dimension::Lens);

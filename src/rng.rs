@@ -667,7 +667,10 @@ mod tests {
         let s = Sampler::new(SamplerKind::default(), 33);
         for (pixel, index) in [(0, 0), (40, 3), (1000, 77)] {
             let key = PathKey::ROOT.child(RayType::GlossyReflection, 1);
-            assert_eq!(s.sample_2d(pixel, index, 128, key, Dimension::Bounce), sample_2d(pixel, index, key, Dimension::Bounce));
+            assert_eq!(
+                s.sample_2d(pixel, index, 128, key, Dimension::Bounce),
+                sample_2d(pixel, index, key, Dimension::Bounce)
+            );
         }
         for kind in SamplerKind::ALL {
             assert_eq!(kind.key().parse::<SamplerKind>(), Ok(kind));
@@ -702,8 +705,8 @@ mod tests {
     #[test]
     fn stratified_samples_converge_faster_than_independent_ones() {
         for spp in [4u32, 16, 64, 256] {
-            let [iid, stratified, sobol] =
-                [SamplerKind::Independent, SamplerKind::Stratified, SamplerKind::Sobol].map(|k| analytic_rmse(k, spp, 4096));
+            let [iid, stratified, sobol] = [SamplerKind::Independent, SamplerKind::Stratified, SamplerKind::Sobol]
+                .map(|k| analytic_rmse(k, spp, 4096));
             eprintln!("spp {spp:>4}: independent {iid:?}, stratified {stratified:?}, sobol {sobol:?}");
             // At 4 spp the 2x2 grid gains nothing on the smooth integrand, which is symmetric about the cells'
             // common corner: from 16 on it must.

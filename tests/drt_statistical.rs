@@ -73,7 +73,6 @@ fn scene_hash(path: &Path) -> String {
     format!("{h:016x}")
 }
 
-
 /// Batches `first..first + count` of `scene` (each `SPP_PER_BATCH` samples), as moments.
 fn render_batches(scene: &Scene, first: u32, count: u32) -> PixelMoments {
     let mut scene = scene.clone();
