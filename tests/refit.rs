@@ -109,15 +109,15 @@ fn corners(pos: &[Vec3], idx: &[[u32; 3]]) -> Vec<[Vec3; 3]> {
 }
 
 /// Deformation `step` of a vertex: a twist about y, a travelling wave, a swelling, then jitter.
-fn deform(p: Vec3, step: u32, rng: &mut Pcg) -> Vec3 {
+fn deform(p: Vec3, step: u32, rng: &mut Pcg32) -> Vec3 {
     let s = step as f32;
     let (sin, cos) = (0.4 * s * p.y).sin_cos();
     let twisted = Vec3::new(cos * p.x - sin * p.z, p.y, sin * p.x + cos * p.z);
     let wave = Vec3::new(0.0, 0.2 * (3.0 * p.x + s).sin(), 0.0);
-    (twisted + wave) * (1.0 + 0.1 * s) + rng.vec(-0.01, 0.01)
+    (twisted + wave) * (1.0 + 0.1 * s) + rng.vec3(-0.01, 0.01)
 }
 
-fn rays_for(rng: &mut Pcg, scale: f32) -> Vec<Ray> {
+fn rays_for(rng: &mut Pcg32, scale: f32) -> Vec<Ray> {
     let mut rays = random_rays(rng, 300, scale);
     rays.extend(camera_rays(rng, 256, Vec3::new(0.3, 0.2, 4.0 * scale), true));
     rays
@@ -125,7 +125,7 @@ fn rays_for(rng: &mut Pcg, scale: f32) -> Vec<Ray> {
 
 #[test]
 fn refit_of_an_undeformed_tree_is_the_build_bit_for_bit() {
-    let mut rng = Pcg::new(11);
+    let mut rng = Pcg32::new(11);
     let soup = soup(&mut rng, 700, true);
     let (pos, idx) = blob(24, Vec3::new(0.25, -0.5, 0.75), 1.5);
     for tris in [soup, corners(&pos, &idx)] {
@@ -158,7 +158,7 @@ fn refit_of_an_undeformed_tree_is_the_build_bit_for_bit() {
 #[test]
 fn refit_of_a_spatial_split_tree_is_conservative() {
     // Long slivers crossing each other: the high-quality build clips them at split planes.
-    let mut rng = Pcg::new(5);
+    let mut rng = Pcg32::new(5);
     let mut tris = soup(&mut rng, 300, false);
     for i in 0..60 {
         let y = i as f32 * 0.03 - 0.9;
@@ -179,7 +179,7 @@ fn refit_of_a_spatial_split_tree_is_conservative() {
 
 #[test]
 fn every_kernel_matches_brute_force_through_random_deformations() {
-    let mut rng = Pcg::new(2026);
+    let mut rng = Pcg32::new(2026);
     let (pos, idx) = blob(16, Vec3::ZERO, 1.0);
     for quality in BuildQuality::ALL {
         // A soup whose corners move independently, and a closed mesh whose shared vertices move together.
@@ -304,11 +304,11 @@ fn degenerate_at_the_build_then_valid_is_hit_after_a_rebuild() {
 
 #[test]
 fn update_refits_or_rebuilds_as_the_policy_says() {
-    let mut rng = Pcg::new(77);
+    let mut rng = Pcg32::new(77);
     let tris = soup(&mut rng, 500, false);
     let mut bvh = Bvh::build(&tris);
     // A small move: the default policy refits.
-    let nudged: Vec<[Vec3; 3]> = tris.iter().map(|t| t.map(|p| p + rng.vec(-1e-3, 1e-3))).collect();
+    let nudged: Vec<[Vec3; 3]> = tris.iter().map(|t| t.map(|p| p + rng.vec3(-1e-3, 1e-3))).collect();
     let r = bvh.update(&nudged, UpdatePolicy::default()).unwrap();
     assert_eq!(r.action, UpdateAction::Refit);
     assert!(r.sah_ratio > 0.99 && r.sah_ratio < 1.01, "{r:?}");
@@ -365,12 +365,12 @@ mod common;
 
 /// The mixed scene with its sphere and box moved: the camera sees the deformation.
 fn moved_scene(scene: &raystream::scene::Scene, step: u32) -> Vec<Vec3> {
-    let mut rng = Pcg::new(step as u64);
+    let mut rng = Pcg32::new(step as u64);
     scene
         .geometry
         .positions
         .iter()
-        .map(|&p| p + Vec3::new(0.05 * step as f32, 0.0, 0.0) + rng.vec(-0.02, 0.02))
+        .map(|&p| p + Vec3::new(0.05 * step as f32, 0.0, 0.0) + rng.vec3(-0.02, 0.02))
         .collect()
 }
 

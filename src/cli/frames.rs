@@ -103,6 +103,7 @@ pub fn run(args: &RenderArgs, frames: Range<u32>, threads: usize, arch: raystrea
     scene.image.width = args.width.unwrap_or(scene.image.width);
     scene.image.height = args.height.unwrap_or(scene.image.height);
     scene.image.spp = args.spp.unwrap_or(scene.image.spp);
+    scene.image.sampler = args.sampler.unwrap_or(scene.image.sampler);
     scene.image.validate().map_err(anyhow::Error::msg)?;
     // No frame may overwrite an input: the scene or a mesh-sequence file.
     let inputs = animation.sequence_files(frames.clone());
@@ -275,6 +276,7 @@ fn write_stats(
         threads: options.threads,
         kernel: options.resolved_kernel().name().to_string(),
         isa: renderer.bvh().isa().name().to_string(),
+        sampler: scene.image.sampler.name().to_string(),
         render_seconds: runs.iter().map(|r| r.output.elapsed.as_secs_f64()).sum(),
         bvh: renderer.bvh().stats().into(),
         ray_types: RayType::ALL.map(|k| k.name().to_string()).to_vec(),
