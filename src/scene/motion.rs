@@ -149,6 +149,13 @@ where
 /// The keys whose values shape the path over `[a, b]`: the segments overlapping it and, for their tangents, one key
 /// on either side. The path is constant over `[a, b]` when these are all equal.
 fn keys_shaping(times: impl Fn(usize) -> f32, n: usize, a: f32, b: f32) -> std::ops::Range<usize> {
+    // Values hold outside the keys: an interval wholly before the first key or after the last is that key's alone.
+    if b <= times(0) {
+        return 0..1;
+    }
+    if a >= times(n - 1) {
+        return n - 1..n;
+    }
     let first = (0..n).rev().find(|&k| times(k) <= a).unwrap_or(0);
     let last = (0..n).find(|&k| times(k) >= b).unwrap_or(n - 1);
     first.saturating_sub(1)..(last + 2).min(n)
