@@ -29,8 +29,8 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Render a scene (the embedded default scene when none is given).
-    #[command(override_usage = "raystream render [SCENE] [-o FILE] [--width W] [--height H] [--spp N] [--sampler sobol|stratified|independent]
-                        [--packet WxH] [--layout pixels|samples] [--policy ray-type|runs|single]
+    #[command(override_usage = "raystream render [SCENE] [-o FILE] [--width W] [--height H] [--spp N] [--packet WxH]
+                        [--sampler sobol|stratified|independent] [--layout pixels|samples] [--policy ray-type|runs|single]
                         [--kernel single|wide|packet|wide-packet|hybrid|auto] [--isa scalar|sse4.1|avx2|avx512|auto]
                         [--threads N] [--stats FILE] [--count] [-v | -q] [--crop x0,y0,x1,y1]... [--samples A..B]...
                         [--part I/N]... [--split samples|tiles] [--bvh-quality fast|medium|high] [--frames A..B]")]
