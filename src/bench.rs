@@ -209,6 +209,53 @@ pub struct Measurement {
     pub bvh: BvhSummary,
 }
 
+/// Where a measurement sits: the scene (by name and as rendered), the mode and the table variant.
+struct Row<'a> {
+    name: &'a str,
+    scene: &'a Scene,
+    mode: Mode,
+    variant: String,
+}
+
+impl Measurement {
+    /// `config`'s measurement in `row`, traced with the kernel labelled `kernel`: the median, the rays and the
+    /// Mrays/s derived once here for every table, from the timed `seconds`, the counted renders' median seconds
+    /// and the counted render's statistics.
+    fn new(
+        row: Row,
+        config: Config,
+        kernel: String,
+        seconds: Vec<f64>,
+        counted: (f64, Stats),
+        bvh: BvhSummary,
+    ) -> Measurement {
+        let (counted_seconds, stats) = counted;
+        // At least one repetition (checked by every caller), so the list has a median.
+        let median_seconds = median(&seconds).expect("reps >= 1");
+        let rays = stats.total_rays();
+        Measurement {
+            scene: row.name.to_string(),
+            width: row.scene.image.width,
+            height: row.scene.image.height,
+            mode: row.mode,
+            policy: config.policy.name().to_string(),
+            packet: config.packet.to_string(),
+            kernel,
+            packet_rays: config.packet.rays(),
+            spp: row.scene.image.spp,
+            layout: config.layout.name().to_string(),
+            variant: row.variant,
+            seconds,
+            median_seconds,
+            rays,
+            mrays_per_s: rays as f64 / median_seconds.max(1e-12) / 1e6,
+            counted_seconds,
+            stats,
+            bvh,
+        }
+    }
+}
+
 fn packet_names<S: serde::Serializer>(p: &[PacketShape], s: S) -> std::result::Result<S::Ok, S::Error> {
     s.collect_seq(p.iter().map(|p| p.to_string()))
 }
@@ -282,30 +329,14 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
                 }
             }
             for (k, &(policy, packet)) in configs.iter().enumerate() {
-                let c = &counted[k];
-                let rays = c.stats.total_rays();
-                // At least one repetition (checked above), so every list has a median.
-                let med = median(&seconds[k]).expect("reps >= 1");
-                let m = Measurement {
-                    scene: bs.name.clone(),
-                    width: scene.image.width,
-                    height: scene.image.height,
-                    mode,
-                    policy: policy.name().to_string(),
-                    packet: packet.to_string(),
-                    kernel: base(packet).resolved_kernel().label(renderer.bvh().isa()),
-                    packet_rays: packet.rays(),
-                    spp: scene.image.spp,
-                    layout: PacketLayout::Pixels.name().to_string(),
-                    variant: String::new(),
-                    seconds: seconds[k].clone(),
-                    median_seconds: med,
-                    rays,
-                    mrays_per_s: rays as f64 / med.max(1e-12) / 1e6,
-                    counted_seconds: median(&counted_seconds[k]).expect("reps >= 1"),
-                    stats: c.stats.clone(),
-                    bvh: renderer.bvh().stats().into(),
-                };
+                let m = Measurement::new(
+                    Row { name: &bs.name, scene: &scene, mode, variant: String::new() },
+                    Config { policy, packet, layout: PacketLayout::Pixels },
+                    base(packet).resolved_kernel().label(renderer.bvh().isa()),
+                    seconds[k].clone(),
+                    (median(&counted_seconds[k]).expect("reps >= 1"), counted[k].stats.clone()),
+                    renderer.bvh().stats().into(),
+                );
                 log(&format!(
                     "{:<16} {} {:<9} {:>5} {:<14}: {:>7.3} Mrays/s (median of {}, {} clock)",
                     m.scene,
@@ -613,28 +644,14 @@ fn measure(
     }
     let mut out = Vec::new();
     for (k, c) in configs.iter().enumerate() {
-        let rays = counted[k].stats.total_rays();
-        let med = median(&seconds[k]).expect("reps >= 1");
-        let m = Measurement {
-            scene: name.to_string(),
-            width: scene.image.width,
-            height: scene.image.height,
-            mode,
-            policy: c.policy.name().to_string(),
-            packet: c.packet.to_string(),
-            kernel: c.options(renderer, kernels, threads, false).resolved_kernel().label(renderer.bvh().isa()),
-            packet_rays: c.packet.rays(),
-            spp: scene.image.spp,
-            layout: c.layout.name().to_string(),
-            variant: variant.to_string(),
-            seconds: seconds[k].clone(),
-            median_seconds: med,
-            rays,
-            mrays_per_s: rays as f64 / med.max(1e-12) / 1e6,
-            counted_seconds: median(&counted_seconds[k]).expect("reps >= 1"),
-            stats: counted[k].stats.clone(),
-            bvh: renderer.bvh().stats().into(),
-        };
+        let m = Measurement::new(
+            Row { name, scene, mode, variant: variant.to_string() },
+            *c,
+            c.options(renderer, kernels, threads, false).resolved_kernel().label(renderer.bvh().isa()),
+            seconds[k].clone(),
+            (median(&counted_seconds[k]).expect("reps >= 1"), counted[k].stats.clone()),
+            renderer.bvh().stats().into(),
+        );
         log(&format!(
             "{:<15} {} {:<8} {:>3} spp {:<9} {:>5} {:<7}: {:>7.3} Mrays/s",
             m.scene,
@@ -863,28 +880,14 @@ pub fn run_camera_path(
                 seconds.push(settings.clock.seconds(&renderer.render(&policy, &base(packet))?)?);
             }
             let counted = renderer.render(&policy, &RenderOptions { count_work: true, ..base(packet) })?;
-            let med = median(&seconds).expect("reps >= 1");
-            let rays = counted.stats.total_rays();
-            measurements.push(Measurement {
-                scene: bs.name.clone(),
-                width: scene.image.width,
-                height: scene.image.height,
-                mode,
-                policy: policy.name().to_string(),
-                packet: packet.to_string(),
-                kernel: base(packet).resolved_kernel().label(renderer.bvh().isa()),
-                packet_rays: packet.rays(),
-                spp: scene.image.spp,
-                layout: PacketLayout::Pixels.name().to_string(),
-                variant: format!("frame {frame}"),
+            measurements.push(Measurement::new(
+                Row { name: &bs.name, scene: &scene, mode, variant: format!("frame {frame}") },
+                Config { policy, packet, layout: PacketLayout::Pixels },
+                base(packet).resolved_kernel().label(renderer.bvh().isa()),
                 seconds,
-                median_seconds: med,
-                rays,
-                mrays_per_s: rays as f64 / med.max(1e-12) / 1e6,
-                counted_seconds: counted.elapsed.as_secs_f64(),
-                stats: counted.stats,
-                bvh: renderer.bvh().stats().into(),
-            });
+                (counted.elapsed.as_secs_f64(), counted.stats),
+                renderer.bvh().stats().into(),
+            ));
         }
         let best = measurements.iter().max_by(|a, b| a.mrays_per_s.total_cmp(&b.mrays_per_s));
         if let Some(b) = best {
