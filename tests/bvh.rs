@@ -11,7 +11,7 @@ use std::path::Path;
 
 #[path = "common/random.rs"]
 mod random;
-use random::{camera_rays, grid_boxes, load_obj, random_rays, soup, Pcg32};
+use random::{camera_rays, grid_boxes, grid_rays, load_obj, random_rays, soup, Pcg32, GRID_COORDS};
 
 fn same(a: Hit, b: Hit) -> bool {
     a.t.to_bits() == b.t.to_bits() && a.prim == b.prim
@@ -110,37 +110,14 @@ fn packets_agree_with_single_rays() {
 #[test]
 fn axis_parallel_rays_and_signed_zeros() {
     let tris = grid_boxes();
-    let mut rays = Vec::new();
-    let coords = [-1.0, -0.75, -0.5, 0.0, 0.25, 0.5, 1.0];
-    for &a in &coords {
-        for &b in &coords {
-            for &h in &[0.0f32, 0.25, 0.5, 1.0] {
-                for d in [
-                    Vec3::new(0.0, -1.0, 0.0),
-                    Vec3::new(-0.0, -1.0, 0.0),
-                    Vec3::new(0.0, -1.0, -0.0),
-                    Vec3::new(1.0, 0.0, 0.0),
-                    Vec3::new(-1.0, -0.0, 0.0),
-                    Vec3::new(1.0, -0.0, -0.0),
-                    Vec3::new(0.0, 0.0, 1.0),
-                    Vec3::new(-0.0, 0.0, -1.0),
-                    Vec3::new(1.0, -1.0, 0.0),
-                    Vec3::new(-0.0, -1.0, 1.0),
-                ] {
-                    // Origins on the grid lines and planes: slab distances 0 * inf = NaN.
-                    rays.push(Ray { origin: Vec3::new(a, h, b), direction: d, tnear: 0.0, tfar: f32::INFINITY });
-                    rays.push(Ray { origin: Vec3::new(a - 3.0, h, b), direction: d, tnear: 0.0, tfar: 10.0 });
-                }
-            }
-        }
-    }
+    let rays = grid_rays();
     // Spatial splits cut the grid's faces exactly on its own lines: the clipped boxes must still hold them.
     for quality in BuildQuality::ALL {
         let bvh = Bvh::build_with(&tris, quality);
         check_brute_force(&tris, &bvh, &rays, TriangleTest::Watertight);
         check_packets(&bvh, &rays, TriangleTest::Watertight);
         // A ray straight down onto the floor through a grid vertex shared by up to six triangles must hit.
-        for &a in &coords[..6] {
+        for &a in &GRID_COORDS[..6] {
             let r = Ray { origin: Vec3::new(a, 1.0, a), direction: Vec3::new(-0.0, -1.0, 0.0), tnear: 0.0, tfar: 5.0 };
             assert!(bvh.intersect(&r).is_hit(), "{quality}: {r:?} slipped through the floor");
         }

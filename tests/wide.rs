@@ -160,29 +160,7 @@ fn camera_rays_agree_with_brute_force() {
 #[test]
 fn grid_faces_in_slab_planes_and_signed_zeros() {
     let tris = grid_boxes();
-    let mut rays = Vec::new();
-    let coords = [-1.0, -0.75, -0.5, 0.0, 0.25, 0.5, 1.0];
-    for &a in &coords {
-        for &b in &coords {
-            for &h in &[0.0f32, 0.25, 0.5, 1.0] {
-                for d in [
-                    Vec3::new(0.0, -1.0, 0.0),
-                    Vec3::new(-0.0, -1.0, 0.0),
-                    Vec3::new(0.0, -1.0, -0.0),
-                    Vec3::new(1.0, 0.0, 0.0),
-                    Vec3::new(-1.0, -0.0, 0.0),
-                    Vec3::new(1.0, -0.0, -0.0),
-                    Vec3::new(0.0, 0.0, 1.0),
-                    Vec3::new(-0.0, 0.0, -1.0),
-                    Vec3::new(1.0, -1.0, 0.0),
-                    Vec3::new(-0.0, -1.0, 1.0),
-                ] {
-                    rays.push(Ray { origin: Vec3::new(a, h, b), direction: d, tnear: 0.0, tfar: f32::INFINITY });
-                    rays.push(Ray { origin: Vec3::new(a - 3.0, h, b), direction: d, tnear: 0.0, tfar: 10.0 });
-                }
-            }
-        }
-    }
+    let rays = grid_rays();
     let hits = check_brute_force(&tris, &rays, "grid");
     assert!(hits > rays.len() / 4, "only {hits} hits");
 }

@@ -53,6 +53,37 @@ pub fn grid_boxes() -> Vec<[Vec3; 3]> {
     tris
 }
 
+/// Coordinates on and between [`grid_boxes`]'s grid lines (its lines are at multiples of 0.5 in [-1, 1]).
+pub const GRID_COORDS: [f32; 7] = [-1.0, -0.75, -0.5, 0.0, 0.25, 0.5, 1.0];
+
+/// Rays for [`grid_boxes`]: origins on its grid lines and planes (slab distances `0 * inf` = NaN), axis-parallel
+/// and diagonal directions with signed zeros, unbounded and bounded (`tfar` 10, from 3 units off the grid).
+pub fn grid_rays() -> Vec<Ray> {
+    let mut rays = Vec::new();
+    for &a in &GRID_COORDS {
+        for &b in &GRID_COORDS {
+            for &h in &[0.0f32, 0.25, 0.5, 1.0] {
+                for d in [
+                    Vec3::new(0.0, -1.0, 0.0),
+                    Vec3::new(-0.0, -1.0, 0.0),
+                    Vec3::new(0.0, -1.0, -0.0),
+                    Vec3::new(1.0, 0.0, 0.0),
+                    Vec3::new(-1.0, -0.0, 0.0),
+                    Vec3::new(1.0, -0.0, -0.0),
+                    Vec3::new(0.0, 0.0, 1.0),
+                    Vec3::new(-0.0, 0.0, -1.0),
+                    Vec3::new(1.0, -1.0, 0.0),
+                    Vec3::new(-0.0, -1.0, 1.0),
+                ] {
+                    rays.push(Ray { origin: Vec3::new(a, h, b), direction: d, tnear: 0.0, tfar: f32::INFINITY });
+                    rays.push(Ray { origin: Vec3::new(a - 3.0, h, b), direction: d, tnear: 0.0, tfar: 10.0 });
+                }
+            }
+        }
+    }
+    rays
+}
+
 /// Rays from inside a box of half-size `scale` in any direction, and from outside aimed into it, with a mix of
 /// intervals (tnear 0 or above, tfar finite, infinite or `f32::MAX`).
 pub fn random_rays(rng: &mut Pcg32, n: usize, scale: f32) -> Vec<Ray> {
