@@ -5,14 +5,14 @@
 //! ```text
 //! cargo run --release --example wide_rays -- SCENE.obj RAYDIR [--rounds N] [--limit N] [--sets a,b]
 //!     [--kernels bvh2,packetN,bvh4,bvh8,bvh4-plain,bvh8-plain,embree,embree-stream] [--isa scalar,sse4.1,avx2,avx512] [--clock wall|cpu]
-//!     [--counters on]
+//!     [--counters on] [--bvh fast|medium|high]
 //! ```
 //!
 //! `RAYDIR` holds `primary.rays`, `reflection.rays`, `diffuse.rays` (closest hit) and `shadow.rays` (any hit).
 //! With `--rounds 1 --limit N` it is a fixed workload for `valgrind --tool=callgrind`.
 
 use raystream::bvh::wide::CollapseOptions;
-use raystream::bvh::{Bvh, Bvh4, Bvh8, TraversalCounters};
+use raystream::bvh::{BuildQuality, Bvh, Bvh4, Bvh8, TraversalCounters};
 use raystream::ray::{Hit, Ray, RaySoa};
 use raystream::simd::Isa;
 use std::path::PathBuf;
@@ -42,6 +42,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut rounds, mut limit) = (5usize, usize::MAX);
     let mut use_cpu = false;
     let mut counters = false;
+    let mut quality = BuildQuality::default();
     let mut sets: Vec<String> =
         vec!["primary", "reflection", "diffuse", "shadow"].into_iter().map(String::from).collect();
     let mut kernels: Vec<String> = vec!["bvh2".into(), "bvh4".into(), "bvh8".into()];
@@ -55,17 +56,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--kernels" => kernels = v.split(',').map(String::from).collect(),
             "--clock" => use_cpu = v == "cpu",
             "--counters" => counters = v == "on",
+            "--bvh" => quality = BuildQuality::from_name(&v).ok_or(format!("unknown build quality {v}"))?,
             "--isa" => isas = v.split(',').map(str::parse).collect::<Result<_, _>>()?,
             _ => return Err(format!("unknown option {a}").into()),
         }
     }
     let tris = raystream::scene::load_scene(&scene)?.geometry.triangles();
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
-    let bvh = pool.install(|| Bvh::build(&tris));
+    let bvh = pool.install(|| Bvh::build_with(&tris, quality));
     println!(
-        "{}: {} triangles, binary build {:.3} s",
+        "{}: {} triangles, binary build ({}) {:.3} s",
         scene.display(),
         tris.len(),
+        quality.name(),
         bvh.stats().build_time.as_secs_f64()
     );
     #[cfg(feature = "embree")]
