@@ -116,25 +116,40 @@ macro_rules! binop {
     };
 }
 
-binop!(Sse4, Add, add, _mm_add_ps);
-binop!(Sse4, Sub, sub, _mm_sub_ps);
-binop!(Sse4, Mul, mul, _mm_mul_ps);
-binop!(Sse4, Div, div, _mm_div_ps);
-binop!(SseMask, BitAnd, bitand, _mm_and_ps);
-binop!(SseMask, BitOr, bitor, _mm_or_ps);
-
-impl Mask for SseMask {
-    #[inline(always)]
-    fn and_not(self, o: SseMask) -> SseMask {
-        // SAFETY: both operands exist, so the CPU has SSE (module docs).
-        SseMask(unsafe { _mm_andnot_ps(o.0, self.0) })
-    }
-    #[inline(always)]
-    fn bits(self) -> u32 {
-        // SAFETY: as above.
-        unsafe { _mm_movemask_ps(self.0) as u32 }
-    }
+/// `+ - * /` of a one-register lane type, one intrinsic each (the four of its width).
+macro_rules! arith {
+    ($ty:ident, $add:ident, $sub:ident, $mul:ident, $div:ident) => {
+        binop!($ty, Add, add, $add);
+        binop!($ty, Sub, sub, $sub);
+        binop!($ty, Mul, mul, $mul);
+        binop!($ty, Div, div, $div);
+    };
 }
+
+/// `& |` and [`Mask`] of a compare result held in a register (all-ones lanes where true), from its width's `and`,
+/// `or`, `andnot` and `movemask`.
+macro_rules! register_mask {
+    ($ty:ident, $and:ident, $or:ident, $andnot:ident, $movemask:ident) => {
+        binop!($ty, BitAnd, bitand, $and);
+        binop!($ty, BitOr, bitor, $or);
+
+        impl Mask for $ty {
+            #[inline(always)]
+            fn and_not(self, o: $ty) -> $ty {
+                // SAFETY: both operands exist, so the CPU has the instruction (module docs).
+                $ty(unsafe { $andnot(o.0, self.0) })
+            }
+            #[inline(always)]
+            fn bits(self) -> u32 {
+                // SAFETY: as above.
+                unsafe { $movemask(self.0) as u32 }
+            }
+        }
+    };
+}
+
+arith!(Sse4, _mm_add_ps, _mm_sub_ps, _mm_mul_ps, _mm_div_ps);
+register_mask!(SseMask, _mm_and_ps, _mm_or_ps, _mm_andnot_ps, _mm_movemask_ps);
 
 /// An SSE compare of `a` and `b` with predicate `P` (the `_CMP_*` names of the AVX compares, which SSE has as
 /// one function each).
@@ -409,25 +424,8 @@ pub struct Avx8(__m256);
 #[derive(Clone, Copy, Debug)]
 pub struct AvxMask(__m256);
 
-binop!(Avx8, Add, add, _mm256_add_ps);
-binop!(Avx8, Sub, sub, _mm256_sub_ps);
-binop!(Avx8, Mul, mul, _mm256_mul_ps);
-binop!(Avx8, Div, div, _mm256_div_ps);
-binop!(AvxMask, BitAnd, bitand, _mm256_and_ps);
-binop!(AvxMask, BitOr, bitor, _mm256_or_ps);
-
-impl Mask for AvxMask {
-    #[inline(always)]
-    fn and_not(self, o: AvxMask) -> AvxMask {
-        // SAFETY: both operands exist, so the CPU has AVX2 (module docs).
-        AvxMask(unsafe { _mm256_andnot_ps(o.0, self.0) })
-    }
-    #[inline(always)]
-    fn bits(self) -> u32 {
-        // SAFETY: as above.
-        unsafe { _mm256_movemask_ps(self.0) as u32 }
-    }
-}
+arith!(Avx8, _mm256_add_ps, _mm256_sub_ps, _mm256_mul_ps, _mm256_div_ps);
+register_mask!(AvxMask, _mm256_and_ps, _mm256_or_ps, _mm256_andnot_ps, _mm256_movemask_ps);
 
 /// The AVX compare of `a` and `b` with predicate `P` (`_CMP_*`).
 macro_rules! avx_cmp {
@@ -539,10 +537,7 @@ impl Mask for KMask8 {
     }
 }
 
-binop!(Avx512F8, Add, add, _mm256_add_ps);
-binop!(Avx512F8, Sub, sub, _mm256_sub_ps);
-binop!(Avx512F8, Mul, mul, _mm256_mul_ps);
-binop!(Avx512F8, Div, div, _mm256_div_ps);
+arith!(Avx512F8, _mm256_add_ps, _mm256_sub_ps, _mm256_mul_ps, _mm256_div_ps);
 
 /// The AVX-512VL compare of `a` and `b` with predicate `P` (`_CMP_*`), into a mask register.
 macro_rules! k_cmp {
