@@ -36,10 +36,41 @@ const CULL_REL: f32 = 1.0 / 1_048_576.0;
 /// worst-case error (about 10 ulps of the sum of the two magnitudes).
 const SLACK_REL: f32 = 1.0 / 262144.0;
 
-/// Per-ray data precomputed once per traversal: reciprocal direction and slab origins for the box test, the
-/// watertight test's axis permutation and shear, and the culling interval.
+/// Per-ray data precomputed once per traversal: the scalar values of [`RayCore`] (reciprocal direction and slab
+/// origins for the box test, the watertight test's axis permutation and shear, the culling interval) and the SIMD
+/// copies the binary kernels' slab test reads. It dereferences to its core, so every kernel reads a scalar field
+/// by the same name whichever of the two it holds.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct RayPre {
+    /// The scalar values, one computation for every kernel.
+    pub(crate) core: RayCore,
+    /// The slab test's data as SIMD vectors: `neg` as a lane mask, `rcp`, `org_near` and `org_far`.
+    pub(crate) neg_v: BVec3A,
+    pub(crate) rcp_v: Vec3A,
+    pub(crate) org_near_v: Vec3A,
+    pub(crate) org_far_v: Vec3A,
+}
+
+impl std::ops::Deref for RayPre {
+    type Target = RayCore;
+    #[inline(always)]
+    fn deref(&self) -> &RayCore {
+        &self.core
+    }
+}
+
+impl std::ops::DerefMut for RayPre {
+    #[inline(always)]
+    fn deref_mut(&mut self) -> &mut RayCore {
+        &mut self.core
+    }
+}
+
+/// The scalar per-ray values, computed once per ray ([`RayCore::new`]) for every kernel: [`RayPre`] adds the SIMD
+/// copies the binary kernels' slab test reads, and the wide kernels take what their tests read straight from here.
+/// One computation for all, so every kernel sees the same bits.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct RayCore {
     pub(crate) org: [f32; 3],
     pub(crate) dir: [f32; 3],
     /// `1 / dir`, `±inf` for a `±0.0` component (the sign of the zero picks the sign of the infinity).
@@ -50,11 +81,6 @@ pub(crate) struct RayPre {
     pub(crate) org_far: [f32; 3],
     /// Per axis: the direction's sign bit is set, so the ray enters a slab through its `max` plane.
     pub(crate) neg: [bool; 3],
-    /// The slab test's data as SIMD vectors: `neg` as a lane mask, `rcp`, `org_near` and `org_far`.
-    pub(crate) neg_v: BVec3A,
-    pub(crate) rcp_v: Vec3A,
-    pub(crate) org_near_v: Vec3A,
-    pub(crate) org_far_v: Vec3A,
     /// The ray's interval: what triangle hits are accepted against. Fixed for the whole traversal.
     pub(crate) tnear: f32,
     pub(crate) tfar: f32,
@@ -64,36 +90,10 @@ pub(crate) struct RayPre {
     pub(crate) cull_hi: f32,
     /// Absolute widening in `t` units.
     pub(crate) slack: f32,
-    /// Watertight test: the axis of the largest `|dir|` component and the two others, swapped when
-    /// `dir[kz] < 0` so the winding is preserved.
-    pub(crate) kx: usize,
-    pub(crate) ky: usize,
-    pub(crate) kz: usize,
-    /// Watertight test: the shear taking the direction to `(0, 0, 1)`.
-    pub(crate) sx: f32,
-    pub(crate) sy: f32,
-    pub(crate) sz: f32,
-}
-
-/// [`RayPre`]'s scalar values, computed once per ray ([`RayCore::new`]) for every kernel: `RayPre` adds the SIMD
-/// copies the binary kernels' slab test reads, and the wide kernels take what their tests read straight from here.
-/// One computation for all, so every kernel sees the same bits.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct RayCore {
-    pub(crate) org: [f32; 3],
-    pub(crate) dir: [f32; 3],
-    pub(crate) rcp: [f32; 3],
-    pub(crate) org_near: [f32; 3],
-    pub(crate) org_far: [f32; 3],
-    pub(crate) neg: [bool; 3],
-    pub(crate) tnear: f32,
-    pub(crate) tfar: f32,
-    pub(crate) cull_lo: f32,
-    pub(crate) cull_hi: f32,
-    pub(crate) slack: f32,
-    /// `kx`, `ky`, `kz` of [`RayPre`].
+    /// Watertight test: `kx`, `ky`, `kz`, the axis of the largest `|dir|` component last and the two others
+    /// before it, swapped when `dir[kz] < 0` so the winding is preserved.
     pub(crate) k: [usize; 3],
-    /// `sx`, `sy`, `sz` of [`RayPre`].
+    /// Watertight test: the shear `sx`, `sy`, `sz` taking the direction to `(0, 0, 1)`.
     pub(crate) shear: [f32; 3],
 }
 
@@ -164,27 +164,25 @@ pub(crate) fn widen<B: BoxRule>(t: f32, slack: f32) -> f32 {
 impl RayPre {
     /// Placeholder for unused packet lanes.
     pub(crate) const UNUSED: RayPre = RayPre {
-        org: [0.0; 3],
-        dir: [0.0; 3],
-        rcp: [0.0; 3],
-        org_near: [0.0; 3],
-        org_far: [0.0; 3],
-        neg: [false; 3],
+        core: RayCore {
+            org: [0.0; 3],
+            dir: [0.0; 3],
+            rcp: [0.0; 3],
+            org_near: [0.0; 3],
+            org_far: [0.0; 3],
+            neg: [false; 3],
+            tnear: 0.0,
+            tfar: 0.0,
+            cull_lo: 0.0,
+            cull_hi: 0.0,
+            slack: 0.0,
+            k: [0, 1, 2],
+            shear: [0.0; 3],
+        },
         neg_v: BVec3A::FALSE,
         rcp_v: Vec3A::ZERO,
         org_near_v: Vec3A::ZERO,
         org_far_v: Vec3A::ZERO,
-        tnear: 0.0,
-        tfar: 0.0,
-        cull_lo: 0.0,
-        cull_hi: 0.0,
-        slack: 0.0,
-        kx: 0,
-        ky: 1,
-        kz: 2,
-        sx: 0.0,
-        sy: 0.0,
-        sz: 0.0,
     };
 
     /// Precomputes `ray` for a BVH whose coordinates are at most `scale` in magnitude, for box tests `B`
@@ -208,27 +206,11 @@ impl RayPre {
     pub(crate) fn new<B: BoxRule>(ray: &Ray, scale: f32) -> RayPre {
         let c = RayCore::new::<B>(ray, scale);
         RayPre {
-            org: c.org,
-            dir: c.dir,
-            rcp: c.rcp,
-            org_near: c.org_near,
-            org_far: c.org_far,
-            neg: c.neg,
             neg_v: BVec3A::new(c.neg[0], c.neg[1], c.neg[2]),
             rcp_v: Vec3A::from_array(c.rcp),
             org_near_v: Vec3A::from_array(c.org_near),
             org_far_v: Vec3A::from_array(c.org_far),
-            tnear: c.tnear,
-            tfar: c.tfar,
-            cull_lo: c.cull_lo,
-            cull_hi: c.cull_hi,
-            slack: c.slack,
-            kx: c.k[0],
-            ky: c.k[1],
-            kz: c.k[2],
-            sx: c.shear[0],
-            sy: c.shear[1],
-            sz: c.shear[2],
+            core: c,
         }
     }
 
@@ -243,9 +225,8 @@ impl RayPre {
         tnear: f32,
         tfar: f32,
     ) -> RayPre {
-        let [kx, ky, kz] = k;
-        let [sx, sy, sz] = shear;
-        RayPre { org, dir, tnear, tfar, kx, ky, kz, sx, sy, sz, ..RayPre::UNUSED }
+        let core = RayCore { org, dir, tnear, tfar, k, shear, ..RayPre::UNUSED.core };
+        RayPre { core, ..RayPre::UNUSED }
     }
 
     /// The culling bound for a best distance `t` under box tests `B`: boxes entered later than this cannot hold a
@@ -298,10 +279,11 @@ impl Lanes4 {
             return Lanes4::UNUSED;
         };
         let r = |i: usize| rays.get(i).unwrap_or(last);
-        let (kx, ky, kz) = (r(0).kx, r(0).ky, r(0).kz);
+        let [kx, ky, kz] = r(0).k;
         let rows = [0, 1, 2, 3].map(|i| {
             let p = r(i);
-            [p.org[kx], p.org[ky], p.org[kz], p.sx, p.sy, p.sz, p.tnear, p.tfar]
+            let [sx, sy, sz] = p.shear;
+            [p.org[kx], p.org[ky], p.org[kz], sx, sy, sz, p.tnear, p.tfar]
         });
         let f = |k: usize| Vec4::new(rows[0][k], rows[1][k], rows[2][k], rows[3][k]);
         Lanes4 {
@@ -316,7 +298,7 @@ impl Lanes4 {
             kx,
             ky,
             kz,
-            uniform: (0..4).all(|i| (r(i).kx, r(i).ky, r(i).kz) == (kx, ky, kz)),
+            uniform: (0..4).all(|i| r(i).k == [kx, ky, kz]),
         }
     }
 }
@@ -365,18 +347,19 @@ impl TriTest for Watertight {
 
     #[inline(always)]
     fn intersect(r: &RayPre, tri: &Tri) -> Option<f32> {
-        let (kx, ky, kz) = (r.kx, r.ky, r.kz);
+        let [kx, ky, kz] = r.k;
+        let [sx, sy, sz] = r.shear;
         let o = r.org;
         let a = [tri.v[0][0] - o[0], tri.v[0][1] - o[1], tri.v[0][2] - o[2]];
         let b = [tri.v[1][0] - o[0], tri.v[1][1] - o[1], tri.v[1][2] - o[2]];
         let c = [tri.v[2][0] - o[0], tri.v[2][1] - o[1], tri.v[2][2] - o[2]];
         // Shear and scale into ray space, where the ray is the +z axis from the origin.
-        let ax = a[kx] - r.sx * a[kz];
-        let ay = a[ky] - r.sy * a[kz];
-        let bx = b[kx] - r.sx * b[kz];
-        let by = b[ky] - r.sy * b[kz];
-        let cx = c[kx] - r.sx * c[kz];
-        let cy = c[ky] - r.sy * c[kz];
+        let ax = a[kx] - sx * a[kz];
+        let ay = a[ky] - sy * a[kz];
+        let bx = b[kx] - sx * b[kz];
+        let by = b[ky] - sy * b[kz];
+        let cx = c[kx] - sx * c[kz];
+        let cy = c[ky] - sy * c[kz];
         let mut u = cx * by - cy * bx;
         let mut v = ax * cy - ay * cx;
         let mut w = bx * ay - by * ax;
@@ -398,9 +381,9 @@ impl TriTest for Watertight {
         if det == 0.0 {
             return None;
         }
-        let az = r.sz * a[kz];
-        let bz = r.sz * b[kz];
-        let cz = r.sz * c[kz];
+        let az = sz * a[kz];
+        let bz = sz * b[kz];
+        let cz = sz * c[kz];
         let t_scaled = u * az + v * bz + w * cz;
         // Compare the scaled distance against the scaled interval before paying for the division; the sign of det
         // is folded in so one comparison pair serves both windings.

@@ -7,7 +7,7 @@
 use super::lanes::{watertight, One, TriLanes, TriRay, Two};
 use super::{ChildRef, TriBlock, WideBvh, WideNode, BLOCK};
 use crate::bvh::aabb::{BoxRule, Conservative};
-use crate::bvh::triangle::{better, widen, RayCore, RayPre};
+use crate::bvh::triangle::{better, widen, RayCore};
 use crate::bvh::{TraversalCounters, MAX_DEPTH};
 use crate::ray::{Hit, PacketRays, Ray};
 use crate::simd::{F32s, Kernel, Lanes, Mask, Simd};
@@ -65,7 +65,12 @@ pub(super) struct OneRay {
 impl OneRay {
     #[inline(always)]
     fn new(ray: &Ray, scale: f32) -> OneRay {
-        let c = RayCore::new::<Conservative>(ray, scale);
+        OneRay::from_core(&RayCore::new::<Conservative>(ray, scale))
+    }
+
+    /// The ray whose per-ray values are `c` (a packet ray's are its `RayPre`'s core).
+    #[inline(always)]
+    pub(super) fn from_core(c: &RayCore) -> OneRay {
         OneRay {
             org_near: c.org_near,
             org_far: c.org_far,
@@ -74,22 +79,7 @@ impl OneRay {
             cull_lo: c.cull_lo,
             cull_hi: c.cull_hi,
             slack: c.slack,
-            tri: TriRay::new(&c),
-        }
-    }
-
-    /// The same ray from a packet ray's `RayPre` (which holds the same values).
-    #[inline(always)]
-    pub(super) fn from_pre(p: &RayPre) -> OneRay {
-        OneRay {
-            org_near: p.org_near,
-            org_far: p.org_far,
-            rcp: p.rcp,
-            neg: p.neg,
-            cull_lo: p.cull_lo,
-            cull_hi: p.cull_hi,
-            slack: p.slack,
-            tri: TriRay::from_pre(p),
+            tri: TriRay::new(c),
         }
     }
 
@@ -114,7 +104,7 @@ pub(super) struct NodeRay<V> {
 }
 
 /// The node test's data of a ray with these slab origins, reciprocal direction, direction signs and lower culling
-/// bound (the fields of [`RayPre`] and [`RayCore`] of those names).
+/// bound (the fields of [`RayCore`] of those names).
 #[inline(always)]
 pub(super) fn node_ray<S: Lanes<N>, const N: usize>(
     s: S,

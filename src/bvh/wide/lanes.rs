@@ -118,29 +118,6 @@ impl TriRay {
             dir: c.dir,
         }
     }
-
-    /// The same data from a packet ray's `RayPre` (which holds the same values).
-    #[inline(always)]
-    pub(super) fn from_pre(r: &RayPre) -> TriRay {
-        let (kx, ky, kz) = (r.kx, r.ky, r.kz);
-        let (sx, sy, sz) = (r.sx, r.sy, r.sz);
-        let o = r.org;
-        TriRay {
-            kx,
-            ky,
-            kz,
-            okx: o[kx],
-            oky: o[ky],
-            okz: o[kz],
-            sx,
-            sy,
-            sz,
-            tnear: r.tnear,
-            tfar: r.tfar,
-            org: o,
-            dir: r.dir,
-        }
-    }
 }
 
 /// The lanes the ray hits (bit `k` for lane `k`) among the lanes `valid` and, for those lanes, the hit distances:

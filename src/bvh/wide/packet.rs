@@ -692,7 +692,7 @@ impl Walk<'_> {
     fn singles<S: Simd, const ANY: bool, const COUNT: bool>(&mut self, s: S, e: &Entry, c: &mut TraversalCounters) {
         for i in e.mask.iter() {
             let pre = &self.pre[i];
-            let r = OneRay::from_pre(pre);
+            let r = OneRay::from_core(&pre.core);
             if ANY {
                 if occluded_from::<S, N, COUNT>(s, self.bvh, &r, e.r, self.single, c) {
                     self.close(i, 0);
@@ -780,7 +780,7 @@ impl Walk<'_> {
                     let l = m.trailing_zeros() as usize;
                     m &= m - 1;
                     let i = base + l;
-                    let tr = TriRay::from_pre(&self.pre[i]);
+                    let tr = TriRay::new(&self.pre[i].core);
                     if ANY {
                         if leaf_any::<S, COUNT>(s, blocks, count as u32, &tr, c) {
                             self.close(i, 0);
@@ -827,25 +827,23 @@ fn setup_lanes<const W: usize>(sc: &mut PacketScratch) {
         }
         cols[col::CULL_LO][i] = p.cull_lo;
         cols[col::CULL_HI][i] = p.cull_hi;
-        cols[col::ORG_K][i] = p.org[p.kx];
-        cols[col::ORG_K + 1][i] = p.org[p.ky];
-        cols[col::ORG_K + 2][i] = p.org[p.kz];
-        cols[col::SHEAR][i] = p.sx;
-        cols[col::SHEAR + 1][i] = p.sy;
-        cols[col::SHEAR + 2][i] = p.sz;
+        for a in 0..3 {
+            cols[col::ORG_K + a][i] = p.org[p.k[a]];
+            cols[col::SHEAR + a][i] = p.shear[a];
+        }
         cols[col::TNEAR][i] = p.tnear;
         cols[col::TFAR][i] = p.tfar;
     }
     sc.meta.clear();
     for g in sc.pre.chunks(W) {
         let f = &g[0];
-        let uniform = g.iter().all(|p| p.neg == f.neg && (p.kx, p.ky, p.kz) == (f.kx, f.ky, f.kz));
+        let uniform = g.iter().all(|p| p.neg == f.neg && p.k == f.k);
         let sign = |a: usize| f.neg[a] as usize;
         sc.meta.push(GroupMeta {
             uniform,
             near: std::array::from_fn(|a| a + 3 * sign(a)),
             far: std::array::from_fn(|a| a + 3 * (1 - sign(a))),
-            k: [f.kx, f.ky, f.kz],
+            k: f.k,
         });
     }
 }
