@@ -18,7 +18,7 @@
 //! every operand is finite: a NaN corner or edge function makes `det` or the scaled distance, and so `t`, NaN.
 
 use super::TriBlock;
-use crate::bvh::triangle::{error_bounds_lanes, refine_t_from, within_corners, RayCore, RayPre, TriTest, Watertight};
+use crate::bvh::triangle::{error_bounds_lanes, refine_t_from, within_corners, RayCore, RayPre, Tri, TriTest, Watertight};
 use crate::simd::{F32s, Mask, Simd};
 
 /// The triangles one test covers: one block (4 lanes) or two (8 lanes).
@@ -120,30 +120,55 @@ impl TriRay {
     }
 }
 
-/// The lanes the ray hits (bit `k` for lane `k`) among the lanes `valid` and, for those lanes, the hit distances:
-/// exactly what the scalar watertight test answers for each lane's triangle. Padding lanes (copies of a block's
-/// last triangle) are left out of `valid`: their answer is known, and the cheap part of the test costs the same
-/// with or without them, but a hit in them would pay the refinement twice.
+/// The ray side of a lane test, in lanes: the watertight axis permutation (kx, ky, kz) all lanes share, the
+/// origin in that order, the shear and the interval. One ray splatted (the single-ray kernels) or one ray per lane
+/// (the packet kernels' groups).
+pub(super) struct LaneRays<V> {
+    pub(super) k: [usize; 3],
+    pub(super) ok: [V; 3],
+    pub(super) sh: [V; 3],
+    pub(super) tnear: V,
+    pub(super) tfar: V,
+}
+
+/// The (ray, triangle) pair of each lane of a lane test, for what [`watertight_lanes`] does lane by lane: the
+/// corners in lanes, and each lane's ray and triangle for the refinement and the scalar fallback.
+pub(super) trait LanePairs {
+    /// The lane vector.
+    type V: F32s;
+    /// Corner `corner`'s coordinate `axis` over the lanes.
+    fn corner(&self, corner: usize, axis: usize) -> Self::V;
+    /// Lane `k`'s ray: origin, direction, `tnear`, `tfar`.
+    fn ray(&self, k: usize) -> (&[f32; 3], &[f32; 3], f32, f32);
+    /// Lane `k`'s triangle.
+    fn tri(&self, k: usize) -> Tri;
+    /// The scalar watertight test of lane `k`'s pair (the double-precision fallback on a zero edge function).
+    fn scalar(&self, k: usize) -> Option<f32>;
+}
+
+/// The lanes that hit (bit `k` for lane `k`) among the lanes `valid` and, for those lanes, the hit distances:
+/// exactly what the scalar watertight test answers for each lane's (ray, triangle) pair. The one lane test of the
+/// wide kernels: one ray against four or eight triangles ([`watertight`]) and one triangle against a group of
+/// rays (the packet kernels).
 #[inline(always)]
-pub(super) fn watertight<S: Simd, L: TriLanes<S>>(s: S, l: &L, r: &TriRay, valid: u32) -> (u32, <L::V as F32s>::Array) {
-    let (kx, ky, kz) = (r.kx, r.ky, r.kz);
-    let sp = |x: f32| L::splat(s, x);
-    let (okx, oky, okz) = (sp(r.okx), sp(r.oky), sp(r.okz));
-    let (sx, sy, sz) = (sp(r.sx), sp(r.sy), sp(r.sz));
-    let ak = l.load(s, 0, kz) - okz;
-    let bk = l.load(s, 1, kz) - okz;
-    let ck = l.load(s, 2, kz) - okz;
-    let ax = (l.load(s, 0, kx) - okx) - sx * ak;
-    let ay = (l.load(s, 0, ky) - oky) - sy * ak;
-    let bx = (l.load(s, 1, kx) - okx) - sx * bk;
-    let by = (l.load(s, 1, ky) - oky) - sy * bk;
-    let cx = (l.load(s, 2, kx) - okx) - sx * ck;
-    let cy = (l.load(s, 2, ky) - oky) - sy * ck;
+pub(super) fn watertight_lanes<P: LanePairs>(p: &P, r: &LaneRays<P::V>, valid: u32) -> (u32, <P::V as F32s>::Array) {
+    let [kx, ky, kz] = r.k;
+    let [okx, oky, okz] = r.ok;
+    let [sx, sy, sz] = r.sh;
+    let ak = p.corner(0, kz) - okz;
+    let bk = p.corner(1, kz) - okz;
+    let ck = p.corner(2, kz) - okz;
+    let ax = (p.corner(0, kx) - okx) - sx * ak;
+    let ay = (p.corner(0, ky) - oky) - sy * ak;
+    let bx = (p.corner(1, kx) - okx) - sx * bk;
+    let by = (p.corner(1, ky) - oky) - sy * bk;
+    let cx = (p.corner(2, kx) - okx) - sx * ck;
+    let cy = (p.corner(2, ky) - oky) - sy * ck;
     let u = cx * by - cy * bx;
     let v = ax * cy - ay * cx;
     let w = bx * ay - by * ax;
-    let zero = sp(0.0);
-    let redo = (u.eq(zero) | v.eq(zero) | w.eq(zero)).bits();
+    let zero = ak.splat_like(0.0);
+    let redo = (u.eq(zero) | v.eq(zero) | w.eq(zero)).bits() & valid;
     // Mixed signs reject, exactly as in the scalar test (a NaN edge function is neither negative nor positive:
     // NaN lanes are not rejected here, as there).
     let neg = u.lt(zero) | v.lt(zero) | w.lt(zero);
@@ -153,9 +178,8 @@ pub(super) fn watertight<S: Simd, L: TriLanes<S>>(s: S, l: &L, r: &TriRay, valid
     let t_scaled = u * az + v * bz + w * cz;
     let ts = t_scaled.flip_sign(det);
     let adet = det.abs();
-    let outside = ts.lt(sp(r.tnear) * adet) | ts.gt(sp(r.tfar) * adet);
+    let outside = ts.lt(r.tnear * adet) | ts.gt(r.tfar * adet);
     let cand = det.ne(zero).and_not(neg & pos).and_not(outside);
-    let redo = redo & valid;
     let mut mask = valid & cand.bits() & !redo;
     if mask == 0 && redo == 0 {
         return (0, zero.to_array());
@@ -183,33 +207,78 @@ pub(super) fn watertight<S: Simd, L: TriLanes<S>>(s: S, l: &L, r: &TriRay, valid
     while m != 0 {
         let k = m.trailing_zeros() as usize;
         m &= m - 1;
-        let (b, j) = l.block(k);
-        let refined = refine_t_from(&r.org, &r.dir, &b.tri(j), tv[k]);
+        let (org, dir, tnear, tfar) = p.ray(k);
+        let refined = refine_t_from(org, dir, &p.tri(k), tv[k]);
         let tk = if front_only & (1 << k) == 0 {
             refined
         } else {
             within_corners(refined, tv[k], [z[0].as_ref()[k], z[1].as_ref()[k], z[2].as_ref()[k]], dz.as_ref()[k])
         };
-        if tk >= r.tnear && tk <= r.tfar {
+        if tk >= tnear && tk <= tfar {
             tv[k] = tk;
         } else {
             mask &= !(1 << k);
         }
     }
     let mut m = redo;
-    let pre = if redo != 0 {
-        Some(RayPre::for_triangles(r.org, r.dir, [kx, ky, kz], [r.sx, r.sy, r.sz], r.tnear, r.tfar))
-    } else {
-        None
-    };
     while m != 0 {
         let k = m.trailing_zeros() as usize;
         m &= m - 1;
-        let (b, j) = l.block(k);
-        if let Some(tk) = pre.as_ref().and_then(|p| Watertight::intersect(p, &b.tri(j))) {
+        if let Some(tk) = p.scalar(k) {
             tv[k] = tk;
             mask |= 1 << k;
         }
     }
     (mask, t)
+}
+
+/// One ray against the triangles of `l`: the pairs of [`watertight`].
+struct OneRayPairs<'a, S, L> {
+    s: S,
+    l: &'a L,
+    r: &'a TriRay,
+}
+
+impl<S: Simd, L: TriLanes<S>> LanePairs for OneRayPairs<'_, S, L> {
+    type V = L::V;
+    #[inline(always)]
+    fn corner(&self, corner: usize, axis: usize) -> L::V {
+        self.l.load(self.s, corner, axis)
+    }
+    #[inline(always)]
+    fn ray(&self, _k: usize) -> (&[f32; 3], &[f32; 3], f32, f32) {
+        (&self.r.org, &self.r.dir, self.r.tnear, self.r.tfar)
+    }
+    #[inline(always)]
+    fn tri(&self, k: usize) -> Tri {
+        let (b, j) = self.l.block(k);
+        b.tri(j)
+    }
+    #[inline(always)]
+    fn scalar(&self, k: usize) -> Option<f32> {
+        let r = self.r;
+        let pre = RayPre::for_triangles(r.org, r.dir, [r.kx, r.ky, r.kz], [r.sx, r.sy, r.sz], r.tnear, r.tfar);
+        Watertight::intersect(&pre, &self.tri(k))
+    }
+}
+
+/// The lanes the ray hits (bit `k` for lane `k`) among the lanes `valid` and, for those lanes, the hit distances:
+/// exactly what the scalar watertight test answers for each lane's triangle. Padding lanes (copies of a block's
+/// last triangle) are left out of `valid`: their answer is known, and the cheap part of the test costs the same
+/// with or without them, but a hit in them would pay the refinement twice.
+#[inline(always)]
+pub(super) fn watertight<S: Simd, L: TriLanes<S>>(s: S, l: &L, r: &TriRay, valid: u32) -> (u32, <L::V as F32s>::Array) {
+    macro_rules! sp {
+        ($x:expr) => {
+            L::splat(s, $x)
+        };
+    }
+    let rays = LaneRays {
+        k: [r.kx, r.ky, r.kz],
+        ok: [sp!(r.okx), sp!(r.oky), sp!(r.okz)],
+        sh: [sp!(r.sx), sp!(r.sy), sp!(r.sz)],
+        tnear: sp!(r.tnear),
+        tfar: sp!(r.tfar),
+    };
+    watertight_lanes(&OneRayPairs { s, l, r }, &rays, valid)
 }

@@ -60,11 +60,11 @@
 use super::kernel::{
     self, closest_from, leaf_any, leaf_blocks, leaf_closest, node_ray, node_test, occluded_from, OneRay,
 };
-use super::lanes::TriRay;
+use super::lanes::{watertight_lanes, LanePairs, LaneRays, TriRay};
 use super::{Bvh8, ChildRef, TriBlock, WideNode, BLOCK};
 use crate::bvh::aabb::{BoxRule, Conservative};
 use crate::bvh::packet::{PacketBounds, IA_PAD};
-use crate::bvh::triangle::{better, error_bounds_lanes, refine_t_from, within_corners, RayPre, TriTest, Watertight};
+use crate::bvh::triangle::{better, RayPre, Tri, TriTest, Watertight};
 use crate::bvh::TraversalCounters;
 use crate::ray::{Hit, PacketRays, MAX_PACKET};
 use crate::simd::{F32s, Isa, Kernel, Lanes, Mask, Simd};
@@ -433,29 +433,19 @@ fn ia_culled<S: Lanes<N>>(s: S, b: &PacketBounds, node: &WideNode<N>) -> u32 {
     (entry - entry.abs() * pad).gt(exit + exit.abs() * pad).bits()
 }
 
-/// The triangle test's per-ray data of one group, loaded once per group and leaf.
-struct GroupRays<V> {
-    /// The group's watertight axis permutation (kx, ky, kz).
-    k: [usize; 3],
-    ok: [V; 3],
-    sh: [V; 3],
-    tnear: V,
-    tfar: V,
-}
-
 #[inline(always)]
 fn group_rays<S: Lanes<W>, const W: usize>(
     s: S,
     cols: &[Vec<f32>; COLS],
     g: usize,
     k: [usize; 3],
-) -> GroupRays<<S as Lanes<W>>::V> {
+) -> LaneRays<<S as Lanes<W>>::V> {
     macro_rules! ld {
         ($c:expr) => {
             <S as Lanes<W>>::load(s, lanes_of::<W>(cols, $c, g))
         };
     }
-    GroupRays {
+    LaneRays {
         k,
         ok: [ld!(col::ORG_K), ld!(col::ORG_K + 1), ld!(col::ORG_K + 2)],
         sh: [ld!(col::SHEAR), ld!(col::SHEAR + 1), ld!(col::SHEAR + 2)],
@@ -465,104 +455,49 @@ fn group_rays<S: Lanes<W>, const W: usize>(
 }
 
 /// The watertight test of one triangle (block `b`, lane `j`) against a uniform group's rays in lanes: the lanes of
-/// `valid` that hit and their distances. Lane for lane the single-ray kernels' test (`lanes::watertight` with the
-/// ray and triangle axes swapped), so each lane has the scalar bits; lanes with a zero edge function, and the
+/// `valid` that hit and their distances: the single-ray kernels' lane test ([`watertight_lanes`]) with the triangle
+/// broadcast and the rays in lanes, so each lane has the scalar bits; lanes with a zero edge function, and the
 /// accepted ones' refinement, take the scalar code with the lane's own ray (`pre[base + lane]`).
 #[inline(always)]
 fn group_tri<S: Lanes<W>, const W: usize>(
     s: S,
-    r: &GroupRays<<S as Lanes<W>>::V>,
+    r: &LaneRays<<S as Lanes<W>>::V>,
     pre: &[RayPre],
     base: usize,
     b: &TriBlock,
     j: usize,
     valid: u32,
 ) -> (u32, <<S as Lanes<W>>::V as F32s>::Array) {
-    macro_rules! sp {
-        ($x:expr) => {
-            <S as Lanes<W>>::splat(s, $x)
-        };
+    watertight_lanes(&GroupPairs { s, pre: &pre[base..], b, j }, r, valid)
+}
+
+/// One triangle (block `b`, lane `j`) against a group of rays (`pre[lane]`): the pairs of [`group_tri`].
+struct GroupPairs<'a, S, const W: usize> {
+    s: S,
+    pre: &'a [RayPre],
+    b: &'a TriBlock,
+    j: usize,
+}
+
+impl<S: Lanes<W>, const W: usize> LanePairs for GroupPairs<'_, S, W> {
+    type V = <S as Lanes<W>>::V;
+    #[inline(always)]
+    fn corner(&self, corner: usize, axis: usize) -> Self::V {
+        <S as Lanes<W>>::splat(self.s, self.b.v[corner][axis][self.j])
     }
-    macro_rules! v {
-        ($corner:expr, $axis:expr) => {
-            sp!(b.v[$corner][$axis][j])
-        };
+    #[inline(always)]
+    fn ray(&self, k: usize) -> (&[f32; 3], &[f32; 3], f32, f32) {
+        let p = &self.pre[k];
+        (&p.org, &p.dir, p.tnear, p.tfar)
     }
-    let [kx, ky, kz] = r.k;
-    let [okx, oky, okz] = r.ok;
-    let [sx, sy, sz] = r.sh;
-    let ak = v!(0, kz) - okz;
-    let bk = v!(1, kz) - okz;
-    let ck = v!(2, kz) - okz;
-    let ax = (v!(0, kx) - okx) - sx * ak;
-    let ay = (v!(0, ky) - oky) - sy * ak;
-    let bx = (v!(1, kx) - okx) - sx * bk;
-    let by = (v!(1, ky) - oky) - sy * bk;
-    let cx = (v!(2, kx) - okx) - sx * ck;
-    let cy = (v!(2, ky) - oky) - sy * ck;
-    let u = cx * by - cy * bx;
-    let vv = ax * cy - ay * cx;
-    let w = bx * ay - by * ax;
-    let zero = sp!(0.0);
-    let redo = (u.eq(zero) | vv.eq(zero) | w.eq(zero)).bits() & valid;
-    let neg = u.lt(zero) | vv.lt(zero) | w.lt(zero);
-    let pos = u.gt(zero) | vv.gt(zero) | w.gt(zero);
-    let det = u + vv + w;
-    let (az, bz, cz) = (sz * ak, sz * bk, sz * ck);
-    let t_scaled = u * az + vv * bz + w * cz;
-    let ts = t_scaled.flip_sign(det);
-    let adet = det.abs();
-    let outside = ts.lt(r.tnear * adet) | ts.gt(r.tfar * adet);
-    let cand = det.ne(zero).and_not(neg & pos).and_not(outside);
-    let mut mask = valid & cand.bits() & !redo;
-    if mask == 0 && redo == 0 {
-        return (0, zero.to_array());
+    #[inline(always)]
+    fn tri(&self, _k: usize) -> Tri {
+        self.b.tri(self.j)
     }
-    let t = t_scaled / det + zero;
-    let mut front_only = 0;
-    let (mut z, mut dz) = ([zero.to_array(); 3], zero.to_array());
-    if mask != 0 {
-        // `t_error_bound` and `z_error_bound` of the scalar test, operation for operation.
-        let (bound, dzv) = error_bounds_lanes([ax, bx, cx], [ay, by, cy], [az, bz, cz], [u, vv, w], adet);
-        let by_bound = t.gt(bound).bits();
-        let in_front = (az.gt(dzv) & bz.gt(dzv) & cz.gt(dzv)).bits();
-        mask &= by_bound | in_front;
-        front_only = mask & !by_bound;
-        if front_only != 0 {
-            z = [az.to_array(), bz.to_array(), cz.to_array()];
-            dz = dzv.to_array();
-        }
+    #[inline(always)]
+    fn scalar(&self, k: usize) -> Option<f32> {
+        Watertight::intersect(&self.pre[k], &self.tri(k))
     }
-    let mut t = t.to_array();
-    let tv: &mut [f32] = t.as_mut();
-    let tri = b.tri(j);
-    let mut m = mask;
-    while m != 0 {
-        let l = m.trailing_zeros() as usize;
-        m &= m - 1;
-        let p = &pre[base + l];
-        let refined = refine_t_from(&p.org, &p.dir, &tri, tv[l]);
-        let tl = if front_only & (1 << l) == 0 {
-            refined
-        } else {
-            within_corners(refined, tv[l], [z[0].as_ref()[l], z[1].as_ref()[l], z[2].as_ref()[l]], dz.as_ref()[l])
-        };
-        if tl >= p.tnear && tl <= p.tfar {
-            tv[l] = tl;
-        } else {
-            mask &= !(1 << l);
-        }
-    }
-    let mut m = redo;
-    while m != 0 {
-        let l = m.trailing_zeros() as usize;
-        m &= m - 1;
-        if let Some(tl) = Watertight::intersect(&pre[base + l], &tri) {
-            tv[l] = tl;
-            mask |= 1 << l;
-        }
-    }
-    (mask, t)
 }
 
 /// One packet's walk state (the scratch, borrowed apart so the borrow checker sees the columns and the answers
