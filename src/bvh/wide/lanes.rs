@@ -18,7 +18,9 @@
 //! every operand is finite: a NaN corner or edge function makes `det` or the scaled distance, and so `t`, NaN.
 
 use super::TriBlock;
-use crate::bvh::triangle::{error_bounds_lanes, refine_t_from, within_corners, RayCore, RayPre, Tri, TriTest, Watertight};
+use crate::bvh::triangle::{
+    error_bounds_lanes, refine_t_from, within_corners, RayCore, RayPre, Tri, TriTest, Watertight,
+};
 use crate::simd::{F32s, Mask, Simd};
 
 /// The triangles one test covers: one block (4 lanes) or two (8 lanes).
