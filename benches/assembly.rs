@@ -45,6 +45,7 @@ fn batch(scene: &raystream::scene::Scene) -> Vec<RayRecord> {
                 run: run as u32,
                 key: raystream::stream::PathKey::ROOT,
                 lobe_pdf: 0.0,
+                time: 0.0,
             });
         }
     }

@@ -177,28 +177,36 @@ impl CameraFrame {
 }
 
 /// Where a render's camera rays come from: the camera frame, the sampler key of the scene's frame
-/// ([`PathKey::frame_root`]), and for camera motion blur the camera over the shutter, interpolated at each camera
-/// ray's time ([`Dimension::Time`]).
+/// ([`PathKey::frame_root`]), and for motion blur the shutter each camera ray draws its time from
+/// ([`Dimension::Time`]), with the camera over it when the camera moves (interpolated at each camera ray's time).
 #[derive(Clone, Debug)]
 pub struct CameraView {
     frame: CameraFrame,
     root: PathKey,
+    /// The shutter `(open, close)` when camera rays draw a time.
+    shutter: Option<(f32, f32)>,
+    /// The camera over the shutter, when it moves.
     blur: Option<(CameraMotion, Camera)>,
+    /// The time of camera rays that draw none.
+    time: f32,
 }
 
 impl CameraView {
     /// A still camera, keyed as a still: the camera of every render before animations.
     pub fn still(frame: CameraFrame) -> CameraView {
-        CameraView { frame, root: PathKey::ROOT, blur: None }
+        CameraView { frame, root: PathKey::ROOT, shutter: None, blur: None, time: 0.0 }
     }
 
-    /// The view of `scene` at `width` x `height`: its camera frame, its frame's key, and its camera motion when
-    /// `blur` (the plan's `motion_blur`: the shutter is open and the camera moves over it).
+    /// The view of `scene` at `width` x `height`: its camera frame, its frame's key, and when `blur` (the plan's
+    /// `motion_blur`: something moves over an open shutter) the shutter and the camera's motion over it.
     pub fn new(scene: &crate::scene::Scene, width: u32, height: u32, blur: bool) -> CameraView {
+        let moving = scene.camera_motion.clone().filter(|m| blur && m.blurs());
         CameraView {
             frame: CameraFrame::new(&scene.camera, width, height),
             root: PathKey::frame_root(scene.frame),
-            blur: scene.camera_motion.clone().filter(|_| blur).map(|m| (m, scene.camera.clone())),
+            shutter: scene.shutter_interval().filter(|_| blur),
+            blur: moving.map(|m| (m, scene.camera.clone())),
+            time: scene.frame.map_or(0.0, |f| f as f32),
         }
     }
 
@@ -209,18 +217,19 @@ impl CameraView {
 
     /// True when every camera ray samples a time.
     pub fn blurs(&self) -> bool {
-        self.blur.is_some()
+        self.shutter.is_some()
     }
 
-    /// The camera frame at time `u` in `[0, 1)` of the shutter interval.
+    /// The time at `u` in `[0, 1)` of the shutter interval, and the camera frame then.
     #[inline]
-    fn frame_at(&self, u: f32) -> CameraFrame {
+    fn at(&self, u: f32) -> (CameraFrame, f32) {
+        let Some((open, close)) = self.shutter else { return (self.frame, self.time) };
+        let t = open + (close - open) * u;
         match &self.blur {
             Some((motion, base)) => {
-                let t = motion.open + (motion.close - motion.open) * u;
-                CameraFrame::new(&motion.camera_at(t, base), self.frame.width, self.frame.height)
+                (CameraFrame::new(&motion.camera_at(t, base), self.frame.width, self.frame.height), t)
             }
-            None => self.frame,
+            None => (self.frame, t),
         }
     }
 }
@@ -374,12 +383,13 @@ impl CameraBatches {
     ) -> RayRecord {
         let root = view.root;
         let pixel = y * view.frame.width + x;
-        // The camera at the ray's time; only a blurred camera draws one.
-        let moved;
+        // The ray's time and the camera then; only a render with motion blur draws one.
+        let (moved, time);
         let frame = if TIME {
-            moved = view.frame_at(self.sample_2d(pixel, sample, root, Dimension::Time).0);
+            (moved, time) = view.at(self.sample_2d(pixel, sample, root, Dimension::Time).0);
             &moved
         } else {
+            time = view.time;
             &view.frame
         };
         let (jx, jy) =
@@ -405,6 +415,7 @@ impl CameraBatches {
             run,
             key: root,
             lobe_pdf: 0.0,
+            time,
         }
     }
 }

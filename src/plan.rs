@@ -34,8 +34,9 @@ pub struct Effects {
     pub refraction: bool,
     /// More than one sample per pixel (stratified sub-pixel positions).
     pub antialiasing: bool,
-    /// Camera motion blur: the shutter is open and the camera moves while it is, so each camera ray samples a time
-    /// and is traced from the camera at that time.
+    /// Motion blur: the shutter is open and the camera or some geometry moves while it is, so each camera ray
+    /// samples a time, is traced from the camera at that time, and its whole path meets the moving triangles as
+    /// they are then.
     #[serde(default)]
     pub motion_blur: bool,
 }
@@ -79,7 +80,7 @@ impl Effects {
                 }),
             refraction: secondary && any(|m| matches!(m, Material::Dielectric(d) if !d.is_rough())),
             antialiasing: scene.image.spp > 1,
-            motion_blur: scene.camera_motion.as_ref().is_some_and(|m| m.blurs()),
+            motion_blur: scene.shutter_interval().is_some(),
         }
     }
 

@@ -198,6 +198,7 @@ mod tests {
             run: 0,
             key: PathKey::ROOT,
             lobe_pdf: 0.0,
+            time: 0.0,
         }
     }
 

@@ -21,7 +21,7 @@ use bumpalo::collections::Vec as BVec;
 use bumpalo::Bump;
 use rayon::prelude::*;
 
-use crate::bvh::{BoxTest, BuildQuality, Bvh, IntersectionTests, TriangleTest, UpdatePolicy, UpdateReport};
+use crate::bvh::{BoxTest, BuildQuality, Bvh, IntersectionTests, MotionBvh, TriangleTest, UpdatePolicy, UpdateReport};
 use crate::error::{Error, Result};
 use crate::film::{Image, Tile, TileFilm};
 use crate::generate::{CameraBatches, CameraView, PacketLayout, PacketShape};
@@ -214,7 +214,10 @@ pub struct ChunksOutput {
 
 /// A scene prepared for rendering: its BVH built and its shading data laid out.
 pub struct Renderer {
+    /// The static triangles (moving ones are left out as degenerate, see [`static_triangles`]).
     bvh: Bvh,
+    /// The triangles that move over the open shutter, when some do.
+    motion: Option<MotionBvh>,
     shading: ShadingScene,
     plan: RenderPlan,
     /// The plan's queued types, looked up once rather than by name for every tile.
@@ -270,10 +273,39 @@ impl Prepared {
         })
     }
 
-    fn into_renderer(self, bvh: Bvh, build_time: Duration, update_policy: UpdatePolicy) -> Renderer {
+    fn into_renderer(
+        self,
+        (bvh, motion): (Bvh, Option<MotionBvh>),
+        build_time: Duration,
+        update_policy: UpdatePolicy,
+    ) -> Renderer {
         let Prepared { shading, plan, camera, image, tree } = self;
-        Renderer { bvh, shading, queue_kinds: plan.queue_types(), plan, camera, image, tree, build_time, update_policy }
+        let queue_kinds = plan.queue_types();
+        Renderer { bvh, motion, shading, queue_kinds, plan, camera, image, tree, build_time, update_policy }
     }
+}
+
+/// The moving triangles of `scene` over its open shutter, in their BVH, or `None` when nothing moves then (a
+/// closed shutter, or no moving geometry): the render is then exactly the render without motion.
+fn motion_of(scene: &Scene) -> Option<MotionBvh> {
+    let sg = scene.shutter_geometry.as_ref()?;
+    let ids = sg.moving_triangles(&scene.geometry);
+    if ids.is_empty() {
+        return None;
+    }
+    let per_triangle: Vec<Vec<[glam::Vec3; 3]>> = ids.iter().map(|&t| sg.keyed_corners(&scene.geometry, t)).collect();
+    let keys = (0..sg.positions.len()).map(|k| per_triangle.iter().map(|c| c[k]).collect()).collect();
+    Some(MotionBvh::build(sg.times, ids, keys))
+}
+
+/// The triangles of the static BVH: `scene`'s, with those `motion` holds made degenerate (all corners at the
+/// origin), which the build leaves out, so that triangle indices stay the scene's.
+fn static_triangles(scene: &Scene, motion: Option<&MotionBvh>) -> Vec<[glam::Vec3; 3]> {
+    let mut triangles = scene.geometry.triangles();
+    for &t in motion.map_or(&[][..], |m| m.ids()) {
+        triangles[t as usize] = [glam::Vec3::ZERO; 3];
+    }
+    triangles
 }
 
 impl Renderer {
@@ -287,9 +319,10 @@ impl Renderer {
     pub fn with_build_quality(scene: &Scene, quality: BuildQuality) -> Result<Renderer> {
         let prepared = Prepared::new(scene)?;
         let start = Instant::now();
-        let bvh = Bvh::build_with(&scene.geometry.triangles(), quality);
+        let motion = motion_of(scene);
+        let bvh = Bvh::build_with(&static_triangles(scene, motion.as_ref()), quality);
         let build_time = start.elapsed();
-        Ok(prepared.into_renderer(bvh, build_time, UpdatePolicy::default()))
+        Ok(prepared.into_renderer((bvh, motion), build_time, UpdatePolicy::default()))
     }
 
     /// Moves to `scene`, a later frame of the scene this renderer was made from: the same triangles (count and
@@ -332,7 +365,9 @@ impl Renderer {
             return Err(Error::Setting(format!("vertex {i}: position {p} is not finite")));
         }
         let prepared = Prepared::new(scene)?;
-        let report = self.bvh.update(&scene.geometry.triangles(), self.update_policy)?;
+        let motion = motion_of(scene);
+        let report = self.bvh.update(&static_triangles(scene, motion.as_ref()), self.update_policy)?;
+        self.motion = motion;
         let Prepared { shading, plan, camera, image, tree } = prepared;
         (self.shading, self.queue_kinds, self.plan, self.camera) = (shading, plan.queue_types(), plan, camera);
         (self.image, self.tree) = (image, tree);
@@ -352,9 +387,15 @@ impl Renderer {
         self.update_policy = policy;
     }
 
-    /// The scene's BVH.
+    /// The scene's BVH: of its static triangles when some move over the open shutter ([`Renderer::motion`]).
     pub fn bvh(&self) -> &Bvh {
         &self.bvh
+    }
+
+    /// The triangles that move over the open shutter, in their BVH over time-swept boxes; `None` when nothing
+    /// moves while the shutter is open.
+    pub fn motion(&self) -> Option<&MotionBvh> {
+        self.motion.as_ref()
     }
 
     /// Runs the wide kernel on the SIMD path `isa` (by default `RAYSTREAM_ISA` when valid, else the widest the CPU
@@ -571,6 +612,9 @@ impl Renderer {
         let stats = out.stats.bounce_mut(depth, kind);
         let how = options.traversal();
         traverse::closest::<COUNT>(&self.bvh, how, &work.batch, &work.packets, &mut work.hits, stats);
+        if let Some(motion) = &self.motion {
+            traverse::closest_moving::<COUNT>(motion, how, &work.batch, &mut work.hits, stats);
+        }
         let traverse_ns = clock.lap();
         shade(&self.shading, &work.batch, &work.hits, &mut out.film, &mut work.groups, &mut work.shaded);
         number_runs(&work.packets, &work.shaded, &mut work.next_run, &mut work.runs);
@@ -650,6 +694,9 @@ fn trace_shadows<P: AssemblyPolicy, const COUNT: bool>(
     let stats = out.stats.bounce_mut(depth, kind);
     let (bvh, how) = (&renderer.bvh, options.traversal());
     traverse::occluded::<COUNT>(bvh, how, &queue.rays, &scratch.packets, &mut scratch.occluded, stats);
+    if let Some(motion) = &renderer.motion {
+        traverse::occluded_moving::<COUNT>(motion, how, &queue.rays, &mut scratch.occluded, stats);
+    }
     let traverse_ns = clock.lap();
     let rays = &queue.rays;
     for i in (0..rays.len()).filter(|&i| !scratch.occluded[i]) {

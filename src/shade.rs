@@ -76,6 +76,74 @@ pub struct ShadingScene {
     pub sampler: Sampler,
     /// Samples per pixel of the whole render: with a kind's branching, how many values a sampler key draws.
     pub spp: u32,
+    /// The triangles that move over the open shutter, shaded at each ray's time; `None` when nothing does.
+    pub moving: Option<MovingShading>,
+}
+
+/// What shading needs of the triangles that move over an open shutter: their corners and shading normals at the
+/// shutter's keys, interpolated at each ray's time as the traversal interpolates them
+/// ([`crate::bvh::motion::ShutterTimes::place`], [`crate::bvh::motion::lerp`]).
+pub struct MovingShading {
+    /// The shutter and its keys.
+    pub times: crate::bvh::ShutterTimes,
+    /// Per triangle of the scene, its slot among the moving ones, or `u32::MAX` for a static triangle.
+    pub slot: Vec<u32>,
+    /// Per key, per moving triangle: its corners.
+    pub corners: Vec<Vec<[Vec3; 3]>>,
+    /// Per key, per moving triangle: its corners' shading normals (`[Vec3::ZERO; 3]` when flat).
+    pub normals: Vec<Vec<[Vec3; 3]>>,
+}
+
+impl MovingShading {
+    /// The moving triangles of `scene`'s shutter geometry, if some triangle moves over it.
+    fn new(scene: &Scene) -> Option<MovingShading> {
+        let sg = scene.shutter_geometry.as_ref()?;
+        let g = &scene.geometry;
+        let moving = sg.moving_triangles(g);
+        if moving.is_empty() {
+            return None;
+        }
+        let mut slot = vec![u32::MAX; g.len()];
+        for (k, &t) in moving.iter().enumerate() {
+            slot[t as usize] = k as u32;
+        }
+        let corners = (0..sg.positions.len())
+            .map(|key| {
+                let p = &sg.positions[key];
+                moving.iter().map(|&t| g.indices[t as usize].map(|v| p[v as usize])).collect()
+            })
+            .collect();
+        let normals = (0..sg.normals.len())
+            .map(|key| {
+                let n = &sg.normals[key];
+                moving
+                    .iter()
+                    .map(|&t| match g.normal_indices.get(t as usize) {
+                        Some(&k) if k != crate::scene::Geometry::FLAT && g.shading_normals(t as usize).is_some() => {
+                            k.map(|v| n.get(v as usize).map_or(Vec3::ZERO, |m| m.normalize_or_zero()))
+                        }
+                        _ => [Vec3::ZERO; 3],
+                    })
+                    .collect()
+            })
+            .collect();
+        Some(MovingShading { times: sg.times, slot, corners, normals })
+    }
+
+    /// Moving triangle `k`'s corners and corner shading normals at time `t` (the normals zero when it is flat).
+    #[inline]
+    fn at(&self, k: usize, t: f32) -> ([Vec3; 3], [Vec3; 3]) {
+        use crate::bvh::motion::lerp_corners;
+        let (key, s) = self.times.place(t);
+        let corners = lerp_corners(&self.corners[key][k], &self.corners[key + 1][k], s);
+        let (na, nb) = (&self.normals[key][k], &self.normals[key + 1][k]);
+        let normals = if na[0] == Vec3::ZERO || nb[0] == Vec3::ZERO {
+            [Vec3::ZERO; 3]
+        } else {
+            lerp_corners(na, nb, s).map(|n| n.normalize_or_zero())
+        };
+        (corners, normals)
+    }
 }
 
 impl ShadingScene {
@@ -115,19 +183,24 @@ impl ShadingScene {
             max_depth: scene.tree.max_depth,
             sampler: Sampler::new(scene.image.sampler, scene.image.width),
             spp: scene.image.spp,
+            moving: MovingShading::new(scene),
         })
     }
 
-    /// The unit shading normal of triangle `prim` at barycentric coordinates `(v, w)`, or `None` for a flat
-    /// triangle (or interpolated normals that cancel).
+    /// Triangle `prim` as a ray at time `time` meets it: its unit front normal, its corners and its corners'
+    /// shading normals (zero when flat, `None` when the scene has none). Static triangles are the same at every
+    /// time; moving ones are interpolated at `time`.
     #[inline]
-    fn shading_normal(&self, prim: usize, v: f32, w: f32) -> Option<Vec3> {
-        let [a, b, c] = self.shading_normals.get(prim)?;
-        if *a == Vec3::ZERO {
-            return None;
+    fn triangle_at(&self, prim: usize, time: f32) -> (Vec3, [Vec3; 3], Option<[Vec3; 3]>) {
+        if let Some(m) = &self.moving {
+            let k = m.slot[prim];
+            if k != u32::MAX {
+                let (corners, normals) = m.at(k as usize, time);
+                let [a, b, c] = corners;
+                return ((b - a).cross(c - a).normalize_or_zero(), corners, Some(normals));
+            }
         }
-        let n = ((1.0 - v - w) * *a + v * *b + w * *c).normalize_or_zero();
-        (n != Vec3::ZERO).then_some(n)
+        (self.normals[prim], self.corners[prim], self.shading_normals.get(prim).copied())
     }
 
     fn ior_of(&self, medium: Option<u32>) -> f32 {
@@ -315,18 +388,17 @@ pub fn shade(
             continue;
         }
         let d = rays.direction(i);
-        let front = scene.normals[prim as usize];
+        let (front, corners, shading_normals) = scene.triangle_at(prim as usize, rays.time()[i]);
         let m = scene.material_of[prim as usize];
         out.material[i] = m;
         let p = rays.origin(i) + hits.t[i] * d;
-        let corners = &scene.corners[prim as usize];
-        let (position, [v, w]) = on_triangle(p, corners);
+        let (position, [v, w]) = on_triangle(p, &corners);
         out.position[i] = position;
         out.extent[i] = corners[0].abs().max(corners[1].abs()).max(corners[2].abs()).max_element();
         out.incoming[i] = d.normalize();
         let n_geo = if front.dot(d) > 0.0 { -front } else { front };
         out.normal[i] = n_geo;
-        out.shading_normal[i] = match scene.shading_normal(prim as usize, v, w) {
+        out.shading_normal[i] = match shading_normals.and_then(|n| interpolate_normal(&n, v, w)) {
             Some(n) => {
                 let n = if n.dot(n_geo) < 0.0 { -n } else { n };
                 // Seen from behind its own tangent plane the shading normal would reflect into the surface and
@@ -351,6 +423,17 @@ pub fn shade(
         }
     }
     groups.sort(scene.materials.len(), &out.material);
+}
+
+/// The unit shading normal at barycentric coordinates `(v, w)` of corner normals `[a, b, c]`, or `None` for a flat
+/// triangle (zero normals) or interpolated normals that cancel.
+#[inline]
+fn interpolate_normal([a, b, c]: &[Vec3; 3], v: f32, w: f32) -> Option<Vec3> {
+    if *a == Vec3::ZERO {
+        return None;
+    }
+    let n = ((1.0 - v - w) * *a + v * *b + w * *c).normalize_or_zero();
+    (n != Vec3::ZERO).then_some(n)
 }
 
 /// The balance-heuristic weight of a glossy child that met emitter material `m` at `distance`, its direction at
@@ -814,6 +897,7 @@ mod tests {
                 run: 0,
                 key: PathKey::ROOT,
                 lobe_pdf: 0.0,
+                time: 0.0,
             });
         }
         hits.reset(rays.len());

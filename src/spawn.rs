@@ -142,6 +142,7 @@ pub fn spawn_shadows(
             run,
             key: parents.key()[i].child(kind, slot),
             lobe_pdf: 0.0,
+            time: parents.time()[i],
         });
     }
     Ok(())
@@ -191,6 +192,7 @@ pub fn spawn_children(
         run: runs[i],
         key: parents.key()[i].child(kind, k),
         lobe_pdf: 0.0,
+        time: parents.time()[i],
     };
     let (dir, weight, kinds, pdf) =
         (shaded.reflect_dir(), shaded.reflect_weight(), shaded.reflect_kind(), shaded.reflect_pdf());

@@ -310,6 +310,10 @@ soa_stream! {
         /// direction no light sample could also have produced (camera rays, mirrors, glass), which then sees an
         /// emitter with weight 1.
         lobe_pdf: f32,
+        /// The instant the ray is traced at, in frames, within the shutter `[open, close]`: drawn once per camera
+        /// sample ([`crate::rng::Dimension::Time`]) when something moves over an open shutter, and inherited by
+        /// every ray of the path; the frame's time otherwise (then nothing reads it).
+        time: f32,
     }
 }
 
@@ -413,6 +417,7 @@ mod tests {
             run: k * 2,
             key: PathKey::ROOT.child(RayType::GlossyReflection, k),
             lobe_pdf: 0.5 * k as f32,
+            time: 0.25 * k as f32,
         };
         for k in 0..4 {
             s.push(ray(k));

@@ -17,7 +17,7 @@ use std::str::FromStr;
 use bumpalo::collections::Vec as BVec;
 
 use crate::bvh::wide::{PacketOptions, PacketScratch};
-use crate::bvh::{Bvh, IntersectionTests, TraversalCounters};
+use crate::bvh::{Bvh, IntersectionTests, MotionBvh, TraversalCounters};
 use crate::error::{Error, Result};
 use crate::ray::Hit;
 use crate::stats::BounceStats;
@@ -203,6 +203,59 @@ pub fn occluded<const COUNT: bool>(
         });
     }
     stats.hits += occluded.iter().filter(|&&o| o).count() as u64;
+}
+
+/// The moving triangles' part of [`closest`]: each ray's hit in `hits` improved by the moving triangles of `motion`
+/// it meets at its own time ([`MotionBvh`]), by the kernels' total order. One scalar routine for every kernel, so
+/// the merged answer does not depend on the kernel, the packets or the SIMD path; its box and triangle tests are
+/// counted into `stats` by the single-ray kernel's rules. Run after [`closest`] on the same batch.
+pub fn closest_moving<const COUNT: bool>(
+    motion: &MotionBvh,
+    how: Traversal,
+    rays: &RayStream<'_>,
+    hits: &mut HitStream<'_>,
+    stats: &mut BounceStats,
+) {
+    let mut c = TraversalCounters::default();
+    let (times, packet) = (rays.time(), rays.packet(0..rays.len()));
+    let mut found = 0u64;
+    for (i, &time) in times.iter().enumerate() {
+        let best = Hit { t: hits.t[i], prim: hits.prim[i] };
+        let hit = motion.closest_with(&packet.ray(i), time, best, how.tests, COUNT.then_some(&mut c));
+        if hit != best {
+            found += u64::from(best.prim == Hit::MISS);
+            (hits.t[i], hits.prim[i]) = (hit.t, hit.prim);
+        }
+    }
+    // `closest` counted the static hits; a ray the static part missed and a moving triangle hit is one more.
+    stats.hits += found;
+    if COUNT {
+        stats.box_tests += c.box_tests;
+        stats.prim_tests += c.prim_tests;
+    }
+}
+
+/// The moving triangles' part of [`occluded`]: each ray not yet occluded is occluded when a moving triangle of
+/// `motion` lies on it at its own time. As [`closest_moving`], one scalar routine for every kernel.
+pub fn occluded_moving<const COUNT: bool>(
+    motion: &MotionBvh,
+    how: Traversal,
+    rays: &RayStream<'_>,
+    occluded: &mut BVec<'_, bool>,
+    stats: &mut BounceStats,
+) {
+    let mut c = TraversalCounters::default();
+    let (times, packet) = (rays.time(), rays.packet(0..rays.len()));
+    for (i, &time) in times.iter().enumerate() {
+        if !occluded[i] && motion.occluded_with(&packet.ray(i), time, how.tests, COUNT.then_some(&mut c)) {
+            occluded[i] = true;
+            stats.hits += 1;
+        }
+    }
+    if COUNT {
+        stats.box_tests += c.box_tests;
+        stats.prim_tests += c.prim_tests;
+    }
 }
 
 /// The options of the SIMD packet kernels for `kernel` ([`Kernel::WidePacket`], [`Kernel::Hybrid`]) at the

@@ -316,3 +316,257 @@ fn the_shipped_motion_scenes_load() {
     assert_eq!(animation.sequence_files(1..25).len(), 24);
     animation.load_sequences(1..25).unwrap();
 }
+
+// ---------------------------------------------------------------------------------------------------------------
+// Object motion blur (issue 11 §2): moving geometry met at each ray's time.
+
+/// The default scene made diffuse (no glass, no mirror), its last sphere keyed to slide by `dx` over frames 0 to 1,
+/// under `shutter`: only pixel and time are sampled, and the sliding sphere's edges smear over several pixels.
+fn sliding_sphere(dx: f32, shutter: &str, diffuse: bool) -> String {
+    let mut text = DEFAULT_SCENE_TOML.to_string();
+    if diffuse {
+        text = text
+            .replace("type = \"dielectric\"\nior = 1.5", "type = \"diffuse\"\nkd = 0.6")
+            .replace("type = \"mirror\"\nkr = [0.90, 0.90, 0.90]", "type = \"diffuse\"\nkd = 0.3");
+    }
+    format!(
+        "{text}\n[[sphere.key]]\ntime = 0\n[[sphere.key]]\ntime = 1\ntranslate = [{dx}, 0, 0]\n\n[animation]\nshutter = {shutter}\n"
+    )
+}
+
+/// `scene` with its moving geometry frozen at time `t` of its shutter: the still the blur averages over.
+fn frozen_at(scene: &Scene, t: f32) -> Scene {
+    let sg = scene.shutter_geometry.clone().expect("the scene moves over its shutter");
+    let (k, s) = sg.times.place(t);
+    let mut still = scene.clone();
+    let lerp = |a: &[glam::Vec3], b: &[glam::Vec3]| {
+        a.iter().zip(b).map(|(&p, &q)| raystream::bvh::motion::lerp(p, q, s)).collect::<Vec<_>>()
+    };
+    still.geometry.positions = lerp(&sg.positions[k], &sg.positions[k + 1]);
+    still.geometry.normals =
+        lerp(&sg.normals[k], &sg.normals[k + 1]).into_iter().map(|n| n.normalize_or_zero()).collect();
+    still.shutter_geometry = None;
+    still
+}
+
+/// Object motion blur converges to the average of stills at the times the shutter is open: a blurred render at
+/// 256 spp against the mean of 64 stills (each at 64 spp) of the geometry frozen at evenly spread times, as the
+/// per-pixel mean absolute difference, well below a still at mid-shutter's. The negative control (stills over half
+/// the shutter) must fail the same bound, so passing means the blur spans the shutter it says.
+#[test]
+fn an_object_blurred_render_converges_to_the_average_of_stills_at_the_sampled_times() {
+    let (width, height) = (32, 24);
+    let scene = small(parse(&sliding_sphere(0.6, "[0, 1]", true)).unwrap(), width, height, 256);
+    let renderer = Renderer::new(&scene).unwrap();
+    assert!(renderer.plan().effects.motion_blur && renderer.plan().dimensions == ["pixel", "time"]);
+    assert!(renderer.motion().is_some_and(|m| m.len() > 100), "the sphere's triangles move");
+    let options = RenderOptions { threads: 2, ..RenderOptions::default() };
+    let blurred = renderer.render(&Policy::RayType, &options).unwrap().image.rgb;
+    let still_at = |t: f32| render(&small(frozen_at(&scene, t), width, height, 64), &Policy::RayType, &options);
+    let stills = |open: f32, close: f32| {
+        let k = 64;
+        average(&(0..k).map(|i| still_at(open + (close - open) * (i as f32 + 0.5) / k as f32)).collect::<Vec<_>>())
+    };
+    let expected = stills(0.0, 1.0);
+    let mid = still_at(0.5);
+    let (error, spread) = (mean_abs_difference(&blurred, &expected), mean_abs_difference(&mid, &expected));
+    eprintln!("blurred against the stills' mean: {error:.5}; a still at mid-shutter: {spread:.5}");
+    assert!(spread > 0.005, "the sphere moves too little for the test to mean anything: {spread}");
+    assert!(error < 0.2 * spread, "the blurred render is {error} from the stills' mean (a still is {spread})");
+    let half = stills(0.0, 0.5);
+    let wrong = mean_abs_difference(&blurred, &half);
+    assert!(wrong > 0.2 * spread, "a half shutter passes too: {wrong}");
+}
+
+/// Geometry that moves but not while the shutter is open, or a closed shutter over moving geometry, draws no
+/// time and renders bit for bit as the scene posed without motion.
+#[test]
+fn geometry_still_over_the_shutter_renders_as_without_motion() {
+    let options = RenderOptions { threads: 1, ..RenderOptions::default() };
+    // Keys from frame 2 on: over the still's shutter [0, 0.5] the sphere rests.
+    let late = sliding_sphere(0.6, "[0, 0.5]", false)
+        .replace("time = 0\n[[sphere.key]]\ntime = 1", "time = 2\n[[sphere.key]]\ntime = 3");
+    let late = small(parse(&late).unwrap(), 40, 30, 4);
+    assert!(late.shutter_geometry.is_none());
+    let renderer = Renderer::new(&late).unwrap();
+    assert!(!renderer.plan().effects.motion_blur && renderer.motion().is_none());
+    let still = small(default_scene(), 40, 30, 4);
+    assert!(
+        render(&still, &Policy::RayType, &options) == renderer.render(&Policy::RayType, &options).unwrap().image.rgb
+    );
+    // A closed shutter over a moving sphere: the still at the shutter's instant, no time drawn.
+    let closed = small(parse(&sliding_sphere(0.6, "[0, 0]", false)).unwrap(), 40, 30, 4);
+    let renderer = Renderer::new(&closed).unwrap();
+    assert!(!renderer.plan().dimensions.iter().any(|d| d == "time") && renderer.motion().is_none());
+    assert!(
+        render(&still, &Policy::RayType, &options) == renderer.render(&Policy::RayType, &options).unwrap().image.rgb
+    );
+}
+
+/// With moving geometry, glass and a mirror (reflection, refraction and shadow rays all meet the moving sphere at
+/// their path's time), the image is identical whatever the policy, packet size, layout, thread count, kernel and
+/// SIMD path; and it is blurred (not the still at shutter open).
+#[test]
+fn object_blur_is_identical_across_policies_packets_threads_kernels_and_isas() {
+    use raystream::generate::{PacketLayout, PacketShape};
+    use raystream::traverse::Kernel;
+    let scene = small(parse(&sliding_sphere(0.5, "[0, 1]", false)).unwrap(), 24, 18, 4);
+    let mut renderer = Renderer::new(&scene).unwrap();
+    let plan = renderer.plan();
+    assert!(plan.effects.motion_blur && plan.effects.refraction && plan.effects.mirror_reflection);
+    let options = |packet: u32, threads: usize, layout: PacketLayout, kernel: Kernel| RenderOptions {
+        packet: PacketShape::new(packet, packet).unwrap(),
+        threads,
+        layout,
+        kernel,
+        ..RenderOptions::default()
+    };
+    let reference = renderer.render(&Policy::Single, &options(1, 1, PacketLayout::Pixels, Kernel::Single)).unwrap();
+    for isa in raystream::simd::Isa::available() {
+        renderer.set_isa(isa).unwrap();
+        for (policy, packet, threads, layout, kernel) in [
+            (Policy::RayType, 8, 2, PacketLayout::Pixels, Kernel::Auto),
+            (Policy::Runs, 4, 1, PacketLayout::Samples, Kernel::Packet),
+            (Policy::RayType, 2, 2, PacketLayout::Samples, Kernel::WidePacket),
+            (Policy::Runs, 16, 2, PacketLayout::Pixels, Kernel::Hybrid),
+            (Policy::Single, 8, 2, PacketLayout::Pixels, Kernel::Wide),
+        ] {
+            let out = renderer.render(&policy, &options(packet, threads, layout, kernel)).unwrap();
+            assert!(out.image.rgb == reference.image.rgb, "{isa} {policy:?} {packet} {threads} {layout} {kernel}");
+        }
+    }
+    let open = frozen_at(&scene, 0.0);
+    let unblurred = Renderer::new(&open).unwrap().render(&Policy::RayType, &RenderOptions::default()).unwrap();
+    assert!(unblurred.image.rgb != reference.image.rgb);
+}
+
+/// A deforming grid (a wave running over it), its vertices at shutter open and close: at several times the
+/// motion BVH answers as brute force over the grid interpolated at that time, including rays through its shared
+/// vertices and edges (none slips through: the grid is closed under them), rays grazing along it, and rays with
+/// a static hit in front of, behind and tied with the moving one.
+#[test]
+fn the_hard_cases_hold_on_a_moving_mesh_at_every_time() {
+    use glam::Vec3;
+    use raystream::bvh::{brute_force_intersect, MotionBvh, ShutterTimes, TriangleTest};
+    use raystream::ray::{Hit, Ray};
+    let n = 12;
+    let height = |x: f32, z: f32, phase: f32| 0.3 * (2.0 * x + phase).sin() * (1.5 * z).cos();
+    let grid = |phase: f32| {
+        let v = |i: u32, j: u32| {
+            let (x, z) = (i as f32 / n as f32 * 4.0 - 2.0, j as f32 / n as f32 * 4.0 - 2.0);
+            Vec3::new(x, height(x, z, phase), z)
+        };
+        let mut tris = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                tris.push([v(i, j), v(i + 1, j), v(i + 1, j + 1)]);
+                tris.push([v(i, j), v(i + 1, j + 1), v(i, j + 1)]);
+            }
+        }
+        tris
+    };
+    for segments in [1, 3] {
+        let times = ShutterTimes { open: 4.0, close: 4.5, segments };
+        let keys: Vec<Vec<[Vec3; 3]>> = (0..=segments).map(|k| grid(k as f32 * 1.3)).collect();
+        let ids: Vec<u32> = (0..keys[0].len() as u32).map(|i| 2 * i + 1).collect();
+        let motion = MotionBvh::build(times, ids.clone(), keys);
+        for step in 0..=8 {
+            let t = 4.0 + 0.5 * step as f32 / 8.0;
+            let at: Vec<[Vec3; 3]> = (0..motion.len()).map(|i| motion.corners_at(i, t)).collect();
+            let reference = |ray: &Ray, best: Hit| {
+                let h = brute_force_intersect(&at, ray, TriangleTest::Watertight);
+                let h = if h.is_hit() { Hit { t: h.t, prim: ids[h.prim as usize] } } else { h };
+                let better = h.t < best.t || (h.t == best.t && h.prim < best.prim);
+                if h.is_hit() && better {
+                    h
+                } else {
+                    best
+                }
+            };
+            let mut rays = Vec::new();
+            for tri in &at {
+                for p in
+                    [tri[0], tri[1], tri[2], (tri[0] + tri[1]) * 0.5, (tri[1] + tri[2]) * 0.5, (tri[0] + tri[2]) * 0.5]
+                {
+                    // From above, straight down through shared vertices and edges (interior ones are covered).
+                    rays.push((
+                        Ray { origin: p + Vec3::Y * 3.0, direction: -Vec3::Y, tnear: 0.0, tfar: f32::INFINITY },
+                        p,
+                    ));
+                    // Slanted.
+                    let d = Vec3::new(0.3, -1.0, 0.2);
+                    rays.push((Ray { origin: p - d * 2.0, direction: d, tnear: 0.0, tfar: f32::INFINITY }, p));
+                }
+            }
+            // Grazing along the grid's plane.
+            for k in 0..50 {
+                let z = -1.9 + 3.8 * k as f32 / 49.0;
+                rays.push((
+                    Ray { origin: Vec3::new(-3.0, 0.0, z), direction: Vec3::X, tnear: 0.0, tfar: f32::INFINITY },
+                    Vec3::new(0.0, 0.0, z),
+                ));
+            }
+            for (ray, p) in &rays {
+                let hit = motion.intersect(ray, t, Hit::NONE);
+                assert_eq!(hit, reference(ray, Hit::NONE), "segments {segments}, t {t}, ray {ray:?}");
+                let inside = p.x.abs() < 1.999 && p.z.abs() < 1.999;
+                if ray.direction.y != 0.0 && inside {
+                    assert!(hit.is_hit(), "a ray through {p} slips through the grid at t {t}");
+                }
+                // A static hit in front wins, one behind loses, a tie goes to the lower index.
+                if hit.is_hit() {
+                    for best in [
+                        Hit { t: hit.t * 0.5, prim: 0 },
+                        Hit { t: hit.t * 2.0, prim: 0 },
+                        Hit { t: hit.t, prim: 0 },
+                        Hit { t: hit.t, prim: u32::MAX - 1 },
+                    ] {
+                        assert_eq!(motion.intersect(ray, t, best), reference(ray, best), "{ray:?} with {best:?}");
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// A mesh with vertices at shutter open and close (`shutter_close`) deforms over every frame's shutter; the
+/// close mesh must have the open one's topology, and the error names it on one line.
+#[test]
+fn vertices_at_shutter_open_and_close_deform_a_mesh_and_refuse_other_topologies() {
+    let dir = temp_dir("open-close");
+    std::fs::write(dir.join("open.obj"), sheet(0.2, false)).unwrap();
+    std::fs::write(dir.join("close.obj"), sheet(0.8, false)).unwrap();
+    std::fs::write(dir.join("other.obj"), sheet(0.8, true)).unwrap();
+    let text = |close: &str, shutter: &str| {
+        format!(
+            "{DEFAULT_SCENE_TOML}\n[[mesh]]\npath = \"open.obj\"\nshutter_close = \"{close}\"\n\n[animation]\nshutter = {shutter}\n"
+        )
+    };
+    let (scene, animation) = parse_animated(&text("close.obj", "[0, 0.5]"), &dir).unwrap();
+    let e = animation.entries[0].clone();
+    let sg = scene.shutter_geometry.as_ref().expect("the sheet moves over the shutter");
+    assert!(sg.positions[0][e.positions.clone()].iter().all(|p| p.y == 0.2));
+    assert!(sg.positions[1][e.positions.clone()].iter().all(|p| p.y == 0.8));
+    assert_eq!(sg.moving_triangles(&scene.geometry).len(), 2);
+    assert_eq!(Renderer::new(&small(scene, 8, 6, 1)).unwrap().motion().map(|m| m.len()), Some(2));
+    // A closed shutter: the open mesh.
+    let (scene, _) = parse_animated(&text("close.obj", "[0, 0]"), &dir).unwrap();
+    assert!(scene.shutter_geometry.is_none());
+    assert!(scene.geometry.positions[e.positions.clone()].iter().all(|p| p.y == 0.2));
+    let err = parse_animated(&text("other.obj", "[0, 0.5]"), &dir).unwrap_err().to_string();
+    assert_eq!(
+        err,
+        format!(
+            "{}: 5 vertices and 3 triangles, but {} has 4 and 2: the meshes of a sequence (or a mesh and its shutter_close) need the same topology",
+            dir.join("other.obj").display(),
+            dir.join("open.obj").display()
+        )
+    );
+    assert!(!err.contains('\n'));
+    let err = parse_animated(&text("missing.obj", "[0, 0.5]"), &dir).unwrap_err().to_string();
+    assert!(err.contains("missing.obj") && !err.contains('\n'), "{err}");
+    let segments = format!("{}motion_segments = 99\n", text("close.obj", "[0, 0.5]"));
+    let err = parse_animated(&segments, &dir).unwrap_err().to_string();
+    assert!(err.contains("motion_segments 99 is out of range: it must be 1..=16"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -32,6 +32,7 @@
 
 mod aabb;
 mod build;
+pub mod motion;
 mod node;
 mod packet;
 mod refit;
@@ -40,6 +41,7 @@ mod spatial;
 mod triangle;
 pub mod wide;
 
+pub use motion::{MotionBvh, ShutterTimes};
 pub use node::Node;
 pub use refit::{RebuildReason, RefitError, RefitStats, UpdateAction, UpdatePolicy, UpdateReport};
 pub use wide::{Bvh4, Bvh8, WideBvh};

@@ -30,6 +30,8 @@ use crate::{Error, Result};
 
 /// Vertical field of view when `[camera]` gives none, in degrees.
 pub const DEFAULT_FOV_Y: f32 = 45.0;
+/// Most segments the shutter may be cut into for moving geometry (`[animation] motion_segments`).
+pub const MAX_MOTION_SEGMENTS: u32 = 16;
 /// Furthest a shutter may open or close from its frame's time, in frames.
 pub const MAX_SHUTTER: f32 = 1.0;
 /// Icosphere subdivision level of a `[[sphere]]` without `subdivisions` (20,480 triangles).
@@ -224,6 +226,7 @@ struct CameraKeySpec {
 struct AnimationSpec {
     frames: Option<Spanned<[u32; 2]>>,
     shutter: Option<Spanned<[F; 2]>>,
+    motion_segments: Option<Spanned<u32>>,
 }
 
 /// A `[[mesh.key]]` (or any geometry entry's): its keyed transform at one time.
@@ -304,6 +307,7 @@ struct MeshSpec {
     reflection: Option<Spanned<String>>,
     transform: Option<TransformSpec>,
     frames: Option<Spanned<[u32; 2]>>,
+    shutter_close: Option<Spanned<String>>,
     #[serde(default)]
     key: Vec<Spanned<TransformKeySpec>>,
 }
@@ -528,17 +532,17 @@ impl<'a> Builder<'a> {
                 open: self.still as f32 + shutter.open,
                 close: self.still as f32 + shutter.close,
             }),
+            shutter_geometry: None,
         };
-        if shutter.close > shutter.open && !self.entries.is_empty() {
-            scene.warnings.push(format!(
-                "{}: the shutter is open but objects are posed at each frame's time: object motion blur needs time \
-                 in the BVH, which raystream does not have yet (only the camera is blurred)",
-                self.path.display()
-            ));
-        }
         let animation = Animation { camera: path, shutter, frames, entries: self.entries };
-        // The still is posed at its frame: keyed entries move off their rest pose.
-        animation.pose(&mut scene, self.still, &super::motion::Deformations::default());
+        // The still is posed at its frame: keyed entries move off their rest pose. Over an open shutter a mesh
+        // sequence is blurred between the still's file and the next, read here.
+        let deformations = if shutter.close > shutter.open {
+            animation.load_sequences(self.still..self.still + 1)?
+        } else {
+            super::motion::Deformations::default()
+        };
+        animation.pose(&mut scene, self.still, &deformations);
         scene.frame = None;
         scene.add_emitters_of_file(self.path);
         if scene.lights.is_empty() {
@@ -576,10 +580,20 @@ impl<'a> Builder<'a> {
                     );
                     return Err(self.at(sh, msg));
                 }
-                Shutter { open, close }
+                Shutter { open, close, segments: 1 }
             }
             None => Shutter::default(),
         };
+        let segments = match &a.motion_segments {
+            Some(m) if !(1..=MAX_MOTION_SEGMENTS).contains(m.get_ref()) => {
+                let msg =
+                    format!("motion_segments {} is out of range: it must be 1..={MAX_MOTION_SEGMENTS}", m.get_ref());
+                return Err(self.at(m, msg));
+            }
+            Some(m) => *m.get_ref(),
+            None => 1,
+        };
+        let shutter = Shutter { segments, ..shutter };
         Ok((frames, shutter))
     }
 
@@ -681,15 +695,17 @@ impl<'a> Builder<'a> {
         keys: &[Spanned<TransformKeySpec>],
         added: (Range<usize>, Range<usize>),
         sequence: Option<MeshSequence>,
+        close: Option<(Vec<Vec3>, Vec<Vec3>)>,
     ) -> Result<()> {
         let transform = self.keyed_transform(keys)?;
-        if transform.is_none() && sequence.is_none() {
+        if transform.is_none() && sequence.is_none() && close.is_none() {
             return Ok(());
         }
         let (positions, normals) = added;
         let rest =
             (self.geometry.positions[positions.clone()].to_vec(), self.geometry.normals[normals.clone()].to_vec());
-        self.entries.push(EntryMotion { positions, normals, transform, sequence, rest, line: self.entry_line });
+        let line = self.entry_line;
+        self.entries.push(EntryMotion { positions, normals, transform, sequence, rest, close, line });
         Ok(())
     }
 
@@ -1009,8 +1025,31 @@ impl<'a> Builder<'a> {
                 normals: obj.geometry.normals.len(),
             }),
         };
+        let close = match &m.shutter_close {
+            None => None,
+            Some(c) if sequence.is_some() => {
+                return Err(self.at(c, "shutter_close and a mesh sequence (`frames`) cannot both move one mesh"));
+            }
+            Some(c) => {
+                let close_path = self.base.join(c.get_ref());
+                // The shutter-close mesh is checked against this one as a sequence's files are against theirs.
+                let check = MeshSequence {
+                    pattern: close_path.clone(),
+                    first: 0,
+                    last: 0,
+                    placement: m.transform.as_ref().map_or(Ok(Placement::IDENTITY), |t| self.placement(t))?,
+                    smooth: m.smooth != Some(false),
+                    reference: path.clone(),
+                    vertices: obj.geometry.positions.len(),
+                    indices: obj.geometry.indices.clone(),
+                    normal_indices: obj.geometry.normal_indices.clone(),
+                    normals: obj.geometry.normals.len(),
+                };
+                Some(check.load(&close_path)?)
+            }
+        };
         let added = self.add(obj.geometry, &slots, m.transform.as_ref())?;
-        self.moving(&m.key, added, sequence)
+        self.moving(&m.key, added, sequence, close)
     }
 
     fn sphere(&mut self, s: &SphereSpec) -> Result<()> {
@@ -1027,7 +1066,7 @@ impl<'a> Builder<'a> {
             sphere.flatten();
         }
         let added = self.add(sphere, &[id], s.transform.as_ref())?;
-        self.moving(&s.key, added, None)
+        self.moving(&s.key, added, None, None)
     }
 
     fn checker(&mut self, c: &CheckerSpec) -> Result<()> {
@@ -1041,7 +1080,7 @@ impl<'a> Builder<'a> {
         let slots = [self.material_id(Some(&c.materials[0]))?, self.material_id(Some(&c.materials[1]))?];
         let added =
             self.add(shapes::checkerboard(c.center.0, c.size.get_ref().0, tiles), &slots, c.transform.as_ref())?;
-        self.moving(&c.key, added, None)
+        self.moving(&c.key, added, None, None)
     }
 
     fn cuboid(&mut self, b: &BoxSpec) -> Result<()> {
@@ -1051,7 +1090,7 @@ impl<'a> Builder<'a> {
         }
         let id = self.material_id(b.material.as_ref())?;
         let added = self.add(shapes::cuboid(b.center.0, size), &[id], b.transform.as_ref())?;
-        self.moving(&b.key, added, None)
+        self.moving(&b.key, added, None, None)
     }
 
     fn quad(&mut self, q: &QuadSpec) -> Result<()> {
@@ -1060,7 +1099,7 @@ impl<'a> Builder<'a> {
         }
         let id = self.material_id(q.material.as_ref())?;
         let added = self.add(shapes::quad(q.origin.0, q.u.0, q.v.0), &[id], q.transform.as_ref())?;
-        self.moving(&q.key, added, None)
+        self.moving(&q.key, added, None, None)
     }
 
     fn camera(&self, c: &Spanned<CameraSpec>) -> Result<Camera> {

@@ -65,6 +65,7 @@ pub(crate) fn scene_around(mesh: ObjMesh, path: &Path) -> Result<Scene> {
         warnings: mesh.warnings,
         frame: None,
         camera_motion: None,
+        shutter_geometry: None,
     };
     scene.add_emitters_of_file(path);
     // As for a scene file without `spp`: Ke faces (soft shadows) are sampled, and one sample would leave them noise.

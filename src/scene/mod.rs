@@ -365,6 +365,10 @@ pub struct Scene {
     /// the camera moving, each camera ray is traced from the camera at its own time (camera motion blur).
     /// [`Scene::camera`] is the camera at the frame's time.
     pub camera_motion: Option<motion::CameraMotion>,
+    /// The geometry over the frame's shutter when some of it moves while the shutter is open
+    /// ([`motion::ShutterGeometry`]): each ray meets the moving triangles at its own time (object motion blur).
+    /// [`Scene::geometry`] is the geometry at the frame's time.
+    pub shutter_geometry: Option<motion::ShutterGeometry>,
 }
 
 mod builtin;
@@ -455,6 +459,15 @@ impl TreeSettings {
 }
 
 impl Scene {
+    /// The shutter `(open, close)` of the frame when something moves while it is open (the geometry, or the
+    /// camera): the interval camera rays draw their times from.
+    pub fn shutter_interval(&self) -> Option<(f32, f32)> {
+        if let Some(g) = &self.shutter_geometry {
+            return Some((g.times.open, g.times.close));
+        }
+        self.camera_motion.as_ref().filter(|m| m.blurs()).map(|m| (m.open, m.close))
+    }
+
     /// Moves the scene's vertices to `positions` (world space, one per [`Geometry::positions`] entry, in the same
     /// order): a deformation that keeps the triangles, their materials and shading normals. Pass the scene to
     /// [`Renderer::update`](crate::render::Renderer::update) to refit the renderer's BVH to it.

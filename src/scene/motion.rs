@@ -8,12 +8,17 @@
 //! linearly. Before the first key and after the last, the first or last key holds.
 //!
 //! The camera is interpolated at every camera ray's own time when the shutter is open and the camera moves over it
-//! (camera motion blur, [`CameraMotion`]); geometry is posed once per frame, at the frame's time: object motion blur
-//! needs time in the BVH, which raystream does not have yet.
+//! (camera motion blur, [`CameraMotion`]). Geometry is posed at the frame's time ([`Scene::geometry`]) and, when
+//! some of it moves while the shutter is open, also at `segments + 1` keys spread evenly over the shutter
+//! ([`ShutterGeometry`]): each ray meets the moving triangles interpolated linearly between the two keys around
+//! its own time (object motion blur, [`crate::bvh::motion`]). Over a shutter a mesh sequence is interpolated
+//! linearly between the files of the frames around each key's time, and an entry with vertices at shutter open and
+//! close (`shutter_close`) linearly between the two.
 
 use glam::{Mat4, Quat, Vec3};
 
 use super::{Camera, Scene};
+use crate::bvh::motion::{lerp, ShutterTimes};
 
 /// One key of a camera path.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -70,6 +75,37 @@ pub struct Shutter {
     pub open: f32,
     /// Offset of the closing, at least `open`.
     pub close: f32,
+    /// Moving geometry is keyed at `segments + 1` instants over the shutter and interpolated linearly between
+    /// them (`[animation] motion_segments`); 0 is taken as 1 (keys at open and close only).
+    pub segments: u32,
+}
+
+/// The geometry over one frame's open shutter, when some of it moves then: every vertex and shading normal of
+/// [`Scene::geometry`] at each key of [`ShutterGeometry::times`]. Triangles whose corners are the same at every key
+/// are static; the others are interpolated at each ray's time between the keys around it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShutterGeometry {
+    /// The shutter, in frames, and its segments.
+    pub times: ShutterTimes,
+    /// Per key, every vertex position (as [`super::Geometry::positions`]).
+    pub positions: Vec<Vec<Vec3>>,
+    /// Per key, every shading normal (as [`super::Geometry::normals`]).
+    pub normals: Vec<Vec<Vec3>>,
+}
+
+impl ShutterGeometry {
+    /// The triangles of `geometry` (whose topology this is of) that move over the shutter, increasing.
+    pub fn moving_triangles(&self, geometry: &super::Geometry) -> Vec<u32> {
+        let first = &self.positions[0];
+        let moves = |v: u32| self.positions[1..].iter().any(|p| p[v as usize] != first[v as usize]);
+        (0..geometry.len() as u32).filter(|&i| geometry.indices[i as usize].iter().any(|&v| moves(v))).collect()
+    }
+
+    /// The corners of triangle `triangle` of `geometry` at every key.
+    pub fn keyed_corners(&self, geometry: &super::Geometry, triangle: u32) -> Vec<[Vec3; 3]> {
+        let [a, b, c] = geometry.indices[triangle as usize];
+        self.positions.iter().map(|p| [p[a as usize], p[b as usize], p[c as usize]]).collect()
+    }
 }
 
 /// A cubic Hermite segment from `p1` (tangent `m1`) to `p2` (tangent `m2`) over a parameter `s` in `[0, 1]`, the
@@ -305,6 +341,9 @@ pub struct EntryMotion {
     pub sequence: Option<MeshSequence>,
     /// The entry's vertices and normals at rest (placed by its static `transform`), which the keyed one moves.
     pub rest: (Vec<Vec3>, Vec<Vec3>),
+    /// Vertices and normals at shutter close (`shutter_close`, placed likewise): the entry deforms linearly from
+    /// `rest` at each frame's shutter open to these at its close.
+    pub close: Option<(Vec<Vec3>, Vec<Vec3>)>,
     /// The line of the entry in its scene file, for messages.
     pub line: usize,
 }
@@ -387,7 +426,7 @@ impl MeshSequence {
             return Err(crate::Error::invalid(
                 file,
                 format!(
-                    "{} vertices and {} triangles, but {reference} has {} and {}: every file of a mesh sequence needs the same topology",
+                    "{} vertices and {} triangles, but {reference} has {} and {}: the meshes of a sequence (or a mesh and its shutter_close) need the same topology",
                     g.positions.len(),
                     g.indices.len(),
                     self.vertices,
@@ -399,13 +438,13 @@ impl MeshSequence {
             let t = g.indices.iter().zip(&self.indices).position(|(a, b)| a != b).unwrap_or(0);
             return Err(crate::Error::invalid(
                 file,
-                format!("triangle {t} has other corners than in {reference}: a mesh sequence needs the same faces"),
+                format!("triangle {t} has other corners than in {reference}: the meshes of a sequence or a shutter_close need the same faces"),
             ));
         }
         if g.normals.len() != self.normals || g.normal_indices != self.normal_indices {
             return Err(crate::Error::invalid(
                 file,
-                format!("its vertex normals (vn) differ in number or use from {reference}'s: a mesh sequence needs the same"),
+                format!("its vertex normals (vn) differ in number or use from {reference}'s: the meshes of a sequence or a shutter_close need the same"),
             ));
         }
         let (mut positions, mut normals) = (g.positions, g.normals);
@@ -458,12 +497,29 @@ impl Animation {
         !self.entries.is_empty()
     }
 
+    /// The frames whose mesh-sequence files frames `frames` read: each frame's own and, with the shutter open,
+    /// those around every time of its shutter.
+    fn frames_read(&self, frames: std::ops::Range<u32>) -> Vec<u32> {
+        let mut out = Vec::new();
+        for f in frames {
+            let (open, close) = (f as f32 + self.shutter.open, f as f32 + self.shutter.close);
+            let reach =
+                if close > open { open.floor().max(0.0) as u32..=close.floor().max(0.0) as u32 + 1 } else { f..=f };
+            for g in std::iter::once(f).chain(reach) {
+                if !out.contains(&g) {
+                    out.push(g);
+                }
+            }
+        }
+        out
+    }
+
     /// The mesh-sequence files frames `frames` read, in frame order, each once.
     pub fn sequence_files(&self, frames: std::ops::Range<u32>) -> Vec<std::path::PathBuf> {
         let mut out = Vec::new();
         for e in &self.entries {
             if let Some(s) = &e.sequence {
-                for f in frames.clone() {
+                for f in self.frames_read(frames.clone()) {
                     let file = s.file(f);
                     if !out.contains(&file) {
                         out.push(file);
@@ -483,7 +539,7 @@ impl Animation {
         let mut out = Deformations::default();
         for (k, e) in self.entries.iter().enumerate() {
             let Some(s) = &e.sequence else { continue };
-            for f in frames.clone() {
+            for f in self.frames_read(frames.clone()) {
                 let file = s.file(f);
                 if !out.frames.contains_key(&(k, file.clone())) {
                     let loaded = s.load(&file)?;
@@ -495,7 +551,8 @@ impl Animation {
     }
 
     /// Poses `scene` (loaded from the same file) for frame `frame`: the camera at the frame's time with its motion
-    /// over the shutter, the sampler keyed by the frame, moving geometry at the frame's time, mesh sequences from
+    /// over the shutter, the sampler keyed by the frame, moving geometry at the frame's time and, when it moves
+    /// while the shutter is open, at the shutter's keys ([`Scene::shutter_geometry`]); mesh sequences from
     /// `deformations` (which [`Animation::load_sequences`] filled for this frame). Returns true when the geometry
     /// changed, which is when the BVH must follow.
     pub fn pose(&self, scene: &mut Scene, frame: u32, deformations: &Deformations) -> bool {
@@ -508,17 +565,7 @@ impl Animation {
         }
         let mut changed = false;
         for (k, e) in self.entries.iter().enumerate() {
-            let deformed = e.sequence.as_ref().and_then(|s| deformations.frames.get(&(k, s.file(frame))));
-            let (mut positions, mut normals) = deformed.unwrap_or(&e.rest).clone();
-            if let Some(transform) = &e.transform {
-                let (matrix, rotation, scale) = transform.at(t);
-                for p in &mut positions {
-                    *p = matrix.transform_point3(*p);
-                }
-                for n in &mut normals {
-                    *n = (rotation * (*n / scale)).normalize_or_zero();
-                }
-            }
+            let (positions, normals) = self.entry_at(k, e, t, frame, deformations);
             let g = &mut scene.geometry;
             if g.positions[e.positions.clone()] != positions[..] || g.normals[e.normals.clone()] != normals[..] {
                 g.positions[e.positions.clone()].copy_from_slice(&positions);
@@ -526,8 +573,85 @@ impl Animation {
                 changed = true;
             }
         }
+        let shutter = self.shutter_geometry(scene, frame, deformations);
+        if shutter != scene.shutter_geometry {
+            scene.shutter_geometry = shutter;
+            changed = true;
+        }
         changed
     }
+
+    /// The geometry of `scene` (posed at `frame`) at the keys of the frame's shutter, or `None` when the shutter
+    /// is closed or nothing moves while it is open.
+    fn shutter_geometry(&self, scene: &Scene, frame: u32, deformations: &Deformations) -> Option<ShutterGeometry> {
+        let (open, close) = (frame as f32 + self.shutter.open, frame as f32 + self.shutter.close);
+        if !(close > open) || self.entries.is_empty() {
+            return None;
+        }
+        let times = ShutterTimes { open, close, segments: self.shutter.segments.max(1) };
+        let (mut positions, mut normals) = (Vec::new(), Vec::new());
+        for key in 0..=times.segments {
+            let (mut p, mut n) = (scene.geometry.positions.clone(), scene.geometry.normals.clone());
+            for (k, e) in self.entries.iter().enumerate() {
+                let (ep, en) = self.entry_at(k, e, times.key_time(key), frame, deformations);
+                p[e.positions.clone()].copy_from_slice(&ep);
+                n[e.normals.clone()].copy_from_slice(&en);
+            }
+            positions.push(p);
+            normals.push(n);
+        }
+        positions[1..].iter().any(|p| *p != positions[0]).then_some(ShutterGeometry { times, positions, normals })
+    }
+
+    /// Entry `k`'s vertices and normals at time `time` of frame `frame`: its mesh sequence between the files of the
+    /// frames around `time` (or its rest pose, or its rest pose moving to its shutter-close vertices over the
+    /// frame's shutter), then its keyed transform at `time`.
+    fn entry_at(
+        &self,
+        k: usize,
+        e: &EntryMotion,
+        time: f32,
+        frame: u32,
+        deformations: &Deformations,
+    ) -> (Vec<Vec3>, Vec<Vec3>) {
+        let file = |f: u32| e.sequence.as_ref().and_then(|s| deformations.frames.get(&(k, s.file(f))));
+        let (mut positions, mut normals) = if e.sequence.is_some() {
+            let at = time.max(0.0);
+            let before = at.floor() as u32;
+            let s = at - before as f32;
+            let a = file(before).unwrap_or(&e.rest);
+            match file(before + 1).filter(|_| s > 0.0) {
+                Some(b) => blend(a, b, s),
+                None => a.clone(),
+            }
+        } else if let Some(close) = &e.close {
+            let (open, shut) = (frame as f32 + self.shutter.open, frame as f32 + self.shutter.close);
+            let s = if shut > open { ((time - open) / (shut - open)).clamp(0.0, 1.0) } else { 0.0 };
+            blend(&e.rest, close, s)
+        } else {
+            e.rest.clone()
+        };
+        if let Some(transform) = &e.transform {
+            let (matrix, rotation, scale) = transform.at(time);
+            for p in &mut positions {
+                *p = matrix.transform_point3(*p);
+            }
+            for n in &mut normals {
+                *n = (rotation * (*n / scale)).normalize_or_zero();
+            }
+        }
+        (positions, normals)
+    }
+}
+
+/// Vertices and normals `s` of the way from `a` to `b` (normals renormalised), exactly `a` at 0.
+fn blend(a: &(Vec<Vec3>, Vec<Vec3>), b: &(Vec<Vec3>, Vec<Vec3>), s: f32) -> (Vec<Vec3>, Vec<Vec3>) {
+    if s == 0.0 {
+        return a.clone();
+    }
+    let positions = a.0.iter().zip(&b.0).map(|(&p, &q)| lerp(p, q, s)).collect();
+    let normals = a.1.iter().zip(&b.1).map(|(&n, &m)| lerp(n, m, s).normalize_or_zero()).collect();
+    (positions, normals)
 }
 
 #[cfg(test)]

@@ -189,8 +189,19 @@ pub struct Part {
 pub fn scene_hash(scene: &Scene) -> u64 {
     // Destructured in full, so that a field added to `Scene` or `Geometry` fails to compile here until it is hashed
     // or excused.
-    let Scene { geometry, materials, lights, camera, image: _, tree: _, background, warnings: _, frame, camera_motion } =
-        scene;
+    let Scene {
+        geometry,
+        materials,
+        lights,
+        camera,
+        image: _,
+        tree: _,
+        background,
+        warnings: _,
+        frame,
+        camera_motion,
+        shutter_geometry,
+    } = scene;
     let Geometry { positions, indices, material_of, normals, normal_indices } = geometry;
     let mut hash = Fnv1a(0xcbf2_9ce4_8422_2325);
     fn bits(v: &[glam::Vec3]) -> impl Iterator<Item = u32> + '_ {
@@ -205,6 +216,14 @@ pub fn scene_hash(scene: &Scene) -> u64 {
     // A still hashes as it always has; a frame of an animation, or a camera over a shutter, is another image.
     if frame.is_some() || camera_motion.is_some() {
         let _ = write!(hash, "\n{frame:?}\n{camera_motion:?}");
+    }
+    // Moving geometry over an open shutter: its keys' times and vertices.
+    if let Some(g) = shutter_geometry {
+        let _ = write!(hash, "\n{:?}", g.times);
+        for (p, n) in g.positions.iter().zip(&g.normals) {
+            hash.words(p.len(), bits(p));
+            hash.words(n.len(), bits(n));
+        }
     }
     hash.0
 }

@@ -17,6 +17,7 @@ pub fn empty_scene(eye: Vec3, look_at: Vec3, width: u32, height: u32) -> Scene {
         warnings: Vec::new(),
         frame: None,
         camera_motion: None,
+        shutter_geometry: None,
     }
 }
 
