@@ -73,6 +73,13 @@ pub struct BenchArgs {
     /// the BVH update of each frame, averages over the path) and camera-path.json.
     #[arg(long, value_name = "SCENE", conflicts_with_all = ["drt", "scenes"])]
     camera_path: Option<PathBuf>,
+    /// Figure 7's shutter-time sweep instead: the scene file SCENE (a .toml whose geometry moves, e.g.
+    /// scenes/poolhall-motion.toml) posed at its first frame with the shutter open for 0 (closed), 1/16, 1/8, 1/4,
+    /// 1/2 and 1 frame, ray-type policy against runs in 8x8 packets; writes shutter-sweep.md (box and primitive
+    /// tests per ray, Mrays/s and the cost against the closed shutter), shutter-sweep.json and fig7_shutter.svg
+    /// [width 128 at the scene's spp, 3 repetitions; with --quick, 32 pixels at 2 spp, one repetition].
+    #[arg(long, value_name = "SCENE", conflicts_with_all = ["drt", "scenes", "camera_path"])]
+    shutter_sweep: Option<PathBuf>,
     /// Frames of --camera-path to measure, spread evenly over the path [default: 8; with --quick, 3].
     #[arg(long, value_name = "N", requires = "camera_path", value_parser = super::u32_in_1_to(10_000))]
     path_frames: Option<u32>,
@@ -93,6 +100,9 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
     }
     if let Some(path) = args.camera_path.clone() {
         return run_camera_path(args, &path);
+    }
+    if let Some(path) = args.shutter_sweep.clone() {
+        return run_shutter_sweep(args, &path);
     }
     // The report folder first: a bad --out should not cost a sweep to discover.
     report::check_folder(&args.out, REPORT_FILES)?;
@@ -175,6 +185,42 @@ fn run_camera_path(args: BenchArgs, path: &Path) -> Result<(), Error> {
     let results =
         bench::run_camera_path(&bs, &animation, &deformations, &frames, &settings, &mut |l| eprintln!("{l}"))?;
     let files = report::path::path_report(&machine, &settings, &name, &results);
+    for path in report::write_files(&args.out, &files)? {
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// `raystream bench --shutter-sweep SCENE`.
+fn run_shutter_sweep(args: BenchArgs, path: &Path) -> Result<(), Error> {
+    use crate::report::shutter;
+    report::check_folder(&args.out, shutter::SHUTTER_REPORT_FILES)?;
+    let isa = args.isa.arch()?.isa();
+    let kernels = BenchKernels { packets: args.kernel, single: args.single_kernel };
+    RenderOptions { kernel: kernels.packets, ..Default::default() }.resolved_kernel_checked()?;
+    let (scene, animation) = raystream::scene::load_animated(path)?;
+    if !animation.geometry_moves() {
+        return Err(Error::invalid(path, "has no moving geometry: --shutter-sweep needs keyed or deforming entries"));
+    }
+    let frame = animation.frames.map_or(0, |f| f.0);
+    let deformations = animation.load_sequences(frame..frame + 1)?;
+    let settings = shutter::ShutterSettings {
+        width: args.width.unwrap_or(if args.quick { 32 } else { 128 }),
+        spp: if args.quick { 2 } else { scene.image.spp },
+        reps: args.reps.unwrap_or(if args.quick { 1 } else { 3 }),
+        threads: super::resolve_threads(args.threads),
+        kernels,
+        packet: PacketShape { width: 8, height: 8 },
+        clock: args.clock,
+        shutters: shutter::SHUTTER_TIMES.to_vec(),
+        quick: args.quick,
+        isa,
+    };
+    let machine = Machine::detect();
+    eprintln!("bench --shutter-sweep {} on {} ({} cores)", path.display(), machine.cpu, machine.cores);
+    let name = path.file_stem().map_or("?".into(), |s| s.to_string_lossy().into_owned());
+    let points = shutter::run(&scene, &animation, &deformations, &settings, &mut |l| eprintln!("{l}"))?;
+    let files = shutter::report(&machine, &settings, &name, &points);
     for path in report::write_files(&args.out, &files)? {
         println!("wrote {}", path.display());
     }

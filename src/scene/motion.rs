@@ -633,12 +633,9 @@ impl Animation {
         };
         if let Some(transform) = &e.transform {
             let (matrix, rotation, scale) = transform.at(time);
-            for p in &mut positions {
-                *p = matrix.transform_point3(*p);
-            }
-            for n in &mut normals {
-                *n = (rotation * (*n / scale)).normalize_or_zero();
-            }
+            // An identity key leaves the entry exactly as it is (a quaternion turn by zero rounds the normals).
+            let placement = Placement { matrix, rotation, scale };
+            placement.place(&mut positions, &mut normals);
         }
         (positions, normals)
     }
