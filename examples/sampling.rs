@@ -129,9 +129,13 @@ fn main() {
         writeln!(md, "| spp | independent | stratified | sobol | stratified / independent | sobol / independent |")
             .unwrap();
         writeln!(md, "|---:|---:|---:|---:|---:|---:|").unwrap();
+        let mut lags = Vec::new();
         for spp in SPP {
             let r = KINDS.map(|kind| {
                 let img = render(&scene, kind, spp);
+                if spp == LAG_SPP {
+                    lags.push((kind, error_lag_correlation(&img, &reference.mean, scene.image.width as usize)));
+                }
                 let mse = img.iter().zip(&reference.mean).map(|(&a, &b)| (f64::from(a) - b).powi(2)).sum::<f64>()
                     / img.len() as f64;
                 (mse - floor2).max(0.0).sqrt()
@@ -149,6 +153,17 @@ fn main() {
             for (k, kind) in KINDS.iter().enumerate() {
                 writeln!(csv, "{name},{kind},{spp},{:e},{:e}", r[k], floor2.sqrt()).unwrap();
             }
+        }
+        writeln!(
+            md,
+            "\nCorrelation of the errors (against the reference, summed over channels) of pixels 1 to {MAX_LAG} apart \
+             along a row, at {LAG_SPP} spp:\n"
+        )
+        .unwrap();
+        writeln!(md, "| sampler |{}", (1..=MAX_LAG).map(|d| format!(" {d} |")).collect::<String>()).unwrap();
+        writeln!(md, "|---|{}", "---:|".repeat(MAX_LAG)).unwrap();
+        for (kind, c) in &lags {
+            writeln!(md, "| {kind} |{}", c.iter().map(|x| format!(" {x:+.3} |")).collect::<String>()).unwrap();
         }
         eprintln!("{name}: {:.0} s", start.elapsed().as_secs_f64());
     }
@@ -188,6 +203,32 @@ fn main() {
     write(&out_dir.join("results.md"), &md);
     write(&out_dir.join("results.csv"), &csv);
     print!("{md}");
+}
+
+/// Samples per pixel of the error-correlation table.
+const LAG_SPP: u32 = 16;
+/// The longest lag of the error-correlation table (two interleaving tiles).
+const MAX_LAG: usize = 8;
+
+/// The correlation of the render's per-pixel errors (`img` against `reference`, RGB summed) between pixels `d`
+/// apart along a row, for `d` in `1..=MAX_LAG`: an interleaving pattern that repeats with the tile shows as a peak
+/// at 4 and 8.
+fn error_lag_correlation(img: &[f32], reference: &[f64], width: usize) -> Vec<f64> {
+    let e: Vec<f64> =
+        img.chunks(3).zip(reference.chunks(3)).map(|(a, b)| (0..3).map(|c| f64::from(a[c]) - b[c]).sum()).collect();
+    let height = e.len() / width;
+    (1..=MAX_LAG)
+        .map(|d| {
+            let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+            for y in 0..height {
+                for x in 0..width.saturating_sub(d) {
+                    let (a, b) = (e[y * width + x], e[y * width + x + d]);
+                    (sxy, sxx, syy) = (sxy + a * b, sxx + a * a, syy + b * b);
+                }
+            }
+            sxy / (sxx * syy).sqrt().max(f64::MIN_POSITIVE)
+        })
+        .collect()
 }
 
 fn write(path: &Path, text: &str) {

@@ -15,6 +15,7 @@ use crate::error::{Error, Result};
 use crate::generate::{PacketLayout, PacketShape};
 use crate::policy::{AssemblyPolicy, Policy};
 use crate::render::{RenderOptions, RenderOutput, Renderer};
+use crate::rng::SamplerKind;
 use crate::scene::{Dielectric, Geometry, Light, Material, Phong, PointLight, Scene};
 use crate::simd::Isa;
 use crate::stats::{median, BvhSummary, Stats};
@@ -132,6 +133,7 @@ fn kernel_name<S: serde::Serializer>(k: &Kernel, s: S) -> std::result::Result<S:
 }
 
 /// A scene to benchmark, with the name the report gives it.
+#[derive(Clone)]
 pub struct BenchScene {
     /// Short name (the file stem).
     pub name: String,
@@ -568,6 +570,14 @@ pub struct DrtSettings {
     pub kernels: BenchKernels,
     /// The clock of the timings.
     pub clock: BenchClock,
+    /// The sampler of every render (`bench --drt --sampler`), or `None` for each scene's own; the results name
+    /// each scene's ([`DrtResults::samplers`]).
+    #[serde(serialize_with = "sampler_key")]
+    pub sampler: Option<SamplerKind>,
+}
+
+fn sampler_key<S: serde::Serializer>(k: &Option<SamplerKind>, s: S) -> std::result::Result<S::Ok, S::Error> {
+    s.serialize_str(k.map_or("scene", |k| k.key()))
 }
 
 fn packet_name<S: serde::Serializer>(p: &PacketShape, s: S) -> std::result::Result<S::Ok, S::Error> {
@@ -589,6 +599,7 @@ impl DrtSettings {
             quick,
             kernels: BenchKernels::FASTEST,
             clock: BenchClock::Wall,
+            sampler: None,
         }
     }
 }
@@ -603,6 +614,8 @@ pub struct DrtResults {
     pub sweeps: Vec<SweepPoint>,
     /// Each scene's render plan, as printed at the start of a render.
     pub plans: Vec<(String, String)>,
+    /// Each scene's sampler, by its versioned name ([`SamplerKind::name`]).
+    pub samplers: Vec<(String, String)>,
 }
 
 /// The scene at `width` pixels wide, its aspect kept.
@@ -701,8 +714,25 @@ pub fn run_drt(scenes: &[BenchScene], settings: &DrtSettings, log: &mut dyn FnMu
         .ok_or_else(|| Error::Setting(format!("bench: {} spp is not one packet of one pixel", settings.spp)))?;
     let pixels = |policy| Config { policy, packet: settings.packet, layout: PacketLayout::Pixels };
     let samples = |policy, packet| Config { policy, packet, layout: PacketLayout::Samples };
-    let mut results = DrtResults { measurements: Vec::new(), sweeps: Vec::new(), plans: Vec::new() };
+    let mut results =
+        DrtResults { measurements: Vec::new(), sweeps: Vec::new(), plans: Vec::new(), samplers: Vec::new() };
+    let chosen: Vec<BenchScene>;
+    let scenes = match settings.sampler {
+        Some(kind) => {
+            chosen = scenes
+                .iter()
+                .map(|bs| {
+                    let mut bs = bs.clone();
+                    bs.scene.image.sampler = kind;
+                    bs
+                })
+                .collect();
+            &chosen[..]
+        }
+        None => scenes,
+    };
     for bs in scenes {
+        results.samplers.push((bs.name.clone(), bs.scene.image.sampler.name().to_string()));
         let drt = {
             let mut s = resized(&bs.scene, settings.width);
             s.image.spp = settings.spp;

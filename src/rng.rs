@@ -16,7 +16,7 @@
 //! - **`stratified`**: jittered strata with interleaved sampling (Keller and Heidrich, "Interleaved Sampling",
 //!   EGWR 2001), see [`stratified_2d`]: one point per cell of a grid over the `count` values of the key, each
 //!   pixel of a 4x4 tile in its own sub-cell of every cell, so the tile's 16 patterns together form a grid 16
-//!   times finer and neighbouring pixels never share a pattern.
+//!   times finer and neighbouring pixels never share a pattern; every tile draws its own patterns.
 //! - **`independent`**: uniform hash values, no stratification ([`independent_2d`]); the baseline the two others
 //!   are measured against (docs/sampling.md).
 //!
@@ -71,7 +71,7 @@ impl SamplerKind {
     pub const fn name(self) -> &'static str {
         match self {
             SamplerKind::Sobol => "owen-sobol-1",
-            SamplerKind::Stratified => "stratified-interleaved-1",
+            SamplerKind::Stratified => "stratified-interleaved-2",
             SamplerKind::Independent => "independent-1",
         }
     }
@@ -269,7 +269,7 @@ pub fn independent_2d(pixel: u32, index: u32, path: PathKey, dimension: Dimensio
 }
 
 /// Side of the interleaving tile of the `stratified` sampler: the pixels of each `TILE x TILE` block get distinct
-/// stratifications, and the block repeats across the image.
+/// stratifications, and every block draws its own.
 pub const INTERLEAVE_TILE: u32 = 4;
 
 /// The grid of the `stratified` sampler for `count` values: `(columns, rows)`, the squarest with
@@ -337,9 +337,11 @@ fn permute(i: u32, n: u32, seed: u64) -> u32 {
 /// **Interleaving** (Keller and Heidrich 2001). Each cell is cut into `INTERLEAVE_TILE^2` sub-cells, and the pixels
 /// of one [`INTERLEAVE_TILE`]-square tile take distinct sub-cells of every cell (a permutation of the tile's
 /// pixels keyed by the cell, the same in every tile): the tile's patterns are shifted copies of one grid that
-/// together stratify a grid 16 times finer, and neighbouring pixels never share a pattern. The point set of a
-/// pixel depends on `(x % 4, y % 4)` only, so it repeats with the tile; the order in which its samples visit it
-/// does not.
+/// together stratify a grid 16 times finer, and neighbouring pixels never share a pattern. Each tile draws its
+/// own pattern (its coordinates are in the key): a repeated one, as in Keller and Heidrich's hardware setting,
+/// would give the pixels at one place in their tiles one shared error, a visible pattern of period 4 in flat
+/// regions (docs/sampling.md). Each pixel on its own is jittered sampling, one uniform point per cell (the
+/// sub-cell its place takes in a cell is uniform over the tile's keys), so its estimate is unbiased by itself.
 ///
 /// Indices at or past `count` (which the renderer never draws) start fresh patterns, one per `count` indices.
 #[inline]
@@ -355,10 +357,13 @@ pub fn stratified_2d(
     const T: u32 = INTERLEAVE_TILE;
     let count = count.max(1);
     let (epoch, i) = (index / count, index % count);
-    // Keys: `tile` is shared by every pixel (per path, dimension, count and epoch), `pattern` by the pixels at
-    // one place in their tile, `own` by one pixel only.
+    // Keys: `tile` is shared by the 16 pixels of one tile (per path, dimension, count and epoch), `pattern` is one
+    // pixel's place in it, `own` one pixel's sample order. The tile's coordinates are in `tile`: were they not,
+    // every tile would repeat one realisation of the pattern, and the pixels at one place in their tiles would
+    // share one error (in flat regions an error pattern of period 4: docs/sampling.md measures it).
+    let tile_xy = u64::from(x / T) | u64::from(y / T) << 32;
     let tile = mix64(
-        mix64(path.0 ^ dimension.id().wrapping_mul(0x9e37_79b9_7f4a_7c15))
+        mix64(path.0 ^ dimension.id().wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ mix64(tile_xy.wrapping_add(0x3c6e_f372)))
             ^ (u64::from(count) | u64::from(epoch) << 32).wrapping_mul(0xd6e8_feb8_6659_fd93),
     );
     let place = (y % T) * T + x % T;
@@ -614,9 +619,9 @@ mod tests {
 
     /// The 16 pixels of a 4x4 tile take distinct sub-cells of every stratum: together their `16 * count` points
     /// stratify the grid 4 times finer on each side, one point per fine cell; so no two neighbours in a tile share a
-    /// pattern. The pattern repeats with the tile's period, while the order of a pixel's samples does not.
+    /// pattern. Every tile draws its own pattern: the same place in another tile has other points.
     #[test]
-    fn interleaving_tiles_stratify_finely_and_repeat_with_the_tile() {
+    fn interleaving_tiles_stratify_finely_and_each_tile_draws_its_own() {
         const T: u32 = INTERLEAVE_TILE;
         let (path, dim) = (PathKey::ROOT.child(RayType::AreaShadow, 1), Dimension::Light(0));
         for count in [1u32, 4, 16, 64] {
@@ -642,11 +647,7 @@ mod tests {
                 let here = pixel_points(x, y, count, path, dim);
                 for (ox, oy) in [(T, 0), (0, T), (2 * T, 3 * T)] {
                     let there = pixel_points(x + ox, y + oy, count, path, dim);
-                    assert_eq!(sorted(here.clone()), sorted(there.clone()), "count {count}: ({x}, {y}) + ({ox}, {oy})");
-                    // (Of 4 or 7 samples two pixels may share an order by chance, 1 in 24 or 5040.)
-                    if count >= 16 {
-                        assert_ne!(here, there, "count {count}: the sample order should be the pixel's own");
-                    }
+                    assert_ne!(sorted(here.clone()), sorted(there), "count {count}: ({x}, {y}) + ({ox}, {oy})");
                 }
                 for (ox, oy) in [(1, 0), (0, 1), (1, 1), (T - 1, 0)] {
                     let there = pixel_points(x + ox, y + oy, count, path, dim);

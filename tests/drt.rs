@@ -484,7 +484,7 @@ fn the_sampler_is_chosen_by_the_scene_or_the_command_line() {
         let json = std::fs::read_to_string(&stats).ok().map(|t| serde_json::from_str::<serde_json::Value>(&t).unwrap());
         (out, json, image.exists())
     };
-    for (extra, name) in [(&[][..], "stratified-interleaved-1"), (&["--sampler", "independent"][..], "independent-1")] {
+    for (extra, name) in [(&[][..], "stratified-interleaved-2"), (&["--sampler", "independent"][..], "independent-1")] {
         let (out, json, _) = run(&good, extra);
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let stdout = String::from_utf8(out.stdout).unwrap();

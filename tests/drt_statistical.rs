@@ -29,6 +29,11 @@
 //! fail many pixels or the whole-image mean. When an image fails, the message names a folder with the image, the
 //! reference, its variance, the failed-pixel mask and the p-values.
 //!
+//! **Other samplers** than the references' (Sobol') are compared by Welch's test with `OTHER_SAMPLER_BATCHES`
+//! batches and their own batch variance: the reference's variance is that of 16 Sobol' points, which another
+//! sampler's batches need not have (independent samples, unbiased by construction, fail the reference-variance
+//! test by 1294 of the pool hall's 6912 pixels).
+//!
 //! Each scene also has a **negative control**: a slightly wrong scene (a light 4% brighter, a lobe half as sharp, a
 //! lens twice as wide) must fail, so passing means something.
 
@@ -117,8 +122,14 @@ fn load(name: &str) -> Result<Scene, String> {
     load_scene(&path).map_err(|e| e.to_string())
 }
 
-/// Compares the scene (possibly altered by `change`) with its committed reference.
+/// Compares the scene (possibly altered by `change`) with its committed reference, rendered with the reference's
+/// sampler: `TEST_BATCHES` batches against the reference's variance.
 fn compare(name: &str, change: impl Fn(&mut Scene)) -> ImageTest {
+    compare_with(name, change, Comparison::ReferenceVariance, TEST_BATCHES)
+}
+
+/// Compares the scene (possibly altered by `change`) with its committed reference: `batches` batches, by `how`.
+fn compare_with(name: &str, change: impl Fn(&mut Scene), how: Comparison, batches: u32) -> ImageTest {
     let reference = PixelMoments::load(&refs_dir(), name).unwrap_or_else(|e| {
         panic!(
             "{e}: make the references with `cargo test --release --test drt_statistical -- --ignored make_references`"
@@ -135,9 +146,8 @@ fn compare(name: &str, change: impl Fn(&mut Scene)) -> ImageTest {
     );
     let mut scene = stats::at_reference_size(name, load(name).unwrap());
     change(&mut scene);
-    let test = render_batches(&scene, REF_BATCHES, TEST_BATCHES);
-    ImageTest::compare(&test, &reference, Comparison::ReferenceVariance, FAMILY_ALPHA)
-        .tolerating(MITSUBA_FAILED_FRACTION)
+    let test = render_batches(&scene, REF_BATCHES, batches);
+    ImageTest::compare(&test, &reference, how, FAMILY_ALPHA).tolerating(MITSUBA_FAILED_FRACTION)
 }
 
 /// Scales every light's power by `factor`: point lights' intensity, area lights' emitted radiance.
@@ -185,22 +195,63 @@ fn poolhall_matches_its_reference() {
 
 #[test]
 fn rtrt_matches_its_reference() {
-    check("rtrt", "every glossy lobe half as sharp", |s| {
-        for m in &mut s.materials {
-            if let Material::Glossy(g) = &mut m.material {
-                g.ns *= 0.5;
-            }
-        }
-    });
+    check("rtrt", "every glossy lobe half as sharp", half_as_sharp);
 }
 
-/// The stratified, interleaved sampler renders the same images in expectation: its renders pass against the
-/// references made with Sobol' points (the negative controls above already show the test's power).
+/// Halves every glossy lobe's exponent.
+fn half_as_sharp(scene: &mut Scene) {
+    for m in &mut scene.materials {
+        if let Material::Glossy(g) = &mut m.material {
+            g.ns *= 0.5;
+        }
+    }
+}
+
+/// Batches a test of another sampler than the reference's renders (512 samples per pixel): its own batch variance
+/// goes into the comparison, and with fewer batches Welch's test has too few degrees of freedom to keep its power.
+const OTHER_SAMPLER_BATCHES: u32 = 32;
+
+/// Compares `name` rendered with `kind` (and `change`) with its Sobol' reference, by Welch's test: a sampler's
+/// batches have their own variance, which the reference's (that of Sobol' batches, 16 points of one net) does not
+/// bound. Applied to another sampler, the reference-variance test rejects even independent samples, which are
+/// unbiased by construction (1294 of the pool hall's 6912 pixels, against 1324 for the stratified sampler): that,
+/// not a bias of the sampler, was the stratified sampler's "known failure".
+fn compare_sampler(name: &str, kind: SamplerKind, change: impl Fn(&mut Scene)) -> ImageTest {
+    let change = |s: &mut Scene| {
+        s.image.sampler = kind;
+        change(s);
+    };
+    compare_with(name, change, Comparison::Welch, OTHER_SAMPLER_BATCHES)
+}
+
+/// The stratified, interleaved sampler and independent samples render the same images in expectation as Sobol'
+/// points: their renders pass against the references; and with the stratified sampler a slightly wrong scene
+/// still fails, so the test keeps its power with the test's own variance.
 #[test]
-#[ignore = "known failure: the interleaved sampler is unbiased only over a 4x4 tile, not per pixel (docs/sampling.md)"]
-fn the_stratified_sampler_matches_the_references() {
-    for name in ["poolhall", "rtrt"] {
-        compare(name, |s| s.image.sampler = SamplerKind::Stratified).assert_passed(&format!("drt-{name}-stratified"));
+fn the_other_samplers_match_the_references() {
+    // Independent samples are unbiased by construction: their passing shows that the test, not only the sampler,
+    // is right (the pool hall only, to spare the suite a render).
+    for (name, kind) in [
+        ("poolhall", SamplerKind::Stratified),
+        ("rtrt", SamplerKind::Stratified),
+        ("poolhall", SamplerKind::Independent),
+    ] {
+        compare_sampler(name, kind, |_| {}).assert_passed(&format!("drt-{name}-{kind}"));
+    }
+    let controls: [(&str, &str, fn(&mut Scene)); 2] = [
+        ("poolhall", "the lens twice as wide", |s| s.camera.aperture *= 2.0),
+        ("rtrt", "every glossy lobe half as sharp", half_as_sharp),
+    ];
+    for (name, control, change) in controls {
+        let wrong = compare_sampler(name, SamplerKind::Stratified, change);
+        assert!(
+            !wrong.passed(),
+            "{name}, stratified: the negative control ({control}) passed ({} pixels failed, {} tolerated): the \
+             test has no power",
+            wrong.failed_pixels().len(),
+            wrong.tolerated
+        );
+        eprintln!("{name}, stratified: negative control ({control}): {} pixels failed", wrong.failed_pixels().len());
     }
 }
 

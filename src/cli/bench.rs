@@ -6,7 +6,7 @@ use raystream::bench::{self, BenchClock, BenchKernels, BenchScene, BenchSettings
 use raystream::bvh::BuildQuality;
 use raystream::generate::PacketShape;
 use raystream::render::RenderOptions;
-use raystream::scene::{default_scene, load_scene};
+use raystream::scene::{default_scene, load_scene, SamplerKind};
 use raystream::traverse::Kernel;
 use raystream::Error;
 
@@ -63,6 +63,10 @@ pub struct BenchArgs {
     /// wide, 16 spp, one repetition].
     #[arg(long)]
     drt: bool,
+    /// With --drt: the sampler of every render (sobol, stratified or independent), instead of each scene's own;
+    /// the report names each scene's sampler.
+    #[arg(long, value_name = "sobol|stratified|independent", requires = "drt")]
+    sampler: Option<SamplerKind>,
     /// BVH build quality: fast, medium or high (spatial splits); docs/bvh.md measures what each costs and gives.
     #[arg(long, alias = "bvh", value_name = "fast|medium|high", default_value_t = BuildQuality::default(),
           value_parser = super::parse_quality)]
@@ -212,15 +216,17 @@ fn run_drt(args: BenchArgs) -> Result<(), Error> {
     settings.threads = super::resolve_threads(args.threads);
     settings.kernels = BenchKernels { packets: args.kernel, single: args.single_kernel };
     settings.clock = args.clock;
+    settings.sampler = args.sampler;
     let machine = Machine::detect();
     eprintln!(
-        "bench --drt on {} ({} cores), commit {}, packets {}, single rays {}, {} clock",
+        "bench --drt on {} ({} cores), commit {}, packets {}, single rays {}, {} clock, sampler {}",
         machine.cpu,
         machine.cores,
         machine.commit,
         settings.kernels.packets,
         settings.kernels.single,
-        args.clock.name()
+        args.clock.name(),
+        args.sampler.map_or("each scene's own", |k| k.key())
     );
     let results = bench::run_drt(&scenes, &settings, &mut |line| eprintln!("{line}"))?;
     let files = report::bench::drt_report(&machine, &settings, &notes, &results);

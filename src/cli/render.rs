@@ -37,8 +37,8 @@ pub struct RenderArgs {
     #[arg(long, value_name = "N", value_parser = super::u32_in_1_to(MAX_SPP))]
     pub(crate) spp: Option<u32>,
     /// The sampler of every random number (overrides the scene's `sampler`): sobol (Owen-scrambled Sobol', the
-    /// default), stratified (experimental: jittered strata interleaved over 4x4 pixel tiles, unbiased only per
-    /// tile) or independent. docs/sampling.md measures them.
+    /// default), stratified (jittered strata interleaved over 4x4 pixel tiles, each tile its own pattern) or
+    /// independent. docs/sampling.md measures them.
     #[arg(long, value_name = "sobol|stratified|independent")]
     pub(crate) sampler: Option<SamplerKind>,
     /// Camera-ray packet in pixels, and the largest packet of secondary rays: any WxH of at most 256 rays with

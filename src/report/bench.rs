@@ -421,6 +421,13 @@ pub fn drt_report(
         settings.clock.name()
     );
     let _ = writeln!(md, "- kernels: {}; Figure 7's counted renders: {}", kernels_line(ms), settings.kernels.packets);
+    let samplers: Vec<String> = r.samplers.iter().map(|(scene, name)| format!("{scene} `{name}`")).collect();
+    let _ = writeln!(
+        md,
+        "- sampler: {} ({})",
+        settings.sampler.map_or("each scene's own".to_string(), |k| format!("`--sampler {k}`")),
+        samplers.join(", ")
+    );
     let _ = writeln!(
         md,
         "- RCS and WRT render the scene's Whitted version (`raystream::bench::whitted_version`: pinhole, 1 spp, each \

@@ -407,6 +407,18 @@ pub struct ImageTest {
     pub tolerated: usize,
 }
 
+/// Welch's two-sided p-value for a difference `d` of two means whose squared standard errors are `s1` and `s2`,
+/// from `n = (n1, n2)` observations, with Satterthwaite's degrees of freedom; `floor` is added to the variance.
+fn welch_p(d: f64, s1: f64, s2: f64, (n1, n2): (f64, f64), floor: f64) -> f64 {
+    let se = (s1 + s2 + floor).sqrt();
+    let df = if s1 + s2 > 0.0 {
+        (s1 + s2).powi(2) / (s1 * s1 / (n1 - 1.0).max(1.0) + s2 * s2 / (n2 - 1.0))
+    } else {
+        f64::INFINITY
+    };
+    student_t_two_sided_p(d / se, df)
+}
+
 /// The fraction of pixels Mitsuba 3's render tests let fail (`test_renders.py`: pass when 99.75% pass).
 pub const MITSUBA_FAILED_FRACTION: f64 = 0.0025;
 
@@ -429,16 +441,7 @@ impl ImageTest {
                         let se = (v2 * (1.0 / n1 + 1.0 / n2) + floor).sqrt();
                         student_t_two_sided_p((m1 - m2) / se, n2 - 1.0)
                     }
-                    Comparison::Welch => {
-                        let (s1, s2) = (test.var[i] / n1, v2 / n2);
-                        let se = (s1 + s2 + floor).sqrt();
-                        let df = if s1 + s2 > 0.0 {
-                            (s1 + s2).powi(2) / (s1 * s1 / (n1 - 1.0).max(1.0) + s2 * s2 / (n2 - 1.0))
-                        } else {
-                            f64::INFINITY
-                        };
-                        student_t_two_sided_p((m1 - m2) / se, df)
-                    }
+                    Comparison::Welch => welch_p(m1 - m2, test.var[i] / n1, v2 / n2, (n1, n2), floor),
                 }
             })
             .collect();
@@ -446,8 +449,13 @@ impl ImageTest {
             let (m1, m2) = (test.global_mean[c], reference.global_mean[c]);
             let floor = (1e-6 * m1.abs().max(m2.abs()).max(1e-3)).powi(2);
             let v = reference.global_var[c];
-            let se = (v * (1.0 / n1 + 1.0 / n2) + floor).sqrt();
-            student_t_two_sided_p((m1 - m2) / se, n2 - 1.0)
+            match how {
+                Comparison::ReferenceVariance => {
+                    let se = (v * (1.0 / n1 + 1.0 / n2) + floor).sqrt();
+                    student_t_two_sided_p((m1 - m2) / se, n2 - 1.0)
+                }
+                Comparison::Welch => welch_p(m1 - m2, test.global_var[c] / n1, v / n2, (n1, n2), floor),
+            }
         });
         ImageTest {
             width: test.width,
