@@ -69,6 +69,7 @@ fn bench_drt_quick_writes_tables_and_figures_that_hold_together() {
     for scene in ["rtrt", "poolhall"] {
         assert!(md.contains(&format!("- plan of {scene}: effects on: ")), "no plan of {scene}");
     }
+    assert!(md.contains("- sampler: each scene's own (rtrt `owen-sobol-1`, poolhall `owen-sobol-1`)"), "{md}");
 
     // Table 2: a row per scene in the paper's order; each cell ray type (single); the ratio column the ratio of
     // the DRT and WRT cells; rays per frame the library's counts of the same renders.
@@ -186,4 +187,16 @@ fn bench_drt_refuses_a_missing_scene_folder_in_one_line() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(err.contains("nonexistent"), "{err}");
+}
+
+#[test]
+fn bench_sampler_needs_drt() {
+    let out = Command::new(env!("CARGO_BIN_EXE_raystream"))
+        .args(["bench", "--quick", "--sampler", "stratified"])
+        .args(["--out", std::env::temp_dir().join("raystream-bench-sampler-never").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--drt"), "{err}");
 }
