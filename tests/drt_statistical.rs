@@ -211,6 +211,9 @@ fn half_as_sharp(scene: &mut Scene) {
 /// goes into the comparison, and with fewer batches Welch's test has too few degrees of freedom to keep its power.
 const OTHER_SAMPLER_BATCHES: u32 = 32;
 
+/// A change to a scene (a negative control).
+type Change = fn(&mut Scene);
+
 /// Compares `name` rendered with `kind` (and `change`) with its Sobol' reference, by Welch's test: a sampler's
 /// batches have their own variance, which the reference's (that of Sobol' batches, 16 points of one net) does not
 /// bound. Applied to another sampler, the reference-variance test rejects even independent samples, which are
@@ -238,7 +241,7 @@ fn the_other_samplers_match_the_references() {
     ] {
         compare_sampler(name, kind, |_| {}).assert_passed(&format!("drt-{name}-{kind}"));
     }
-    let controls: [(&str, &str, fn(&mut Scene)); 2] = [
+    let controls: [(&str, &str, Change); 2] = [
         ("poolhall", "the lens twice as wide", |s| s.camera.aperture *= 2.0),
         ("rtrt", "every glossy lobe half as sharp", half_as_sharp),
     ];
