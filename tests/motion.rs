@@ -315,6 +315,19 @@ fn the_shipped_motion_scenes_load() {
     assert_eq!(animation.entries.len(), 2);
     assert_eq!(animation.sequence_files(1..25).len(), 24);
     animation.load_sequences(1..25).unwrap();
+    // The moving pool hall: three balls (two meshes each) move over its half-frame shutter, in 8 segments.
+    let hall = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/motion/poolhall.toml");
+    let (scene, animation) = raystream::scene::load_animated(&hall).unwrap();
+    assert_eq!((animation.entries.len(), animation.shutter.segments), (6, 8));
+    let moving: usize = animation.entries.iter().map(|e| e.positions.len()).sum();
+    let sg = scene.shutter_geometry.as_ref().expect("the balls move over the shutter");
+    assert_eq!(sg.positions.len(), 9);
+    let renderer = Renderer::new(&small(scene.clone(), 8, 6, 1)).unwrap();
+    let m = renderer.motion().expect("a motion BVH");
+    assert!(m.len() > 0 && moving > 0 && renderer.plan().effects.motion_blur);
+    // Only the balls' triangles move: every moving triangle's corners are vertices of a moving entry.
+    let owned = |v: u32| animation.entries.iter().any(|e| e.positions.contains(&(v as usize)));
+    assert!(m.ids().iter().all(|&t| scene.geometry.indices[t as usize].iter().all(|&v| owned(v))));
 }
 
 // ---------------------------------------------------------------------------------------------------------------

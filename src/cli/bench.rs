@@ -74,7 +74,7 @@ pub struct BenchArgs {
     #[arg(long, value_name = "SCENE", conflicts_with_all = ["drt", "scenes"])]
     camera_path: Option<PathBuf>,
     /// Figure 7's shutter-time sweep instead: the scene file SCENE (a .toml whose geometry moves, e.g.
-    /// scenes/poolhall-motion.toml) posed at its first frame with the shutter open for 0 (closed), 1/16, 1/8, 1/4,
+    /// scenes/motion/poolhall.toml) posed at its first frame with the shutter open for 0 (closed), 1/16, 1/8, 1/4,
     /// 1/2 and 1 frame, ray-type policy against runs in 8x8 packets; writes shutter-sweep.md (box and primitive
     /// tests per ray, Mrays/s and the cost against the closed shutter), shutter-sweep.json and fig7_shutter.svg
     /// [width 128 at the scene's spp, 3 repetitions; with --quick, 32 pixels at 2 spp, one repetition].
