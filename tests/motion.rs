@@ -319,12 +319,13 @@ fn the_shipped_motion_scenes_load() {
     let hall = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/motion/poolhall.toml");
     let (scene, animation) = raystream::scene::load_animated(&hall).unwrap();
     assert_eq!((animation.entries.len(), animation.shutter.segments), (6, 8));
-    let moving: usize = animation.entries.iter().map(|e| e.positions.len()).sum();
     let sg = scene.shutter_geometry.as_ref().expect("the balls move over the shutter");
     assert_eq!(sg.positions.len(), 9);
     let renderer = Renderer::new(&small(scene.clone(), 8, 6, 1)).unwrap();
     let m = renderer.motion().expect("a motion BVH");
-    assert!(m.len() > 0 && moving > 0 && renderer.plan().effects.motion_blur);
+    // The cue ball's, the 9's and the 5's triangles (two meshes each), every one of which moves.
+    assert_eq!(m.len(), 6624);
+    assert!(renderer.plan().effects.motion_blur);
     // Only the balls' triangles move: every moving triangle's corners are vertices of a moving entry.
     let owned = |v: u32| animation.entries.iter().any(|e| e.positions.contains(&(v as usize)));
     assert!(m.ids().iter().all(|&t| scene.geometry.indices[t as usize].iter().all(|&v| owned(v))));

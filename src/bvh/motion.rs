@@ -45,7 +45,8 @@ impl ShutterTimes {
     #[inline]
     pub fn place(&self, t: f32) -> (usize, f32) {
         let x = (t - self.open) / (self.close - self.open) * self.segments as f32;
-        if !(x > 0.0) {
+        // Before the opening, and NaN (a NaN time is placed at the opening).
+        if x.is_nan() || x <= 0.0 {
             return (0, 0.0);
         }
         let last = self.segments - 1;

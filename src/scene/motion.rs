@@ -585,7 +585,7 @@ impl Animation {
     /// is closed or nothing moves while it is open.
     fn shutter_geometry(&self, scene: &Scene, frame: u32, deformations: &Deformations) -> Option<ShutterGeometry> {
         let (open, close) = (frame as f32 + self.shutter.open, frame as f32 + self.shutter.close);
-        if !(close > open) || self.entries.is_empty() {
+        if close <= open || self.entries.is_empty() {
             return None;
         }
         let times = ShutterTimes { open, close, segments: self.shutter.segments.max(1) };
