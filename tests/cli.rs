@@ -659,3 +659,54 @@ fn accuracy_and_bench_take_the_largest_glossy_branching() {
     assert!(out.status.success(), "bench: {}", String::from_utf8_lossy(&out.stderr));
     assert!(std::fs::read_to_string(bench.join("report.md")).unwrap().contains("glossy"));
 }
+
+/// `bench --camera-path` and `bench --shutter-sweep` on the shipped motion scenes, as smoke runs: the reports are
+/// written with a row per frame or per shutter and policy; a scene without moving geometry is refused on one line
+/// with nothing written.
+#[test]
+fn bench_takes_a_camera_path_and_sweeps_the_shutter() {
+    let dir = temp_dir("bench-motion");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let path_out = dir.join("path");
+    let fly = root.join("motion/flythrough.toml");
+    let out = raystream(&[
+        "bench",
+        "--quick",
+        "--camera-path",
+        fly.to_str().unwrap(),
+        "--path-frames",
+        "2",
+        "--out",
+        path_out.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let md = std::fs::read_to_string(path_out.join("camera-path.md")).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(path_out.join("camera-path.json")).unwrap()).unwrap();
+    let frames: Vec<u64> = json.as_array().unwrap().iter().map(|f| f["frame"].as_u64().unwrap()).collect();
+    assert_eq!(frames, [1, 48], "{md}");
+    assert!(md.contains("| mean of frames |"), "{md}");
+    let sweep_out = dir.join("sweep");
+    let hall = root.join("motion/poolhall.toml");
+    let out = raystream(&[
+        "bench",
+        "--quick",
+        "--shutter-sweep",
+        hall.to_str().unwrap(),
+        "--out",
+        sweep_out.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(sweep_out.join("shutter-sweep.json")).unwrap()).unwrap();
+    let points = json.as_array().unwrap();
+    assert_eq!(points.len(), 12);
+    // Closed, nothing moves; open, the three balls do, at every shutter length.
+    assert!(points.iter().all(|p| (p["shutter"].as_f64() == Some(0.0)) == (p["moving_triangles"].as_u64() == Some(0))));
+    assert!(sweep_out.join("fig7_shutter.svg").exists());
+    let still = root.join("whitted.toml");
+    let refused = dir.join("refused");
+    let out = raystream(&["bench", "--shutter-sweep", still.to_str().unwrap(), "--out", refused.to_str().unwrap()]);
+    assert_clean_failure(&out, "has no moving geometry", &refused.join("shutter-sweep.md"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
