@@ -875,17 +875,21 @@ pub fn run_camera_path(
         };
         let mut measurements = Vec::with_capacity(configs.len());
         for &(policy, packet) in &configs {
-            let mut seconds = Vec::with_capacity(settings.reps);
+            // As in `run`: each timed render followed by a counted one, the counted seconds a median on the clock.
+            let (mut seconds, mut counted_seconds) = (Vec::with_capacity(settings.reps), Vec::new());
+            let mut stats = None;
             for _ in 0..settings.reps {
                 seconds.push(settings.clock.seconds(&renderer.render(&policy, &base(packet))?)?);
+                let counted = renderer.render(&policy, &RenderOptions { count_work: true, ..base(packet) })?;
+                counted_seconds.push(settings.clock.seconds(&counted)?);
+                stats.get_or_insert(counted.stats);
             }
-            let counted = renderer.render(&policy, &RenderOptions { count_work: true, ..base(packet) })?;
             measurements.push(Measurement::new(
                 Row { name: &bs.name, scene: &scene, mode, variant: format!("frame {frame}") },
                 Config { policy, packet, layout: PacketLayout::Pixels },
                 base(packet).resolved_kernel().label(renderer.bvh().isa()),
                 seconds,
-                (counted.elapsed.as_secs_f64(), counted.stats),
+                (median(&counted_seconds).expect("reps >= 1"), stats.expect("reps >= 1")),
                 renderer.bvh().stats().into(),
             ));
         }

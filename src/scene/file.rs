@@ -1010,21 +1010,21 @@ impl<'a> Builder<'a> {
                 (first..self.materials.len() as u32).collect()
             }
         };
-        let sequence = match sequence {
-            None => None,
-            Some((first, last)) => Some(MeshSequence {
-                pattern,
-                first,
-                last,
-                placement: m.transform.as_ref().map_or(Ok(Placement::IDENTITY), |t| self.placement(t))?,
-                smooth: m.smooth != Some(false),
-                reference: path.clone(),
-                vertices: obj.geometry.positions.len(),
-                indices: obj.geometry.indices.clone(),
-                normal_indices: obj.geometry.normal_indices.clone(),
-                normals: obj.geometry.normals.len(),
-            }),
+        // A sequence's files, and a shutter-close mesh, are checked against this one's topology and placed alike.
+        let placement = m.transform.as_ref().map_or(Ok(Placement::IDENTITY), |t| self.placement(t))?;
+        let like_this = |pattern: PathBuf, (first, last): (u32, u32)| MeshSequence {
+            pattern,
+            first,
+            last,
+            placement,
+            smooth: m.smooth != Some(false),
+            reference: path.clone(),
+            vertices: obj.geometry.positions.len(),
+            indices: obj.geometry.indices.clone(),
+            normal_indices: obj.geometry.normal_indices.clone(),
+            normals: obj.geometry.normals.len(),
         };
+        let sequence = sequence.map(|frames| like_this(pattern, frames));
         let close = match &m.shutter_close {
             None => None,
             Some(c) if sequence.is_some() => {
@@ -1032,20 +1032,7 @@ impl<'a> Builder<'a> {
             }
             Some(c) => {
                 let close_path = self.base.join(c.get_ref());
-                // The shutter-close mesh is checked against this one as a sequence's files are against theirs.
-                let check = MeshSequence {
-                    pattern: close_path.clone(),
-                    first: 0,
-                    last: 0,
-                    placement: m.transform.as_ref().map_or(Ok(Placement::IDENTITY), |t| self.placement(t))?,
-                    smooth: m.smooth != Some(false),
-                    reference: path.clone(),
-                    vertices: obj.geometry.positions.len(),
-                    indices: obj.geometry.indices.clone(),
-                    normal_indices: obj.geometry.normal_indices.clone(),
-                    normals: obj.geometry.normals.len(),
-                };
-                Some(check.load(&close_path)?)
+                Some(like_this(close_path.clone(), (0, 0)).load(&close_path)?)
             }
         };
         let added = self.add(obj.geometry, &slots, m.transform.as_ref())?;
