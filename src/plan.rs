@@ -140,9 +140,9 @@ pub struct RenderPlan {
     /// Deepest bounce.
     pub max_depth: u32,
     /// Where the rays of a packet are known to share a point, which is what a common-origin shortcut of a kernel
-    /// (one origin for the whole packet's slab and triangle setup) needs. The SIMD packet kernels do not trust it:
-    /// they find a shared origin in each packet's own data (bit for bit): the camera packets of a pinhole camera
-    /// that does not move while the shutter is open (docs/kernels.md, "Common-origin packets").
+    /// (one origin for the whole packet's slab and triangle setup) needs. No kernel reads it: the point form of the
+    /// packets' interval test, the shortcut tried, did not pay (docs/kernels.md, "Common-origin packets"), and a
+    /// kernel would find a shared origin in each packet's own data (bit for bit) rather than trust the plan.
     #[serde(default)]
     pub shared_points: SharedPoints,
 }

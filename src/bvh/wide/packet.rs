@@ -406,30 +406,9 @@ fn group_box<S: Lanes<W>, const W: usize>(
 
 /// The boxes of `node` the packet's interval bounds `b` cannot hit, one bit per child: the binary packet kernel's
 /// interval-arithmetic test with the eight boxes in lanes (conservative by [`IA_PAD`]; empty slots may go either
-/// way, they hold no triangle). `common_origin` says every ray of the packet has the same slab origins
-/// ([`common_origin`]): the origin intervals are then points and the test takes the point form.
+/// way, they hold no triangle).
 #[inline(always)]
-fn ia_culled<S: Lanes<N>>(s: S, b: &PacketBounds, common_origin: bool, node: &WideNode<N>) -> u32 {
-    if common_origin {
-        ia_culled_from::<S, true>(s, b, node)
-    } else {
-        ia_culled_from::<S, false>(s, b, node)
-    }
-}
-
-/// True when every ray of the packet whose bounds are `b` has the same slab origins: a pinhole camera's rays, or
-/// rays traced from one point light. Read from the data, so it never holds for origins that merely lie close:
-/// the lowest and highest origin are equal on every axis (as values: a `-0.0` beside a `0.0` changes no product's
-/// value, so [`ia_culled`] culls the same boxes either way).
-fn common_origin(b: &PacketBounds) -> bool {
-    b.near_lo == b.near_hi && b.far_lo == b.far_hi
-}
-
-/// [`ia_culled`]; with `POINT` (the packet's origins are one point, [`common_origin`]) the interval `near -
-/// [o, o]` is the single value `near - o`, so each bound takes two products instead of four, and the same value:
-/// the four corner products of the interval form are then two pairs of equal values.
-#[inline(always)]
-fn ia_culled_from<S: Lanes<N>, const POINT: bool>(s: S, b: &PacketBounds, node: &WideNode<N>) -> u32 {
+fn ia_culled<S: Lanes<N>>(s: S, b: &PacketBounds, node: &WideNode<N>) -> u32 {
     macro_rules! sp {
         ($x:expr) => {
             <S as Lanes<N>>::splat(s, $x)
@@ -445,17 +424,10 @@ fn ia_culled_from<S: Lanes<N>, const POINT: bool>(s: S, b: &PacketBounds, node: 
     for a in 0..3 {
         let (near, far) = if b.neg[a] { (ld!(a + 3), ld!(a)) } else { (ld!(a), ld!(a + 3)) };
         let (rl, rh) = (sp!(b.rcp_lo[a]), sp!(b.rcp_hi[a]));
-        if POINT {
-            let x = near - sp!(b.near_lo[a]);
-            entry = (x * rl).min(x * rh).max(entry);
-            let y = far - sp!(b.far_lo[a]);
-            exit = (y * rl).max(y * rh).min(exit);
-        } else {
-            let (x0, x1) = (near - sp!(b.near_hi[a]), near - sp!(b.near_lo[a]));
-            entry = ((x0 * rl).min(x0 * rh).min(x1 * rl).min(x1 * rh)).max(entry);
-            let (y0, y1) = (far - sp!(b.far_hi[a]), far - sp!(b.far_lo[a]));
-            exit = ((y0 * rl).max(y0 * rh).max(y1 * rl).max(y1 * rh)).min(exit);
-        }
+        let (x0, x1) = (near - sp!(b.near_hi[a]), near - sp!(b.near_lo[a]));
+        entry = ((x0 * rl).min(x0 * rh).min(x1 * rl).min(x1 * rh)).max(entry);
+        let (y0, y1) = (far - sp!(b.far_hi[a]), far - sp!(b.far_lo[a]));
+        exit = ((y0 * rl).max(y0 * rh).max(y1 * rl).max(y1 * rh)).min(exit);
     }
     let pad = sp!(IA_PAD);
     (entry - entry.abs() * pad).gt(exit + exit.abs() * pad).bits()
@@ -895,7 +867,6 @@ fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT
         return;
     }
     let bounds = PacketBounds::new(&sc.pre);
-    let point = bounds.as_ref().is_some_and(common_origin);
     // The hybrid's coherence test: a packet whose directions differ in sign on some axis (where the interval
     // test cannot run) goes ray by ray from the root, as does one of at most `single_at` rays.
     let single_from_root = single_at > 0 && (bounds.is_none() || n as u32 <= single_at);
@@ -980,7 +951,7 @@ fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT
                 // The hybrid: every active ray against every child, so each child's mask holds exactly the rays
                 // that hit it and its popcount is the occupancy the switch reads.
                 let mut m = match bounds.as_ref() {
-                    Some(b) => nonempty & !ia_culled::<S>(s, b, point, node),
+                    Some(b) => nonempty & !ia_culled::<S>(s, b, node),
                     None => nonempty,
                 };
                 while m != 0 {
@@ -1006,7 +977,7 @@ fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT
                 let mut others = if rest.is_empty() { 0 } else { nonempty & !hit_fa };
                 if others != 0 {
                     if let Some(b) = bounds.as_ref() {
-                        others &= !ia_culled::<S>(s, b, point, node);
+                        others &= !ia_culled::<S>(s, b, node);
                     }
                 }
                 let mut m = hit_fa;
