@@ -54,8 +54,8 @@ enum Command {
                                 [--threads THREADS] [--kernel single|wide|packet|wide-packet|hybrid|auto] \
                                 [--single-kernel single|wide|packet|wide-packet|hybrid|auto] \
                                 [--isa scalar|sse4.1|avx2|avx512|auto] [--clock wall|cpu] [--quick] [--drt] \
-                                [--bvh-quality fast|medium|high] [--camera-path SCENE] [--path-frames N] \
-                                [--shutter-sweep SCENE]")]
+                                [--sampler sobol|stratified|independent] [--bvh-quality fast|medium|high] \
+                                [--camera-path SCENE] [--path-frames N] [--shutter-sweep SCENE]")]
     Bench(cli::bench::BenchArgs),
     /// Merge the part files of a split render (render --crop/--samples/--part) into the image, exactly.
     #[command(override_usage = "raystream merge PARTS... -o FILE [--partial] [-q]")]

@@ -152,7 +152,8 @@ pub struct RenderPlan {
 /// A lens, or any area light, takes the shortcut away from the rays it concerns.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct SharedPoints {
-    /// Camera rays all start at the eye: a pinhole camera (`aperture` 0).
+    /// Camera rays all start at the eye: a pinhole camera (`aperture` 0) that does not move while the shutter is
+    /// open.
     pub camera_origin: bool,
     /// Shadow rays all end at one point: the scene's lights are exactly one point light (traced from the light,
     /// they would share their origin).
@@ -219,7 +220,7 @@ impl RenderPlan {
             branching: glossy_samples,
             max_depth: scene.tree.max_depth,
             shared_points: SharedPoints {
-                camera_origin: !effects.depth_of_field,
+                camera_origin: !effects.depth_of_field && !scene.camera_motion.as_ref().is_some_and(|m| m.blurs()),
                 shadow_endpoint: point_lights == 1 && area_lights == 0,
             },
         }
@@ -333,5 +334,21 @@ mod tests {
         // No secondary rays at depth 0.
         scene.tree.max_depth = 0;
         assert_eq!(RenderPlan::new(&scene).queues, ["shadow", "area-shadow"]);
+    }
+
+    #[test]
+    fn a_camera_moving_over_the_open_shutter_spreads_the_camera_origins() {
+        use crate::scene::motion::{CameraKey, CameraMotion, CameraPath};
+        let mut scene = default_scene();
+        let c = scene.camera.clone();
+        let key = |time: f32, eye: Vec3| CameraKey { time, eye, look_at: c.look_at, up: c.up, fov_y: c.fov_y };
+        let path = CameraPath::new(vec![key(0.0, c.eye), key(1.0, c.eye + Vec3::X)], true).unwrap();
+        scene.camera_motion = Some(CameraMotion { path: path.clone(), open: 0.0, close: 0.5 });
+        let plan = RenderPlan::new(&scene);
+        assert!(plan.effects.motion_blur);
+        assert_eq!(plan.shared_points, SharedPoints { camera_origin: false, shadow_endpoint: true });
+        // A closed shutter: one eye again.
+        scene.camera_motion = Some(CameraMotion { path, open: 0.0, close: 0.0 });
+        assert!(RenderPlan::new(&scene).shared_points.camera_origin);
     }
 }
