@@ -306,13 +306,11 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
             let mut renderer = Renderer::with_build_quality(&scene, settings.bvh_quality)?;
             renderer.set_isa(settings.isa)?;
             let configs = configs(settings);
+            // The queues grow with the plan's branching, as `render`'s do; the capacity never changes the image.
             let base = |packet: PacketShape| RenderOptions {
-                packet,
                 threads: settings.threads,
                 kernel: settings.kernels.for_packet(packet.rays()),
-                // The queues grow with the plan's branching, as `render`'s do; the capacity never changes the image.
-                queue_capacity: renderer.plan().queue_capacity(RenderOptions::default().queue_capacity, packet.rays()),
-                ..RenderOptions::default()
+                ..RenderOptions::for_plan(renderer.plan(), packet)
             };
             // Repetitions interleave the configurations, and each uncounted render is followed by a counted one, so
             // slow drift of the machine (or a neighbour's load) hits them all alike; the counted renders give the
@@ -381,9 +379,14 @@ impl Config {
     /// The queues grow with the plan's branching (see [`crate::plan::RenderPlan::queue_capacity`]), so scenes with
     /// many glossy children bench at every packet size; the capacity never changes the image.
     fn options(self, renderer: &Renderer, kernels: BenchKernels, threads: usize, count_work: bool) -> RenderOptions {
-        let (packet, layout, kernel) = (self.packet, self.layout, kernels.for_packet(self.packet.rays()));
-        let queue_capacity = renderer.plan().queue_capacity(RenderOptions::default().queue_capacity, packet.rays());
-        RenderOptions { packet, layout, threads, count_work, kernel, queue_capacity, ..RenderOptions::default() }
+        let kernel = kernels.for_packet(self.packet.rays());
+        RenderOptions {
+            layout: self.layout,
+            threads,
+            count_work,
+            kernel,
+            ..RenderOptions::for_plan(renderer.plan(), self.packet)
+        }
     }
 }
 
@@ -897,11 +900,9 @@ pub fn run_camera_path(
         let mode = if renderer.plan().effects.samples_anything() { Mode::Drt } else { Mode::Wrt };
         let configs = configs(settings);
         let base = |packet: PacketShape| RenderOptions {
-            packet,
             threads: settings.threads,
             kernel: settings.kernels.for_packet(packet.rays()),
-            queue_capacity: renderer.plan().queue_capacity(RenderOptions::default().queue_capacity, packet.rays()),
-            ..RenderOptions::default()
+            ..RenderOptions::for_plan(renderer.plan(), packet)
         };
         let mut measurements = Vec::with_capacity(configs.len());
         for &(policy, packet) in &configs {

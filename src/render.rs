@@ -82,6 +82,14 @@ impl Default for RenderOptions {
 }
 
 impl RenderOptions {
+    /// The default options with camera packets of `packet`, the queues sized for `plan`
+    /// ([`RenderPlan::queue_capacity`]): room for the plan's branching at any packet size. The capacity never
+    /// changes the image.
+    pub fn for_plan(plan: &RenderPlan, packet: PacketShape) -> RenderOptions {
+        let d = RenderOptions::default();
+        RenderOptions { packet, queue_capacity: plan.queue_capacity(d.queue_capacity, packet.rays()), ..d }
+    }
+
     fn validate(&self, branching: u32) -> Result<()> {
         // A shape built field by field bypasses `PacketShape::new`; a zero side would make no packets at all.
         if PacketShape::new(self.packet.width, self.packet.height).is_none() {

@@ -169,7 +169,7 @@ pub fn run(args: &RenderArgs, frames: Range<u32>, threads: usize, arch: raystrea
         let update = pool.install(|| follow_frame(&mut renderer, &scene, moved, args.bvh_quality))?;
         let r = renderer.as_mut().expect("follow_frame leaves a renderer");
         r.set_isa(arch.isa())?;
-        let opts = frame_options(args, r, threads);
+        let opts = super::render::render_options(args, r, threads);
         let progress = |done: usize, total: usize| {
             if let Some(bar) = &bar {
                 bar.set_message(format!("frame {frame}: {done}/{total} tiles"));
@@ -220,20 +220,6 @@ pub fn run(args: &RenderArgs, frames: Range<u32>, threads: usize, arch: raystrea
         }
     }
     Ok(())
-}
-
-/// The render options of a frame: the command line's, with the queues sized for the frame's plan.
-fn frame_options(args: &RenderArgs, renderer: &Renderer, threads: usize) -> RenderOptions {
-    let queue_capacity = renderer.plan().queue_capacity(RenderOptions::default().queue_capacity, args.packet.rays());
-    RenderOptions {
-        packet: args.packet,
-        layout: args.layout,
-        threads,
-        kernel: args.kernel,
-        queue_capacity,
-        count_work: args.count || args.stats.is_some(),
-        ..RenderOptions::default()
-    }
 }
 
 /// `frame 0003  render 0.412 s, BVH refit (SAH ratio 1.020) 0.010 s: 123456 rays, 3.00 Mrays/s, motion blur -> out.0003.exr`.

@@ -184,16 +184,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     // A batch of one camera packet must leave room in a queue for `branching` children of each of its rays, so
     // `glossy_samples` up to its limit works at any `--packet`: the queues grow with the branching instead of the
     // render being refused (the image does not depend on the capacity).
-    let queue_capacity = renderer.plan().queue_capacity(RenderOptions::default().queue_capacity, args.packet.rays());
-    let options = RenderOptions {
-        packet: args.packet,
-        layout: args.layout,
-        threads,
-        kernel: args.kernel,
-        queue_capacity,
-        count_work: args.count || args.stats.is_some(),
-        ..RenderOptions::default()
-    };
+    let options = render_options(&args, &renderer, threads);
     let output = render_with_bar(&renderer, &args, &options, chunks.as_deref())?;
     match &chunks {
         None => {
@@ -312,5 +303,16 @@ fn print_summary(
     say!("wrote {}", args.output.display());
     if let Some(path) = &args.stats {
         say!("wrote {}", path.display());
+    }
+}
+
+/// The render options of the command line for `renderer`'s plan (one frame's, for `--frames`).
+pub(super) fn render_options(args: &RenderArgs, renderer: &Renderer, threads: usize) -> RenderOptions {
+    RenderOptions {
+        layout: args.layout,
+        threads,
+        kernel: args.kernel,
+        count_work: args.count || args.stats.is_some(),
+        ..RenderOptions::for_plan(renderer.plan(), args.packet)
     }
 }

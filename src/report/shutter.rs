@@ -110,13 +110,9 @@ pub fn run(
         let (moving, nodes) = renderer.motion().map_or((0, 0), |m| (m.len(), m.nodes()));
         for policy in [Policy::RayType, Policy::Runs] {
             let options = RenderOptions {
-                packet: settings.packet,
                 threads: settings.threads,
                 kernel: settings.kernels.for_packet(settings.packet.rays()),
-                queue_capacity: renderer
-                    .plan()
-                    .queue_capacity(RenderOptions::default().queue_capacity, settings.packet.rays()),
-                ..RenderOptions::default()
+                ..RenderOptions::for_plan(renderer.plan(), settings.packet)
             };
             if options.resolved_kernel().uses_wide_tree() {
                 renderer.bvh().wide();
