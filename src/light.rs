@@ -9,9 +9,18 @@
 //! reflected radiance is `Le f |cos theta_x| |cos theta_y| / (|x - y|^2 pdf_A)`, times visibility.
 //!
 //! Emission is one-sided: a triangle emits from the side its geometric normal `(b - a) x (c - a)` points to.
+//!
+//! **A moving area light** (some of its triangles move over the open shutter) is sampled where it is at the shadow
+//! ray's time, which is its path's: the triangle is chosen by its mean area over the shutter's keys (a choice that
+//! does not depend on the time, so the sample stays keyed as for a still light), and the point uniformly inside it
+//! as the traversal interpolates it at that time ([`crate::bvh::motion::lerp_corners`]). The density per unit area
+//! at time `t` is then `P(k) / A_k(t)`, which the emitter reports with each point ([`LightPoint::area`]) and for
+//! any triangle a glossy child meets ([`AreaEmitter::area_at`]), so the estimator stays unbiased at every time.
 
 use glam::Vec3;
 
+use crate::bvh::motion::lerp_corners;
+use crate::bvh::ShutterTimes;
 use crate::scene::{Light, PointLight, Scene};
 use crate::{Error, Result};
 
@@ -24,6 +33,22 @@ pub struct LightPoint {
     pub normal: Vec3,
     /// The largest coordinate magnitude of the triangle's corners: the scale of `position`'s rounding error.
     pub extent: f32,
+    /// The point's density per unit area is `1 / area`: the light's area for a still light; for a moving one, the
+    /// triangle's area at the time over the probability of choosing it.
+    pub area: f32,
+}
+
+/// A moving area light's triangles at the shutter's keys, and the time-independent probability of choosing each.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EmitterMotion {
+    /// The shutter and its keys.
+    pub times: ShutterTimes,
+    /// The scene's index of each of the light's triangles, increasing (the order of its `cdf`).
+    pub ids: Vec<u32>,
+    /// Per key, per triangle of the light: its corners.
+    pub keys: Vec<Vec<[Vec3; 3]>>,
+    /// Per triangle: the probability of choosing it (its mean area over the keys over the sum of those).
+    pub chance: Vec<f32>,
 }
 
 /// An area light prepared for sampling: its triangles' corners and front normals, and their cumulative areas.
@@ -33,36 +58,68 @@ pub struct AreaEmitter {
     pub material: u32,
     /// Emitted radiance, from the front side.
     pub radiance: Vec3,
-    /// Total area of the triangles.
+    /// Total area of the triangles (at the frame's time, for a moving light).
     pub area: f32,
     corners: Vec<[Vec3; 3]>,
     normals: Vec<Vec3>,
-    /// `cdf[k]`: the areas of triangles `0..=k` over the total; the last is exactly 1.
+    /// `cdf[k]`: the areas of triangles `0..=k` over the total (mean areas over the keys, for a moving light); the
+    /// last is exactly 1.
     cdf: Vec<f32>,
+    /// The light's triangles over the shutter, when some of them move while it is open; `None` for a still light.
+    pub motion: Option<Box<EmitterMotion>>,
+}
+
+/// The running sums of `areas` over their total, the last exactly 1, or `None` when the total cannot be sampled.
+fn cumulative(areas: &[f64]) -> Option<(f64, Vec<f32>)> {
+    let total: f64 = areas.iter().sum();
+    if !is_usable_area(total) {
+        return None;
+    }
+    let mut running = 0.0;
+    let mut cdf: Vec<f32> = areas
+        .iter()
+        .map(|a| {
+            running += a;
+            (running / total) as f32
+        })
+        .collect();
+    // Rounding may leave the last a hair below 1; a sample of u close to 1 must still find a triangle.
+    if let Some(last) = cdf.last_mut() {
+        *last = 1.0;
+    }
+    Some((total, cdf))
 }
 
 impl AreaEmitter {
     /// The emitter made of `triangles` (corner triples) emitting `radiance`, or `None` when they have no area.
     pub fn new(material: u32, radiance: Vec3, triangles: &[[Vec3; 3]]) -> Option<AreaEmitter> {
         let areas: Vec<f64> = triangles.iter().map(triangle_area).collect();
-        let total: f64 = areas.iter().sum();
-        if !is_usable_area(total) {
-            return None;
-        }
-        let mut running = 0.0;
-        let mut cdf: Vec<f32> = areas
-            .iter()
-            .map(|a| {
-                running += a;
-                (running / total) as f32
-            })
-            .collect();
-        // Rounding may leave the last a hair below 1; a sample of u close to 1 must still find a triangle.
-        if let Some(last) = cdf.last_mut() {
-            *last = 1.0;
-        }
+        let (total, cdf) = cumulative(&areas)?;
         let normals = triangles.iter().map(|[a, b, c]| (*b - *a).cross(*c - *a).normalize_or_zero()).collect();
-        Some(AreaEmitter { material, radiance, area: total as f32, corners: triangles.to_vec(), normals, cdf })
+        let corners = triangles.to_vec();
+        Some(AreaEmitter { material, radiance, area: total as f32, corners, normals, cdf, motion: None })
+    }
+
+    /// The emitter made of the scene's triangles `ids` (increasing), `frame` their corners at the frame's time and
+    /// `keys` at each of the shutter's keys (`times`), or `None` when their mean area over the keys is none. Its
+    /// triangles are chosen by that mean area, so one that has area at some key is sampled at every time.
+    pub fn moving(
+        material: u32,
+        radiance: Vec3,
+        frame: &[[Vec3; 3]],
+        times: ShutterTimes,
+        ids: Vec<u32>,
+        keys: Vec<Vec<[Vec3; 3]>>,
+    ) -> Option<AreaEmitter> {
+        let n = keys.len() as f64;
+        let areas: Vec<f64> =
+            (0..ids.len()).map(|k| keys.iter().map(|key| triangle_area(&key[k])).sum::<f64>() / n).collect();
+        let (total, cdf) = cumulative(&areas)?;
+        let chance = areas.iter().map(|a| (a / total) as f32).collect();
+        let normals = frame.iter().map(|[a, b, c]| (*b - *a).cross(*c - *a).normalize_or_zero()).collect();
+        let area = frame.iter().map(triangle_area).sum::<f64>() as f32;
+        let motion = Some(Box::new(EmitterMotion { times, ids, keys, chance }));
+        Some(AreaEmitter { material, radiance, area, corners: frame.to_vec(), normals, cdf, motion })
     }
 
     /// Number of triangles.
@@ -70,38 +127,78 @@ impl AreaEmitter {
         self.corners.len()
     }
 
-    /// The point for the sample `(u, v)` in `[0, 1)^2`, uniform by area over the light: `u` picks the triangle and
-    /// is then rescaled to the triangle's share, so the pair stays stratified.
+    /// The point for the sample `(u, v)` in `[0, 1)^2` at time `time`: uniform by area over the light (a still
+    /// one; a moving one at `time`, see the module notes). `u` picks the triangle and is then rescaled to the
+    /// triangle's share, so the pair stays stratified.
     #[inline]
-    pub fn sample(&self, u: f32, v: f32) -> LightPoint {
+    pub fn sample(&self, u: f32, v: f32, time: f32) -> LightPoint {
         let k = self.cdf.partition_point(|&c| c <= u).min(self.cdf.len() - 1);
         let lo = if k == 0 { 0.0 } else { self.cdf[k - 1] };
         let width = self.cdf[k] - lo;
         let u = if width > 0.0 { ((u - lo) / width).clamp(0.0, 1.0 - f32::EPSILON / 2.0) } else { 0.5 };
-        let [a, b, c] = self.corners[k];
         let [b0, b1] = uniform_triangle(u, v);
+        let Some(m) = &self.motion else {
+            let [a, b, c] = self.corners[k];
+            return LightPoint {
+                position: b0 * a + b1 * b + (1.0 - b0 - b1) * c,
+                normal: self.normals[k],
+                extent: a.abs().max(b.abs()).max(c.abs()).max_element(),
+                area: self.area,
+            };
+        };
+        let [a, b, c] = m.corners_at(k, time);
         LightPoint {
             position: b0 * a + b1 * b + (1.0 - b0 - b1) * c,
-            normal: self.normals[k],
+            normal: (b - a).cross(c - a).normalize_or_zero(),
             extent: a.abs().max(b.abs()).max(c.abs()).max_element(),
+            area: m.density_area(k, &[a, b, c]),
         }
     }
 
-    /// The density of [`AreaEmitter::sample`] per unit area: `1 / area`.
+    /// The `area` of [`LightPoint`] for a point of the scene's triangle `prim` (one of the light's) at time `time`:
+    /// the light's area for a still light.
+    #[inline]
+    pub fn area_at(&self, prim: u32, time: f32) -> f32 {
+        match &self.motion {
+            None => self.area,
+            Some(m) => match m.ids.binary_search(&prim) {
+                Ok(k) => m.density_area(k, &m.corners_at(k, time)),
+                Err(_) => self.area,
+            },
+        }
+    }
+
+    /// The density of a still light's [`AreaEmitter::sample`] per unit area: `1 / area`.
     #[inline]
     pub fn pdf_area(&self) -> f32 {
         1.0 / self.area
     }
 
-    /// The density per unit solid angle, seen from a point at `distance` from a light point whose normal makes
-    /// the cosine `cos_light` with the direction back to it, or 0 for a point behind the light.
+    /// The density per unit solid angle of a point whose density per unit area is `1 / area` ([`LightPoint::area`]),
+    /// seen from a point at `distance` from it whose normal makes the cosine `cos_light` with the direction back
+    /// to it, or 0 for a point behind the light.
     #[inline]
-    pub fn pdf_solid_angle(&self, distance: f32, cos_light: f32) -> f32 {
+    pub fn pdf_solid_angle(area: f32, distance: f32, cos_light: f32) -> f32 {
         if cos_light <= 0.0 {
             0.0
         } else {
-            distance * distance / (cos_light * self.area)
+            distance * distance / (cos_light * area)
         }
+    }
+}
+
+impl EmitterMotion {
+    /// Triangle `k`'s corners at time `t`, as the motion BVH meets it.
+    #[inline]
+    fn corners_at(&self, k: usize, t: f32) -> [Vec3; 3] {
+        let (key, s) = self.times.place(t);
+        lerp_corners(&self.keys[key][k], &self.keys[key + 1][k], s)
+    }
+
+    /// `1 / density` per unit area of triangle `k` with `corners`: its area over the chance of choosing it.
+    #[inline]
+    fn density_area(&self, k: usize, corners: &[Vec3; 3]) -> f32 {
+        (triangle_area(corners) / f64::from(self.chance[k])) as f32
     }
 }
 
@@ -165,6 +262,8 @@ impl Lights {
     pub fn new(scene: &Scene) -> Result<Lights> {
         let mut emitter_of = vec![Self::NONE; scene.materials.len()];
         let mut sources = Vec::with_capacity(scene.lights.len());
+        // The triangles that move over the open shutter: a light with one of them is sampled at each ray's time.
+        let moving = scene.shutter_geometry.as_ref().map_or(Vec::new(), |sg| sg.moving_triangles(&scene.geometry));
         for (l, light) in scene.lights.iter().enumerate() {
             match light {
                 Light::Point(p) => sources.push(LightSource::Point(p.clone())),
@@ -183,9 +282,21 @@ impl Lights {
                         return Err(Error::Setting(msg));
                     }
                     let g = &scene.geometry;
-                    let triangles: Vec<[Vec3; 3]> =
-                        (0..g.len()).filter(|&t| g.material_of[t] == a.material).map(|t| g.triangle(t)).collect();
-                    let Some(emitter) = AreaEmitter::new(a.material, radiance, &triangles) else {
+                    let ids: Vec<u32> = (0..g.len() as u32).filter(|&t| g.material_of[t as usize] == a.material).collect();
+                    let triangles: Vec<[Vec3; 3]> = ids.iter().map(|&t| g.triangle(t as usize)).collect();
+                    let emitter = match scene.shutter_geometry.as_ref() {
+                        Some(sg) if ids.iter().any(|t| moving.binary_search(t).is_ok()) => {
+                            let keys = (0..sg.positions.len())
+                                .map(|key| {
+                                    let p = &sg.positions[key];
+                                    ids.iter().map(|&t| g.indices[t as usize].map(|v| p[v as usize])).collect()
+                                })
+                                .collect();
+                            AreaEmitter::moving(a.material, radiance, &triangles, sg.times, ids, keys)
+                        }
+                        _ => AreaEmitter::new(a.material, radiance, &triangles),
+                    };
+                    let Some(emitter) = emitter else {
                         let msg =
                             format!("area light {l}: material `{}` has no triangle of positive area", material.name);
                         return Err(Error::Setting(msg));
@@ -234,7 +345,7 @@ mod tests {
         let mut cells = std::collections::HashMap::<(i32, i32), u32>::new();
         for i in 0..n {
             let (u, v) = sample_2d(5, i, PathKey::ROOT, Dimension::Light(0));
-            let p = e.sample(u, v);
+            let p = e.sample(u, v, 0.0);
             assert_eq!(p.position.z, 0.0);
             assert_eq!(p.normal, Vec3::Z);
             *cells.entry(((p.position.x * 4.0).floor() as i32, (p.position.y * 4.0).floor() as i32)).or_default() += 1;
@@ -269,16 +380,16 @@ mod tests {
         let mut omega = 0.0f64;
         for i in 0..n {
             let (u, v) = sample_2d(9, i, PathKey::ROOT, Dimension::Light(0));
-            let p = square.sample(u, v);
+            let p = square.sample(u, v, 0.0);
             let to = x - p.position;
             let d = to.length();
-            omega += 1.0 / f64::from(square.pdf_solid_angle(d, p.normal.dot(to / d)));
+            omega += 1.0 / f64::from(AreaEmitter::pdf_solid_angle(p.area, d, p.normal.dot(to / d)));
         }
         omega /= f64::from(n);
         // Solid angle of a square of side s at distance h over its centre: 4 asin(s^2 / (s^2 + 4 h^2)).
         let exact = 4.0 * (1.0f64 / (1.0 + 16.0)).asin();
         assert!((omega - exact).abs() < 1e-4 * exact, "{omega} against {exact}");
-        assert_eq!(square.pdf_solid_angle(1.0, -0.5), 0.0, "behind the light");
+        assert_eq!(AreaEmitter::pdf_solid_angle(square.area, 1.0, -0.5), 0.0, "behind the light");
     }
 
     #[test]

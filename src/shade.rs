@@ -38,7 +38,7 @@ use glam::Vec3;
 
 use crate::bsdf;
 use crate::film::TileFilm;
-use crate::light::{LightSource, Lights};
+use crate::light::{AreaEmitter, LightSource, Lights};
 use crate::ray::Hit;
 use crate::rng::{Dimension, Sampler};
 use crate::scene::{Dielectric, Glossy, Material, Mirror, Phong, Scene};
@@ -415,7 +415,7 @@ pub fn shade(
         if emission != Vec3::ZERO && front.dot(d) < 0.0 {
             let lobe_pdf = rays.lobe_pdf()[i];
             let weight = if lobe_pdf > 0.0 {
-                lobe_share(scene, m, lobe_pdf, hits.t[i] * d.length(), -front.dot(out.incoming[i]))
+                lobe_share(scene, m, (prim, rays.time()[i]), lobe_pdf, hits.t[i] * d.length(), -front.dot(out.incoming[i]))
             } else {
                 1.0
             };
@@ -436,14 +436,16 @@ fn interpolate_normal([a, b, c]: &[Vec3; 3], v: f32, w: f32) -> Option<Vec3> {
     (n != Vec3::ZERO).then_some(n)
 }
 
-/// The balance-heuristic weight of a glossy child that met emitter material `m` at `distance`, its direction at
-/// cosine `cos_light` to the emitter's normal, when its lobe sampled it with `lobe_pdf` (times its children).
+/// The balance-heuristic weight of a glossy child that met emitter material `m` at `distance` (on triangle `at.0`
+/// at time `at.1`), its direction at cosine `cos_light` to the emitter's normal, when its lobe sampled it with
+/// `lobe_pdf` (times its children).
 #[inline]
-fn lobe_share(scene: &ShadingScene, m: u32, lobe_pdf: f32, distance: f32, cos_light: f32) -> f32 {
+fn lobe_share(scene: &ShadingScene, m: u32, at: (u32, f32), lobe_pdf: f32, distance: f32, cos_light: f32) -> f32 {
     let l = scene.lights.emitter_of[m as usize];
     match scene.lights.sources.get(l as usize) {
         Some(LightSource::Area(e)) => {
-            let light_pdf = scene.light_samples as f32 * e.pdf_solid_angle(distance, cos_light);
+            let area = e.area_at(at.0, at.1);
+            let light_pdf = scene.light_samples as f32 * AreaEmitter::pdf_solid_angle(area, distance, cos_light);
             lobe_pdf / (lobe_pdf + light_pdf)
         }
         // An emitter that is not a light is found by no light sample: the child's estimate is the only one.
@@ -652,7 +654,7 @@ fn light_area_light(
         let i = i as usize;
         let index = rays.sample()[i].wrapping_mul(samples).wrapping_add(j);
         let (u, v) = scene.sampler.sample_2d(rays.pixel()[i], index, count, rays.key()[i], Dimension::Light(l as u32));
-        let y = e.sample(u, v);
+        let y = e.sample(u, v, rays.time()[i]);
         let (w, d, p, n) = (rays.weight()[i], out.incoming[i], out.position[i], out.shading_normal[i]);
         let n_geo = out.normal[i];
         let to_light = y.position - p;
@@ -663,7 +665,7 @@ fn light_area_light(
         if cos <= 0.0 || n_geo.dot(wi) <= 0.0 || cos_light <= 0.0 || !r2.is_normal() {
             continue;
         }
-        let light_pdf = e.pdf_solid_angle(distance, cos_light);
+        let light_pdf = AreaEmitter::pdf_solid_angle(y.area, distance, cos_light);
         let mut brdf = f.diffuse;
         if f.has_specular {
             let mirror = keep_side(reflect(d, n), n_geo);

@@ -710,3 +710,68 @@ fn bench_takes_a_camera_path_and_sweeps_the_shutter() {
     assert_clean_failure(&out, "has no moving geometry", &refused.join("shutter-sweep.md"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `render --frames` with `--part`, `--crop` or `--samples` writes each frame's part, and `merge --frames` joins
+/// each frame's parts into the file `render --frames` writes whole, byte for byte; parts of different frames
+/// refuse to merge, and a part is an .exr.
+#[test]
+fn frames_render_in_parts_that_merge_per_frame() {
+    let dir = temp_dir("frames-parts");
+    let p = |name: &str| dir.join(name).to_str().unwrap().to_string();
+    let small = ["--width", "16", "--height", "12", "--spp", "4", "-q", "--frames", "3..5"];
+    let render = |extra: &[&str]| raystream(&[&["render"][..], &small[..], extra].concat());
+    for (o, extra) in [
+        ("whole.exr", vec![]),
+        ("a.exr", vec!["--part", "1/2"]),
+        ("b.exr", vec!["--part", "2/2"]),
+        ("left.####.exr", vec!["--crop", "0,0,8,12"]),
+        ("right.####.exr", vec!["--crop", "8,0,16,12", "--samples", "0..1", "--samples", "1..4"]),
+    ] {
+        let out = render(&[&["-o", &p(o)][..], &extra[..]].concat());
+        assert!(out.status.success(), "{o}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    let merge = |extra: &[&str]| raystream(&[&["merge", "-q"][..], extra].concat());
+    let out = merge(&["--frames", "3..5", &p("a.exr"), &p("b.exr"), "-o", &p("parts.exr")]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = merge(&["--frames", "3..=4", &p("left.####.exr"), &p("right.####.exr"), "-o", &p("crops.#.exr")]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for (f, crops) in [(3, "crops.3.exr"), (4, "crops.4.exr")] {
+        let whole = std::fs::read(dir.join(format!("whole.000{f}.exr"))).unwrap();
+        assert!(std::fs::read(dir.join(format!("parts.000{f}.exr"))).unwrap() == whole, "frame {f} by --part");
+        assert!(std::fs::read(dir.join(crops)).unwrap() == whole, "frame {f} by --crop and --samples");
+    }
+    assert!(std::fs::read(dir.join("whole.0003.exr")).unwrap() != std::fs::read(dir.join("whole.0004.exr")).unwrap());
+    // Halves of two different frames: the frame is part of the scene's hash.
+    let mixed = dir.join("mixed.exr");
+    let out = merge(&[&p("a.0003.exr"), &p("b.0004.exr"), "-o", mixed.to_str().unwrap()]);
+    assert_clean_failure(&out, "rendered from a different scene", &mixed);
+    // A missing part of the last frame fails before the first frame is merged.
+    std::fs::remove_file(dir.join("b.0004.exr")).unwrap();
+    let out = merge(&["--frames", "3..5", &p("a.exr"), &p("b.exr"), "-o", &p("again.exr")]);
+    assert_fails_before_work(&out, FAILURE, "b.0004.exr", &[&dir.join("again.0003.exr"), &dir.join("again.0004.exr")]);
+    let out = render(&["-o", &p("part.png"), "--part", "1/2"]);
+    assert_fails_before_work(&out, FAILURE, "a part (--crop, --samples, --part) is written as .exr", &[]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Every frame's output is checked before the first frame renders: a later frame's name that is a folder fails
+/// at once and writes no frame, as does a `#` in a folder's name (only the file name is numbered) and a folder that
+/// does not exist.
+#[test]
+fn every_frame_output_is_checked_before_the_first_frame_renders() {
+    let dir = temp_dir("frames-outputs");
+    std::fs::create_dir_all(dir.join("f.0001.png")).unwrap();
+    let small = ["render", "--width", "8", "--height", "6", "--frames", "0..2"];
+    let out = raystream(&[&small[..], &["-o", dir.join("f.png").to_str().unwrap()]].concat());
+    let first = dir.join("f.0000.png");
+    assert_fails_before_work(&out, FAILURE, "f.0001.png: is a folder; give a file name", &[&first]);
+    std::fs::create_dir_all(dir.join("shot0")).unwrap();
+    let pattern = dir.join("shot#").join("f.png");
+    let out = raystream(&[&small[..], &["-o", pattern.to_str().unwrap()]].concat());
+    let needle = format!("the folder {} does not exist", dir.join("shot#").display());
+    assert_fails_before_work(&out, FAILURE, &needle, &[&dir.join("shot0").join("f.0000.png")]);
+    let nowhere = dir.join("no").join("out.exr");
+    let out = raystream(&[&small[..], &["-o", nowhere.to_str().unwrap(), "--samples", "0..1"]].concat());
+    assert_fails_before_work(&out, FAILURE, "does not exist", &[]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

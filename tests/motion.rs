@@ -48,6 +48,17 @@ fn sliding(dx: f32, shutter: &str) -> String {
     )
 }
 
+/// Render options for one axis of the determinism tests: square packets of `packet`, `threads`, `layout`, `kernel`.
+fn options(
+    packet: u32,
+    threads: usize,
+    layout: raystream::generate::PacketLayout,
+    kernel: raystream::traverse::Kernel,
+) -> RenderOptions {
+    let packet = raystream::generate::PacketShape::new(packet, packet).unwrap();
+    RenderOptions { packet, threads, layout, kernel, ..RenderOptions::default() }
+}
+
 fn small(mut scene: Scene, width: u32, height: u32, spp: u32) -> Scene {
     (scene.image.width, scene.image.height, scene.image.spp) = (width, height, spp);
     scene
@@ -98,8 +109,6 @@ fn each_frame_has_its_own_noise() {
 /// with depth of field and antialiasing drawn beside the time.
 #[test]
 fn camera_blur_is_identical_across_policies_packets_layouts_threads_and_kernels() {
-    use raystream::generate::{PacketLayout, PacketShape};
-    use raystream::traverse::Kernel;
     let text = sliding(0.6, "[0, 1]").replace("fov_y = 45\n", "fov_y = 45\naperture = 0.05\n");
     let scene = small(parse(&text).unwrap(), 24, 18, 4);
     let renderer = Renderer::new(&scene).unwrap();
@@ -107,34 +116,21 @@ fn camera_blur_is_identical_across_policies_packets_layouts_threads_and_kernels(
     assert!(plan.effects.motion_blur && plan.effects.depth_of_field);
     assert_eq!(plan.dimensions, ["pixel", "lens", "time"]);
     assert!(plan.summary().contains("motion blur"), "{}", plan.summary());
-    let options = |packet: u32, threads: usize, layout: PacketLayout, kernel: Kernel| RenderOptions {
-        packet: PacketShape::new(packet, packet).unwrap(),
-        threads,
-        layout,
-        kernel,
-        ..RenderOptions::default()
-    };
-    let reference = renderer.render(&Policy::Single, &options(1, 1, PacketLayout::Pixels, Kernel::Single)).unwrap();
-    for (policy, packet, threads, layout, kernel) in [
-        (Policy::RayType, 8, 2, PacketLayout::Pixels, Kernel::Auto),
-        (Policy::Runs, 4, 1, PacketLayout::Samples, Kernel::Packet),
-        (Policy::RayType, 2, 2, PacketLayout::Samples, Kernel::WidePacket),
-        (Policy::Runs, 16, 2, PacketLayout::Pixels, Kernel::Hybrid),
-    ] {
-        let out = renderer.render(&policy, &options(packet, threads, layout, kernel)).unwrap();
-        assert!(out.image.rgb == reference.image.rgb, "{policy:?} {packet} {threads} {layout} {kernel}");
-    }
-    // And the blur is there: the image is not the still's at the shutter's opening.
     let mut still = scene.clone();
     still.camera_motion = None;
-    let unblurred = Renderer::new(&still).unwrap().render(&Policy::RayType, &RenderOptions::default()).unwrap();
-    assert!(unblurred.image.rgb != reference.image.rgb);
+    identical_on_every_axis(&scene, &still);
 }
 
 /// The mean of `image` per pixel over `images`.
 fn average(images: &[Vec<f32>]) -> Vec<f32> {
     let n = images.len() as f32;
     (0..images[0].len()).map(|i| images.iter().map(|im| im[i]).sum::<f32>() / n).collect()
+}
+
+/// The mean of 64 stills (`still_at` a time) at evenly spread times of `[open, close]`.
+fn mean_of_stills(still_at: &dyn Fn(f32) -> Vec<f32>, open: f32, close: f32) -> Vec<f32> {
+    let k = 64;
+    average(&(0..k).map(|i| still_at(open + (close - open) * (i as f32 + 0.5) / k as f32)).collect::<Vec<_>>())
 }
 
 fn mean_abs_difference(a: &[f32], b: &[f32]) -> f64 {
@@ -163,11 +159,7 @@ fn a_camera_blurred_render_converges_to_the_average_of_stills_at_the_sampled_tim
         s.camera_motion = None;
         render(&s, &Policy::RayType, &options)
     };
-    let stills = |open: f32, close: f32| {
-        let k = 64;
-        average(&(0..k).map(|i| still_at(open + (close - open) * (i as f32 + 0.5) / k as f32)).collect::<Vec<_>>())
-    };
-    let expected = stills(0.0, 1.0);
+    let expected = mean_of_stills(&still_at, 0.0, 1.0);
     let mid = still_at(0.5);
     let (error, spread) = (mean_abs_difference(&blurred, &expected), mean_abs_difference(&mid, &expected));
     eprintln!("blurred against the stills' mean: {error:.5}; a still at mid-shutter: {spread:.5}");
@@ -177,7 +169,7 @@ fn a_camera_blurred_render_converges_to_the_average_of_stills_at_the_sampled_tim
     let mean = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len() as f64;
     assert!((mean(&blurred) - mean(&expected)).abs() < 0.005 * mean(&expected));
     // Negative control: a shutter half as long is not what the blurred render averaged.
-    let half = stills(0.0, 0.5);
+    let half = mean_of_stills(&still_at, 0.0, 0.5);
     let wrong = mean_abs_difference(&blurred, &half);
     assert!(wrong > 0.15 * spread, "a half shutter passes too: {wrong}");
 }
@@ -377,17 +369,13 @@ fn an_object_blurred_render_converges_to_the_average_of_stills_at_the_sampled_ti
     let options = RenderOptions { threads: 2, ..RenderOptions::default() };
     let blurred = renderer.render(&Policy::RayType, &options).unwrap().image.rgb;
     let still_at = |t: f32| render(&small(frozen_at(&scene, t), width, height, 64), &Policy::RayType, &options);
-    let stills = |open: f32, close: f32| {
-        let k = 64;
-        average(&(0..k).map(|i| still_at(open + (close - open) * (i as f32 + 0.5) / k as f32)).collect::<Vec<_>>())
-    };
-    let expected = stills(0.0, 1.0);
+    let expected = mean_of_stills(&still_at, 0.0, 1.0);
     let mid = still_at(0.5);
     let (error, spread) = (mean_abs_difference(&blurred, &expected), mean_abs_difference(&mid, &expected));
     eprintln!("blurred against the stills' mean: {error:.5}; a still at mid-shutter: {spread:.5}");
     assert!(spread > 0.005, "the sphere moves too little for the test to mean anything: {spread}");
     assert!(error < 0.2 * spread, "the blurred render is {error} from the stills' mean (a still is {spread})");
-    let half = stills(0.0, 0.5);
+    let half = mean_of_stills(&still_at, 0.0, 0.5);
     let wrong = mean_abs_difference(&blurred, &half);
     assert!(wrong > 0.2 * spread, "a half shutter passes too: {wrong}");
 }
@@ -422,19 +410,21 @@ fn geometry_still_over_the_shutter_renders_as_without_motion() {
 /// SIMD path; and it is blurred (not the still at shutter open).
 #[test]
 fn object_blur_is_identical_across_policies_packets_threads_kernels_and_isas() {
-    use raystream::generate::{PacketLayout, PacketShape};
-    use raystream::traverse::Kernel;
     let scene = small(parse(&sliding_sphere(0.5, "[0, 1]", false)).unwrap(), 24, 18, 4);
-    let mut renderer = Renderer::new(&scene).unwrap();
-    let plan = renderer.plan();
+    let plan = Renderer::new(&scene).unwrap().plan().clone();
     assert!(plan.effects.motion_blur && plan.effects.refraction && plan.effects.mirror_reflection);
-    let options = |packet: u32, threads: usize, layout: PacketLayout, kernel: Kernel| RenderOptions {
-        packet: PacketShape::new(packet, packet).unwrap(),
-        threads,
-        layout,
-        kernel,
-        ..RenderOptions::default()
-    };
+    identical_on_every_axis(&scene, &frozen_at(&scene, 0.0));
+    // A moving lamp: light samples and glossy children at each path's time, the same on every axis too.
+    let lamp = small(parse(&lamp_over_floor(SLIDING_LAMP, "[0, 1]")).unwrap(), 24, 18, 4);
+    identical_on_every_axis(&lamp, &frozen_at(&lamp, 0.0));
+}
+
+/// `scene` (which moves over its shutter) renders the same image whatever the policy, packet size, layout,
+/// thread count, kernel and SIMD path, and that image is blurred (not `still`, the scene at shutter open).
+fn identical_on_every_axis(scene: &Scene, still: &Scene) {
+    use raystream::generate::PacketLayout;
+    use raystream::traverse::Kernel;
+    let mut renderer = Renderer::new(scene).unwrap();
     let reference = renderer.render(&Policy::Single, &options(1, 1, PacketLayout::Pixels, Kernel::Single)).unwrap();
     for isa in raystream::simd::Isa::available() {
         renderer.set_isa(isa).unwrap();
@@ -449,8 +439,7 @@ fn object_blur_is_identical_across_policies_packets_threads_kernels_and_isas() {
             assert!(out.image.rgb == reference.image.rgb, "{isa} {policy:?} {packet} {threads} {layout} {kernel}");
         }
     }
-    let open = frozen_at(&scene, 0.0);
-    let unblurred = Renderer::new(&open).unwrap().render(&Policy::RayType, &RenderOptions::default()).unwrap();
+    let unblurred = Renderer::new(still).unwrap().render(&Policy::RayType, &RenderOptions::default()).unwrap();
     assert!(unblurred.image.rgb != reference.image.rgb);
 }
 
@@ -583,4 +572,76 @@ fn vertices_at_shutter_open_and_close_deform_a_mesh_and_refuse_other_topologies(
     let err = parse_animated(&segments, &dir).unwrap_err().to_string();
     assert!(err.contains("motion_segments 99 is out of range: it must be 1..=16"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Moving emitters: light samples at the shadow ray's time.
+
+/// A glossy floor lit only by a small emissive quad 1.5 above it, facing down and out of the camera's view, keyed
+/// by `keys` (`[[quad.key]]` tables) under `shutter`: the floor's lighting (and its glossy reflection, found by
+/// light samples and glossy children both) is all the image shows.
+fn lamp_over_floor(keys: &str, shutter: &str) -> String {
+    format!(
+        "background = [0, 0, 0]\n\
+         [camera]\neye = [0, 0.5, 3]\nlook_at = [0, 0, 0]\nfov_y = 45\n\
+         [image]\nwidth = 32\nheight = 24\nspp = 16\n\
+         [render]\nlight_samples = 1\nglossy_samples = 1\n\
+         [materials.floor]\ntype = \"glossy\"\nkd = 0.5\nks = 0.4\nns = 24\n\
+         [materials.lamp]\ntype = \"diffuse\"\nkd = 0\nemission = 30\n\
+         [[quad]]\norigin = [-3, 0, 3]\nu = [6, 0, 0]\nv = [0, 0, -6]\nmaterial = \"floor\"\n\
+         [[quad]]\norigin = [-1.25, 1.5, -0.25]\nu = [0.5, 0, 0]\nv = [0, 0, 0.5]\nmaterial = \"lamp\"\n\
+         {keys}\n[animation]\nshutter = {shutter}\n"
+    )
+}
+
+/// The lamp sliding 2 to the right over frames 0 to 1.
+const SLIDING_LAMP: &str = "[[quad.key]]\ntime = 0\n[[quad.key]]\ntime = 1\ntranslate = [2, 0, 0]\n";
+
+/// A moving emitter lights the scene from where it is at each shadow ray's time: the blurred render (256 spp)
+/// converges to the mean of 64 stills of the lamp frozen at evenly spread times of the shutter (64 spp each). Two
+/// controls must fail the same bound: the lamp lighting from its frame-time pose all shutter long (what light
+/// samples did before they took the ray's time), and stills over half the shutter.
+#[test]
+fn a_moving_emitter_lights_the_scene_at_each_rays_time() {
+    let scene = parse(&lamp_over_floor(SLIDING_LAMP, "[0, 1]")).unwrap();
+    let lights = raystream::light::Lights::new(&scene).unwrap();
+    let Some(raystream::light::LightSource::Area(lamp)) = lights.sources.first() else { panic!("{lights:?}") };
+    assert!(lamp.motion.as_ref().is_some_and(|m| m.ids.len() == 2), "the lamp's two triangles move");
+    let renderer = Renderer::new(&small(scene.clone(), 32, 24, 256)).unwrap();
+    assert!(renderer.plan().effects.motion_blur);
+    let options = RenderOptions { threads: 2, ..RenderOptions::default() };
+    let blurred = renderer.render(&Policy::RayType, &options).unwrap().image.rgb;
+    let still_at = |t: f32| render(&small(frozen_at(&scene, t), 32, 24, 64), &Policy::RayType, &options);
+    let expected = mean_of_stills(&still_at, 0.0, 1.0);
+    let mid = still_at(0.5);
+    let (error, spread) = (mean_abs_difference(&blurred, &expected), mean_abs_difference(&mid, &expected));
+    eprintln!("blurred against the stills' mean: {error:.5}; a still at mid-shutter: {spread:.5}");
+    assert!(spread > 0.005, "the lamp moves too little for the test to mean anything: {spread}");
+    assert!(error < 0.2 * spread, "the blurred render is {error} from the stills' mean (a still is {spread})");
+    let mean = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len() as f64;
+    assert!((mean(&blurred) - mean(&expected)).abs() < 0.01 * mean(&expected));
+    // Control: the frame-time pose (the shutter opens at the frame's time) lighting the whole shutter.
+    let frame_pose = mean_abs_difference(&still_at(0.0), &expected);
+    assert!(frame_pose > 0.2 * spread, "lighting from the frame pose passes too: {frame_pose}");
+    let half = mean_abs_difference(&blurred, &mean_of_stills(&still_at, 0.0, 0.5));
+    assert!(half > 0.2 * spread, "a half shutter passes too: {half}");
+}
+
+/// A lamp that rests while the shutter is open is a still light, sampled as one: with nothing else moving the
+/// render is the motionless scene's bit for bit; beside a moving sphere it has no shutter keys of its own.
+#[test]
+fn a_resting_emitter_with_an_open_shutter_renders_as_without_motion() {
+    let options = RenderOptions { threads: 1, ..RenderOptions::default() };
+    let late = SLIDING_LAMP.replace("time = 0\n", "time = 2\n").replace("time = 1\n", "time = 3\n");
+    let resting = small(parse(&lamp_over_floor(&late, "[0, 1]")).unwrap(), 24, 18, 8);
+    let still = small(parse(&lamp_over_floor("", "[0, 0]")).unwrap(), 24, 18, 8);
+    assert!(resting.shutter_geometry.is_none());
+    assert!(render(&resting, &Policy::RayType, &options) == render(&still, &Policy::RayType, &options));
+    let sphere = "[[sphere]]\ncenter = [0.5, 0.3, 0.5]\nradius = 0.3\nmaterial = \"floor\"\n\
+                  [[sphere.key]]\ntime = 0\n[[sphere.key]]\ntime = 1\ntranslate = [0.4, 0, 0]\n";
+    let beside = parse(&lamp_over_floor(sphere, "[0, 1]")).unwrap();
+    assert!(beside.shutter_geometry.is_some());
+    let lights = raystream::light::Lights::new(&beside).unwrap();
+    let Some(raystream::light::LightSource::Area(lamp)) = lights.sources.first() else { panic!("{lights:?}") };
+    assert!(lamp.motion.is_none(), "the resting lamp is sampled as a still light");
 }

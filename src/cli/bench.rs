@@ -110,38 +110,22 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
     }
     // The report folder first: a bad --out should not cost a sweep to discover.
     report::check_folder(&args.out, REPORT_FILES)?;
-    let isa = args.isa.arch()?.isa();
-    let kernels = BenchKernels { packets: args.kernel, single: args.single_kernel };
-    for kernel in [kernels.packets, kernels.single] {
-        RenderOptions { kernel, ..Default::default() }.resolved_kernel_checked()?;
-    }
+    let settings = BenchSettings { modes: vec![Mode::Rcs, Mode::Wrt], ..settings(&args)? };
     let mut notes = Vec::new();
     let scenes = match (&args.scenes, args.quick) {
         (Some(dir), _) => load_folder(dir, &mut notes)?,
         (None, false) => load_folder(Path::new("scenes"), &mut notes)?,
         (None, true) => vec![BenchScene { name: "default".into(), scene: default_scene() }],
     };
-    let settings = BenchSettings {
-        width: args.width.unwrap_or(if args.quick { 32 } else { 256 }),
-        reps: args.reps.unwrap_or(if args.quick { 1 } else { 3 }),
-        threads: super::resolve_threads(args.threads),
-        packets: PacketShape::SQUARES.to_vec(),
-        modes: vec![Mode::Rcs, Mode::Wrt],
-        quick: args.quick,
-        bvh_quality: args.bvh_quality,
-        kernels,
-        isa,
-        clock: args.clock,
-    };
     let machine = Machine::detect();
-    let resolved = |kernel| RenderOptions { kernel, ..Default::default() }.resolved_kernel().label(isa);
+    let resolved = |kernel| RenderOptions { kernel, ..Default::default() }.resolved_kernel().label(settings.isa);
     eprintln!(
         "bench on {} ({} cores), commit {}, packets {}, single rays {}, {} clock",
         machine.cpu,
         machine.cores,
         machine.commit,
-        resolved(kernels.packets),
-        resolved(kernels.single),
+        resolved(settings.kernels.packets),
+        resolved(settings.kernels.single),
         args.clock.name()
     );
     let ms = bench::run(&scenes, &settings, &mut |line| eprintln!("{line}"))?;
@@ -152,25 +136,16 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
     Ok(())
 }
 
-/// `raystream bench --camera-path SCENE`.
-fn run_camera_path(args: BenchArgs, path: &Path) -> Result<(), Error> {
-    report::check_folder(&args.out, report::path::PATH_REPORT_FILES)?;
+/// The settings of a policy sweep or a camera path from the shared arguments, with no modes: the kernels and
+/// SIMD path checked (one this build or CPU lacks is refused before any work), sizes and repetitions defaulted by
+/// `--quick`.
+fn settings(args: &BenchArgs) -> Result<BenchSettings, Error> {
     let isa = args.isa.arch()?.isa();
     let kernels = BenchKernels { packets: args.kernel, single: args.single_kernel };
     for kernel in [kernels.packets, kernels.single] {
         RenderOptions { kernel, ..Default::default() }.resolved_kernel_checked()?;
     }
-    let (scene, animation) = raystream::scene::load_animated(path)?;
-    let Some(camera) = &animation.camera else {
-        return Err(Error::invalid(path, "has no camera path: --camera-path needs [[camera.key]] tables"));
-    };
-    let (first, last) = animation.frames.unwrap_or_else(|| {
-        let (a, b) = camera.span();
-        (a.max(0.0).floor() as u32, b.max(0.0).ceil() as u32)
-    });
-    let frames = bench::path_frames(first, last, args.path_frames.unwrap_or(if args.quick { 3 } else { 8 }));
-    let deformations = animation.load_sequences(*frames.first().unwrap_or(&0)..frames.last().map_or(1, |l| l + 1))?;
-    let settings = BenchSettings {
+    Ok(BenchSettings {
         width: args.width.unwrap_or(if args.quick { 32 } else { 256 }),
         reps: args.reps.unwrap_or(if args.quick { 1 } else { 3 }),
         threads: super::resolve_threads(args.threads),
@@ -181,7 +156,23 @@ fn run_camera_path(args: BenchArgs, path: &Path) -> Result<(), Error> {
         kernels,
         isa,
         clock: args.clock,
+    })
+}
+
+/// `raystream bench --camera-path SCENE`.
+fn run_camera_path(args: BenchArgs, path: &Path) -> Result<(), Error> {
+    report::check_folder(&args.out, report::path::PATH_REPORT_FILES)?;
+    let settings = settings(&args)?;
+    let (scene, animation) = raystream::scene::load_animated(path)?;
+    let Some(camera) = &animation.camera else {
+        return Err(Error::invalid(path, "has no camera path: --camera-path needs [[camera.key]] tables"));
     };
+    let (first, last) = animation.frames.unwrap_or_else(|| {
+        let (a, b) = camera.span();
+        (a.max(0.0).floor() as u32, b.max(0.0).ceil() as u32)
+    });
+    let frames = bench::path_frames(first, last, args.path_frames.unwrap_or(if args.quick { 3 } else { 8 }));
+    let deformations = animation.load_sequences(*frames.first().unwrap_or(&0)..frames.last().map_or(1, |l| l + 1))?;
     let machine = Machine::detect();
     eprintln!("bench --camera-path {} on {} ({} cores), frames {frames:?}", path.display(), machine.cpu, machine.cores);
     let name = path.file_stem().map_or("?".into(), |s| s.to_string_lossy().into_owned());

@@ -4,6 +4,11 @@
 //! their format, none of them an input), every mesh-sequence file the frames read (parsed, with its topology
 //! checked against the scene's), and the statistics file. A frame is written through a temporary file renamed into
 //! place, as a still is, so a failure leaves the frames before it complete and no partial file.
+//!
+//! With `--crop`, `--samples` or `--part`, every frame renders that part and its file is a part file: a render
+//! farm splits an animation by frames, by parts of each frame or both, and `raystream merge --frames` joins each
+//! frame's parts into its image. A part's header holds its frame (through the scene's hash, which covers the
+//! frame), so parts of different frames refuse to merge.
 
 use std::io::IsTerminal;
 use std::ops::Range;
@@ -16,8 +21,8 @@ use raystream::policy::AssemblyPolicy;
 use raystream::render::{follow_frame, FrameUpdate, RenderOptions, Renderer};
 use raystream::scene::motion::{frame_path, Animation};
 use raystream::scene::{load_animated, Scene};
-use raystream::stats::{FrameRecord, StatsFile};
-use raystream::stream::RayType;
+use raystream::split::part::{write_part, PartHeader};
+use raystream::stats::FrameRecord;
 
 use super::render::RenderArgs;
 
@@ -67,7 +72,7 @@ pub fn frame_file(output: &Path, frame: u32, width: usize) -> PathBuf {
 }
 
 /// Digits of the numbers in file names without `#`: four, or as many as the last frame needs.
-fn digits(frames: &Range<u32>) -> usize {
+pub(super) fn digits(frames: &Range<u32>) -> usize {
     (frames.end - 1).to_string().len().max(4)
 }
 
@@ -89,6 +94,7 @@ pub fn run(args: &RenderArgs, frames: Range<u32>, threads: usize, arch: raystrea
     for file in &files {
         check_output_path(file)?;
         ImageFormat::from_path(file)?;
+        args.part.check_output(file)?;
     }
     if let Some(stats) = &args.stats {
         for file in &files {
@@ -105,6 +111,8 @@ pub fn run(args: &RenderArgs, frames: Range<u32>, threads: usize, arch: raystrea
     scene.image.spp = args.spp.unwrap_or(scene.image.spp);
     scene.image.sampler = args.sampler.unwrap_or(scene.image.sampler);
     scene.image.validate().map_err(anyhow::Error::msg)?;
+    // The same part of every frame (the image settings do not change from frame to frame).
+    let chunks = args.part.chunks(&scene.image)?;
     // No frame may overwrite an input: the scene or a mesh-sequence file.
     let inputs = animation.sequence_files(frames.clone());
     for file in &files {
@@ -175,9 +183,16 @@ pub fn run(args: &RenderArgs, frames: Range<u32>, threads: usize, arch: raystrea
                 bar.set_message(format!("frame {frame}: {done}/{total} tiles"));
             }
         };
-        let output = r.render_chunks_with_progress(&args.policy, &opts, &[r.whole()], &progress)?;
-        let image = output.sums.resolve();
-        write_image(file, image.width, image.height, &image.rgb)?;
+        let whole = [r.whole()];
+        let output =
+            r.render_chunks_with_progress(&args.policy, &opts, chunks.as_deref().unwrap_or(&whole), &progress)?;
+        match &chunks {
+            None => {
+                let image = output.sums.resolve();
+                write_image(file, image.width, image.height, &image.rgb)?;
+            }
+            Some(chunks) => write_part(file, &PartHeader::new(&scene, &opts, chunks.clone()), &output.sums)?,
+        }
         let run = FrameRun { frame, file: file.clone(), update, output, plan: r.plan().clone() };
         if !args.quiet {
             let line = frame_line(&run);
@@ -251,40 +266,23 @@ fn write_stats(
     for r in runs {
         total.merge(&r.output.stats);
     }
-    let report = StatsFile {
-        scene: args.scene.as_ref().map_or("default".to_string(), |p| p.display().to_string()),
-        width: scene.image.width,
-        height: scene.image.height,
-        spp: scene.image.spp,
-        policy: args.policy.name().to_string(),
-        packet: args.packet.to_string(),
-        layout: args.layout.to_string(),
-        threads: options.threads,
-        kernel: options.resolved_kernel().name().to_string(),
-        isa: renderer.bvh().isa().name().to_string(),
-        sampler: scene.image.sampler.name().to_string(),
-        render_seconds: runs.iter().map(|r| r.output.elapsed.as_secs_f64()).sum(),
-        bvh: renderer.bvh().stats().into(),
-        ray_types: RayType::ALL.map(|k| k.name().to_string()).to_vec(),
-        plan: Some(renderer.plan().clone()),
-        stats: total,
-        frames: runs
-            .iter()
-            .map(|r| FrameRecord {
-                frame: r.frame,
-                file: r.file.display().to_string(),
-                render_seconds: r.output.elapsed.as_secs_f64(),
-                bvh_update: r.update.label(),
-                bvh_update_seconds: r.update.time.as_secs_f64(),
-                refit_seconds: r.update.report.map_or(0.0, |u| u.refit_time.as_secs_f64()),
-                rebuild_seconds: r.update.report.map_or(0.0, |u| u.rebuild_time.as_secs_f64()),
-                sah_cost: r.update.report.map(|u| u.sah_cost),
-                plan: r.plan.clone(),
-                stats: r.output.stats.clone(),
-            })
-            .collect(),
-    };
-    report.write(path)?;
+    let frames = runs
+        .iter()
+        .map(|r| FrameRecord {
+            frame: r.frame,
+            file: r.file.display().to_string(),
+            render_seconds: r.output.elapsed.as_secs_f64(),
+            bvh_update: r.update.label(),
+            bvh_update_seconds: r.update.time.as_secs_f64(),
+            refit_seconds: r.update.report.map_or(0.0, |u| u.refit_time.as_secs_f64()),
+            rebuild_seconds: r.update.report.map_or(0.0, |u| u.rebuild_time.as_secs_f64()),
+            sah_cost: r.update.report.map(|u| u.sah_cost),
+            plan: r.plan.clone(),
+            stats: r.output.stats.clone(),
+        })
+        .collect();
+    let seconds = runs.iter().map(|r| r.output.elapsed.as_secs_f64()).sum();
+    super::render::stats_file(args, scene, options, renderer, seconds, total, frames).write(path)?;
     Ok(())
 }
 

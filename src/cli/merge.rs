@@ -3,11 +3,11 @@
 //! Everything is checked before a pixel is read: the output name, that no part is given twice or is the output,
 //! that the parts belong together (their headers), do not overlap, and (without `--partial`) leave no gap.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use raystream::output::{check_output_path, ImageFormat};
-use raystream::split::merge::plan;
+use raystream::split::merge::{plan, MergePlan};
 
 /// Arguments of `raystream merge`.
 #[derive(clap::Args)]
@@ -26,21 +26,52 @@ pub struct MergeArgs {
     /// Print nothing but errors.
     #[arg(short, long)]
     quiet: bool,
+    /// Merge frames A..B (B exclusive; A..=B includes B; N is one frame) of parts that `raystream render --frames`
+    /// wrote: every PARTS name and -o are numbered per frame as `render --frames` numbers -o (a run of `#`, else
+    /// the number before the extension), and each frame's parts make that frame's image. Every frame's parts are
+    /// checked before the first is merged.
+    #[arg(long, value_name = "A..B", value_parser = super::frames::parse_frames)]
+    frames: Option<std::ops::Range<u32>>,
 }
 
 /// Runs `raystream merge`.
 pub fn run(args: MergeArgs) -> anyhow::Result<()> {
-    check_output_path(&args.output)?;
-    let format = ImageFormat::from_path(&args.output)?;
-    let others: Vec<(&str, &std::path::Path)> = args.parts.iter().map(|p| ("a part", p.as_path())).collect();
-    super::refuse_same_file("-o", &args.output, &others)?;
-    for (i, a) in args.parts.iter().enumerate() {
-        if let Some(b) = args.parts[..i].iter().find(|b| super::same_file(a, b)) {
+    let Some(frames) = args.frames.clone() else {
+        let plan = check(&args.parts, &args.output, args.partial, args.quiet)?;
+        return merge(&plan, &args.parts, &args.output, args.quiet);
+    };
+    let width = super::frames::digits(&frames);
+    let files = |f: u32| {
+        let parts: Vec<PathBuf> = args.parts.iter().map(|p| super::frames::frame_file(p, f, width)).collect();
+        (parts, super::frames::frame_file(&args.output, f, width))
+    };
+    // Every frame's parts and output, checked before any frame is merged: a missing part of the last frame costs
+    // a second, not the merge of the others.
+    let mut plans = Vec::with_capacity(frames.len());
+    for f in frames.clone() {
+        let (parts, output) = files(f);
+        plans.push(check(&parts, &output, args.partial, args.quiet).map_err(|e| e.context(format!("frame {f}")))?);
+    }
+    for (f, plan) in frames.zip(&plans) {
+        let (parts, output) = files(f);
+        merge(plan, &parts, &output, args.quiet)?;
+    }
+    Ok(())
+}
+
+/// Checks that `parts` can be merged into `output`: the output name, no part given twice or as the output, and
+/// the parts' headers (which must cover the render unless `partial`). Returns the merge's plan.
+fn check(parts: &[PathBuf], output: &Path, partial: bool, quiet: bool) -> anyhow::Result<MergePlan> {
+    check_output_path(output)?;
+    let format = ImageFormat::from_path(output)?;
+    let others: Vec<(&str, &Path)> = parts.iter().map(|p| ("a part", p.as_path())).collect();
+    super::refuse_same_file("-o", output, &others)?;
+    for (i, a) in parts.iter().enumerate() {
+        if let Some(b) = parts[..i].iter().find(|b| super::same_file(a, b)) {
             anyhow::bail!("{}: given twice (also as {})", a.display(), b.display());
         }
     }
-    let start = Instant::now();
-    let plan = plan(&args.parts)?;
+    let plan = plan(parts)?;
     if !plan.missing().is_empty() {
         let gap = format!(
             "the parts leave a gap: {} of {} pixel samples are in no part ({})",
@@ -48,34 +79,37 @@ pub fn run(args: MergeArgs) -> anyhow::Result<()> {
             plan.total(),
             plan.describe_missing()
         );
-        if !args.partial {
+        if !partial {
             anyhow::bail!("{gap}; give --partial to merge them anyway");
         }
         if format != ImageFormat::Exr {
-            anyhow::bail!(
-                "{}: {gap}; a partial merge must be written as .exr, whose header says so",
-                args.output.display()
-            );
+            anyhow::bail!("{}: {gap}; a partial merge must be written as .exr, whose header says so", output.display());
         }
-        if !args.quiet {
+        if !quiet {
             eprintln!("warning: {gap}; writing a partial image");
         }
     }
+    Ok(plan)
+}
+
+/// Merges the checked `plan` of `parts` into `output`.
+fn merge(plan: &MergePlan, parts: &[PathBuf], output: &Path, quiet: bool) -> anyhow::Result<()> {
+    let start = Instant::now();
     let merged = plan.merge()?;
-    merged.write(&args.output)?;
-    if !args.quiet {
+    merged.write(output)?;
+    if !quiet {
         let h = &merged.header;
         say!(
             "merge  {:>8.3} s  {} parts, {} chunks of a {}x{} render at {} spp{}",
             start.elapsed().as_secs_f64(),
-            args.parts.len(),
+            parts.len(),
             h.chunks.len(),
             h.width,
             h.height,
             h.spp,
             if merged.missing.is_empty() { "" } else { " (partial)" }
         );
-        say!("wrote {}", args.output.display());
+        say!("wrote {}", output.display());
     }
     Ok(())
 }

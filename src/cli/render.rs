@@ -86,9 +86,9 @@ pub struct RenderArgs {
     /// Render frames A..B (B exclusive; A..=B includes B; N is one frame) of the scene's animation as a numbered
     /// sequence: `-o out.exr` writes out.0001.exr, out.0002.exr, ... (four digits or more), and a run of `#` in the
     /// file name (`-o shot.###.png`) puts the number there, zero-padded to the run's length. Each frame has its own
-    /// sampler key, so noise differs from frame to frame.
-    #[arg(long, value_name = "A..B", value_parser = super::frames::parse_frames,
-          conflicts_with_all = ["crop", "samples", "part"])]
+    /// sampler key, so noise differs from frame to frame. With --crop, --samples or --part every frame's file is
+    /// that part of the frame (a part file, .exr): `raystream merge --frames A..B` joins each frame's parts.
+    #[arg(long, value_name = "A..B", value_parser = super::frames::parse_frames)]
     pub(crate) frames: Option<std::ops::Range<u32>>,
     /// A part of a split render: --crop, --samples, --part, --split.
     #[command(flatten)]
@@ -194,26 +194,8 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         Some(chunks) => write_part(&args.output, &PartHeader::new(&scene, &options, chunks.clone()), &output.sums)?,
     }
     if let Some(path) = &args.stats {
-        let report = raystream::stats::StatsFile {
-            scene: args.scene.as_ref().map_or("default".to_string(), |p| p.display().to_string()),
-            width: scene.image.width,
-            height: scene.image.height,
-            spp: scene.image.spp,
-            sampler: scene.image.sampler.name().to_string(),
-            policy: args.policy.name().to_string(),
-            packet: args.packet.to_string(),
-            layout: args.layout.to_string(),
-            threads: options.threads,
-            kernel: options.resolved_kernel().name().to_string(),
-            isa: renderer.bvh().isa().name().to_string(),
-            render_seconds: output.elapsed.as_secs_f64(),
-            bvh: renderer.bvh().stats().into(),
-            ray_types: RayType::ALL.map(|k| k.name().to_string()).to_vec(),
-            plan: Some(renderer.plan().clone()),
-            stats: output.stats.clone(),
-            frames: Vec::new(),
-        };
-        report.write(path)?;
+        let seconds = output.elapsed.as_secs_f64();
+        stats_file(&args, &scene, &options, &renderer, seconds, output.stats.clone(), Vec::new()).write(path)?;
     }
     if !args.quiet {
         print_summary(&args, &options, renderer.bvh().isa(), &output, chunks.as_deref());
@@ -303,6 +285,38 @@ fn print_summary(
     say!("wrote {}", args.output.display());
     if let Some(path) = &args.stats {
         say!("wrote {}", path.display());
+    }
+}
+
+/// The statistics file of a render of `scene` by `renderer` with `options`: `render_seconds` and `stats` of the
+/// whole render (every frame's summed for `--frames`, whose `frames` are its records; none for a still).
+pub(super) fn stats_file(
+    args: &RenderArgs,
+    scene: &raystream::scene::Scene,
+    options: &RenderOptions,
+    renderer: &Renderer,
+    render_seconds: f64,
+    stats: raystream::stats::Stats,
+    frames: Vec<raystream::stats::FrameRecord>,
+) -> raystream::stats::StatsFile {
+    raystream::stats::StatsFile {
+        scene: args.scene.as_ref().map_or("default".to_string(), |p| p.display().to_string()),
+        width: scene.image.width,
+        height: scene.image.height,
+        spp: scene.image.spp,
+        sampler: scene.image.sampler.name().to_string(),
+        policy: args.policy.name().to_string(),
+        packet: args.packet.to_string(),
+        layout: args.layout.to_string(),
+        threads: options.threads,
+        kernel: options.resolved_kernel().name().to_string(),
+        isa: renderer.bvh().isa().name().to_string(),
+        render_seconds,
+        bvh: renderer.bvh().stats().into(),
+        ray_types: RayType::ALL.map(|k| k.name().to_string()).to_vec(),
+        plan: Some(renderer.plan().clone()),
+        stats,
+        frames,
     }
 }
 
