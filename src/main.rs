@@ -58,7 +58,7 @@ enum Command {
                                 [--camera-path SCENE] [--path-frames N] [--shutter-sweep SCENE]")]
     Bench(cli::bench::BenchArgs),
     /// Merge the part files of a split render (render --crop/--samples/--part) into the image, exactly.
-    #[command(override_usage = "raystream merge PARTS... -o FILE [--partial] [-q]")]
+    #[command(override_usage = "raystream merge PARTS... -o FILE [--partial] [-q] [--frames A..B]")]
     Merge(cli::merge::MergeArgs),
 }
 

@@ -50,7 +50,7 @@ pub fn run(args: MergeArgs) -> anyhow::Result<()> {
     let mut plans = Vec::with_capacity(frames.len());
     for f in frames.clone() {
         let (parts, output) = files(f);
-        plans.push(check(&parts, &output, args.partial, args.quiet).map_err(|e| e.context(format!("frame {f}")))?);
+        plans.push(check(&parts, &output, args.partial, args.quiet).map_err(|e| anyhow::anyhow!("frame {f}: {e}"))?);
     }
     for (f, plan) in frames.zip(&plans) {
         let (parts, output) = files(f);
