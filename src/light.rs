@@ -282,7 +282,8 @@ impl Lights {
                         return Err(Error::Setting(msg));
                     }
                     let g = &scene.geometry;
-                    let ids: Vec<u32> = (0..g.len() as u32).filter(|&t| g.material_of[t as usize] == a.material).collect();
+                    let ids: Vec<u32> =
+                        (0..g.len() as u32).filter(|&t| g.material_of[t as usize] == a.material).collect();
                     let triangles: Vec<[Vec3; 3]> = ids.iter().map(|&t| g.triangle(t as usize)).collect();
                     let emitter = match scene.shutter_geometry.as_ref() {
                         Some(sg) if ids.iter().any(|t| moving.binary_search(t).is_ok()) => {

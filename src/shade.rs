@@ -415,7 +415,14 @@ pub fn shade(
         if emission != Vec3::ZERO && front.dot(d) < 0.0 {
             let lobe_pdf = rays.lobe_pdf()[i];
             let weight = if lobe_pdf > 0.0 {
-                lobe_share(scene, m, (prim, rays.time()[i]), lobe_pdf, hits.t[i] * d.length(), -front.dot(out.incoming[i]))
+                lobe_share(
+                    scene,
+                    m,
+                    (prim, rays.time()[i]),
+                    lobe_pdf,
+                    hits.t[i] * d.length(),
+                    -front.dot(out.incoming[i]),
+                )
             } else {
                 1.0
             };
