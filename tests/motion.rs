@@ -133,6 +133,32 @@ fn mean_of_stills(still_at: &dyn Fn(f32) -> Vec<f32>, open: f32, close: f32) -> 
     average(&(0..k).map(|i| still_at(open + (close - open) * (i as f32 + 0.5) / k as f32)).collect::<Vec<_>>())
 }
 
+/// Asserts that `blurred` converges to the mean of stills (`still_at`, 64 over the shutter `[0, 1]`): their per-pixel
+/// mean absolute difference is below `bound` times a mid-shutter still's (the spread, which must exceed `least`
+/// for the test to mean anything), whole-image means agree within `mean_tolerance` (relative) when given, and the
+/// negative control, stills over half the shutter, fails the same bound. Returns the stills' mean and the spread.
+fn assert_converges_to_stills(
+    blurred: &[f32],
+    still_at: &dyn Fn(f32) -> Vec<f32>,
+    least: f64,
+    bound: f64,
+    mean_tolerance: Option<f64>,
+) -> (Vec<f32>, f64) {
+    let expected = mean_of_stills(still_at, 0.0, 1.0);
+    let mid = still_at(0.5);
+    let (error, spread) = (mean_abs_difference(blurred, &expected), mean_abs_difference(&mid, &expected));
+    eprintln!("blurred against the stills' mean: {error:.5}; a still at mid-shutter: {spread:.5}");
+    assert!(spread > least, "the scene moves too little for the test to mean anything: {spread}");
+    assert!(error < bound * spread, "the blurred render is {error} from the stills' mean (a still is {spread})");
+    if let Some(tolerance) = mean_tolerance {
+        let mean = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len() as f64;
+        assert!((mean(blurred) - mean(&expected)).abs() < tolerance * mean(&expected));
+    }
+    let wrong = mean_abs_difference(blurred, &mean_of_stills(still_at, 0.0, 0.5));
+    assert!(wrong > bound * spread, "a half shutter passes too: {wrong}");
+    (expected, spread)
+}
+
 fn mean_abs_difference(a: &[f32], b: &[f32]) -> f64 {
     a.iter().zip(b).map(|(x, y)| f64::from((x - y).abs())).sum::<f64>() / a.len() as f64
 }
@@ -159,19 +185,7 @@ fn a_camera_blurred_render_converges_to_the_average_of_stills_at_the_sampled_tim
         s.camera_motion = None;
         render(&s, &Policy::RayType, &options)
     };
-    let expected = mean_of_stills(&still_at, 0.0, 1.0);
-    let mid = still_at(0.5);
-    let (error, spread) = (mean_abs_difference(&blurred, &expected), mean_abs_difference(&mid, &expected));
-    eprintln!("blurred against the stills' mean: {error:.5}; a still at mid-shutter: {spread:.5}");
-    assert!(spread > 0.01, "the camera moves too little for the test to mean anything: {spread}");
-    assert!(error < 0.15 * spread, "the blurred render is {error} from the stills' mean (a still is {spread})");
-    // Whole-image means agree to half a percent.
-    let mean = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len() as f64;
-    assert!((mean(&blurred) - mean(&expected)).abs() < 0.005 * mean(&expected));
-    // Negative control: a shutter half as long is not what the blurred render averaged.
-    let half = mean_of_stills(&still_at, 0.0, 0.5);
-    let wrong = mean_abs_difference(&blurred, &half);
-    assert!(wrong > 0.15 * spread, "a half shutter passes too: {wrong}");
+    assert_converges_to_stills(&blurred, &still_at, 0.01, 0.15, Some(0.005));
 }
 
 /// Bad motion input is refused at its line with one line naming the file.
@@ -369,15 +383,7 @@ fn an_object_blurred_render_converges_to_the_average_of_stills_at_the_sampled_ti
     let options = RenderOptions { threads: 2, ..RenderOptions::default() };
     let blurred = renderer.render(&Policy::RayType, &options).unwrap().image.rgb;
     let still_at = |t: f32| render(&small(frozen_at(&scene, t), width, height, 64), &Policy::RayType, &options);
-    let expected = mean_of_stills(&still_at, 0.0, 1.0);
-    let mid = still_at(0.5);
-    let (error, spread) = (mean_abs_difference(&blurred, &expected), mean_abs_difference(&mid, &expected));
-    eprintln!("blurred against the stills' mean: {error:.5}; a still at mid-shutter: {spread:.5}");
-    assert!(spread > 0.005, "the sphere moves too little for the test to mean anything: {spread}");
-    assert!(error < 0.2 * spread, "the blurred render is {error} from the stills' mean (a still is {spread})");
-    let half = mean_of_stills(&still_at, 0.0, 0.5);
-    let wrong = mean_abs_difference(&blurred, &half);
-    assert!(wrong > 0.2 * spread, "a half shutter passes too: {wrong}");
+    assert_converges_to_stills(&blurred, &still_at, 0.005, 0.2, None);
 }
 
 /// Geometry that moves but not while the shutter is open, or a closed shutter over moving geometry, draws no
@@ -612,19 +618,10 @@ fn a_moving_emitter_lights_the_scene_at_each_rays_time() {
     let options = RenderOptions { threads: 2, ..RenderOptions::default() };
     let blurred = renderer.render(&Policy::RayType, &options).unwrap().image.rgb;
     let still_at = |t: f32| render(&small(frozen_at(&scene, t), 32, 24, 64), &Policy::RayType, &options);
-    let expected = mean_of_stills(&still_at, 0.0, 1.0);
-    let mid = still_at(0.5);
-    let (error, spread) = (mean_abs_difference(&blurred, &expected), mean_abs_difference(&mid, &expected));
-    eprintln!("blurred against the stills' mean: {error:.5}; a still at mid-shutter: {spread:.5}");
-    assert!(spread > 0.005, "the lamp moves too little for the test to mean anything: {spread}");
-    assert!(error < 0.2 * spread, "the blurred render is {error} from the stills' mean (a still is {spread})");
-    let mean = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len() as f64;
-    assert!((mean(&blurred) - mean(&expected)).abs() < 0.01 * mean(&expected));
+    let (expected, spread) = assert_converges_to_stills(&blurred, &still_at, 0.005, 0.2, Some(0.01));
     // Control: the frame-time pose (the shutter opens at the frame's time) lighting the whole shutter.
     let frame_pose = mean_abs_difference(&still_at(0.0), &expected);
     assert!(frame_pose > 0.2 * spread, "lighting from the frame pose passes too: {frame_pose}");
-    let half = mean_abs_difference(&blurred, &mean_of_stills(&still_at, 0.0, 0.5));
-    assert!(half > 0.2 * spread, "a half shutter passes too: {half}");
 }
 
 /// A lamp that rests while the shutter is open is a still light, sampled as one: with nothing else moving the
