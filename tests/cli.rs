@@ -775,3 +775,47 @@ fn every_frame_output_is_checked_before_the_first_frame_renders() {
     assert_fails_before_work(&out, FAILURE, "does not exist", &[]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A deforming animation (a mesh sequence, a keyed box and a camera path) renders as a numbered sequence whose
+/// BVH is built for the first frame and refit (or rebuilt, past the SAH threshold) for the others, with one line
+/// per frame and one statistics record per frame.
+#[test]
+fn a_deforming_animation_renders_as_a_sequence_with_refit_and_per_frame_statistics() {
+    let dir = temp_dir("frames-wave");
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/motion/wave.toml");
+    let (o, stats) = (dir.join("wave.png"), dir.join("stats.json"));
+    let out = raystream(&[
+        "render",
+        scene,
+        "--width",
+        "24",
+        "--height",
+        "16",
+        "--frames",
+        "1..=3",
+        "-o",
+        o.to_str().unwrap(),
+        "--stats",
+        stats.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for f in 1..=3 {
+        assert!(dir.join(format!("wave.000{f}.png")).exists(), "frame {f}");
+        assert_eq!(stdout.lines().filter(|l| l.starts_with(&format!("frame {f:>5}"))).count(), 1, "{stdout}");
+    }
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    let frames = json["frames"].as_array().unwrap();
+    let numbers: Vec<u64> = frames.iter().map(|f| f["frame"].as_u64().unwrap()).collect();
+    assert_eq!(numbers, [1, 2, 3]);
+    let updates: Vec<&str> = frames.iter().map(|f| f["bvh_update"].as_str().unwrap()).collect();
+    assert_eq!(updates[0], "build", "{updates:?}");
+    assert!(updates[1..].iter().all(|u| u.starts_with("refit (SAH ratio") || u.starts_with("rebuild")), "{updates:?}");
+    assert!(frames[1..].iter().all(|f| f["sah_cost"].as_f64().is_some_and(|c| c > 0.0)), "{json}");
+    // The whole sequence's rays are the sum of its frames'.
+    let rays = |s: &serde_json::Value| {
+        s["records"].as_array().unwrap().iter().map(|r| r["rays"].as_u64().unwrap()).sum::<u64>()
+    };
+    assert_eq!(rays(&json["stats"]), frames.iter().map(|f| rays(&f["stats"])).sum::<u64>());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
