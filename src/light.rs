@@ -393,6 +393,44 @@ mod tests {
         assert_eq!(AreaEmitter::pdf_solid_angle(square.area, 1.0, -0.5), 0.0, "behind the light");
     }
 
+    /// A moving light: a unit square that slides and grows over a two-segment shutter. At every time its points lie
+    /// on the square as it is then, `area_at` agrees with the points' own density, and `E[1 / pdf]` seen from a
+    /// point above it is the solid angle it subtends then (not at the frame's time).
+    #[test]
+    fn a_moving_light_is_sampled_where_it_is_at_the_time() {
+        let square = |x: f32, s: f32| {
+            let p = |u: f32, v: f32| Vec3::new(x + s * u, s * v, 0.0);
+            vec![[p(0.0, 0.0), p(1.0, 0.0), p(1.0, 1.0)], [p(0.0, 0.0), p(1.0, 1.0), p(0.0, 1.0)]]
+        };
+        let keys = vec![square(0.0, 1.0), square(1.0, 1.0), square(3.0, 2.0)];
+        let times = ShutterTimes { open: 0.0, close: 1.0, segments: 2 };
+        let e = AreaEmitter::moving(0, Vec3::ONE, &keys[0], times, vec![4, 9], keys.clone()).unwrap();
+        assert_eq!(e.area_at(9, 0.0), 1.0, "at the first key, as a still unit square");
+        let n = 1u32 << 14;
+        for t in [0.25f32, 0.75, 1.0] {
+            // The square at time t: its corner x and side.
+            let (x, side) = if t <= 0.5 { (2.0 * t, 1.0) } else { (1.0 + 4.0 * (t - 0.5), 1.0 + 2.0 * (t - 0.5)) };
+            let centre = Vec3::new(x + side / 2.0, side / 2.0, 2.0);
+            let mut omega = 0.0f64;
+            for i in 0..n {
+                let (u, v) = sample_2d(9, i, PathKey::ROOT, Dimension::Light(0));
+                let p = e.sample(u, v, t);
+                let q = p.position;
+                assert!(q.x >= x - 1e-5 && q.x <= x + side + 1e-5 && q.y >= -1e-5 && q.y <= side + 1e-5, "{q} at {t}");
+                assert_eq!(p.normal, Vec3::Z);
+                let prim = if (q.x - x) >= q.y { 4 } else { 9 };
+                assert!((e.area_at(prim, t) - p.area).abs() <= 1e-6 * p.area, "{t}: {} {}", e.area_at(prim, t), p.area);
+                let to = centre - q;
+                let d = to.length();
+                omega += 1.0 / f64::from(AreaEmitter::pdf_solid_angle(p.area, d, p.normal.dot(to / d)));
+            }
+            omega /= f64::from(n);
+            let s = f64::from(side);
+            let exact = 4.0 * (s * s / (s * s + 16.0)).asin();
+            assert!((omega - exact).abs() < 1e-3 * exact, "t {t}: {omega} against {exact}");
+        }
+    }
+
     #[test]
     fn a_light_without_area_is_refused() {
         assert!(AreaEmitter::new(0, Vec3::ONE, &[[Vec3::ZERO, Vec3::X, Vec3::X * 2.0]]).is_none());
