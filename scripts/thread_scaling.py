@@ -13,9 +13,17 @@ Two figures per command:
   threads over that on 1: the work the parallel run adds (1.00 = none). It does not depend on the load much, and
   1 thread's CPU time over the N-thread run's wall time is the speed-up bounded by that work.
 
+With --stages, every render command is also run counted (`--stats`), and a second table splits the worker
+threads' time into the traverse stage, the shade stage (shading, light samples, spawning) and the rest (camera
+rays, assembly, queues, film), each summed over the threads on N threads over 1: where the time a parallel render
+adds goes. The stage clocks are read per batch (wall clock per thread), so on a loaded machine they include
+preemption; take them on a quiet one. The trace rows are the reference: their CPU time hardly grows.
+
 Usage (repository root, release build):
-  python3 scripts/thread_scaling.py [--rounds 5] [--threads 2] [--out docs/bench-threads/scaling.md]
+  python3 scripts/thread_scaling.py [--rounds 5] [--threads 2] [--stages] [--out docs/bench-threads/scaling.md]
 """
+
+import json
 
 import argparse
 import os
@@ -50,15 +58,15 @@ def commands(args):
     cmds = []
     if os.path.exists(os.path.join(SHARED, "scenes/conference")):
         cmds.append((
-            f"render conference {args.width}x{args.height} WRT, ray type 8x8, kernel auto",
+            f"render conference {args.width}x{args.height} WRT, ray type 8x8, kernel auto (hybrid)",
             lambda t: [BIN, "render", scene_conf, "--width", str(args.width), "--height", str(args.height),
                        "--threads", str(t), "-o", "/tmp/scaling.png"],
             "render",
         ))
         cmds.append((
-            f"render conference {args.width}x{args.height} WRT, ray type 8x8, kernel hybrid",
+            f"render conference {args.width}x{args.height} WRT, ray type 8x8, kernel wide",
             lambda t: [BIN, "render", scene_conf, "--width", str(args.width), "--height", str(args.height),
-                       "--threads", str(t), "--kernel", "hybrid", "-o", "/tmp/scaling.png"],
+                       "--threads", str(t), "--kernel", "wide", "-o", "/tmp/scaling.png"],
             "render",
         ))
         if os.path.exists(os.path.join(RAYS, "primary.rays")):
@@ -71,12 +79,25 @@ def commands(args):
                     "trace",
                 ))
     cmds.append((
-        f"render whitted {args.width}x{args.height} WRT, ray type 8x8, kernel auto",
+        f"render whitted {args.width}x{args.height} WRT, ray type 8x8, kernel auto (hybrid)",
         lambda t: [BIN, "render", "scenes/whitted.toml", "--width", str(args.width), "--height", str(args.height),
                    "--threads", str(t), "-o", "/tmp/scaling.png"],
         "render",
     ))
     return cmds
+
+
+STATS = "/tmp/scaling-stats.json"
+
+
+def stages(cmd):
+    """Seconds in the traverse and shade stages, and the worker threads' CPU time, of one counted render."""
+    _, cpu = run(cmd + ["--stats", STATS], "render")
+    with open(STATS) as f:
+        records = json.load(f)["stats"]["records"]
+    traverse = sum(r["traverse_ns"] for r in records) / 1e9
+    shade = sum(r["shade_ns"] for r in records) / 1e9
+    return traverse, shade, cpu - traverse - shade
 
 
 def main():
@@ -85,6 +106,7 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--width", type=int, default=512)
     ap.add_argument("--height", type=int, default=384)
+    ap.add_argument("--stages", action="store_true", help="also split the renders' time by stage (see above)")
     ap.add_argument("--out", default=None, help="also write the Markdown table here")
     args = ap.parse_args()
     n = args.threads
@@ -116,13 +138,26 @@ def main():
     for r in rows:
         lines.append(f"| {r[0]} | {r[1]:.3f} | {r[2]:.3f} | **{r[3]:.2f}x** | {r[4]:.2f}x ({r[5]:.2f}-{r[6]:.2f}) | "
                      f"{r[7]:.3f} | {r[8]:.3f} | {r[9]:.3f} | {r[10]:.2f}x | {r[11]:.1f}-{r[12]:.1f} |")
+    if args.stages:
+        lines += ["", f"| render (counted) | stage | 1 thread (s) | {n} threads (s) | {n} / 1 |", "|---|---|---:|---:|---:|"]
+        for name, cmd, pattern in commands(args):
+            if pattern != "render":
+                continue
+            split = {1: [], n: []}
+            for r in range(args.rounds):
+                for t in ([1, n] if r % 2 == 0 else [n, 1]):
+                    split[t].append(stages(cmd(t)))
+            for k, stage in enumerate(["traverse", "shade", "rest (cpu - both)"]):
+                a = statistics.median(x[k] for x in split[1])
+                b = statistics.median(x[k] for x in split[n])
+                lines.append(f"| {name} | {stage} | {a:.3f} | {b:.3f} | {b / a:.3f} |")
     table = "\n".join(lines)
     print(table)
     if args.out:
         os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
         with open(args.out, "w") as f:
             f.write(f"<!-- python3 scripts/thread_scaling.py --rounds {args.rounds} --threads {n} "
-                    f"--width {args.width} --height {args.height} -->\n\n{table}\n")
+                    f"--width {args.width} --height {args.height}{' --stages' if args.stages else ''} -->\n\n{table}\n")
 
 
 if __name__ == "__main__":

@@ -120,6 +120,13 @@ impl BenchKernels {
             self.single
         }
     }
+
+    /// The name, with the SIMD path `isa`, of the kernel that a ray-type configuration with `packet` runs
+    /// ([`Kernel::Auto`] resolved as the render resolves it): for report headers, which never say `auto`.
+    pub fn label_for(self, packet: PacketShape, isa: crate::simd::Isa) -> String {
+        let options = RenderOptions { kernel: self.for_packet(packet.rays()), packet, ..RenderOptions::default() };
+        options.resolved_kernel(&Policy::RayType).label(isa)
+    }
 }
 
 impl Default for BenchKernels {
@@ -289,7 +296,7 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
         return Err(Error::Setting("bench: no scene or no mode to measure".into()));
     }
     for kernel in [settings.kernels.packets, settings.kernels.single] {
-        RenderOptions { kernel, ..RenderOptions::default() }.resolved_kernel_checked()?;
+        RenderOptions { kernel, ..RenderOptions::default() }.resolved_kernel_checked(&Policy::RayType)?;
     }
     crate::simd::Arch::require(settings.isa)?;
     let mut out = Vec::new();
@@ -332,7 +339,7 @@ pub fn run(scenes: &[BenchScene], settings: &BenchSettings, log: &mut dyn FnMut(
                 let m = Measurement::new(
                     Row { name: &bs.name, scene: &scene, mode, variant: String::new() },
                     Config { policy, packet, layout: PacketLayout::Pixels },
-                    base(packet).resolved_kernel().label(renderer.bvh().isa()),
+                    base(packet).resolved_kernel(&policy).label(renderer.bvh().isa()),
                     seconds[k].clone(),
                     (median(&counted_seconds[k]).expect("reps >= 1"), counted[k].stats.clone()),
                     renderer.bvh().stats().into(),
@@ -663,7 +670,7 @@ fn measure(
         let m = Measurement::new(
             Row { name, scene, mode, variant: variant.to_string() },
             *c,
-            c.options(renderer, kernels, threads, false).resolved_kernel().label(renderer.bvh().isa()),
+            c.options(renderer, kernels, threads, false).resolved_kernel(&c.policy).label(renderer.bvh().isa()),
             seconds[k].clone(),
             (median(&counted_seconds[k]).expect("reps >= 1"), counted[k].stats.clone()),
             renderer.bvh().stats().into(),
@@ -710,7 +717,7 @@ pub fn run_drt(scenes: &[BenchScene], settings: &DrtSettings, log: &mut dyn FnMu
     }
     let threads = settings.threads;
     for kernel in [settings.kernels.packets, settings.kernels.single] {
-        RenderOptions { kernel, ..RenderOptions::default() }.resolved_kernel_checked()?;
+        RenderOptions { kernel, ..RenderOptions::default() }.resolved_kernel_checked(&Policy::RayType)?;
     }
     let drt_packet = pixel_packet(settings.spp)
         .filter(|p| p.rays() <= crate::ray::MAX_PACKET)
@@ -882,7 +889,7 @@ pub fn run_camera_path(
         return Err(Error::Setting("bench: the camera path needs a frame, a width and a repetition".into()));
     }
     for kernel in [settings.kernels.packets, settings.kernels.single] {
-        RenderOptions { kernel, ..RenderOptions::default() }.resolved_kernel_checked()?;
+        RenderOptions { kernel, ..RenderOptions::default() }.resolved_kernel_checked(&Policy::RayType)?;
     }
     crate::simd::Arch::require(settings.isa)?;
     let mut scene = resized(&bs.scene, settings.width);
@@ -918,7 +925,7 @@ pub fn run_camera_path(
             measurements.push(Measurement::new(
                 Row { name: &bs.name, scene: &scene, mode, variant: format!("frame {frame}") },
                 Config { policy, packet, layout: PacketLayout::Pixels },
-                base(packet).resolved_kernel().label(renderer.bvh().isa()),
+                base(packet).resolved_kernel(&policy).label(renderer.bvh().isa()),
                 seconds,
                 (median(&counted_seconds).expect("reps >= 1"), stats.expect("reps >= 1")),
                 renderer.bvh().stats().into(),

@@ -70,6 +70,7 @@ pub mod policy;
 pub mod queue;
 pub mod ray;
 pub mod render;
+pub mod replay;
 pub mod rng;
 pub mod scene;
 pub mod shade;

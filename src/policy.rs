@@ -27,6 +27,13 @@ pub trait AssemblyPolicy: Sync {
     /// but must not change them. The render loop checks the packets ([`assemble_checked`]) and stops with an
     /// error when they break this.
     fn assemble(&self, rays: &mut RayStream<'_>, max_packet: usize, packets: &mut BVec<'_, Packet>);
+
+    /// The most rays this policy puts in a packet of secondary rays when allowed `max_packet`: what the render's
+    /// `auto` kernel is chosen by ([`crate::render::RenderOptions::workload`]). A policy that traces every
+    /// secondary ray alone says 1, so that its rays get the single-ray kernel.
+    fn packet_limit(&self, max_packet: usize) -> usize {
+        max_packet
+    }
 }
 
 /// Runs `policy` on a batch and checks that it kept the [`AssemblyPolicy`] contract: every ray of `rays` in
@@ -144,6 +151,10 @@ impl AssemblyPolicy for SinglePolicy {
     fn assemble(&self, rays: &mut RayStream<'_>, _max_packet: usize, packets: &mut BVec<'_, Packet>) {
         chunks(rays.len(), 1, packets);
     }
+
+    fn packet_limit(&self, _max_packet: usize) -> usize {
+        1
+    }
 }
 
 /// The built-in policies, for choosing one at run time (the CLI's `--policy`).
@@ -177,6 +188,14 @@ impl AssemblyPolicy for Policy {
             Policy::RayType => RayTypePolicy.assemble(rays, max_packet, packets),
             Policy::Runs => RunsPolicy.assemble(rays, max_packet, packets),
             Policy::Single => SinglePolicy.assemble(rays, max_packet, packets),
+        }
+    }
+
+    fn packet_limit(&self, max_packet: usize) -> usize {
+        match self {
+            Policy::RayType => RayTypePolicy.packet_limit(max_packet),
+            Policy::Runs => RunsPolicy.packet_limit(max_packet),
+            Policy::Single => SinglePolicy.packet_limit(max_packet),
         }
     }
 }

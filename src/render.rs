@@ -9,9 +9,11 @@
 //! Which stages a batch goes through is the scene's [`RenderPlan`]: one light-sample pass per light sample of each
 //! light, one child pass per child slot, the queues the plan lists and no others.
 //!
-//! Tiles are rendered in parallel, each from start to finish by one worker. Every tile's streams and queues live
-//! in a bumpalo arena that rayon's `map_init` provides: one per piece rayon splits the tile list into (so at
-//! least one per worker thread, more when work is stolen), reused, reset, for every tile of that piece.
+//! Tiles are rendered in parallel, each from start to finish by one worker. There is one worker per thread of the
+//! pool, for the whole render: it takes the next tile of the list (a shared counter, so tiles go out in scanline
+//! order and the threads stay balanced to the last tile) until none is left. Each worker owns one bumpalo arena,
+//! reset for every tile, in which the tile's streams and queues live, and its own statistics, merged once at the
+//! end; the only shared writes per tile are the film's (integer sums under a lock) and the progress counter.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -19,7 +21,6 @@ use std::time::{Duration, Instant};
 
 use bumpalo::collections::Vec as BVec;
 use bumpalo::Bump;
-use rayon::prelude::*;
 
 use crate::bvh::{BoxTest, BuildQuality, Bvh, IntersectionTests, MotionBvh, TriangleTest, UpdatePolicy, UpdateReport};
 use crate::error::{Error, Result};
@@ -57,7 +58,8 @@ pub struct RenderOptions {
     pub triangle_test: TriangleTest,
     /// The ray/box test (conservative by default); like `triangle_test`, here to measure what accuracy costs.
     pub box_test: BoxTest,
-    /// The traversal kernel ([`Kernel::Auto`] by default: the fastest for the tests). Never changes the image.
+    /// The traversal kernel ([`Kernel::Auto`] by default: the fastest for the tests, the packet size and the
+    /// policy, see [`RenderOptions::resolved_kernel`]). Never changes the image.
     pub kernel: Kernel,
     /// Collect the work counters (box and primitive tests, packet node visits, active lanes) and the per-stage
     /// timings into [`Stats`]. Off by default: the counted render is its own monomorphisation of the loop and the
@@ -90,7 +92,7 @@ impl RenderOptions {
         RenderOptions { packet, queue_capacity: plan.queue_capacity(d.queue_capacity, packet.rays()), ..d }
     }
 
-    fn validate(&self, branching: u32) -> Result<()> {
+    fn validate<P: AssemblyPolicy + ?Sized>(&self, branching: u32, policy: &P) -> Result<()> {
         // A shape built field by field bypasses `PacketShape::new`; a zero side would make no packets at all.
         if PacketShape::new(self.packet.width, self.packet.height).is_none() {
             return Err(Error::Setting(format!(
@@ -106,27 +108,37 @@ impl RenderOptions {
                 self.queue_capacity, self.packet, self.tile_size
             )));
         }
-        self.kernel.resolve(self.tests())?;
+        self.kernel.resolve(self.workload(policy))?;
         Ok(())
     }
 
-    /// [`RenderOptions::kernel`] resolved for these options' tests.
+    /// What a render with these options and `policy` traces, for [`Kernel::resolve`]: these options' tests, and
+    /// packets of up to [`RenderOptions::packet`] rays unless the policy traces secondary rays alone
+    /// ([`AssemblyPolicy::packet_limit`]). The render's packets are taken as coherent: camera, shadow and
+    /// reflection queues are (the hybrid's coherence test sends the others ray by ray).
+    pub fn workload<P: AssemblyPolicy + ?Sized>(&self, policy: &P) -> traverse::Workload {
+        let packet_rays = policy.packet_limit(self.packet.rays());
+        traverse::Workload { tests: self.tests(), packet_rays, coherent: true }
+    }
+
+    /// [`RenderOptions::kernel`] resolved for a render with `policy` ([`RenderOptions::workload`]).
     ///
     /// # Errors
     /// [`Error::Setting`] for a kernel that is not available or cannot run the tests.
-    pub fn resolved_kernel_checked(&self) -> Result<Kernel> {
-        self.kernel.resolve(self.tests())
+    pub fn resolved_kernel_checked<P: AssemblyPolicy + ?Sized>(&self, policy: &P) -> Result<Kernel> {
+        self.kernel.resolve(self.workload(policy))
     }
 
-    /// The kernel every traversal of the render runs: [`RenderOptions::kernel`] resolved. `validate` has refused
-    /// the kernels that do not resolve; the reference kernel would give the same image anyway.
-    pub fn resolved_kernel(&self) -> Kernel {
-        self.kernel.resolve(self.tests()).unwrap_or(Kernel::Single)
+    /// The kernel every traversal of a render with `policy` runs, never [`Kernel::Auto`]: what summaries,
+    /// statistics and reports name. `validate` has refused the kernels that do not resolve; the reference kernel
+    /// would give the same image anyway.
+    pub fn resolved_kernel<P: AssemblyPolicy + ?Sized>(&self, policy: &P) -> Kernel {
+        self.resolved_kernel_checked(policy).unwrap_or(Kernel::Single)
     }
 
-    /// How every traversal of the render runs: the resolved kernel and the tests.
-    fn traversal(&self) -> traverse::Traversal {
-        traverse::Traversal { kernel: self.resolved_kernel(), tests: self.tests() }
+    /// How every traversal of a render with `policy` runs: the resolved kernel and the tests.
+    pub fn traversal<P: AssemblyPolicy + ?Sized>(&self, policy: &P) -> traverse::Traversal {
+        traverse::Traversal { kernel: self.resolved_kernel(policy), tests: self.tests() }
     }
 
     /// The tests every traversal of the render runs.
@@ -206,6 +218,27 @@ pub struct RenderOutput {
     /// where the system does not tell (see [`crate::cputime`]).
     pub cpu: Option<Duration>,
 }
+
+/// One batch that a render traced, kept by [`Renderer::record_traversals`] to be traced again without the rest of
+/// the render ([`crate::replay`]): the rays as the traverse stage got them, and the packets it got them in.
+#[derive(Clone, Debug)]
+pub struct TracedBatch {
+    /// The type of the batch's rays: shadow types ask for occlusion, the others for the closest hit.
+    pub kind: RayType,
+    /// The rays, in the order the kernel took them.
+    pub rays: Vec<crate::stream::RayRecord>,
+    /// The packets the policy (or the camera) cut them into.
+    pub packets: Vec<Packet>,
+}
+
+impl TracedBatch {
+    fn of(kind: RayType, rays: &RayStream<'_>, packets: &[Packet]) -> TracedBatch {
+        TracedBatch { kind, rays: (0..rays.len()).map(|i| rays.get(i)).collect(), packets: packets.to_vec() }
+    }
+}
+
+/// Where a recording render puts its batches; `None` in every other render (one check per batch).
+type Recorder<'r> = Option<&'r Mutex<Vec<TracedBatch>>>;
 
 /// The exact film of some chunks of a render, before the division by sample count: what a farm task returns.
 #[derive(Clone, Debug)]
@@ -507,10 +540,27 @@ impl Renderer {
             }
         }
         if options.count_work {
-            self.render_impl::<P, true>(policy, options, chunks, progress)
+            self.render_impl::<P, true>(policy, options, chunks, progress, None)
         } else {
-            self.render_impl::<P, false>(policy, options, chunks, progress)
+            self.render_impl::<P, false>(policy, options, chunks, progress, None)
         }
+    }
+
+    /// Renders the whole image like [`Renderer::render`] and keeps a copy of every batch the traverse stage
+    /// traced, rays and packets, in the order they were traced on each thread: the input of the trace-only side
+    /// of [`crate::replay`]. The copies cost a heap allocation per batch, so this render is not one to time.
+    ///
+    /// # Errors
+    /// As [`Renderer::render`].
+    pub fn record_traversals<P: AssemblyPolicy>(
+        &self,
+        policy: &P,
+        options: &RenderOptions,
+    ) -> Result<(RenderOutput, Vec<TracedBatch>)> {
+        let record = Mutex::new(Vec::new());
+        let out = self.render_impl::<P, false>(policy, options, &[self.whole()], &|_, _| {}, Some(&record))?;
+        let output = RenderOutput { image: out.sums.resolve(), stats: out.stats, elapsed: out.elapsed, cpu: out.cpu };
+        Ok((output, record.into_inner().expect("no tile panicked holding the record")))
     }
 
     fn render_impl<P: AssemblyPolicy, const COUNT: bool>(
@@ -519,8 +569,9 @@ impl Renderer {
         options: &RenderOptions,
         chunks: &[Chunk],
         progress: &(dyn Fn(usize, usize) + Sync),
+        record: Recorder<'_>,
     ) -> Result<ChunksOutput> {
-        options.validate(self.plan.branching)?;
+        options.validate(self.plan.branching, policy)?;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(options.threads)
             .build()
@@ -533,9 +584,8 @@ impl Renderer {
         let window = window.ok_or_else(|| Error::Setting("no chunk to render".into()))?;
         // Tiles add into one film as they finish: integer sums, so the order they finish in changes nothing.
         let film = Mutex::new(FilmSums::new(self.image.width, self.image.height, window));
-        let stats = Mutex::new(Stats { work_counted: COUNT, ..Stats::default() });
-        let done = AtomicUsize::new(0);
-        if options.resolved_kernel().uses_wide_tree() {
+        let shared = SharedCounters::default();
+        if options.resolved_kernel(policy).uses_wide_tree() {
             // The BVH8 is collapsed on first use: here, outside the timed render.
             self.bvh.wide();
         }
@@ -543,20 +593,28 @@ impl Renderer {
         // time is read on each of them, before and after.
         let cpu_start = crate::cputime::pool_threads(&pool);
         let start = Instant::now();
-        pool.install(|| {
-            work.par_iter().try_for_each_init(Bump::new, |arena, &(tile, samples)| {
+        let workers = pool.broadcast(|_| {
+            // One arena and one statistics table per worker for the whole render: no arena is made, grown and
+            // freed per piece of work, and no lock is taken per tile for the statistics.
+            let mut arena = Bump::new();
+            let mut stats = Stats { work_counted: COUNT, ..Stats::default() };
+            while let Some(&(tile, samples)) = shared.next_tile(&work) {
                 arena.reset();
-                let (sums, tile_stats) = self.render_tile::<P, COUNT>(policy, options, tile, samples, arena)?;
+                let rendered = self.render_tile::<P, COUNT>(policy, options, tile, samples, &arena, record);
+                let (sums, tile_stats) = rendered.inspect_err(|_| shared.stop())?;
                 film.lock().expect("no tile panics holding the film").add_tile(tile, sums.sums(), samples.len());
-                stats.lock().expect("no tile panics holding the stats").merge(&tile_stats);
-                progress(done.fetch_add(1, Ordering::Relaxed) + 1, work.len());
-                Ok::<(), Error>(())
-            })
-        })?;
+                stats.merge(&tile_stats);
+                progress(shared.done.fetch_add(1, Ordering::Relaxed) + 1, work.len());
+            }
+            Ok::<Stats, Error>(stats)
+        });
         let elapsed = start.elapsed();
         let cpu = crate::cputime::since(cpu_start, crate::cputime::pool_threads(&pool));
+        let mut stats = Stats { work_counted: COUNT, ..Stats::default() };
+        for worker in workers {
+            stats.merge(&worker?);
+        }
         let sums = film.into_inner().expect("no tile panicked holding the film");
-        let stats = stats.into_inner().expect("no tile panicked holding the stats");
         Ok(ChunksOutput { sums, stats, elapsed, cpu })
     }
 
@@ -567,8 +625,10 @@ impl Renderer {
         tile: Tile,
         samples: SampleRange,
         arena: &'a Bump,
+        record: Recorder<'a>,
     ) -> Result<(TileFilm<'a>, Stats)> {
         let mut work = TileWork::new_in(self, options, tile, arena);
+        work.out.record = record;
         let batch = QueueSet::batch_size(options.queue_capacity, self.plan.branching);
         // Sample indices are the whole render's, and every sample value is keyed by them, the pixel and the path
         // key, so samples `a..b` here are exactly samples `a..b` of a whole render.
@@ -618,7 +678,14 @@ impl Renderer {
         let out = &mut work.out;
         let clock = Clock::<COUNT>::start();
         let stats = out.stats.bounce_mut(depth, kind);
-        let how = options.traversal();
+        let how = options.traversal(policy);
+        if let Some(record) = out.record {
+            record.lock().expect("no tile panics holding the record").push(TracedBatch::of(
+                kind,
+                &work.batch,
+                &work.packets,
+            ));
+        }
         traverse::closest::<COUNT>(&self.bvh, how, &work.batch, &work.packets, &mut work.hits, stats);
         if let Some(motion) = &self.motion {
             traverse::closest_moving::<COUNT>(motion, how, &work.batch, &mut work.hits, stats);
@@ -670,10 +737,49 @@ impl Renderer {
     }
 }
 
+/// The counters the workers of a render share: the next tile to take and the tiles done, each on its own cache
+/// line so that taking a tile does not invalidate the line another worker reads for its progress, and a stop flag
+/// set by the first worker that fails.
+#[derive(Default)]
+struct SharedCounters {
+    next: CacheLine<AtomicUsize>,
+    done: CacheLine<AtomicUsize>,
+    stopped: CacheLine<std::sync::atomic::AtomicBool>,
+}
+
+impl SharedCounters {
+    /// The next tile of `work` for a worker to take, or `None` when all are taken or a worker has failed.
+    fn next_tile<'w, T>(&self, work: &'w [T]) -> Option<&'w T> {
+        if self.stopped.load(Ordering::Relaxed) {
+            return None;
+        }
+        work.get(self.next.fetch_add(1, Ordering::Relaxed))
+    }
+
+    /// Stops the other workers after their current tile.
+    fn stop(&self) {
+        self.stopped.store(true, Ordering::Relaxed);
+    }
+}
+
+/// A value alone on a 128-byte line pair (adjacent-line prefetch pulls two 64-byte lines together on x86).
+#[derive(Default)]
+#[repr(align(128))]
+struct CacheLine<T>(T);
+
+impl<T> std::ops::Deref for CacheLine<T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        &self.0
+    }
+}
+
 /// What a tile's render produces: its film and every statistic of its rays.
 struct TileOutput<'a> {
     film: TileFilm<'a>,
     stats: Stats,
+    /// Where the batches go in a recording render ([`Renderer::record_traversals`]).
+    record: Recorder<'a>,
 }
 
 /// Scratch of the shadow stage: the packets of a shadow queue, their answers, the policy check's marks.
@@ -700,7 +806,11 @@ fn trace_shadows<P: AssemblyPolicy, const COUNT: bool>(
         .map_err(|e| batch_error(e, depth, kind))?;
     let clock = Clock::<COUNT>::start();
     let stats = out.stats.bounce_mut(depth, kind);
-    let (bvh, how) = (&renderer.bvh, options.traversal());
+    let (bvh, how) = (&renderer.bvh, options.traversal(policy));
+    if let Some(record) = out.record {
+        let batch = TracedBatch::of(kind, &queue.rays, &scratch.packets);
+        record.lock().expect("no tile panics holding the record").push(batch);
+    }
     traverse::occluded::<COUNT>(bvh, how, &queue.rays, &scratch.packets, &mut scratch.occluded, stats);
     if let Some(motion) = &renderer.motion {
         traverse::occluded_moving::<COUNT>(motion, how, &queue.rays, &mut scratch.occluded, stats);
@@ -771,7 +881,11 @@ impl<'a> TileWork<'a> {
             runs: BVec::with_capacity_in(capacity, arena),
             next_run: 0,
             seen: BVec::with_capacity_in(capacity, arena),
-            out: TileOutput { film: TileFilm::new_in(tile, renderer.image.width, arena), stats: Stats::default() },
+            out: TileOutput {
+                film: TileFilm::new_in(tile, renderer.image.width, arena),
+                stats: Stats::default(),
+                record: None,
+            },
             shadows: ShadowScratch {
                 packets: BVec::with_capacity_in(capacity, arena),
                 occluded: BVec::with_capacity_in(capacity, arena),

@@ -8,14 +8,14 @@
 //! - occlusion: one byte per ray, 1 when occluded.
 
 use crate::bvh::wide::PacketScratch;
-use crate::bvh::{Bvh, IntersectionTests};
+use crate::bvh::Bvh;
 use crate::ray::{Hit, PacketRays, Ray, RaySoa, MAX_PACKET};
 use crate::{Error, Result};
 use glam::Vec3;
 use rayon::prelude::*;
 use std::path::Path;
 
-pub use crate::traverse::{packet_options, Kernel};
+pub use crate::traverse::{packet_options, Kernel, Workload};
 
 /// The packet size used when none is given: 4x4 pixels.
 pub const DEFAULT_PACKET: usize = 16;
@@ -77,6 +77,31 @@ pub fn is_valid(ray: &Ray) -> bool {
         && ray.direction != Vec3::ZERO
         && ray.tnear >= 0.0
         && ray.tnear <= ray.tfar
+}
+
+/// What tracing `rays` in packets of `packet` consecutive rays is, for [`Kernel::resolve`]: the default tests, and
+/// coherent when at least half of the packets hold rays whose directions all share their signs (a camera, shadow
+/// or mirror ray set in pixel-block order; a set of diffuse bounces has almost no such packet). It is the
+/// hybrid's own coherence test ([`Kernel::Hybrid`] sends the other packets ray by ray from the root), run once
+/// over the directions.
+pub fn workload(rays: &[Ray], packet: usize) -> Workload {
+    let signs = |r: &Ray| r.direction.to_array().map(f32::is_sign_negative);
+    let packets = rays.chunks(packet.max(1));
+    let total = packets.len();
+    let coherent = packets.filter(|p| p.iter().all(|r| signs(r) == signs(&p[0]))).count();
+    // A set smaller than a packet is traced in one packet of its own size.
+    let packet_rays = packet.min(rays.len());
+    Workload { packet_rays, coherent: 2 * coherent >= total, ..Workload::packets(packet_rays) }
+}
+
+/// `kernel` made concrete for tracing `rays` in packets of `packet`: `auto` by the ray set's [`workload`] (the
+/// scan of the directions is made for `auto` only).
+///
+/// # Errors
+/// As [`Kernel::resolve`].
+pub fn resolve_for(kernel: Kernel, rays: &[Ray], packet: usize) -> Result<Kernel> {
+    let work = if kernel == Kernel::Auto { workload(rays, packet) } else { Workload::packets(packet) };
+    kernel.resolve(work)
 }
 
 /// Overwrites the answers of invalid rays with `miss`.
@@ -201,7 +226,7 @@ fn trace_into<A: Copy + Send + Sync>(
 ) -> Result<()> {
     let Kernels { single, packets, batch, simd } = k;
     check_packet(packet)?;
-    let kernel = kernel.resolve(IntersectionTests::default())?;
+    let kernel = resolve_for(kernel, rays, packet)?;
     // A multiple of the packet size, so no packet straddles two chunks.
     let chunk = CHUNK.div_ceil(packet) * packet;
     pool.install(|| {

@@ -27,8 +27,9 @@ use crate::stream::{HitStream, Packet, RayStream};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Kernel {
-    /// The fastest kernel for the tests asked: [`Kernel::Wide`] with the default tests (it beats the binary
-    /// packet kernel on every ray set measured, docs/kernels.md), else [`Kernel::Packet`].
+    /// The fastest kernel for the work ([`Kernel::resolve`] with a [`Workload`]): [`Kernel::Hybrid`] for packets
+    /// of at least [`HYBRID_AUTO_MIN`] coherent rays, [`Kernel::Wide`] for smaller packets, single rays and
+    /// incoherent ones, [`Kernel::Packet`] for tests other than the default (docs/kernels.md has the figures).
     #[default]
     Auto,
     /// The binary BVH one ray at a time: the scalar reference every other kernel is tested against.
@@ -80,22 +81,55 @@ impl Kernel {
         }
     }
 
-    /// The kernel that runs for `tests`: [`Kernel::Auto`] made concrete; never `Auto`.
+    /// The kernel that runs `work`: [`Kernel::Auto`] made concrete (never `Auto`), any other kernel checked.
+    ///
+    /// `auto` is where the measurements put it (docs/kernels.md, "Packets and the hybrid"): the hybrid beats the
+    /// single-ray BVH8 kernel on coherent packets of 4x4 and more (trace: 1.1-1.45x on camera, mirror and shadow
+    /// rays; full WRT renders 1.06x / 1.09x / 1.11x at 4x4 / 8x8 / 16x16), and loses on 2x2 packets (0.57-0.90x)
+    /// and on packets of diffuse bounces (about 0.91x, its per-packet setup paid before they go ray by ray). So
+    /// packets smaller than [`HYBRID_AUTO_MIN`] rays, single rays and incoherent packets get [`Kernel::Wide`];
+    /// tests other than the default get the binary packet kernel, the only fast one that runs them.
     ///
     /// # Errors
     /// [`Error::Setting`] for a BVH8 kernel ([`Kernel::Wide`], [`Kernel::WidePacket`], [`Kernel::Hybrid`]) with
     /// tests it does not run.
-    pub fn resolve(self, tests: IntersectionTests) -> Result<Kernel> {
+    pub fn resolve(self, work: Workload) -> Result<Kernel> {
+        let tests = work.tests;
         let default_tests = tests == IntersectionTests::default();
         match self {
-            Kernel::Auto if default_tests => Ok(Kernel::Wide),
-            Kernel::Auto => Ok(Kernel::Packet),
+            Kernel::Auto if !default_tests => Ok(Kernel::Packet),
+            Kernel::Auto if work.packet_rays >= HYBRID_AUTO_MIN && work.coherent => Ok(Kernel::Hybrid),
+            Kernel::Auto => Ok(Kernel::Wide),
             Kernel::Wide | Kernel::WidePacket | Kernel::Hybrid if !default_tests => Err(Error::Setting(format!(
                 "the {self} kernel runs only the watertight triangle test with conservative boxes, not {:?} with {:?}",
                 tests.triangle, tests.boxes
             ))),
             k => Ok(k),
         }
+    }
+}
+
+/// The smallest packet, in rays, for which `auto` picks [`Kernel::Hybrid`]: 4x4. At 2x2 one lane group is half
+/// an AVX register and the per-packet setup is paid for four rays; the hybrid was slower than the single-ray
+/// kernel there on every ray set measured (docs/kernels.md).
+pub const HYBRID_AUTO_MIN: usize = 16;
+
+/// What [`Kernel::Auto`] resolves from: the tests and what the traced packets are like.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Workload {
+    /// The ray/triangle and ray/box tests every traversal runs.
+    pub tests: IntersectionTests,
+    /// The most rays a traced packet holds: 1 when every ray is traced alone (the single policy, `--packet 1x1`).
+    pub packet_rays: usize,
+    /// Whether the packets' rays mostly share their direction signs (camera, shadow and mirror rays), where
+    /// packets pay; false for packets of diffuse bounces, which the hybrid would only send ray by ray.
+    pub coherent: bool,
+}
+
+impl Workload {
+    /// Coherent packets of at most `packet_rays` rays, with the default tests.
+    pub fn packets(packet_rays: usize) -> Workload {
+        Workload { tests: IntersectionTests::default(), packet_rays, coherent: true }
     }
 }
 
@@ -115,7 +149,7 @@ impl FromStr for Kernel {
     }
 }
 
-/// How the traversals of a render run: the kernel, resolved ([`Kernel::resolve`]: never `Auto` or `Hybrid`), and
+/// How the traversals of a render run: the kernel, resolved ([`Kernel::resolve`]: never `Auto`), and
 /// the ray/triangle and ray/box tests.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Traversal {
@@ -313,4 +347,99 @@ fn each_packet<const COUNT: bool>(
     }
     stats.rays += rays.len() as u64;
     stats.packets += packets.len() as u64;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bvh::{BoxTest, TriangleTest};
+    use crate::generate::PacketShape;
+    use crate::policy::Policy;
+    use crate::render::RenderOptions;
+
+    fn coherent(packet_rays: usize) -> Workload {
+        Workload::packets(packet_rays)
+    }
+
+    /// `auto` where the measurements put it; never `auto` itself; the other kernels stay as asked.
+    #[test]
+    fn auto_resolves_by_packet_size_coherence_and_tests() {
+        let resolve = |w| Kernel::Auto.resolve(w).unwrap();
+        assert_eq!(resolve(coherent(16)), Kernel::Hybrid);
+        assert_eq!(resolve(coherent(64)), Kernel::Hybrid);
+        assert_eq!(resolve(coherent(256)), Kernel::Hybrid);
+        assert_eq!(resolve(coherent(HYBRID_AUTO_MIN - 1)), Kernel::Wide);
+        assert_eq!(resolve(coherent(4)), Kernel::Wide);
+        assert_eq!(resolve(coherent(1)), Kernel::Wide);
+        assert_eq!(resolve(Workload { coherent: false, ..coherent(64) }), Kernel::Wide);
+        let moller = IntersectionTests { triangle: TriangleTest::MollerTrumbore, boxes: BoxTest::default() };
+        assert_eq!(resolve(Workload { tests: moller, ..coherent(64) }), Kernel::Packet);
+        assert_eq!(resolve(Workload { tests: moller, ..coherent(1) }), Kernel::Packet);
+        for k in Kernel::ALL.into_iter().filter(|&k| k != Kernel::Auto) {
+            assert_eq!(k.resolve(coherent(1)).unwrap(), k);
+            assert_eq!(k.resolve(Workload { coherent: false, ..coherent(64) }).unwrap(), k);
+        }
+        for k in [Kernel::Wide, Kernel::WidePacket, Kernel::Hybrid] {
+            assert!(k.resolve(Workload { tests: moller, ..coherent(64) }).is_err(), "{k}");
+        }
+    }
+
+    /// A render's `auto` by its packet and policy: the hybrid for ray-type and runs packets of 4x4 and more, the
+    /// single-ray BVH8 kernel for smaller packets and the single policy, in either layout.
+    #[test]
+    fn a_render_resolves_auto_by_packet_and_policy() {
+        let shape = |width, height| PacketShape { width, height };
+        let with = |packet, layout| RenderOptions { packet, layout, ..RenderOptions::default() };
+        for layout in [crate::generate::PacketLayout::Pixels, crate::generate::PacketLayout::Samples] {
+            for (packet, policy, kernel) in [
+                (shape(8, 8), Policy::RayType, Kernel::Hybrid),
+                (shape(4, 4), Policy::Runs, Kernel::Hybrid),
+                (shape(16, 16), Policy::RayType, Kernel::Hybrid),
+                (shape(32, 8), Policy::Runs, Kernel::Hybrid),
+                (shape(2, 2), Policy::RayType, Kernel::Wide),
+                (shape(1, 1), Policy::RayType, Kernel::Wide),
+                (shape(8, 8), Policy::Single, Kernel::Wide),
+                (shape(16, 16), Policy::Single, Kernel::Wide),
+            ] {
+                let options = with(packet, layout);
+                assert_eq!(options.resolved_kernel(&policy), kernel, "{packet} {policy:?} {layout}");
+                assert_eq!(options.resolved_kernel_checked(&policy).unwrap(), kernel);
+            }
+        }
+        let moller = RenderOptions { triangle_test: TriangleTest::MollerTrumbore, ..RenderOptions::default() };
+        assert_eq!(moller.resolved_kernel(&Policy::RayType), Kernel::Packet);
+        let hybrid = RenderOptions { kernel: Kernel::Hybrid, ..with(shape(1, 1), Default::default()) };
+        assert_eq!(hybrid.resolved_kernel(&Policy::Single), Kernel::Hybrid, "an explicit kernel is kept");
+    }
+
+    /// `trace`'s `auto` by the ray set: coherent when at least half of its packets share direction signs.
+    #[test]
+    fn a_ray_set_is_coherent_when_half_its_packets_share_signs() {
+        use crate::ray::Ray;
+        use glam::Vec3;
+        let ray = |d: Vec3| Ray { origin: Vec3::ZERO, direction: d, tnear: 0.0, tfar: f32::INFINITY };
+        let down = vec![ray(Vec3::new(0.1, 0.2, -1.0)); 64];
+        let w = crate::trace::workload(&down, 16);
+        assert_eq!((w.packet_rays, w.coherent), (16, true));
+        assert_eq!(crate::trace::resolve_for(Kernel::Auto, &down, 16).unwrap(), Kernel::Hybrid);
+        assert_eq!(crate::trace::resolve_for(Kernel::Auto, &down, 4).unwrap(), Kernel::Wide);
+        // A set smaller than a packet is one packet of its size.
+        assert_eq!(crate::trace::workload(&down[..8], 16).packet_rays, 8);
+        assert_eq!(crate::trace::resolve_for(Kernel::Auto, &down[..8], 16).unwrap(), Kernel::Wide);
+        // Two of four packets with one ray flipped in x: still half coherent; three of four: not.
+        let mut mixed = down.clone();
+        for p in [0, 1] {
+            mixed[16 * p + 5].direction.x = -0.1;
+        }
+        assert!(crate::trace::workload(&mixed, 16).coherent);
+        mixed[16 * 2 + 9].direction.y = -0.2;
+        assert!(!crate::trace::workload(&mixed, 16).coherent);
+        assert_eq!(crate::trace::resolve_for(Kernel::Auto, &mixed, 16).unwrap(), Kernel::Wide);
+        // A negative zero is a sign, as the kernels' reciprocals see it.
+        let mut zero = down.clone();
+        zero[3].direction.x = -0.0;
+        zero[3 + 16].direction.x = -0.0;
+        zero[3 + 32].direction.x = -0.0;
+        assert!(!crate::trace::workload(&zero, 16).coherent);
+    }
 }

@@ -98,24 +98,68 @@ fn render_names_its_kernel_and_isa_and_refuses_what_it_cannot_run() {
     let out = render(&["--isa", "sse9"]);
     assert_fails_before_work(&out, USAGE, "unknown ISA 'sse9'", &[&png]);
     let mut images = Vec::new();
-    for (kernel, label) in [
-        ("auto", "kernel wide/"),
-        ("wide", "kernel wide/"),
-        ("packet", "kernel packet,"),
-        ("wide-packet", "kernel wide-packet"),
-        ("hybrid", "kernel hybrid"),
+    let stats = dir.join("stats.json");
+    // `auto` names the kernel that ran, in the summary and in the statistics: the hybrid for packets of 4x4 and
+    // more, the single-ray BVH8 kernel for 2x2 and 1x1 packets and for the single policy.
+    for (args, label, json) in [
+        (&["--kernel", "auto"][..], "kernel hybrid/scalar,", "hybrid"),
+        (&[][..], "kernel hybrid/scalar,", "hybrid"),
+        (&["--packet", "4x4"][..], "kernel hybrid/scalar,", "hybrid"),
+        (&["--packet", "16x16"][..], "kernel hybrid/scalar,", "hybrid"),
+        (&["--packet", "2x2"][..], "kernel wide/scalar,", "wide"),
+        (&["--packet", "1x1"][..], "kernel wide/scalar,", "wide"),
+        (&["--policy", "single"][..], "kernel wide/scalar,", "wide"),
+        (&["--policy", "runs"][..], "kernel hybrid/scalar,", "hybrid"),
+        (&["--layout", "samples", "--spp", "4"][..], "kernel hybrid/scalar,", "hybrid"),
+        (&["--kernel", "wide"][..], "kernel wide/scalar,", "wide"),
+        (&["--kernel", "packet"][..], "kernel packet,", "packet"),
+        (&["--kernel", "wide-packet"][..], "kernel wide-packet/scalar,", "wide-packet"),
+        (&["--kernel", "hybrid", "--policy", "single"][..], "kernel hybrid/scalar,", "hybrid"),
     ] {
-        let out = render(&["--kernel", kernel, "--isa", "scalar"]);
+        let out = render(&[args, &["--isa", "scalar", "--stats", stats.to_str().unwrap()]].concat());
         let stdout = String::from_utf8_lossy(&out.stdout);
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
         let line = stdout.lines().find(|l| l.starts_with("render ")).expect("a render line");
-        assert!(line.contains(label), "{kernel}: {line}");
-        if kernel == "auto" || kernel == "wide" {
-            assert!(line.contains("kernel wide/scalar,"), "{line}");
+        assert!(line.contains(label), "{args:?}: {line}");
+        assert!(!line.contains("auto"), "{args:?}: {line}");
+        let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+        assert_eq!(report["kernel"], json, "{args:?}");
+        if !args.contains(&"--spp") {
+            images.push(std::fs::read(&png).unwrap());
         }
-        images.push(std::fs::read(&png).unwrap());
     }
     assert!(images.iter().all(|i| *i == images[0]), "the kernel changed the image");
+}
+
+/// `trace --kernel auto` resolves by the ray set, before the timed trace, and names what ran: the hybrid for
+/// packets of at least 16 rays whose directions mostly share their signs, the single-ray BVH8 kernel for smaller
+/// packets and for rays of mixed directions.
+#[test]
+fn trace_auto_names_the_kernel_the_rays_get() {
+    let dir = temp_dir("trace-auto");
+    let obj = common::write(&dir, "tri.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+    let (rays, hits) = (dir.join("rays.bin"), dir.join("hits.bin"));
+    let inf = f32::INFINITY;
+    // 32 rays down onto the triangle, then the same with every other ray pointing up (mixed signs in z).
+    let down: Vec<[f32; 8]> = (0..32).map(|i| [0.01 * i as f32, 0.2, 1.0, 0.0, 0.0, -1.0, 0.0, inf]).collect();
+    let mixed: Vec<[f32; 8]> =
+        (0..32).map(|i| [0.01 * i as f32, 0.2, 1.0, 0.0, 0.0, if i % 2 == 0 { -1.0 } else { 1.0 }, 0.0, inf]).collect();
+    for (set, args, label) in [
+        (&down, &["--isa", "scalar"][..], "kernel hybrid/scalar 16 "),
+        (&down, &["--isa", "scalar", "--packet", "64"][..], "kernel hybrid/scalar 64 "),
+        (&down, &["--isa", "scalar", "--packet", "4"][..], "kernel wide/scalar (BVH8)"),
+        (&down, &["--isa", "scalar", "--packet", "1"][..], "kernel wide/scalar (BVH8)"),
+        (&mixed, &["--isa", "scalar"][..], "kernel wide/scalar (BVH8)"),
+    ] {
+        ray_file(&rays, set);
+        let out = trace(&obj, &rays, &hits, args);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let line = stdout.lines().find(|l| l.starts_with("trace ")).expect("a trace line");
+        assert!(line.contains(label), "{args:?}: {line}");
+        let hit = if set == &down { 32 } else { 16 };
+        assert!(line.contains(&format!("32 rays, {hit} hits")), "{line}");
+    }
 }
 
 /// Rays as a ray file: 8 little-endian f32 each.
@@ -709,4 +753,58 @@ fn bench_takes_a_camera_path_and_sweeps_the_shutter() {
     let out = raystream(&["bench", "--shutter-sweep", still.to_str().unwrap(), "--out", refused.to_str().unwrap()]);
     assert_clean_failure(&out, "has no moving geometry", &refused.join("shutter-sweep.md"));
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `bench --render-vs-trace` on the embedded scene, as a smoke run (no timing is asserted): both modes, the kernel
+/// that ran named, the replay's rays and hits equal to the render's (the mode refuses to report otherwise), both
+/// speeds, the share kept and the targets in the report.
+#[test]
+fn bench_render_vs_trace_reports_both_sides_on_the_same_rays() {
+    let dir = temp_dir("render-vs-trace");
+    let out_dir = dir.join("report");
+    let out = raystream(&[
+        "bench",
+        "--render-vs-trace",
+        "--quick",
+        "--isa",
+        "scalar",
+        "--clock",
+        "cpu",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out_dir.join("render-vs-trace.json")).unwrap()).unwrap();
+    let rows = json["rows"].as_array().unwrap();
+    let modes: Vec<&str> = rows.iter().map(|r| r["mode"].as_str().unwrap()).collect();
+    assert_eq!(modes, ["RCS", "WRT"]);
+    // The rays and hits of the same renders made here through the library: RCS is the Whitted version at depth 0.
+    for (row, depth) in rows.iter().zip([Some(0), None]) {
+        let mut scene = raystream::bench::whitted_version(&raystream::scene::default_scene());
+        scene.image.height = (32.0 * scene.image.height as f64 / scene.image.width as f64).round() as u32;
+        scene.image.width = 32;
+        scene.tree.max_depth = depth.unwrap_or(scene.tree.max_depth);
+        let renderer = raystream::render::Renderer::new(&scene).unwrap();
+        let stats = renderer.render(&raystream::policy::Policy::RayType, &Default::default()).unwrap().stats;
+        let hits: u64 = stats.by_type().iter().map(|b| b.hits).sum();
+        assert_eq!(row["rays"].as_u64(), Some(stats.total_rays()), "{row}");
+        assert_eq!(row["hits"].as_u64(), Some(hits), "{row}");
+    }
+    for r in rows {
+        assert_eq!(r["kernel"], "hybrid/scalar", "{r}");
+        assert_eq!(r["kept_target"], 0.6);
+        for key in ["render_seconds", "trace_seconds", "render_mrays", "trace_mrays", "kept"] {
+            assert!(r[key].as_f64().is_some_and(|v| v.is_finite() && v > 0.0), "{key}: {r}");
+        }
+    }
+    assert_eq!(rows[0]["render_target_mrays"], 10.0);
+    assert_eq!(rows[1]["render_target_mrays"], 5.0);
+    let md = std::fs::read_to_string(out_dir.join("render-vs-trace.md")).unwrap();
+    assert!(md.contains("| RCS | hybrid/scalar |") && md.contains("| WRT | hybrid/scalar |"), "{md}");
+    // A missing scene is a one-line error, and no report is written.
+    let missing = dir.join("nope.toml");
+    let refused = dir.join("refused");
+    let out = raystream(&["bench", "--render-vs-trace", missing.to_str().unwrap(), "--out", refused.to_str().unwrap()]);
+    assert_clean_failure(&out, "nope.toml", &refused.join("render-vs-trace.md"));
 }

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use raystream::bench::{self, BenchClock, BenchKernels, BenchScene, BenchSettings, DrtSettings, Mode};
 use raystream::bvh::BuildQuality;
 use raystream::generate::PacketShape;
+use raystream::policy::Policy;
 use raystream::render::RenderOptions;
 use raystream::scene::{default_scene, load_scene, SamplerKind};
 use raystream::traverse::Kernel;
@@ -37,7 +38,8 @@ pub struct BenchArgs {
     threads: usize,
     /// Traversal kernel of every configuration with packets: hybrid (SIMD packets over the BVH8 that go on ray by
     /// ray once few rays remain: the fastest packet kernel), wide-packet (the same without the fall-back: pure
-    /// packet occupancy), packet (the binary BVH's packet tracer), or a single-ray kernel (single, wide, auto).
+    /// packet occupancy), packet (the binary BVH's packet tracer), a single-ray kernel (single, wide), or auto (hybrid for
+    /// packets of 4x4 and more, wide for 2x2 and for single@P, resolved per configuration and named in the report).
     /// The packet kernels count lanes (occupancy).
     #[arg(long, value_name = "single|wide|packet|wide-packet|hybrid|auto", default_value = "hybrid")]
     kernel: Kernel,
@@ -84,6 +86,14 @@ pub struct BenchArgs {
     /// [width 128 at the scene's spp, 3 repetitions; with --quick, 32 pixels at 2 spp, one repetition].
     #[arg(long, value_name = "SCENE", conflicts_with_all = ["drt", "scenes", "camera_path"])]
     shutter_sweep: Option<PathBuf>,
+    /// A full render against trace-only on its own rays instead (issue 8, §4): for RCS and WRT, the scene file
+    /// SCENE (the embedded scene without one) is rendered once recording every batch the traverse stage gets, then
+    /// --reps rounds time a render and a trace-only replay of those batches (same rays, kernel --kernel as
+    /// resolved for ray-type 8x8 packets, same packets, one thread, outside loading and building); writes
+    /// render-vs-trace.md and render-vs-trace.json with both speeds, the share kept (target 0.60) and the
+    /// render's Mrays/s against 10 (RCS) and 5 (WRT) [width 1024, 3 repetitions; with --quick, 32 pixels, one].
+    #[arg(long, value_name = "SCENE", num_args = 0..=1, conflicts_with_all = ["drt", "scenes", "camera_path", "shutter_sweep"])]
+    render_vs_trace: Option<Option<PathBuf>>,
     /// Frames of --camera-path to measure, spread evenly over the path [default: 8; with --quick, 3].
     #[arg(long, value_name = "N", requires = "camera_path", value_parser = super::u32_in_1_to(10_000))]
     path_frames: Option<u32>,
@@ -105,6 +115,9 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
     if let Some(path) = args.camera_path.clone() {
         return run_camera_path(args, &path);
     }
+    if let Some(scene) = args.render_vs_trace.clone() {
+        return run_render_vs_trace(args, scene.as_deref());
+    }
     if let Some(path) = args.shutter_sweep.clone() {
         return run_shutter_sweep(args, &path);
     }
@@ -113,7 +126,7 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
     let isa = args.isa.arch()?.isa();
     let kernels = BenchKernels { packets: args.kernel, single: args.single_kernel };
     for kernel in [kernels.packets, kernels.single] {
-        RenderOptions { kernel, ..Default::default() }.resolved_kernel_checked()?;
+        RenderOptions { kernel, ..Default::default() }.resolved_kernel_checked(&Policy::RayType)?;
     }
     let mut notes = Vec::new();
     let scenes = match (&args.scenes, args.quick) {
@@ -134,14 +147,13 @@ fn run_inner(args: BenchArgs) -> Result<(), Error> {
         clock: args.clock,
     };
     let machine = Machine::detect();
-    let resolved = |kernel| RenderOptions { kernel, ..Default::default() }.resolved_kernel().label(isa);
     eprintln!(
         "bench on {} ({} cores), commit {}, packets {}, single rays {}, {} clock",
         machine.cpu,
         machine.cores,
         machine.commit,
-        resolved(kernels.packets),
-        resolved(kernels.single),
+        kernels.label_for(RenderOptions::default().packet, isa),
+        kernels.label_for(PacketShape { width: 1, height: 1 }, isa),
         args.clock.name()
     );
     let ms = bench::run(&scenes, &settings, &mut |line| eprintln!("{line}"))?;
@@ -158,7 +170,7 @@ fn run_camera_path(args: BenchArgs, path: &Path) -> Result<(), Error> {
     let isa = args.isa.arch()?.isa();
     let kernels = BenchKernels { packets: args.kernel, single: args.single_kernel };
     for kernel in [kernels.packets, kernels.single] {
-        RenderOptions { kernel, ..Default::default() }.resolved_kernel_checked()?;
+        RenderOptions { kernel, ..Default::default() }.resolved_kernel_checked(&Policy::RayType)?;
     }
     let (scene, animation) = raystream::scene::load_animated(path)?;
     let Some(camera) = &animation.camera else {
@@ -195,13 +207,75 @@ fn run_camera_path(args: BenchArgs, path: &Path) -> Result<(), Error> {
     Ok(())
 }
 
+/// `raystream bench --render-vs-trace [SCENE]`.
+fn run_render_vs_trace(args: BenchArgs, path: Option<&Path>) -> Result<(), Error> {
+    use crate::report::replay;
+    report::check_folder(&args.out, replay::REPLAY_REPORT_FILES)?;
+    let isa = args.isa.arch()?.isa();
+    let packet = PacketShape { width: 8, height: 8 };
+    let kernel = BenchKernels { packets: args.kernel, single: args.single_kernel }.for_packet(packet.rays());
+    RenderOptions { kernel, packet, ..Default::default() }.resolved_kernel_checked(&Policy::RayType)?;
+    let scene = match path {
+        Some(p) => load_scene(p)?,
+        None => default_scene(),
+    };
+    let width = args.width.unwrap_or(if args.quick { 32 } else { 1024 });
+    let reps = args.reps.unwrap_or(if args.quick { 1 } else { 3 });
+    let threads = super::resolve_threads(args.threads);
+    let load = std::fs::read_to_string("/proc/loadavg").ok().and_then(|s| s.split(' ').next()?.parse().ok());
+    let machine = Machine::detect();
+    let mut rows = Vec::new();
+    let mut size = (width, width);
+    for mode in [Mode::Rcs, Mode::Wrt] {
+        let mut s = bench::whitted_version(&scene);
+        let aspect = s.image.height as f64 / s.image.width.max(1) as f64;
+        s.image.width = width;
+        s.image.height = ((width as f64 * aspect).round() as u32).max(1);
+        size = (s.image.width, s.image.height);
+        if mode == Mode::Rcs {
+            s.tree.max_depth = 0;
+        }
+        let mut renderer = raystream::render::Renderer::with_build_quality(&s, args.bvh_quality)?;
+        renderer.set_isa(isa)?;
+        let options = RenderOptions { threads, kernel, ..RenderOptions::for_plan(renderer.plan(), packet) };
+        let c = raystream::replay::compare(&renderer, &Policy::RayType, &options, reps, args.clock)?;
+        eprintln!(
+            "{}: {} rays, kernel {}, render {:.3} s ({:.2} Mrays/s), trace-only {:.3} s ({:.2} Mrays/s), kept {:.2}",
+            mode.name(),
+            c.rays,
+            c.kernel,
+            c.render_seconds,
+            c.render_mrays(),
+            c.trace_seconds,
+            c.trace_mrays(),
+            c.kept()
+        );
+        rows.push((mode, c));
+    }
+    let setup = replay::ReplaySetup {
+        scene: path.map_or("default".to_string(), |p| p.display().to_string()),
+        width: size.0,
+        height: size.1,
+        config: format!("ray-type {packet}"),
+        threads,
+        reps,
+        clock: args.clock.name().to_string(),
+        load,
+    };
+    let files = replay::report(&machine, &setup, &rows);
+    for path in report::write_files(&args.out, &files)? {
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
 /// `raystream bench --shutter-sweep SCENE`.
 fn run_shutter_sweep(args: BenchArgs, path: &Path) -> Result<(), Error> {
     use crate::report::shutter;
     report::check_folder(&args.out, shutter::SHUTTER_REPORT_FILES)?;
     let isa = args.isa.arch()?.isa();
     let kernels = BenchKernels { packets: args.kernel, single: args.single_kernel };
-    RenderOptions { kernel: kernels.packets, ..Default::default() }.resolved_kernel_checked()?;
+    RenderOptions { kernel: kernels.packets, ..Default::default() }.resolved_kernel_checked(&Policy::RayType)?;
     let (scene, animation) = raystream::scene::load_animated(path)?;
     if !animation.geometry_moves() {
         return Err(Error::invalid(path, "has no moving geometry: --shutter-sweep needs keyed or deforming entries"));

@@ -210,7 +210,7 @@ pub fn run(args: &RenderArgs, frames: Range<u32>, threads: usize, arch: raystrea
             args.policy.name(),
             options.packet,
             options.layout,
-            options.resolved_kernel().label(renderer.bvh().isa()),
+            options.resolved_kernel(&args.policy).label(renderer.bvh().isa()),
             super::threads_label(options.threads),
             rays as f64 / seconds.max(1e-9) / 1e6,
         );
@@ -260,7 +260,7 @@ fn write_stats(
         packet: args.packet.to_string(),
         layout: args.layout.to_string(),
         threads: options.threads,
-        kernel: options.resolved_kernel().name().to_string(),
+        kernel: options.resolved_kernel(&args.policy).name().to_string(),
         isa: renderer.bvh().isa().name().to_string(),
         sampler: scene.image.sampler.name().to_string(),
         render_seconds: runs.iter().map(|r| r.output.elapsed.as_secs_f64()).sum(),

@@ -53,8 +53,9 @@ pub struct RenderArgs {
     #[arg(long, value_name = "ray-type|runs|single", default_value = "ray-type")]
     pub(crate) policy: Policy,
     /// Traversal kernel: single, wide, packet, wide-packet (SIMD packets over the BVH8), hybrid (SIMD packets
-    /// that go on ray by ray once few rays remain) or auto (the fastest: wide). The image is the same with every
-    /// kernel.
+    /// that go on ray by ray once few rays remain) or auto (the fastest measured: hybrid for packets of 4x4 and
+    /// more, wide for 2x2 and 1x1 packets and the single policy). The image is the same with every kernel; the
+    /// summary and --stats name the kernel that ran.
     #[arg(long, value_name = "single|wide|packet|wide-packet|hybrid|auto", default_value = "auto")]
     pub(crate) kernel: Kernel,
     /// SIMD path of the wide kernel: `auto` takes RAYSTREAM_ISA when set, else the widest this CPU has. The
@@ -125,7 +126,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     }
     // The kernel and SIMD path: one this build or CPU lacks is refused before loading.
     let arch = args.isa.arch()?;
-    RenderOptions { kernel: args.kernel, ..RenderOptions::default() }.resolved_kernel_checked()?;
+    RenderOptions { kernel: args.kernel, ..RenderOptions::default() }.resolved_kernel_checked(&Policy::RayType)?;
     let threads = if args.quiet { super::capped_threads(args.threads).0 } else { super::resolve_threads(args.threads) };
     if let Some(frames) = args.frames.clone() {
         return super::frames::run(&args, frames, threads, arch);
@@ -204,7 +205,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             packet: args.packet.to_string(),
             layout: args.layout.to_string(),
             threads: options.threads,
-            kernel: options.resolved_kernel().name().to_string(),
+            kernel: options.resolved_kernel(&args.policy).name().to_string(),
             isa: renderer.bvh().isa().name().to_string(),
             render_seconds: output.elapsed.as_secs_f64(),
             bvh: renderer.bvh().stats().into(),
@@ -278,7 +279,7 @@ fn print_summary(
         args.policy.name(),
         options.packet,
         options.layout,
-        options.resolved_kernel().label(isa),
+        options.resolved_kernel(&args.policy).label(isa),
         super::threads_label(options.threads),
         total as f64 / seconds.max(1e-9) / 1e6,
         depths_reached(stats.max_depth_reached())

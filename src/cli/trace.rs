@@ -5,10 +5,10 @@
 //! its BVH built; the thread pool is started before the timed trace, so the time is the trace's alone.
 
 use raystream::bvh::wide::PacketScratch;
-use raystream::bvh::{BuildQuality, Bvh, IntersectionTests, TraversalCounters};
+use raystream::bvh::{BuildQuality, Bvh, TraversalCounters};
 use raystream::output::check_output_path;
 use raystream::ray::{Hit, Ray, RaySoa, MAX_PACKET};
-use raystream::trace::{self, Kernel};
+use raystream::trace::{self, Kernel, Workload};
 use raystream::Error;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -34,7 +34,8 @@ pub struct TraceArgs {
     /// Traversal kernel: single (binary BVH, one ray at a time: the reference), wide (BVH8, one ray at a time, a
     /// node's children in one SIMD step), packet (binary BVH packets of --packet rays), wide-packet (BVH8
     /// packets of --packet rays in SIMD lanes), hybrid (wide-packet that goes on ray by ray once few rays remain),
-    /// auto (the fastest: wide). The answers are the same with every kernel.
+    /// auto (the fastest for the rays: hybrid for packets of at least 16 rays whose directions mostly share their
+    /// signs, else wide). The answers are the same with every kernel.
     #[arg(long, value_name = "single|wide|packet|wide-packet|hybrid|auto", default_value = "auto")]
     kernel: Kernel,
     /// SIMD path of the wide kernel: `auto` takes RAYSTREAM_ISA when set, else the widest this CPU has. The
@@ -72,8 +73,8 @@ fn parse_packet(s: &str) -> Result<usize, String> {
 
 /// Runs `raystream trace`.
 pub fn run(args: TraceArgs) -> anyhow::Result<()> {
-    // A kernel that is not available is refused before any work.
-    let kernel = args.kernel.resolve(IntersectionTests::default())?;
+    // A kernel that is not available is refused before any work (`auto` is resolved once the rays are read).
+    args.kernel.resolve(Workload::packets(args.packet))?;
     // The SIMD path next: a bad RAYSTREAM_ISA or a path this CPU lacks is an error before any work.
     let arch = args.isa.arch()?;
     // The output first: a name that cannot be written, or that would overwrite an input, costs nothing to refuse.
@@ -99,6 +100,8 @@ pub fn run(args: TraceArgs) -> anyhow::Result<()> {
         if invalid > 0 { format!(", {invalid} invalid (answered as misses)") } else { ", all valid".to_string() }
     );
 
+    // `auto` by the ray set (a scan of the directions, outside the timed traces).
+    let kernel = trace::resolve_for(args.kernel, &rays, args.packet)?;
     let pool = trace::pool(threads)?;
     let t0 = Instant::now();
     let tris = raystream::scene::load_scene(&args.scene)?.geometry.triangles();

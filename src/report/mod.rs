@@ -9,6 +9,7 @@ pub mod accuracy;
 pub mod bench;
 pub mod machine;
 pub mod path;
+pub mod replay;
 pub mod shutter;
 pub mod svg;
 

@@ -114,7 +114,7 @@ pub fn run(
                 kernel: settings.kernels.for_packet(settings.packet.rays()),
                 ..RenderOptions::for_plan(renderer.plan(), settings.packet)
             };
-            if options.resolved_kernel().uses_wide_tree() {
+            if options.resolved_kernel(&policy).uses_wide_tree() {
                 renderer.bvh().wide();
             }
             let mut seconds = Vec::with_capacity(settings.reps);
@@ -156,10 +156,7 @@ pub fn report(
 ) -> Vec<(&'static str, Vec<u8>)> {
     let mut md = String::new();
     let _ = writeln!(md, "# Shutter-time sweep: {scene}\n");
-    let packet_kernel =
-        RenderOptions { kernel: settings.kernels.for_packet(settings.packet.rays()), ..Default::default() }
-            .resolved_kernel()
-            .label(settings.isa);
+    let packet_kernel = settings.kernels.label_for(settings.packet, settings.isa);
     let _ = writeln!(
         md,
         "{} ({} cores), commit {}; {} pixels wide at {} spp, packets {} on {}, {} clock, {} thread(s), median of {} \
