@@ -55,7 +55,8 @@ enum Command {
                                 [--single-kernel single|wide|packet|wide-packet|hybrid|auto] \
                                 [--isa scalar|sse4.1|avx2|avx512|auto] [--clock wall|cpu] [--quick] [--drt] \
                                 [--sampler sobol|stratified|independent] [--bvh-quality fast|medium|high] \
-                                [--camera-path SCENE] [--path-frames N] [--shutter-sweep SCENE]")]
+                                [--camera-path SCENE] [--path-frames N] [--shutter-sweep SCENE] \
+                                [--render-vs-trace [SCENE]]")]
     Bench(cli::bench::BenchArgs),
     /// Merge the part files of a split render (render --crop/--samples/--part) into the image, exactly.
     #[command(override_usage = "raystream merge PARTS... -o FILE [--partial] [-q]")]

@@ -762,17 +762,8 @@ fn bench_takes_a_camera_path_and_sweeps_the_shutter() {
 fn bench_render_vs_trace_reports_both_sides_on_the_same_rays() {
     let dir = temp_dir("render-vs-trace");
     let out_dir = dir.join("report");
-    let out = raystream(&[
-        "bench",
-        "--render-vs-trace",
-        "--quick",
-        "--isa",
-        "scalar",
-        "--clock",
-        "cpu",
-        "--out",
-        out_dir.to_str().unwrap(),
-    ]);
+    let out =
+        raystream(&["bench", "--render-vs-trace", "--quick", "--isa", "scalar", "--out", out_dir.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let json: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out_dir.join("render-vs-trace.json")).unwrap()).unwrap();
