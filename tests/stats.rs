@@ -97,8 +97,9 @@ fn library_json_and_table_agree() {
     assert_eq!(StatsFile::read(&again).unwrap(), file);
     assert_eq!((file.policy.as_str(), file.packet.as_str(), file.width, file.height), ("runs", "4x4", 48, 36));
 
-    // The command line's default kernel, resolved, and the SIMD path it ran on.
-    assert_eq!(file.kernel, "wide");
+    // The command line's default kernel, resolved (`auto` is the hybrid for runs in 4x4 packets), and the SIMD
+    // path it ran on.
+    assert_eq!(file.kernel, "hybrid");
     assert!(file.isa.parse::<raystream::simd::Isa>().is_ok_and(|i| i.is_supported()), "{}", file.isa);
     let auto = RenderOptions { kernel: Kernel::Auto, ..options(4, 1, true) };
     let lib = Renderer::new(&small_scene()).unwrap().render(&Policy::Runs, &auto).unwrap();
