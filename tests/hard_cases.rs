@@ -56,6 +56,15 @@ const CASES: &[Case] = &[
         run: rays_in_triangle_plane,
     },
     Case {
+        name: "equal and near-equal distances: duplicates and near-coplanar layers",
+        hard: "exact duplicates tie in t and only the lower id may win; layers a few ulps apart, sub-triangles and \
+               reversed copies of one plane differ in t by an ulp or two, and interval ends set at such a t",
+        guards: "a leaf test that culls a lane against the best hit so far, or skips the refinement of an any-hit \
+                 lane, on a bound that is not conservative (the wrong id at a tie, a loss by an ulp, an occlusion \
+                 decided on the unrefined distance)",
+        run: ties_and_near_coplanar_layers,
+    },
+    Case {
         name: "small triangles far away",
         hard: "the corners' distance along the ray dwarfs the triangle: an error bound on t that grows with distance \
                over size (pbrt's) exceeds t itself, and culling slack sized by the ray origin swamps the boxes",
@@ -370,6 +379,100 @@ fn rays_in_triangle_plane() -> Result<(), String> {
         return Err(format!("in-plane hit with t {}", h.t));
     }
     Ok(())
+}
+
+/// Duplicates, near-coplanar layers, sub-triangles and reversed copies of one tilted triangle, and overlapping
+/// tiles of one axis-aligned plane (exact ties across leaves), in a scrambled id order, from both sides; each ray also with its interval ending (or starting) at the reference hit's `t` and one
+/// ulp either side of it, so the occlusion answer turns on the last bit of the refined distance.
+fn ties_and_near_coplanar_layers() -> Result<(), String> {
+    let base = [Vec3::new(-1.0, -1.0, 0.1), Vec3::new(1.0, -0.9, -0.2), Vec3::new(-0.1, 1.0, 0.05)];
+    let ulps = |p: Vec3, k: u32| Vec3::new(p.x, p.y, f32::from_bits(p.z.to_bits() + k));
+    let mid = |a: Vec3, b: Vec3| (a + b) * 0.5;
+    let [a, b, c] = base;
+    let mut layers = Vec::new();
+    for k in 0..4 {
+        for _copy in 0..3 {
+            layers.push(base.map(|p| ulps(p, k)));
+        }
+        layers.push([ulps(b, k), ulps(a, k), ulps(c, k)]);
+        layers.push([ulps(c, k), ulps(a, k), ulps(b, k)]);
+    }
+    // The four midpoint sub-triangles: the same plane as far as f32 midpoints allow, other corners, other boxes.
+    let (ab, bc, ca) = (mid(a, b), mid(b, c), mid(c, a));
+    for t in [[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]] {
+        layers.push(t);
+        layers.push(t);
+    }
+    // Overlapping tiles of three sizes in the plane z = 0.5: along an axis every refined distance is exactly
+    // `(0.5 - o.z) / d.z`, so a ray meets two to six of them at one `t` bit for bit, in different leaves.
+    for size in [2.0f32, 1.0, 0.5] {
+        let cells = (2.0 / size) as i32;
+        for i in 0..cells {
+            for j in 0..cells {
+                let (x, y) = (-1.0 + size * i as f32, -1.0 + size * j as f32);
+                let p = |dx: f32, dy: f32| Vec3::new(x + dx * size, y + dy * size, 0.5);
+                layers.push([p(-0.1, -0.1), p(1.1, -0.1), p(-0.1, 1.1)]);
+                layers.push([p(1.1, 1.1), p(-0.1, 1.1), p(1.1, -0.1)]);
+            }
+        }
+    }
+    // A fan of long blades in the same plane, each overlapping the others only around the centre, where rays
+    // meet all of them at one `t`: their boxes and centroids lie apart, so the tree puts them in different leaves
+    // and a tie is decided across leaf tests, in the traversal's order, not within one.
+    for k in 0..12 {
+        let a = k as f32 * std::f32::consts::TAU / 12.0;
+        let (u, v) = (Vec3::new(a.cos(), a.sin(), 0.0), Vec3::new(-a.sin(), a.cos(), 0.0));
+        let c = Vec3::new(0.0, 0.0, 0.5);
+        layers.push([c - 0.2 * u + 0.1 * v, c - 0.2 * u - 0.1 * v, c + 3.0 * u]);
+    }
+    // A scrambled id order (a stride prime to the count), so ids do not follow the layers or the tree's leaves.
+    let n = layers.len();
+    let Some(stride) = [3, 5, 7, 11].into_iter().find(|k| n % k != 0) else {
+        return Err(format!("{n} triangles: no stride for the scramble"));
+    };
+    let tris: Vec<[Vec3; 3]> = (0..n).map(|i| layers[(i * stride) % n]).collect();
+    let mut rays = Vec::new();
+    for side in [3.0f32, -3.0] {
+        for i in 0..9 {
+            for j in 0..9 {
+                let target = Vec3::new(-0.8 + 0.2 * i as f32, -0.8 + 0.2 * j as f32, 0.0);
+                // And one ray through the fan's centre, 0.01 apart.
+                let centre = Vec3::new(-0.04 + 0.01 * i as f32, -0.04 + 0.01 * j as f32, 0.5);
+                rays.push(ray(centre + Vec3::new(0.2, 0.1, side), -Vec3::new(0.2, 0.1, side)));
+                let origin = Vec3::new(0.3 * side, -0.2 * side, side);
+                let r = ray(origin, target - origin);
+                let h = brute_force_intersect(&tris, &r, TriangleTest::Watertight);
+                rays.push(r);
+                if h.is_hit() {
+                    let t = h.t;
+                    let (down, up) = (f32::from_bits(t.to_bits() - 1), f32::from_bits(t.to_bits() + 1));
+                    for tfar in [down, t, up] {
+                        rays.push(Ray { tfar, ..r });
+                    }
+                    for tnear in [t, up] {
+                        rays.push(Ray { tnear, ..r });
+                    }
+                }
+            }
+        }
+    }
+    let hits = all_kernels(&tris, &rays)?;
+    // The test has teeth only if ties happen: most rays through the middle hit several triangles at one t.
+    let tied = rays
+        .iter()
+        .zip(&hits)
+        .filter(|(r, h)| h.is_hit() && tris.iter().enumerate().filter(|(_, t)| hit_t(t, r) == Some(h.t)).count() >= 2)
+        .count();
+    if tied < 50 {
+        return Err(format!("only {tied} rays hit two or more triangles at exactly their closest t"));
+    }
+    Ok(())
+}
+
+/// The reference distance of `r` to the single triangle `t`.
+fn hit_t(t: &[Vec3; 3], r: &Ray) -> Option<f32> {
+    let h = brute_force_intersect(std::slice::from_ref(t), r, TriangleTest::Watertight);
+    h.is_hit().then_some(h.t)
 }
 
 /// Distances and triangle sizes of the far-triangle table.
