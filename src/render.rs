@@ -585,7 +585,9 @@ impl Renderer {
         // Tiles add into one film as they finish: integer sums, so the order they finish in changes nothing.
         let film = Mutex::new(FilmSums::new(self.image.width, self.image.height, window));
         let shared = SharedCounters::default();
-        if options.resolved_kernel(policy).uses_wide_tree() {
+        // The kernel is resolved once per render: every batch of every tile traverses the same way.
+        let how = options.traversal(policy);
+        if how.kernel.uses_wide_tree() {
             // The BVH8 is collapsed on first use: here, outside the timed render.
             self.bvh.wide();
         }
@@ -600,7 +602,7 @@ impl Renderer {
             let mut stats = Stats { work_counted: COUNT, ..Stats::default() };
             while let Some(&(tile, samples)) = shared.next_tile(&work) {
                 arena.reset();
-                let rendered = self.render_tile::<P, COUNT>(policy, options, tile, samples, &arena, record);
+                let rendered = self.render_tile::<P, COUNT>(policy, options, how, (tile, samples), &arena, record);
                 let (sums, tile_stats) = rendered.inspect_err(|_| shared.stop())?;
                 film.lock().expect("no tile panics holding the film").add_tile(tile, sums.sums(), samples.len());
                 stats.merge(&tile_stats);
@@ -622,13 +624,12 @@ impl Renderer {
         &self,
         policy: &P,
         options: &RenderOptions,
-        tile: Tile,
-        samples: SampleRange,
+        how: traverse::Traversal,
+        (tile, samples): (Tile, SampleRange),
         arena: &'a Bump,
         record: Recorder<'a>,
     ) -> Result<(TileFilm<'a>, Stats)> {
-        let mut work = TileWork::new_in(self, options, tile, arena);
-        work.out.record = record;
+        let mut work = TileWork::new_in(self, options, tile, arena, how, record);
         let batch = QueueSet::batch_size(options.queue_capacity, self.plan.branching);
         // Sample indices are the whole render's, and every sample value is keyed by them, the pixel and the path
         // key, so samples `a..b` here are exactly samples `a..b` of a whole render.
@@ -678,7 +679,7 @@ impl Renderer {
         let out = &mut work.out;
         let clock = Clock::<COUNT>::start();
         let stats = out.stats.bounce_mut(depth, kind);
-        let how = options.traversal(policy);
+        let how = out.how;
         if let Some(record) = out.record {
             record.lock().expect("no tile panics holding the record").push(TracedBatch::of(
                 kind,
@@ -778,6 +779,8 @@ impl<T> std::ops::Deref for CacheLine<T> {
 struct TileOutput<'a> {
     film: TileFilm<'a>,
     stats: Stats,
+    /// How every traversal of the render runs: resolved once per render.
+    how: traverse::Traversal,
     /// Where the batches go in a recording render ([`Renderer::record_traversals`]).
     record: Recorder<'a>,
 }
@@ -806,7 +809,7 @@ fn trace_shadows<P: AssemblyPolicy, const COUNT: bool>(
         .map_err(|e| batch_error(e, depth, kind))?;
     let clock = Clock::<COUNT>::start();
     let stats = out.stats.bounce_mut(depth, kind);
-    let (bvh, how) = (&renderer.bvh, options.traversal(policy));
+    let (bvh, how) = (&renderer.bvh, out.how);
     if let Some(record) = out.record {
         let batch = TracedBatch::of(kind, &queue.rays, &scratch.packets);
         record.lock().expect("no tile panics holding the record").push(batch);
@@ -868,7 +871,14 @@ struct TileWork<'a> {
 }
 
 impl<'a> TileWork<'a> {
-    fn new_in(renderer: &Renderer, options: &RenderOptions, tile: Tile, arena: &'a Bump) -> Self {
+    fn new_in(
+        renderer: &Renderer,
+        options: &RenderOptions,
+        tile: Tile,
+        arena: &'a Bump,
+        how: traverse::Traversal,
+        record: Recorder<'a>,
+    ) -> Self {
         let capacity = options.queue_capacity;
         let batch = QueueSet::batch_size(capacity, renderer.plan.branching);
         TileWork {
@@ -884,7 +894,8 @@ impl<'a> TileWork<'a> {
             out: TileOutput {
                 film: TileFilm::new_in(tile, renderer.image.width, arena),
                 stats: Stats::default(),
-                record: None,
+                how,
+                record,
             },
             shadows: ShadowScratch {
                 packets: BVec::with_capacity_in(capacity, arena),
