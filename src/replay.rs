@@ -6,8 +6,8 @@
 //! starts (so the trace-only side leaves out recording, copying, loading and tree building), and
 //! [`TraceOnly::trace`] sends them through the same traverse stage calls ([`traverse::closest`],
 //! [`traverse::occluded`]), with the same kernel and tests ([`RenderOptions::traversal`]) and the same packets, on
-//! the calling thread. [`compare`] times both sides, interleaved, and checks that the trace-only side finds
-//! exactly the hits the render found.
+//! the calling thread. [`compare`] times both sides, interleaved, and checks that the trace-only side traces as
+//! many rays and finds as many hits as the render counted (a count check: the answers themselves are not compared).
 
 use std::time::Instant;
 
@@ -19,7 +19,7 @@ use crate::bench::BenchClock;
 use crate::error::{Error, Result};
 use crate::policy::AssemblyPolicy;
 use crate::render::{RenderOptions, Renderer, TracedBatch};
-use crate::stats::BounceStats;
+use crate::stats::{median, BounceStats};
 use crate::stream::{HitStream, Packet, RayStream, RayType};
 use crate::traverse::{self, Traversal};
 
@@ -119,8 +119,8 @@ impl Comparison {
 /// `options.threads` should be 1: the replay runs on the calling thread.
 ///
 /// # Errors
-/// Whatever the render refuses; [`Error::Setting`] when the clock cannot be read or the replay's hits differ
-/// from the render's (then it did not trace the same rays).
+/// Whatever the render refuses; [`Error::Setting`] when the clock cannot be read or the replay's ray or hit count
+/// differs from the render's (then it did not trace the same rays).
 pub fn compare<P: AssemblyPolicy>(
     renderer: &Renderer,
     policy: &P,
@@ -156,17 +156,12 @@ pub fn compare<P: AssemblyPolicy>(
                 .as_secs_f64(),
         });
     }
-    let median = |v: &[f64]| {
-        let mut s = v.to_vec();
-        s.sort_by(f64::total_cmp);
-        s[s.len() / 2]
-    };
     Ok(Comparison {
         kernel: how.kernel.label(renderer.bvh().isa()),
         rays,
         hits,
-        render_seconds: median(&render_runs),
-        trace_seconds: median(&trace_runs),
+        render_seconds: median(&render_runs).expect("at least one round"),
+        trace_seconds: median(&trace_runs).expect("at least one round"),
         render_runs,
         trace_runs,
     })
