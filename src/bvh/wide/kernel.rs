@@ -382,6 +382,9 @@ fn walk<S: Lanes<N>, const N: usize, const ANY: bool, const COUNT: bool>(
     c: &mut TraversalCounters,
 ) -> Hit {
     let nr = node_ray::<S, N>(s, r.org_near, r.org_far, r.rcp, r.neg, r.cull_lo);
+    // The any-hit leaf reads this copy through an opaque reference (below); a copy, so that only the triangle
+    // data, not the whole `OneRay`, has to live in memory.
+    let tri = r.tri;
     let mut cull_hi_s = cull_hi;
     let mut cull_hi = <S as Lanes<N>>::splat(s, cull_hi_s);
     let mut sp = 0;
@@ -403,7 +406,11 @@ fn walk<S: Lanes<N>, const N: usize, const ANY: bool, const COUNT: bool>(
             }
         } else if ANY {
             let blocks = leaf_blocks(bvh, cur);
-            if leaf_any::<S, COUNT>(s, blocks, cur.count(), &r.tri, c) {
+            // The triangle test's ray data is read through an opaque reference, so that the compiler keeps its
+            // splats and double-precision copies in the leaf instead of hoisting them into the per-ray setup:
+            // most shadow rays reach no leaf (about 1,300 leaf tests for 40,000 conference shadow rays), and
+            // paid them for nothing. Only where the values are loaded changes, not what they are.
+            if leaf_any::<S, COUNT>(s, blocks, cur.count(), std::hint::black_box(&tri), c) {
                 // Which triangle occludes is not the any-hit answer; a hit is.
                 return Hit { t: 0.0, prim: 0 };
             }
