@@ -47,6 +47,27 @@ impl Tile {
     }
 }
 
+/// `c` (finite, not below 0) in units of `1 / FIXED_SCALE`, rounded half away from zero: exactly
+/// `(f64::from(c) * FIXED_SCALE).round() as u64`, without `f64::round`, which the baseline x86-64 target (no
+/// SSE4.1 `roundsd`) turns into a call of about 50 instructions, three per film contribution.
+///
+/// Why it is exact, with `v = c * FIXED_SCALE` (exact: a power-of-two scale of an `f32`): below 2^52, `v as i64` is
+/// `trunc(v)` and converts back exactly, so `v - trunc(v)` is `v`'s exact fraction, and rounding half away from
+/// zero adds 1 when it is at least 0.5. From 2^52 on, every `f64` is an integer, so `v` is its own rounding, and
+/// `as u64` saturates from 2^64 on as `round() as u64` does. (The signed conversions are one instruction each on
+/// x86-64; the unsigned ones are several.)
+#[inline]
+fn to_fixed(c: f32) -> u64 {
+    const EVERY_F64_AN_INTEGER: f64 = (1u64 << 52) as f64;
+    let v = f64::from(c) * FIXED_SCALE;
+    if v < EVERY_F64_AN_INTEGER {
+        let whole = v as i64;
+        (whole + i64::from(v - whole as f64 >= 0.5)) as u64
+    } else {
+        v as u64
+    }
+}
+
 /// A tile's fixed-point sums, in the tile's arena.
 pub struct TileFilm<'a> {
     tile: Tile,
@@ -67,16 +88,15 @@ impl<'a> TileFilm<'a> {
     /// Adds `radiance` to the image pixel `pixel` (`y * width + x`, inside this tile).
     #[inline]
     pub fn add(&mut self, pixel: u32, radiance: Vec3) {
-        let arr = radiance.to_array();
-        if arr.iter().any(|c| !c.is_finite() || *c < 0.0) {
+        if !radiance.is_finite() || radiance.cmplt(Vec3::ZERO).any() {
             self.rejected += 1;
             return;
         }
         let (x, y) = (pixel % self.image_width, pixel / self.image_width);
         let local = (y - self.tile.y0) as usize * self.tile.width as usize + (x - self.tile.x0) as usize;
         let sum = &mut self.sums[local];
-        for (s, c) in sum.iter_mut().zip(arr) {
-            *s = s.saturating_add((f64::from(c) * FIXED_SCALE).round() as u64);
+        for (s, c) in sum.iter_mut().zip(radiance.to_array()) {
+            *s = s.saturating_add(to_fixed(c));
         }
     }
 
@@ -128,5 +148,28 @@ impl Image {
     pub fn pixel(&self, x: u32, y: u32) -> Vec3 {
         let i = ((y * self.width + x) * 3) as usize;
         Vec3::new(self.rgb[i], self.rgb[i + 1], self.rgb[i + 2])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The film's rounding is `f64::round`'s, bit for bit, on every kind of value a contribution can take:
+    /// halves, values a hair either side of them, the `f64` integers past 2^53, and values past `u64::MAX`.
+    #[test]
+    fn fixed_point_rounding_is_round_half_away_from_zero() {
+        let reference = |c: f32| (f64::from(c) * FIXED_SCALE).round() as u64;
+        let half = (0.5 / FIXED_SCALE) as f32;
+        let mut values = vec![0.0, -0.0, half, 3.0 * half, f32::MIN_POSITIVE, 1e-12, 1.0, 0.1, 1e7, 3.4e10, f32::MAX];
+        for c in [half, 3.0 * half, 5.0 * half, 1.0, 2.5, 1e-6, 1.7e6, 3.0e7, 6.8e10, 1e20] {
+            values.extend([c, f32::from_bits(c.to_bits() - 1), f32::from_bits(c.to_bits() + 1)]);
+        }
+        // A deterministic sweep over the bit patterns of finite non-negative floats.
+        values.extend((0..200_000u32).map(|k| f32::from_bits(k.wrapping_mul(10_687) % 0x7f80_0000)));
+        for c in values {
+            assert_eq!(to_fixed(c), reference(c), "{c:e} ({:#x})", c.to_bits());
+        }
+        assert_eq!(to_fixed(f32::MAX), u64::MAX);
     }
 }
