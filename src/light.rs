@@ -61,6 +61,8 @@ pub struct AreaEmitter {
     /// Total area of the triangles (at the frame's time, for a moving light).
     pub area: f32,
     corners: Vec<[Vec3; 3]>,
+    /// A still light's front normal per triangle; empty for a moving light, whose normals are taken at the
+    /// sample's time ([`AreaEmitter::sample`]).
     normals: Vec<Vec3>,
     /// `cdf[k]`: the areas of triangles `0..=k` over the total (mean areas over the keys, for a moving light); the
     /// last is exactly 1.
@@ -116,10 +118,9 @@ impl AreaEmitter {
             (0..ids.len()).map(|k| keys.iter().map(|key| triangle_area(&key[k])).sum::<f64>() / n).collect();
         let (total, cdf) = cumulative(&areas)?;
         let chance = areas.iter().map(|a| (a / total) as f32).collect();
-        let normals = frame.iter().map(|[a, b, c]| (*b - *a).cross(*c - *a).normalize_or_zero()).collect();
         let area = frame.iter().map(triangle_area).sum::<f64>() as f32;
         let motion = Some(Box::new(EmitterMotion { times, ids, keys, chance }));
-        Some(AreaEmitter { material, radiance, area, corners: frame.to_vec(), normals, cdf, motion })
+        Some(AreaEmitter { material, radiance, area, corners: frame.to_vec(), normals: Vec::new(), cdf, motion })
     }
 
     /// Number of triangles.
