@@ -65,6 +65,18 @@ const CASES: &[Case] = &[
         run: ties_and_near_coplanar_layers,
     },
     Case {
+        name: "an exact tie across two leaves, the higher id met first",
+        hard: "two triangles meet each ray at one distance, bit for bit, from different leaves of the binary tree; \
+               the higher id's leaf is entered first (its box reaches towards the ray), so the lower id is found \
+               later, at a t equal to the best so far, in a leaf whose box ends at that t",
+        guards:
+            "a merge of a leaf's hits into the best so far that keeps the hit found first at a tie (it returns the \
+                 higher id); checked to fail with the wide walk's tie rule broken so. (A pop cull of entries at \
+                 exactly the best t is not caught here: the conservative slab test enters the lower id's leaf a \
+                 little before that t.)",
+        run: tie_across_leaves_higher_id_first,
+    },
+    Case {
         name: "small triangles far away",
         hard: "the corners' distance along the ray dwarfs the triangle: an error bound on t that grows with distance \
                over size (pbrt's) exceeds t itself, and culling slack sized by the ray origin swamps the boxes",
@@ -465,6 +477,62 @@ fn ties_and_near_coplanar_layers() -> Result<(), String> {
         .count();
     if tied < 50 {
         return Err(format!("only {tied} rays hit two or more triangles at exactly their closest t"));
+    }
+    Ok(())
+}
+
+/// Rays along -z meet, at z = 0.5, a flat triangle `low` (the lower id) and a tilted one `high` whose plane
+/// crosses z = 0.5 on the rays' line (x = 0): the distance refined in double precision is exactly 2.5 for both (small
+/// dyadic corners, so every product is exact). Each sits in a cluster of its own far out along x (so the tree
+/// gives them different leaves, and the binary tree's leaves are checked for it); `high` rises to z = 1 towards the
+/// rays, so its leaf is entered at t = 2, while `low`'s cluster lies at or below z = 0.5, so its leaf is entered at
+/// the tie's t (the conservative slab test's entry falls a little before it). Every kernel must return `low`.
+fn tie_across_leaves_higher_id_first() -> Result<(), String> {
+    let (z0, span) = (0.5f32, 40.0f32);
+    // `low`: flat at z0, from the cluster at +span back over the rays (x = 0, y in [-0.5, 0.5]).
+    let low = [Vec3::new(-1.0, -1.0, z0), Vec3::new(span, -1.0, z0), Vec3::new(-1.0, span, z0)];
+    // `high`: the plane z = z0 + x / 4, which crosses z0 on the rays' line x = 0, from x = 2 (z = 1) out to the
+    // cluster at -span.
+    let plane = |x: f32, y: f32| Vec3::new(x, y, z0 + x / 4.0);
+    let high = [plane(2.0, -1.0), plane(2.0, 1.5), plane(-span, 0.0)];
+    let mut tris = vec![low];
+    // Each cluster: seven small triangles the rays never meet, `low`'s flat at or below z0.
+    for k in 0..7 {
+        let (x, y) = (span - 1.0 - k as f32 * 0.5, 6.0 + k as f32 * 0.25);
+        tris.push([Vec3::new(x, y, z0), Vec3::new(x + 0.4, y, z0 - 0.25), Vec3::new(x, y + 0.4, z0)]);
+    }
+    for k in 0..7 {
+        let (x, y) = (-span + 1.0 + k as f32 * 0.5, 6.0 + k as f32 * 0.25);
+        tris.push([plane(x, y), plane(x + 0.4, y), plane(x, y + 0.4)]);
+    }
+    tris.push(high);
+    let (low_id, high_id) = (0u32, tris.len() as u32 - 1);
+    let bvh = Bvh::build(&tris);
+    let leaf_of = |id: u32| {
+        let mut stack = vec![0u32];
+        while let Some(i) = stack.pop() {
+            let n = bvh.node(i);
+            if !n.is_leaf() {
+                stack.extend([n.index, n.index + 1]);
+            } else if bvh.leaf_triangles(n).any(|t| t == id) {
+                return Some(i);
+            }
+        }
+        None
+    };
+    if leaf_of(low_id) == leaf_of(high_id) {
+        return Err("the two tied triangles share a leaf of the binary tree: the case tests nothing".into());
+    }
+    let mut rays = Vec::new();
+    for j in 0..9 {
+        rays.push(ray(Vec3::new(0.0, -0.5 + 0.125 * j as f32, 3.0), Vec3::new(0.0, 0.0, -1.0)));
+    }
+    let hits = all_kernels(&tris, &rays)?;
+    for (r, h) in rays.iter().zip(&hits) {
+        let (tl, th) = (hit_t(&tris[low_id as usize], r), hit_t(&tris[high_id as usize], r));
+        if tl != Some(2.5) || th != Some(2.5) || h.prim != low_id {
+            return Err(format!("no exact tie won by the lower id for {r:?}: {tl:?} and {th:?}, hit {h:?}"));
+        }
     }
     Ok(())
 }
