@@ -50,6 +50,20 @@ impl<'a> RayQueue<'a> {
         assert!(self.rays.len() < self.capacity, "ray queue overflow: the deepest-first invariant was broken");
         self.rays.push(ray);
     }
+
+    /// Moves the last `count` rays (or all, if fewer) into `batch`, which is cleared first, keeping their order:
+    /// [`RayStream::pop_batch_into`]. When the batch takes every ray and has room for a whole queue, the two
+    /// streams trade storage instead of copying the rays column by column: the queue keeps the batch's old
+    /// (cleared) columns. The render loop's batches are built that large, and a queue at depth `d + 1` usually
+    /// holds no more than one batch, so most batches cost no copy.
+    pub fn pop_batch_into(&mut self, count: usize, batch: &mut RayStream<'a>) {
+        if self.rays.len() <= count && batch.capacity() >= self.capacity {
+            std::mem::swap(&mut self.rays, batch);
+            self.rays.clear();
+        } else {
+            self.rays.pop_batch_into(count, batch);
+        }
+    }
 }
 
 fn slot(kind: RayType) -> usize {
@@ -209,6 +223,30 @@ mod tests {
         let has: Vec<_> = QUEUED_TYPES.into_iter().filter(|&k| queues.has(k)).collect();
         assert_eq!(has, [RayType::Shadow, RayType::Refraction]);
         assert!(!queues.has(RayType::Primary));
+    }
+
+    /// Taking a batch gives the same rays in the same order whether the streams trade storage (the batch takes
+    /// every ray and has room for a queue) or the rays are copied (a larger queue, or a smaller batch stream), and
+    /// leaves the queue holding the rest, ready for more.
+    #[test]
+    fn taking_a_batch_by_trading_storage_or_copying_gives_the_same_rays() {
+        let arena = Bump::new();
+        let kinds = [RayType::Reflection];
+        for (waiting, count, batch_room) in [(5, 8, 8), (5, 8, 4), (8, 8, 8), (8, 3, 8), (0, 8, 8)] {
+            let mut queues = QueueSet::new_in(2, 8, &kinds, &arena);
+            let queue = queues.queue(1, RayType::Reflection);
+            (0..waiting).for_each(|p| queue.push(ray(1, RayType::Reflection, p)));
+            let mut batch = RayStream::with_capacity_in(batch_room, &arena);
+            batch.push(ray(0, RayType::Primary, 99));
+            queue.pop_batch_into(count, &mut batch);
+            let taken: Vec<u32> = (0..batch.len()).map(|i| batch.get(i).pixel).collect();
+            let first = waiting.saturating_sub(count as u32);
+            assert_eq!(taken, (first..waiting).collect::<Vec<_>>(), "{waiting} rays, batch of {count}");
+            assert_eq!(queue.rays.len(), first as usize);
+            assert_eq!(queue.remaining(), 8 - first as usize);
+            (0..queue.remaining()).for_each(|p| queue.push(ray(1, RayType::Reflection, p as u32)));
+            assert_eq!(queue.rays.len(), 8);
+        }
     }
 
     #[test]

@@ -30,6 +30,7 @@ use crate::light::LightSource;
 use crate::plan::RenderPlan;
 use crate::policy::{assemble_checked, AssemblyPolicy};
 use crate::queue::{QueueSet, RayQueue};
+use crate::ray::Hit;
 use crate::scene::{ImageSettings, Material, Scene, TreeSettings};
 use crate::shade::{scatter, shade, shade_light, MaterialGroups, Shaded, ShadingScene};
 use crate::spawn::{number_runs, spawn_children, spawn_shadows, SpawnLimits};
@@ -220,7 +221,8 @@ pub struct RenderOutput {
 }
 
 /// One batch that a render traced, kept by [`Renderer::record_traversals`] to be traced again without the rest of
-/// the render ([`crate::replay`]): the rays as the traverse stage got them, and the packets it got them in.
+/// the render ([`crate::replay`]): the rays as the traverse stage got them, the packets it got them in, and what
+/// it answered.
 #[derive(Clone, Debug)]
 pub struct TracedBatch {
     /// The type of the batch's rays: shadow types ask for occlusion, the others for the closest hit.
@@ -229,11 +231,23 @@ pub struct TracedBatch {
     pub rays: Vec<crate::stream::RayRecord>,
     /// The packets the policy (or the camera) cut them into.
     pub packets: Vec<Packet>,
+    /// The traverse stage's answer for each ray, in the order of `rays`.
+    pub answers: TracedAnswers,
+}
+
+/// What the traverse stage answered for the rays of a [`TracedBatch`].
+#[derive(Clone, Debug, PartialEq)]
+pub enum TracedAnswers {
+    /// Closest hits (`t` and triangle; a miss is [`Hit::MISS`] at `+inf`), for every type but the shadow types.
+    Closest(Vec<Hit>),
+    /// Whether each shadow ray is occluded.
+    Occluded(Vec<bool>),
 }
 
 impl TracedBatch {
-    fn of(kind: RayType, rays: &RayStream<'_>, packets: &[Packet]) -> TracedBatch {
-        TracedBatch { kind, rays: (0..rays.len()).map(|i| rays.get(i)).collect(), packets: packets.to_vec() }
+    fn of(kind: RayType, rays: &RayStream<'_>, packets: &[Packet], answers: TracedAnswers) -> TracedBatch {
+        let rays = (0..rays.len()).map(|i| rays.get(i)).collect();
+        TracedBatch { kind, rays, packets: packets.to_vec(), answers }
     }
 }
 
@@ -653,7 +667,7 @@ impl Renderer {
                         &mut work.shadows,
                     )?;
                 } else {
-                    work.queues.queue(depth, kind).rays.pop_batch_into(batch, &mut work.batch);
+                    work.queues.queue(depth, kind).pop_batch_into(batch, &mut work.batch);
                     let (max, seen) = (options.packet.rays(), &mut work.seen);
                     assemble_checked(policy, &mut work.batch, max, &mut work.packets, seen)
                         .map_err(|e| batch_error(e, depth, kind))?;
@@ -679,19 +693,16 @@ impl Renderer {
         let out = &mut work.out;
         let clock = Clock::<COUNT>::start();
         let stats = out.stats.bounce_mut(depth, kind);
-        let how = out.how;
-        if let Some(record) = out.record {
-            record.lock().expect("no tile panics holding the record").push(TracedBatch::of(
-                kind,
-                &work.batch,
-                &work.packets,
-            ));
-        }
-        traverse::closest::<COUNT>(&self.bvh, how, &work.batch, &work.packets, &mut work.hits, stats);
-        if let Some(motion) = &self.motion {
-            traverse::closest_moving::<COUNT>(motion, how, &work.batch, &mut work.hits, stats);
-        }
+        let (how, motion) = (out.how, self.motion.as_ref());
+        traverse::closest_all::<COUNT>(&self.bvh, motion, how, &work.batch, &work.packets, &mut work.hits, stats);
         let traverse_ns = clock.lap();
+        if let Some(record) = out.record {
+            let answers = TracedAnswers::Closest(
+                work.hits.t.iter().zip(&work.hits.prim).map(|(&t, &prim)| Hit { t, prim }).collect(),
+            );
+            let batch = TracedBatch::of(kind, &work.batch, &work.packets, answers);
+            record.lock().expect("no tile panics holding the record").push(batch);
+        }
         shade(&self.shading, &work.batch, &work.hits, &mut out.film, &mut work.groups, &mut work.shaded);
         number_runs(&work.packets, &work.shaded, &mut work.next_run, &mut work.runs);
         // Shading time leaves out spawning shadow rays, which may trace a full shadow queue (timed as shadow work).
@@ -809,16 +820,14 @@ fn trace_shadows<P: AssemblyPolicy, const COUNT: bool>(
         .map_err(|e| batch_error(e, depth, kind))?;
     let clock = Clock::<COUNT>::start();
     let stats = out.stats.bounce_mut(depth, kind);
-    let (bvh, how) = (&renderer.bvh, out.how);
+    let (bvh, motion, how) = (&renderer.bvh, renderer.motion.as_ref(), out.how);
+    let (packets, occluded) = (&scratch.packets, &mut scratch.occluded);
+    traverse::occluded_all::<COUNT>(bvh, motion, how, &queue.rays, packets, occluded, stats);
+    let traverse_ns = clock.lap();
     if let Some(record) = out.record {
-        let batch = TracedBatch::of(kind, &queue.rays, &scratch.packets);
+        let batch = TracedBatch::of(kind, &queue.rays, packets, TracedAnswers::Occluded(occluded.to_vec()));
         record.lock().expect("no tile panics holding the record").push(batch);
     }
-    traverse::occluded::<COUNT>(bvh, how, &queue.rays, &scratch.packets, &mut scratch.occluded, stats);
-    if let Some(motion) = &renderer.motion {
-        traverse::occluded_moving::<COUNT>(motion, how, &queue.rays, &mut scratch.occluded, stats);
-    }
-    let traverse_ns = clock.lap();
     let rays = &queue.rays;
     for i in (0..rays.len()).filter(|&i| !scratch.occluded[i]) {
         // An unoccluded shadow ray's weight is the light's whole contribution.
@@ -883,7 +892,9 @@ impl<'a> TileWork<'a> {
         let batch = QueueSet::batch_size(capacity, renderer.plan.branching);
         TileWork {
             queues: QueueSet::new_in(renderer.tree.max_depth, capacity, &renderer.queue_kinds, arena),
-            batch: RayStream::with_capacity_in(batch, arena),
+            // Room for a whole queue, not one batch, so that taking a queue's rays trades storage with it
+            // instead of copying them ([`RayQueue::pop_batch_into`]).
+            batch: RayStream::with_capacity_in(capacity.max(batch), arena),
             packets: BVec::with_capacity_in(batch, arena),
             hits: HitStream::with_capacity_in(batch, arena),
             shaded: Shaded::with_capacity_in(batch, arena),

@@ -159,6 +159,43 @@ pub struct Traversal {
     pub tests: IntersectionTests,
 }
 
+/// The traverse stage's closest hits for a batch: every ray in `rays` against the static triangles of `bvh`
+/// ([`closest`]), then, when `motion` holds moving triangles, against those at the ray's time ([`closest_moving`]),
+/// into `hits`. The render and its trace-only replay ([`crate::replay`]) both call this, so they cannot traverse
+/// differently.
+pub fn closest_all<const COUNT: bool>(
+    bvh: &Bvh,
+    motion: Option<&MotionBvh>,
+    how: Traversal,
+    rays: &RayStream<'_>,
+    packets: &[Packet],
+    hits: &mut HitStream<'_>,
+    stats: &mut BounceStats,
+) {
+    closest::<COUNT>(bvh, how, rays, packets, hits, stats);
+    if let Some(motion) = motion {
+        closest_moving::<COUNT>(motion, how, rays, hits, stats);
+    }
+}
+
+/// The traverse stage's occlusion answers for a batch of shadow rays: [`occluded`] on the static triangles, then
+/// [`occluded_moving`] when `motion` holds moving triangles, into `occluded`. Like [`closest_all`], the one call of
+/// the render and of its replay.
+pub fn occluded_all<const COUNT: bool>(
+    bvh: &Bvh,
+    motion: Option<&MotionBvh>,
+    how: Traversal,
+    rays: &RayStream<'_>,
+    packets: &[Packet],
+    occluded: &mut BVec<'_, bool>,
+    stats: &mut BounceStats,
+) {
+    self::occluded::<COUNT>(bvh, how, rays, packets, occluded, stats);
+    if let Some(motion) = motion {
+        occluded_moving::<COUNT>(motion, how, rays, occluded, stats);
+    }
+}
+
 /// Closest hits of every ray in `rays`, traced as `how` says, into `hits` (resized to the batch).
 pub fn closest<const COUNT: bool>(
     bvh: &Bvh,
