@@ -5,8 +5,12 @@
 //! ```text
 //! cargo run --release --example wide_packets [--features embree] -- SCENE.obj RAYDIR [--rounds N]
 //!     [--sets primary,reflection,diffuse,shadow] [--sizes 4,16,64,256] [--widths 4,8,16]
-//!     [--single-at 0,4] [--counters on] [--clock wall|cpu]
+//!     [--single-at 0,4] [--counters on] [--clock wall|cpu] [--check off]
 //! ```
+//!
+//! `--check off` skips the check (and its extra pass of every packet kernel over the whole set), so that under
+//! `valgrind --tool=callgrind --toggle-collect=*intersect_packets*` with `--rounds 1` and one packet kernel the
+//! count is that kernel's, one pass over the set (docs/kernels.md, "Common-origin packets").
 //!
 //! The harness writes a 1024x768 view's rays in 4x4 pixel tiles (secondary sets one per primary hit, in the same
 //! order). When a set has exactly 1024x768 rays it is reordered so that every run of 4, 16, 64 and 256 rays is a
@@ -46,7 +50,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut sizes = vec![4usize, 16, 64, 256];
     let mut widths = vec![PacketWidth::for_isa(Isa::best())];
     let mut single_at = vec![0u32, raystream::bvh::wide::HYBRID_SINGLE_AT];
-    let (mut counters, mut use_cpu) = (false, false);
+    let (mut counters, mut use_cpu, mut check) = (false, false, true);
     while let Some(a) = args.next() {
         let v = args.next().ok_or(format!("{a} needs a value"))?;
         match a.as_str() {
@@ -57,6 +61,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--single-at" => single_at = list(&v)?,
             "--counters" => counters = v == "on",
             "--clock" => use_cpu = v == "cpu",
+            "--check" => check = v != "off",
             _ => return Err(format!("unknown option {a}").into()),
         }
     }
@@ -119,7 +124,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         for (name, k) in &ks {
-            if let K::Packet(..) = k {
+            if let (K::Packet(..), true) = (k, check) {
                 let out = Out { hits: &mut hits, t: &mut t, prim: &mut prim, occ: &mut occ };
                 run(*k, &tree, &rays, &soa, 0..rays.len(), shadow, out, &mut scratch, None);
                 let wrong = if shadow {
