@@ -433,11 +433,8 @@ fn ia_culled<S: Lanes<N>>(s: S, b: &PacketBounds, node: &WideNode<N>) -> u32 {
     (entry - entry.abs() * pad).gt(exit + exit.abs() * pad).bits()
 }
 
-/// The ray side of group `g`'s lane tests. With `MOVED` the triangles' corners are translated by the packet's
-/// shared origin ([`Moved`]), so the origin is the zero vector: `corner - 0.0` is `corner` bit for bit (also for
-/// `-0.0`), and the compiler drops those subtractions.
 #[inline(always)]
-fn group_rays<S: Lanes<W>, const W: usize, const MOVED: bool>(
+fn group_rays<S: Lanes<W>, const W: usize>(
     s: S,
     cols: &[Vec<f32>; COLS],
     g: usize,
@@ -448,27 +445,19 @@ fn group_rays<S: Lanes<W>, const W: usize, const MOVED: bool>(
             <S as Lanes<W>>::load(s, lanes_of::<W>(cols, $c, g))
         };
     }
-    let ok = if MOVED {
-        [<S as Lanes<W>>::splat(s, 0.0); 3]
-    } else {
-        [ld!(col::ORG_K), ld!(col::ORG_K + 1), ld!(col::ORG_K + 2)]
-    };
     LaneRays {
         k,
-        ok,
+        ok: [ld!(col::ORG_K), ld!(col::ORG_K + 1), ld!(col::ORG_K + 2)],
         sh: [ld!(col::SHEAR), ld!(col::SHEAR + 1), ld!(col::SHEAR + 2)],
         tnear: ld!(col::TNEAR),
         tfar: ld!(col::TFAR),
     }
 }
 
-/// The watertight test of one triangle (block `b`, lane `j`, its corners `v`: the block's, or the block's
-/// translated by the packet's shared origin) against a uniform group's rays in lanes (`r`, from [`group_rays`]
-/// with the same choice): the lanes of `valid` that hit and their distances: the single-ray kernels' lane test
-/// ([`watertight_lanes`]) with the triangle broadcast and the rays in lanes, so each lane has the scalar bits;
-/// lanes with a zero edge function, and the accepted ones' refinement, take the scalar code with the lane's own
-/// ray (`pre[base + lane]`) and the block's own corners.
-#[allow(clippy::too_many_arguments)] // The rays, the triangle and where its corners are: none implies another.
+/// The watertight test of one triangle (block `b`, lane `j`) against a uniform group's rays in lanes: the lanes of
+/// `valid` that hit and their distances: the single-ray kernels' lane test ([`watertight_lanes`]) with the triangle
+/// broadcast and the rays in lanes, so each lane has the scalar bits; lanes with a zero edge function, and the
+/// accepted ones' refinement, take the scalar code with the lane's own ray (`pre[base + lane]`).
 #[inline(always)]
 fn group_tri<S: Lanes<W>, const W: usize>(
     s: S,
@@ -476,72 +465,10 @@ fn group_tri<S: Lanes<W>, const W: usize>(
     pre: &[RayPre],
     base: usize,
     b: &TriBlock,
-    v: &Corners,
     j: usize,
     valid: u32,
 ) -> (u32, <<S as Lanes<W>>::V as F32s>::Array) {
-    watertight_lanes(&GroupPairs { s, pre: &pre[base..], b, v, j }, r, valid)
-}
-
-/// A block's corners, `v[corner][axis][lane]` as in [`TriBlock::v`].
-type Corners = [[[f32; BLOCK]; 3]; 3];
-
-/// The corners of a leaf's blocks translated by a packet's shared origin: `v - o` per corner coordinate, one
-/// 4-wide subtraction per (block, corner, axis), once per (leaf, packet) rather than once per (triangle, group)
-/// in the lane test. The same subtraction of the same floats as the lane test's `corner - ok` when every lane's
-/// origin has the bits of `o`, so the answers keep their bits. Leaves of more blocks than this holds (none in a
-/// tree built with the default leaf size) take the lane test's own subtraction.
-struct Moved {
-    /// The leaf the corners are of ([`ChildRef::EMPTY`]: none yet).
-    leaf: ChildRef,
-    v: [Corners; MOVED_BLOCKS],
-}
-
-/// Blocks per leaf [`Moved`] holds: a leaf of the binary build's largest size (8 triangles) or of two merged ones.
-const MOVED_BLOCKS: usize = 2;
-
-impl Moved {
-    /// Translates `blocks` (at most [`MOVED_BLOCKS`]) of leaf `leaf` by `o`, unless they already are.
-    #[inline(always)]
-    fn translate<S: Simd>(&mut self, s: S, leaf: ChildRef, blocks: &[TriBlock], o: &[f32; 3]) {
-        if self.leaf == leaf {
-            return;
-        }
-        self.leaf = leaf;
-        let o = [s.splat4(o[0]), s.splat4(o[1]), s.splat4(o[2])];
-        for (m, b) in self.v.iter_mut().zip(blocks) {
-            // Unrolled by hand (a macro, not a closure, for the target features; see `group_box`).
-            macro_rules! mv {
-                ($c:expr, $a:expr) => {
-                    m[$c][$a] = (s.load4(&b.v[$c][$a]) - o[$a]).to_array()
-                };
-            }
-            mv!(0, 0);
-            mv!(0, 1);
-            mv!(0, 2);
-            mv!(1, 0);
-            mv!(1, 1);
-            mv!(1, 2);
-            mv!(2, 0);
-            mv!(2, 1);
-            mv!(2, 2);
-        }
-    }
-}
-
-/// The origin every ray of the packet has, bit for bit (so `-0.0` and `0.0` differ, and NaN origins count as
-/// their bits): read from the packet's own rays once per packet, never assumed from the scene (a pinhole
-/// camera's primary packets have one; a lens's, and secondary rays, do not). A packet whose second ray differs
-/// costs one comparison; otherwise the columns are compared whole (without early exit, so the loop vectorises).
-#[inline(always)]
-fn shared_origin(rays: &PacketRays) -> Option<[f32; 3]> {
-    let o = [*rays.ox.first()?, rays.oy[0], rays.oz[0]];
-    let differs = |c: &[f32], x: f32| c.iter().fold(0, |d, y| d | (y.to_bits() ^ x.to_bits())) != 0;
-    if rays.len() > 1 && (differs(&rays.ox[1..2], o[0]) | differs(&rays.oy[1..2], o[1]) | differs(&rays.oz[1..2], o[2]))
-    {
-        return None;
-    }
-    (!(differs(rays.ox, o[0]) | differs(rays.oy, o[1]) | differs(rays.oz, o[2]))).then_some(o)
+    watertight_lanes(&GroupPairs { s, pre: &pre[base..], b, j }, r, valid)
 }
 
 /// One triangle (block `b`, lane `j`) against a group of rays (`pre[lane]`): the pairs of [`group_tri`].
@@ -549,7 +476,6 @@ struct GroupPairs<'a, S, const W: usize> {
     s: S,
     pre: &'a [RayPre],
     b: &'a TriBlock,
-    v: &'a Corners,
     j: usize,
 }
 
@@ -557,7 +483,7 @@ impl<S: Lanes<W>, const W: usize> LanePairs for GroupPairs<'_, S, W> {
     type V = <S as Lanes<W>>::V;
     #[inline(always)]
     fn corner(&self, corner: usize, axis: usize) -> Self::V {
-        <S as Lanes<W>>::splat(self.s, self.v[corner][axis][self.j])
+        <S as Lanes<W>>::splat(self.s, self.b.v[corner][axis][self.j])
     }
     #[inline(always)]
     fn ray(&self, k: usize) -> (&[f32; 3], &[f32; 3], f32, f32) {
@@ -589,10 +515,6 @@ struct Walk<'a> {
     open: usize,
     /// The columns and group data hold this packet (not so for a packet that goes ray by ray from the root).
     lanes: bool,
-    /// The origin all the packet's rays share ([`shared_origin`]; only looked for when it has lanes).
-    origin: Option<[f32; 3]>,
-    /// The corners of the last leaf translated by `origin`.
-    moved: Moved,
 }
 
 impl Walk<'_> {
@@ -723,51 +645,6 @@ impl Walk<'_> {
         }
     }
 
-    /// The `count` triangles of `blocks` against the rays `bits` of uniform group `g`, rays in lanes, the hits
-    /// folded in; with `MOVED` the corners come translated by the packet's shared origin (`self.moved`, which
-    /// holds `blocks`).
-    #[allow(clippy::too_many_arguments)] // The group, its rays, the leaf: none implies another.
-    #[inline(always)]
-    fn lane_tris<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT: bool, const MOVED: bool>(
-        &mut self,
-        s: S,
-        g: usize,
-        mut bits: u32,
-        blocks: &[TriBlock],
-        count: usize,
-        c: &mut TraversalCounters,
-    ) {
-        let base = g * W;
-        let rays = group_rays::<S, W, MOVED>(s, self.cols, g, self.meta[g].k);
-        for j in 0..count {
-            let b = &blocks[j / BLOCK];
-            let v = if MOVED { &self.moved.v[j / BLOCK] } else { &b.v };
-            if COUNT {
-                c.prim_tests += u64::from(bits.count_ones());
-            }
-            let (mut hit, t) = group_tri::<S, W>(s, &rays, self.pre, base, b, v, j % BLOCK, bits);
-            let t = t.as_ref();
-            let id = b.id[j % BLOCK];
-            if ANY {
-                bits &= !hit;
-            }
-            while hit != 0 {
-                let l = hit.trailing_zeros() as usize;
-                hit &= hit - 1;
-                let i = base + l;
-                if ANY {
-                    self.close(i, id);
-                } else if better(t[l], id, self.best[i].t, self.best[i].prim) {
-                    self.best[i] = Hit { t: t[l], prim: id };
-                    self.improved(i);
-                }
-            }
-            if ANY && bits == 0 {
-                break;
-            }
-        }
-    }
-
     /// A leaf: every group of the mask against its triangles, after a box test of the group against the leaf's
     /// box. Unlike the binary kernel's leaves (which test every ray from the first active one on), the box test
     /// runs for coherent packets too: it is one lane test per group against four to eight triangle tests, and it
@@ -805,12 +682,32 @@ impl Walk<'_> {
             let base = g * W;
             let meta = self.meta[g];
             if meta.uniform {
-                match self.origin {
-                    Some(o) if blocks.len() <= MOVED_BLOCKS => {
-                        self.moved.translate(s, e.r, blocks, &o);
-                        self.lane_tris::<S, W, ANY, COUNT, true>(s, g, bits, blocks, count, c);
+                let rays = group_rays::<S, W>(s, self.cols, g, meta.k);
+                for j in 0..count {
+                    let b = &blocks[j / BLOCK];
+                    if COUNT {
+                        c.prim_tests += u64::from(bits.count_ones());
                     }
-                    _ => self.lane_tris::<S, W, ANY, COUNT, false>(s, g, bits, blocks, count, c),
+                    let (mut hit, t) = group_tri::<S, W>(s, &rays, self.pre, base, b, j % BLOCK, bits);
+                    let t = t.as_ref();
+                    let id = b.id[j % BLOCK];
+                    if ANY {
+                        bits &= !hit;
+                    }
+                    while hit != 0 {
+                        let l = hit.trailing_zeros() as usize;
+                        hit &= hit - 1;
+                        let i = base + l;
+                        if ANY {
+                            self.close(i, id);
+                        } else if better(t[l], id, self.best[i].t, self.best[i].prim) {
+                            self.best[i] = Hit { t: t[l], prim: id };
+                            self.improved(i);
+                        }
+                    }
+                    if ANY && bits == 0 {
+                        break;
+                    }
                 }
             } else {
                 let mut m = bits;
@@ -929,8 +826,6 @@ fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT
         done: RayMask::default(),
         open: n,
         lanes: !single_from_root,
-        origin: if single_from_root { None } else { shared_origin(rays) },
-        moved: Moved { leaf: ChildRef::EMPTY, v: [[[[0.0; BLOCK]; 3]; 3]; MOVED_BLOCKS] },
     };
     if single_from_root {
         walk.singles::<S, ANY, COUNT>(s, &root, c);
