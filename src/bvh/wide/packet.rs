@@ -64,9 +64,9 @@ use super::lanes::{watertight_lanes, LanePairs, LaneRays, TriRay};
 use super::{Bvh8, ChildRef, TriBlock, WideNode, BLOCK};
 use crate::bvh::aabb::{BoxRule, Conservative};
 use crate::bvh::packet::{PacketBounds, IA_PAD};
-use crate::bvh::triangle::{better, RayPre, Tri, TriTest, Watertight};
+use crate::bvh::triangle::{better, widen, RayCore, RayPre, Tri, TriTest, Watertight};
 use crate::bvh::TraversalCounters;
-use crate::ray::{Hit, PacketRays, MAX_PACKET};
+use crate::ray::{Hit, PacketRays, Ray, MAX_PACKET};
 use crate::simd::{F32s, Isa, Kernel, Lanes, Mask, Simd};
 use std::fmt;
 use std::str::FromStr;
@@ -157,10 +157,12 @@ impl PacketOptions {
 /// Per-packet working memory of the packet kernels, reused from packet to packet: make one per batch (or per
 /// thread) and pass it to every call, so no packet allocates.
 pub struct PacketScratch {
-    pre: Vec<RayPre>,
+    /// Per-ray data (the scalar values every kernel computes; no SIMD copies: the lanes are in `cols`).
+    pre: Vec<RayCore>,
     best: Vec<Hit>,
-    /// Per-ray lane data, one column per quantity ([`col`]), padded to whole groups.
-    cols: [Vec<f32>; COLS],
+    /// Per-ray lane data, one column per quantity ([`col`]); a group past the packet's last ray holds copies of
+    /// its first ray.
+    cols: Box<Cols>,
     meta: Vec<GroupMeta>,
     stack: Vec<Entry>,
     single: Box<kernel::Stack>,
@@ -171,7 +173,7 @@ impl Default for PacketScratch {
         PacketScratch {
             pre: Vec::with_capacity(MAX_PACKET),
             best: Vec::with_capacity(MAX_PACKET),
-            cols: std::array::from_fn(|_| Vec::with_capacity(MAX_PACKET)),
+            cols: Box::new([[0.0; MAX_PACKET]; COLS]),
             meta: Vec::with_capacity(MAX_PACKET / 4),
             stack: Vec::with_capacity(8 * crate::bvh::MAX_DEPTH),
             single: Box::new(kernel::Stack::new()),
@@ -206,6 +208,9 @@ mod col {
     pub(super) const TFAR: usize = 18;
 }
 const COLS: usize = 19;
+
+/// The lane columns of a packet, [`MAX_PACKET`] lanes each (a whole number of groups at every width).
+type Cols = [[f32; MAX_PACKET]; COLS];
 
 /// What the lane tests of a group need to know once: whether its real rays share direction signs and watertight
 /// permutation, and which box planes and axes those are.
@@ -348,7 +353,7 @@ fn smin(a: f32, b: f32) -> f32 {
 
 /// The slab test of one ray against one box, operation for operation one lane of the single-ray node test.
 #[inline(always)]
-fn slab1(r: &RayPre, cull_hi: f32, b: &ChildBox) -> (bool, f32) {
+fn slab1(r: &RayCore, cull_hi: f32, b: &ChildBox) -> (bool, f32) {
     let mut entry = r.cull_lo;
     let mut exit = f32::INFINITY;
     for a in 0..3 {
@@ -362,7 +367,7 @@ fn slab1(r: &RayPre, cull_hi: f32, b: &ChildBox) -> (bool, f32) {
 
 /// `W` lanes of column `c` from lane `g * W`.
 #[inline(always)]
-fn lanes_of<const W: usize>(cols: &[Vec<f32>; COLS], c: usize, g: usize) -> &[f32; W] {
+fn lanes_of<const W: usize>(cols: &Cols, c: usize, g: usize) -> &[f32; W] {
     let (chunks, _) = cols[c][g * W..].as_chunks::<W>();
     &chunks[0]
 }
@@ -372,7 +377,7 @@ fn lanes_of<const W: usize>(cols: &[Vec<f32>; COLS], c: usize, g: usize) -> &[f3
 #[inline(always)]
 fn group_box<S: Lanes<W>, const W: usize>(
     s: S,
-    cols: &[Vec<f32>; COLS],
+    cols: &Cols,
     meta: &GroupMeta,
     g: usize,
     b: &ChildBox,
@@ -434,12 +439,7 @@ fn ia_culled<S: Lanes<N>>(s: S, b: &PacketBounds, node: &WideNode<N>) -> u32 {
 }
 
 #[inline(always)]
-fn group_rays<S: Lanes<W>, const W: usize>(
-    s: S,
-    cols: &[Vec<f32>; COLS],
-    g: usize,
-    k: [usize; 3],
-) -> LaneRays<<S as Lanes<W>>::V> {
+fn group_rays<S: Lanes<W>, const W: usize>(s: S, cols: &Cols, g: usize, k: [usize; 3]) -> LaneRays<<S as Lanes<W>>::V> {
     macro_rules! ld {
         ($c:expr) => {
             <S as Lanes<W>>::load(s, lanes_of::<W>(cols, $c, g))
@@ -462,7 +462,7 @@ fn group_rays<S: Lanes<W>, const W: usize>(
 fn group_tri<S: Lanes<W>, const W: usize>(
     s: S,
     r: &LaneRays<<S as Lanes<W>>::V>,
-    pre: &[RayPre],
+    pre: &[RayCore],
     base: usize,
     b: &TriBlock,
     j: usize,
@@ -474,7 +474,7 @@ fn group_tri<S: Lanes<W>, const W: usize>(
 /// One triangle (block `b`, lane `j`) against a group of rays (`pre[lane]`): the pairs of [`group_tri`].
 struct GroupPairs<'a, S, const W: usize> {
     s: S,
-    pre: &'a [RayPre],
+    pre: &'a [RayCore],
     b: &'a TriBlock,
     j: usize,
 }
@@ -496,7 +496,9 @@ impl<S: Lanes<W>, const W: usize> LanePairs for GroupPairs<'_, S, W> {
     }
     #[inline(always)]
     fn scalar(&self, k: usize) -> Option<f32> {
-        Watertight::intersect(&self.pre[k], &self.tri(k))
+        let p = &self.pre[k];
+        let pre = RayPre::for_triangles(p.org, p.dir, p.k, p.shear, p.tnear, p.tfar);
+        Watertight::intersect(&pre, &self.tri(k))
     }
 }
 
@@ -504,9 +506,9 @@ impl<S: Lanes<W>, const W: usize> LanePairs for GroupPairs<'_, S, W> {
 /// separately).
 struct Walk<'a> {
     bvh: &'a Bvh8,
-    pre: &'a [RayPre],
+    pre: &'a [RayCore],
     best: &'a mut [Hit],
-    cols: &'a mut [Vec<f32>; COLS],
+    cols: &'a mut Cols,
     meta: &'a [GroupMeta],
     single: &'a mut kernel::Stack,
     /// Any hit: the rays that have one.
@@ -608,7 +610,7 @@ impl Walk<'_> {
     #[inline(always)]
     fn improved(&mut self, i: usize) {
         if self.lanes {
-            self.cols[col::CULL_HI][i] = self.pre[i].widen::<Conservative>(self.best[i].t);
+            self.cols[col::CULL_HI][i] = widen::<Conservative>(self.best[i].t, self.pre[i].slack);
         }
     }
 
@@ -627,7 +629,7 @@ impl Walk<'_> {
     fn singles<S: Simd, const ANY: bool, const COUNT: bool>(&mut self, s: S, e: &Entry, c: &mut TraversalCounters) {
         for i in e.mask.iter() {
             let pre = &self.pre[i];
-            let r = OneRay::from_core(&pre.core);
+            let r = OneRay::from_core(pre);
             if ANY {
                 if occluded_from::<S, N, COUNT>(s, self.bvh, &r, e.r, self.single, c) {
                     self.close(i, 0);
@@ -636,7 +638,7 @@ impl Walk<'_> {
                 let before = self.best[i];
                 // The culling bound of the best hit so far: what the lanes hold, computed (a packet that goes
                 // ray by ray from the root has no lanes).
-                let cull = if before.is_hit() { pre.widen::<Conservative>(before.t) } else { pre.cull_hi };
+                let cull = if before.is_hit() { widen::<Conservative>(before.t, pre.slack) } else { pre.cull_hi };
                 self.best[i] = closest_from::<S, N, COUNT>(s, self.bvh, &r, e.r, before, cull, self.single, c);
                 if self.best[i] != before {
                     self.improved(i);
@@ -715,7 +717,7 @@ impl Walk<'_> {
                     let l = m.trailing_zeros() as usize;
                     m &= m - 1;
                     let i = base + l;
-                    let tr = TriRay::new(&self.pre[i].core);
+                    let tr = TriRay::new(&self.pre[i]);
                     if ANY {
                         if leaf_any::<S, COUNT>(s, blocks, count as u32, &tr, c) {
                             self.close(i, 0);
@@ -734,40 +736,61 @@ impl Walk<'_> {
     }
 }
 
-/// Fills `sc` with the per-ray data of `rays`: the rays, their precomputation, no hits yet.
-fn setup_rays(bvh: &Bvh8, rays: &PacketRays, sc: &mut PacketScratch) {
-    sc.pre.clear();
-    sc.best.clear();
-    for i in 0..rays.len() {
-        let r = rays.ray(i);
-        sc.pre.push(RayPre::new::<Conservative>(&r, bvh.scale));
-        sc.best.push(Hit::NONE);
-    }
+/// True when the directions of `rays` differ in sign on some axis (the sign bits, as [`RayCore::neg`] reads
+/// them): the hybrid's coherence test, read from the rays' columns before any per-ray work (no early exit, so
+/// it vectorises).
+#[inline(always)]
+fn mixed_signs(rays: &PacketRays) -> bool {
+    let mixed = |c: &[f32]| {
+        let (any, all) = c.iter().fold((0u32, u32::MAX), |(o, a), x| (o | x.to_bits(), a & x.to_bits()));
+        (any ^ all) >> 31 != 0
+    };
+    mixed(rays.dx) | mixed(rays.dy) | mixed(rays.dz)
 }
 
-/// Fills `sc` with the lane data of its rays in groups of `W`: the columns and each group's uniformity.
-fn setup_lanes<const W: usize>(sc: &mut PacketScratch) {
-    let n = sc.pre.len();
-    let len = n.div_ceil(W) * W;
-    for c in &mut sc.cols {
-        c.clear();
-        c.resize(len, 0.0);
+/// Fills `sc` with the per-ray data of `rays` (no hits yet) and, with `lanes`, their lane columns in groups of
+/// `W` and each group's uniformity, in one pass over the rays.
+fn setup<const W: usize>(bvh: &Bvh8, rays: &PacketRays, lanes: bool, sc: &mut PacketScratch) {
+    let n = rays.len();
+    assert!(n <= MAX_PACKET, "a packet holds at most MAX_PACKET rays");
+    sc.pre.clear();
+    sc.best.clear();
+    sc.best.resize(n, Hit::NONE);
+    let (ox, oy, oz) = (&rays.ox[..n], &rays.oy[..n], &rays.oz[..n]);
+    let (dx, dy, dz) = (&rays.dx[..n], &rays.dy[..n], &rays.dz[..n]);
+    let (tn, tf) = (&rays.tnear[..n], &rays.tfar[..n]);
+    let cols = &mut *sc.cols;
+    for i in 0..n {
+        let r = Ray {
+            origin: glam::Vec3::new(ox[i], oy[i], oz[i]),
+            direction: glam::Vec3::new(dx[i], dy[i], dz[i]),
+            tnear: tn[i],
+            tfar: tf[i],
+        };
+        let p = RayCore::new::<Conservative>(&r, bvh.scale);
+        if lanes {
+            for a in 0..3 {
+                cols[col::ORG_NEAR + a][i] = p.org_near[a];
+                cols[col::ORG_FAR + a][i] = p.org_far[a];
+                cols[col::RCP + a][i] = p.rcp[a];
+                cols[col::ORG_K + a][i] = p.org[p.k[a]];
+                cols[col::SHEAR + a][i] = p.shear[a];
+            }
+            cols[col::CULL_LO][i] = p.cull_lo;
+            cols[col::CULL_HI][i] = p.cull_hi;
+            cols[col::TNEAR][i] = p.tnear;
+            cols[col::TFAR][i] = p.tfar;
+        }
+        sc.pre.push(p);
     }
-    for (i, p) in sc.pre.iter().enumerate() {
-        let cols = &mut sc.cols;
-        for a in 0..3 {
-            cols[col::ORG_NEAR + a][i] = p.org_near[a];
-            cols[col::ORG_FAR + a][i] = p.org_far[a];
-            cols[col::RCP + a][i] = p.rcp[a];
-        }
-        cols[col::CULL_LO][i] = p.cull_lo;
-        cols[col::CULL_HI][i] = p.cull_hi;
-        for a in 0..3 {
-            cols[col::ORG_K + a][i] = p.org[p.k[a]];
-            cols[col::SHEAR + a][i] = p.shear[a];
-        }
-        cols[col::TNEAR][i] = p.tnear;
-        cols[col::TFAR][i] = p.tfar;
+    if !lanes || n == 0 {
+        return;
+    }
+    // The last group's lanes past the packet: copies of the first ray, so that the bounds read from whole groups
+    // ([`lane_bounds`]) are the packet's own (the lane tests leave those lanes out by their masks).
+    for c in cols.iter_mut() {
+        let first = c[0];
+        c[n..n.div_ceil(W) * W].fill(first);
     }
     sc.meta.clear();
     for g in sc.pre.chunks(W) {
@@ -783,6 +806,81 @@ fn setup_lanes<const W: usize>(sc: &mut PacketScratch) {
     }
 }
 
+/// The packet's bounds for the interval-arithmetic test, read from its lane columns a group at a time (rays
+/// whose directions share the signs `neg`); `None` when some origin or reciprocal direction is infinite or NaN or
+/// some culling bound NaN, where the test would not be valid. The bounds are the packet's lowest and highest
+/// values, as a pass over the rays finds them (only the sign of a zero bound can differ, and no comparison of
+/// the test sees it), so the test culls the same boxes.
+#[inline(always)]
+fn lane_bounds<S: Lanes<W>, const W: usize>(s: S, cols: &Cols, n: usize, neg: [bool; 3]) -> Option<PacketBounds> {
+    macro_rules! ld {
+        ($c:expr, $g:expr) => {
+            <S as Lanes<W>>::load(s, lanes_of::<W>(cols, $c, $g))
+        };
+    }
+    macro_rules! ld3 {
+        ($c:expr) => {
+            [ld!($c, 0), ld!($c + 1, 0), ld!($c + 2, 0)]
+        };
+    }
+    let inf = <S as Lanes<W>>::splat(s, f32::INFINITY);
+    let (mut near_lo, mut far_lo, mut rcp_lo) = (ld3!(col::ORG_NEAR), ld3!(col::ORG_FAR), ld3!(col::RCP));
+    let (mut near_hi, mut far_hi, mut rcp_hi) = (near_lo, far_lo, rcp_lo);
+    let (mut lo, mut hi) = (ld!(col::CULL_LO, 0), ld!(col::CULL_HI, 0));
+    let mut finite = lo.eq(lo) & hi.eq(hi);
+    for g in 0..n.div_ceil(W) {
+        for a in 0..3 {
+            let (x, y, r) = (ld!(col::ORG_NEAR + a, g), ld!(col::ORG_FAR + a, g), ld!(col::RCP + a, g));
+            finite = finite & x.abs().lt(inf) & y.abs().lt(inf) & r.abs().lt(inf);
+            near_lo[a] = near_lo[a].min(x);
+            near_hi[a] = near_hi[a].max(x);
+            far_lo[a] = far_lo[a].min(y);
+            far_hi[a] = far_hi[a].max(y);
+            rcp_lo[a] = rcp_lo[a].min(r);
+            rcp_hi[a] = rcp_hi[a].max(r);
+        }
+        let (l, h) = (ld!(col::CULL_LO, g), ld!(col::CULL_HI, g));
+        finite = finite & l.eq(l) & h.eq(h);
+        lo = lo.min(l);
+        hi = hi.max(h);
+    }
+    if finite.bits() != (1u32 << W) - 1 {
+        return None;
+    }
+    // Across the lanes (macros, not closures: see `group_box`).
+    macro_rules! low {
+        ($v:expr) => {
+            $v.to_array().as_ref().iter().fold(f32::INFINITY, |m, &x| smin(x, m))
+        };
+    }
+    macro_rules! high {
+        ($v:expr) => {
+            $v.to_array().as_ref().iter().fold(f32::NEG_INFINITY, |m, &x| smax(x, m))
+        };
+    }
+    macro_rules! low3 {
+        ($v:expr) => {
+            [low!($v[0]), low!($v[1]), low!($v[2])]
+        };
+    }
+    macro_rules! high3 {
+        ($v:expr) => {
+            [high!($v[0]), high!($v[1]), high!($v[2])]
+        };
+    }
+    Some(PacketBounds {
+        neg,
+        near_lo: low3!(near_lo),
+        near_hi: high3!(near_hi),
+        far_lo: low3!(far_lo),
+        far_hi: high3!(far_hi),
+        rcp_lo: low3!(rcp_lo),
+        rcp_hi: high3!(rcp_hi),
+        lo: low!(lo),
+        hi: high!(hi),
+    })
+}
+
 /// One packet (at most [`MAX_PACKET`] rays) through the tree; the answers are left in `sc.best` (any hit: a
 /// triangle index, not necessarily the nearest, for each occluded ray).
 #[inline(always)]
@@ -794,18 +892,18 @@ fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT
     sc: &mut PacketScratch,
     c: &mut TraversalCounters,
 ) {
-    setup_rays(bvh, rays, sc);
     let n = rays.len();
+    // The hybrid's coherence test: a packet whose directions differ in sign on some axis (where the interval
+    // test cannot run) goes ray by ray from the root, as does one of at most `single_at` rays; neither needs lanes.
+    let mixed = mixed_signs(rays);
+    let few = single_at > 0 && (mixed || n as u32 <= single_at);
+    setup::<W>(bvh, rays, !few, sc);
     if n == 0 || bvh.blocks.is_empty() {
         return;
     }
-    let bounds = PacketBounds::new(&sc.pre);
-    // The hybrid's coherence test: a packet whose directions differ in sign on some axis (where the interval
-    // test cannot run) goes ray by ray from the root, as does one of at most `single_at` rays.
-    let single_from_root = single_at > 0 && (bounds.is_none() || n as u32 <= single_at);
-    if !single_from_root {
-        setup_lanes::<W>(sc);
-    }
+    let bounds = if few || mixed { None } else { lane_bounds::<S, W>(s, &sc.cols, n, sc.pre[0].neg) };
+    // Non-finite bounds (NaN or infinite origins or directions) send the packet ray by ray too.
+    let single_from_root = few || (single_at > 0 && bounds.is_none());
     let stack = &mut sc.stack;
     stack.clear();
     let root = Entry {
