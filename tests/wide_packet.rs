@@ -96,6 +96,37 @@ fn soups_and_camera_packets_agree_with_brute_force() {
     assert!(hits > rays.len() / 4, "only {hits} hits");
 }
 
+/// A pinhole camera's packets (every origin the same bits), and the same packets with one ray per 16 moved by
+/// one ulp on one axis, or with `-0.0` for the eye's `0.0`: every kernel agrees with the single-ray kernel bit for
+/// bit. Issue 9 §3 allows a common-origin shortcut only where the origin is shared; this is the case a shortcut
+/// that trusted a plan, or compared origins as numbers (`-0.0 == 0.0`), would get wrong (docs/kernels.md,
+/// "Common-origin packets").
+#[test]
+fn shared_origin_packets_and_origins_one_ulp_apart() {
+    let mut rng = Pcg32::new(85);
+    let tris = soup(&mut rng, 400, false);
+    let eye = Vec3::new(0.0, 0.1, -3.0);
+    let shared = camera_rays(&mut rng, 256, eye, false);
+    assert!(shared.iter().all(|r| r.origin.to_array().map(f32::to_bits) == eye.to_array().map(f32::to_bits)));
+    let mut rays = shared.clone();
+    for axis in 1..3 {
+        let mut moved = shared.clone();
+        for r in moved.iter_mut().skip(5).step_by(16) {
+            let o = &mut r.origin[axis];
+            *o = f32::from_bits(o.to_bits() + 1);
+        }
+        rays.extend(moved);
+    }
+    let mut signed = shared.clone();
+    for r in signed.iter_mut().skip(9).step_by(16) {
+        r.origin.x = -0.0;
+    }
+    assert!(signed[9].origin.x.to_bits() != shared[9].origin.x.to_bits() && signed[9].origin.x == 0.0);
+    rays.extend(signed);
+    let hits = check(&tris, &rays, true, "shared origin");
+    assert!(hits > rays.len() / 4, "only {hits} hits");
+}
+
 #[test]
 fn grid_faces_in_slab_planes() {
     let mut rng = Pcg32::new(82);
