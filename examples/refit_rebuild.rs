@@ -26,11 +26,7 @@ use std::time::Duration;
 /// CPU time of this thread (`/proc/thread-self/schedstat`), so time other processes take on the shared cores is not
 /// counted; wall-clock time where that file is missing.
 fn thread_time() -> Duration {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next()?.parse::<u64>().ok())
-        .map(Duration::from_nanos)
-        .unwrap_or_else(|| START.with(|s| s.elapsed()))
+    raystream::cputime::thread().unwrap_or_else(|| START.with(|s| s.elapsed()))
 }
 
 thread_local! {

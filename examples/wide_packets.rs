@@ -1,6 +1,7 @@
 //! Times the SIMD packet kernels and the hybrid of the BVH8 (packet sizes 2x2 to 16x16, lane widths, hybrid
-//! thresholds) against the single-ray BVH8 kernel, and Embree 3's stream mode with `--features embree`, on ray
-//! files of the Embree harness, one thread, rounds interleaved; checks every answer against the single-ray kernel.
+//! thresholds) against the single-ray BVH8 kernel, and Embree 3's single-ray and stream modes with `--features
+//! embree`, on ray files of the Embree harness, one thread, rounds interleaved; checks every answer against the
+//! single-ray kernel.
 //!
 //! ```text
 //! cargo run --release --example wide_packets [--features embree] -- SCENE.obj RAYDIR [--rounds N]
@@ -32,8 +33,10 @@ use common::{cpu, cpu_time};
 enum K {
     Wide,
     Packet(usize, PacketOptions),
+    /// Embree 3's stream mode (`true`) or its single-ray mode (`false`), so that a packet kernel is set against
+    /// Embree's best mode on the same rays in the same order.
     #[cfg(feature = "embree")]
-    Embree,
+    Embree(bool),
 }
 
 fn list<T: std::str::FromStr>(v: &str) -> Result<Vec<T>, String> {
@@ -85,7 +88,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     #[cfg(feature = "embree")]
-    ks.push(("embree3 stream".into(), K::Embree));
+    ks.push(("embree3 single".into(), K::Embree(false)));
+    #[cfg(feature = "embree")]
+    ks.push(("embree3 stream".into(), K::Embree(true)));
     println!("{:<11} {:<26} {:>9} {:>9} {:>9} {:>9}", "set", "kernel", "median", "min", "max", "vs wide");
     for set in &sets {
         let rays = tiled(raystream::trace::read_rays(dir.join(format!("{set}.rays")))?);
@@ -113,8 +118,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     };
                     run(*k, &tree, &rays[start..end], &soa, start..end, shadow, out, &mut scratch, None);
                     #[cfg(feature = "embree")]
-                    if let K::Embree = k {
-                        embree.run(&rays[start..end], shadow, true, &mut hits[start..end], &mut occ[start..end]);
+                    if let K::Embree(stream) = *k {
+                        embree.run(&rays[start..end], shadow, stream, &mut hits[start..end], &mut occ[start..end]);
                     }
                     round[i] += if use_cpu { cpu_time() - c0 } else { t0.elapsed().as_secs_f64() };
                 }
@@ -214,7 +219,7 @@ fn run(
             tree.intersect_packets(soa.packet(range), size, out.t, out.prim, opts, scratch, counters)
         }
         #[cfg(feature = "embree")]
-        K::Embree => {}
+        K::Embree(_) => {}
     }
 }
 

@@ -7,7 +7,12 @@
 use std::time::Duration;
 
 /// CPU time of the calling thread so far; `None` where the system does not tell.
+///
+/// The yield first: Linux brings a running thread's account up to date only at a scheduler event, so without one
+/// the file moves in whole scheduler ticks (4 ms here), which is the length of a timed chunk of rays. A yield is
+/// such an event (and costs a microsecond or so); after it the reading is exact to the nanosecond.
 pub fn thread() -> Option<Duration> {
+    std::thread::yield_now();
     let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
     let ns: u64 = s.split_whitespace().next()?.parse().ok()?;
     Some(Duration::from_nanos(ns))

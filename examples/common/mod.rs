@@ -4,6 +4,8 @@
 /// This thread's CPU time in seconds (from `/proc/thread-self/schedstat`, which counts only time on a CPU, so
 /// time the thread spends preempted by other processes is not counted); 0 where that file does not exist.
 pub fn cpu_time() -> f64 {
+    // Without a scheduler event first the file moves in whole ticks (4 ms here): see `raystream::cputime::thread`.
+    std::thread::yield_now();
     std::fs::read_to_string("/proc/thread-self/schedstat")
         .ok()
         .and_then(|s| s.split_whitespace().next().and_then(|t| t.parse::<f64>().ok()))
