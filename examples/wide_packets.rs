@@ -129,7 +129,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         for (name, k) in &ks {
-            if let (K::Packet(..), true) = (k, check) {
+            if check && matches!(k, K::Packet(..)) {
                 let out = Out { hits: &mut hits, t: &mut t, prim: &mut prim, occ: &mut occ };
                 run(*k, &tree, &rays, &soa, 0..rays.len(), shadow, out, &mut scratch, None);
                 let wrong = if shadow {
