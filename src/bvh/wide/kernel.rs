@@ -270,35 +270,42 @@ pub(super) fn leaf_blocks<const N: usize>(bvh: &WideBvh<N>, leaf: ChildRef) -> &
 }
 
 /// Pushes the children of `mask` (at least two) and returns the one to visit next: the nearest by entry distance
-/// `d` (the lowest lane among equals); of two, the other is pushed; of more, the others are pushed in lane order.
-/// (A full sort of three or more costs more instructions than it saves on this collapse's trees; measured.)
+/// `d` (the lowest lane among equals); of two, the other is pushed; of more, one pass over the hit lanes in lane
+/// order keeps the nearest so far and pushes the farther of it and each next lane (so the others are pushed, each
+/// once). (A full sort of three or more costs more instructions than it saves on this collapse's trees; measured.)
+///
+/// Lane indices are taken modulo `N` (they are below `N`: `mask` has only the node's lanes), which the compiler
+/// sees, so `d` and `node.child` are indexed without a bounds check.
 #[inline(always)]
 fn order<const N: usize>(node: &WideNode<N>, mask: u32, d: &[f32], stack: &mut Stack, sp: &mut usize) -> ChildRef {
-    let first = mask.trailing_zeros() as usize;
+    let d = &d[..N];
+    let first = lane::<N>(mask);
     let rest = mask & (mask - 1);
-    let second = rest.trailing_zeros() as usize;
+    let second = lane::<N>(rest);
     if rest & (rest - 1) == 0 {
         let (near, far) = if d[first] <= d[second] { (first, second) } else { (second, first) };
         stack.push(Entry { r: node.child[far], t: d[far] }, sp);
         return node.child[near];
     }
-    // Three or more: the nearest is visited next, the others are pushed in lane order.
+    // Three or more: the nearest so far against each next lane; the farther is pushed. `<` keeps the lower lane
+    // among equals, as nearest-first in lane order did.
     let mut near = first;
     let mut m = rest;
     while m != 0 {
-        let k = m.trailing_zeros() as usize;
+        let k = lane::<N>(m);
         m &= m - 1;
-        if d[k] < d[near] {
-            near = k;
-        }
-    }
-    let mut m = mask & !(1 << near);
-    while m != 0 {
-        let k = m.trailing_zeros() as usize;
-        m &= m - 1;
-        stack.push(Entry { r: node.child[k], t: d[k] }, sp);
+        let (keep, push) = if d[k] < d[near] { (k, near) } else { (near, k) };
+        stack.push(Entry { r: node.child[push], t: d[push] }, sp);
+        near = keep;
     }
     node.child[near]
+}
+
+/// The lowest lane of the non-empty lane mask `m` of an `N`-wide node, taken modulo `N` (it is below `N`), so that
+/// the compiler sees the bound and indexes `N`-arrays with it unchecked.
+#[inline(always)]
+fn lane<const N: usize>(m: u32) -> usize {
+    m.trailing_zeros() as usize % N
 }
 
 /// The closest hit of `ray` from the root.
@@ -398,7 +405,7 @@ fn walk<S: Lanes<N>, const N: usize, const ANY: bool, const COUNT: bool>(
             let (mask, entry) = node_test::<S, N>(s, node, &nr, cull_hi);
             if mask != 0 {
                 if mask & (mask - 1) == 0 {
-                    cur = node.child[mask.trailing_zeros() as usize];
+                    cur = node.child[lane::<N>(mask)];
                 } else {
                     cur = order(node, mask, entry.to_array().as_ref(), stack, &mut sp);
                 }
