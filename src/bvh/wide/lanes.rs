@@ -17,7 +17,7 @@
 //! `f32::max` only when an operand is NaN, and whenever `t` is finite (the only case in which the bound decides)
 //! every operand is finite: a NaN corner or edge function makes `det` or the scaled distance, and so `t`, NaN.
 
-use super::TriBlock;
+use super::{TriBlock, BLOCK};
 use crate::bvh::triangle::{
     error_bounds_lanes, refine_t_from, within_corners, RayCore, RayPre, Tri, TriTest, Watertight,
 };
@@ -53,7 +53,8 @@ impl<S: Simd> TriLanes<S> for One<'_> {
     }
     #[inline(always)]
     fn block(&self, k: usize) -> (&TriBlock, usize) {
-        (self.0, k)
+        // `k < 4`; the modulo shows the compiler the block's bound, so the lane is read unchecked.
+        (self.0, k % BLOCK)
     }
 }
 
@@ -69,11 +70,9 @@ impl<S: Simd> TriLanes<S> for Two<'_> {
     }
     #[inline(always)]
     fn block(&self, k: usize) -> (&TriBlock, usize) {
-        if k < 4 {
-            (self.0, k)
-        } else {
-            (self.1, k - 4)
-        }
+        // `k < 8`; lane `k` is lane `k % 4` of the first or the second block (the modulo, as for one block, spares
+        // the bounds check).
+        (if k < BLOCK { self.0 } else { self.1 }, k % BLOCK)
     }
 }
 
@@ -190,18 +189,15 @@ pub(super) fn watertight_lanes<P: LanePairs>(p: &P, r: &LaneRays<P::V>, valid: u
     // Lanes accepted only because the whole triangle lies in front of the origin (not by the bound on `t`), and
     // the corners' distances along the ray those lanes check their refined distance against.
     let mut front_only = 0;
-    let (mut z, mut dz) = ([zero.to_array(); 3], zero.to_array());
+    let mut dzv = zero;
     if mask != 0 {
         // `t_error_bound` and `z_error_bound` of the scalar test, operation for operation.
-        let (bound, dzv) = error_bounds_lanes([ax, bx, cx], [ay, by, cy], [az, bz, cz], [u, v, w], adet);
+        let bound;
+        (bound, dzv) = error_bounds_lanes([ax, bx, cx], [ay, by, cy], [az, bz, cz], [u, v, w], adet);
         let by_bound = t.gt(bound).bits();
         let in_front = (az.gt(dzv) & bz.gt(dzv) & cz.gt(dzv)).bits();
         mask &= by_bound | in_front;
         front_only = mask & !by_bound;
-        if front_only != 0 {
-            z = [az.to_array(), bz.to_array(), cz.to_array()];
-            dz = dzv.to_array();
-        }
     }
     let mut t = t.to_array();
     let tv: &mut [f32] = t.as_mut();
@@ -214,6 +210,8 @@ pub(super) fn watertight_lanes<P: LanePairs>(p: &P, r: &LaneRays<P::V>, valid: u
         let tk = if front_only & (1 << k) == 0 {
             refined
         } else {
+            // Rare (a hit accepted by the corners alone): the corners' distances are stored only here.
+            let (z, dz) = ([az.to_array(), bz.to_array(), cz.to_array()], dzv.to_array());
             within_corners(refined, tv[k], [z[0].as_ref()[k], z[1].as_ref()[k], z[2].as_ref()[k]], dz.as_ref()[k])
         };
         if tk >= tnear && tk <= tfar {
