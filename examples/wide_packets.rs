@@ -1,10 +1,11 @@
 //! Times the SIMD packet kernels and the hybrid of the BVH8 (packet sizes 2x2 to 16x16, lane widths, hybrid
-//! thresholds) against the single-ray BVH8 kernel, and Embree 3's single-ray and stream modes with `--features
-//! embree`, on ray files of the Embree harness, one thread, rounds interleaved; checks every answer against the
-//! single-ray kernel.
+//! thresholds) against the single-ray BVH8 kernel, Embree 3's single-ray and stream modes with `--features
+//! embree` and obvhs's CWBVH with `--features obvhs`, on ray files of the Embree harness, one thread, rounds
+//! interleaved; checks every answer against the single-ray kernel. Embree's stream modes get their rays laid out in
+//! their own layout before the clock starts, as the packet kernels get their SoA columns.
 //!
 //! ```text
-//! cargo run --release --example wide_packets [--features embree] -- SCENE.obj RAYDIR [--rounds N]
+//! cargo run --release --example wide_packets [--features embree,obvhs] -- SCENE.obj RAYDIR [--rounds N]
 //!     [--sets primary,reflection,diffuse,shadow] [--sizes 4,16,64,256] [--widths 4,8,16]
 //!     [--single-at 0,4] [--counters on] [--clock wall|cpu] [--check off]
 //! ```
@@ -37,6 +38,9 @@ enum K {
     /// Embree's best mode on the same rays in the same order.
     #[cfg(feature = "embree")]
     Embree(bool),
+    /// obvhs's CWBVH, one ray at a time.
+    #[cfg(feature = "obvhs")]
+    Obvhs,
 }
 
 fn list<T: std::str::FromStr>(v: &str) -> Result<Vec<T>, String> {
@@ -75,6 +79,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("{}: {} triangles; cpu {}; ISA {}", scene.display(), tris.len(), cpu(), tree.isa());
     #[cfg(feature = "embree")]
     let embree = common::peer::Embree::new(&tris);
+    #[cfg(feature = "obvhs")]
+    let obvhs = common::obvhs_peer::Obvhs::new(&tris);
     let mut ks: Vec<(String, K)> = vec![("wide (single ray)".into(), K::Wide)];
     for &size in &sizes {
         for &width in &widths {
@@ -91,6 +97,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     ks.push(("embree3 single".into(), K::Embree(false)));
     #[cfg(feature = "embree")]
     ks.push(("embree3 stream".into(), K::Embree(true)));
+    #[cfg(feature = "obvhs")]
+    ks.push(("obvhs cwbvh".into(), K::Obvhs));
     println!("{:<11} {:<26} {:>9} {:>9} {:>9} {:>9}", "set", "kernel", "median", "min", "max", "vs wide");
     for set in &sets {
         let rays = tiled(raystream::trace::read_rays(dir.join(format!("{set}.rays")))?);
@@ -109,6 +117,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             for start in (0..rays.len()).step_by(CHUNK) {
                 let end = (start + CHUNK).min(rays.len());
                 for (i, (_, k)) in ks.iter().enumerate() {
+                    #[cfg(feature = "embree")]
+                    if let K::Embree(true) = *k {
+                        embree.stage(&rays[start..end], shadow);
+                    }
                     let (t0, c0) = (Instant::now(), cpu_time());
                     let out = Out {
                         hits: &mut hits[start..end],
@@ -121,6 +133,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     if let K::Embree(stream) = *k {
                         embree.run(&rays[start..end], shadow, stream, &mut hits[start..end], &mut occ[start..end]);
                     }
+                    #[cfg(feature = "obvhs")]
+                    if let K::Obvhs = *k {
+                        obvhs.run(&rays[start..end], shadow, &mut hits[start..end], &mut occ[start..end]);
+                    }
                     round[i] += if use_cpu { cpu_time() - c0 } else { t0.elapsed().as_secs_f64() };
                 }
             }
@@ -128,7 +144,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 times[i].push(r);
             }
         }
-        for (name, k) in &ks {
+        // The peers' share of answers that agree with raystream's (their triangle tests are not raystream's, so
+        // a few rays on edges differ): a peer that misses the scene would look fast.
+        let mut agree: Vec<Option<f64>> = vec![None; ks.len()];
+        for (i, (name, k)) in ks.iter().enumerate() {
+            let peer = !matches!(k, K::Wide | K::Packet(..));
+            if peer {
+                #[cfg(feature = "embree")]
+                if let K::Embree(stream) = *k {
+                    embree.run(&rays, shadow, stream, &mut hits, &mut occ);
+                }
+                #[cfg(feature = "obvhs")]
+                if let K::Obvhs = *k {
+                    obvhs.run(&rays, shadow, &mut hits, &mut occ);
+                }
+                let same = if shadow {
+                    occ.iter().zip(&want_occ).filter(|(a, b)| a == b).count()
+                } else {
+                    hits.iter().zip(&want).filter(|(a, b)| a.prim == b.prim).count()
+                };
+                agree[i] = Some(same as f64 / rays.len().max(1) as f64);
+            }
             if check && matches!(k, K::Packet(..)) {
                 let out = Out { hits: &mut hits, t: &mut t, prim: &mut prim, occ: &mut occ };
                 run(*k, &tree, &rays, &soa, 0..rays.len(), shadow, out, &mut scratch, None);
@@ -158,6 +194,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 mrays(times[i].iter().copied().fold(f64::INFINITY, f64::min)),
             );
             print!("{set:<11} {name:<26} {m:>9.2} {lo:>9.2} {hi:>9.2} {:>8.2}x", m / base);
+            if let Some(a) = agree[i] {
+                print!("  agrees with raystream on {:.3}% of rays", 100.0 * a);
+            }
             if counters && !matches!(k, K::Packet(..)) {
                 println!();
                 continue;
@@ -220,6 +259,8 @@ fn run(
         }
         #[cfg(feature = "embree")]
         K::Embree(_) => {}
+        #[cfg(feature = "obvhs")]
+        K::Obvhs => {}
     }
 }
 

@@ -1,5 +1,5 @@
 //! What the timing examples (`wide_rays`, `wide_packets`) share: the thread CPU clock, the CPU's name, and the
-//! Embree 3 peer they time on the same rays.
+//! peers they time on the same rays (Embree 3 with `--features embree`, obvhs with `--features obvhs`).
 
 /// This thread's CPU time in seconds (from `/proc/thread-self/schedstat`, which counts only time on a CPU, so
 /// time the thread spends preempted by other processes is not counted); 0 where that file does not exist.
@@ -32,9 +32,13 @@ pub mod peer {
     use embree::{CommittedScene, Device, Geometry, IntersectContext, RayHit, Scene, TriangleMesh};
     use glam::Vec3;
     use raystream::ray::{Hit, Ray};
+    use std::cell::RefCell;
 
     pub struct Embree {
         scene: CommittedScene<'static>,
+        /// The stream modes' rays, laid out before the clock starts (see [`Embree::stage`]).
+        staged_hits: RefCell<Vec<RayHit>>,
+        staged_rays: RefCell<Vec<embree::Ray>>,
     }
 
     /// The device and scene live as long as the program (leaked): the committed scene borrows both.
@@ -81,7 +85,23 @@ pub mod peer {
             let t0 = std::time::Instant::now();
             let scene = leak(scene).commit();
             println!("embree3: {quality:?} quality build {:.3} s", t0.elapsed().as_secs_f64());
-            Embree { scene }
+            Embree { scene, staged_hits: RefCell::new(Vec::new()), staged_rays: RefCell::new(Vec::new()) }
+        }
+
+        /// Lays `rays` out in Embree's stream layout (`RTCRayHit` or `RTCRay` records), to be called before the
+        /// clock starts: raystream's packet kernels get their SoA columns made outside the timed region too, and a
+        /// renderer built on Embree's stream API would write its rays in this layout in the first place. Without
+        /// it, [`Embree::run`] in stream mode lays them out itself, inside whatever it is timed by.
+        pub fn stage(&self, rays: &[Ray], shadow: bool) {
+            if shadow {
+                let mut v = self.staged_rays.borrow_mut();
+                v.clear();
+                v.extend(rays.iter().map(ray));
+            } else {
+                let mut v = self.staged_hits.borrow_mut();
+                v.clear();
+                v.extend(rays.iter().map(|r| RayHit::new(ray(r))));
+            }
         }
 
         /// Closest hits of `rays` into `hits`, or (`shadow`) their occlusion into `occ`, one ray at a time or as
@@ -104,18 +124,78 @@ pub mod peer {
                     }
                 }
                 (false, true) => {
-                    let mut rh: Vec<RayHit> = rays.iter().map(|r| RayHit::new(ray(r))).collect();
+                    if self.staged_hits.borrow().len() != rays.len() {
+                        self.stage(rays, false);
+                    }
+                    let mut rh = self.staged_hits.borrow_mut();
                     self.scene.intersect_stream_aos(&mut ctx, &mut rh);
-                    for (h, x) in hits.iter_mut().zip(&rh) {
+                    for (h, x) in hits.iter_mut().zip(rh.iter()) {
                         *h = if x.hit.hit() { Hit { t: x.ray.tfar, prim: x.hit.primID } } else { Hit::NONE };
                     }
+                    // Spent (Embree wrote its answers into them): the next run without a `stage` lays them out again.
+                    rh.clear();
                 }
                 (true, true) => {
-                    let mut er: Vec<embree::Ray> = rays.iter().map(ray).collect();
+                    if self.staged_rays.borrow().len() != rays.len() {
+                        self.stage(rays, true);
+                    }
+                    let mut er = self.staged_rays.borrow_mut();
                     self.scene.occluded_stream_aos(&mut ctx, &mut er);
-                    for (o, x) in occ.iter_mut().zip(&er) {
+                    for (o, x) in occ.iter_mut().zip(er.iter()) {
                         *o = x.tfar < 0.0;
                     }
+                    er.clear();
+                }
+            }
+        }
+    }
+}
+
+/// obvhs 0.4's compressed wide BVH8 (its medium build preset, as `examples/peers.rs` builds it) over the same
+/// triangles, traced one ray at a time with its own CPU traversal and triangle test: `ray_traverse` for closest
+/// hits, `ray_traverse_miss` (which stops at the first hit) for shadow rays.
+#[cfg(feature = "obvhs")]
+#[allow(dead_code)] // Every timing example includes this module; only wide_packets times obvhs.
+pub mod obvhs_peer {
+    use glam::Vec3;
+    use obvhs::{cwbvh::builder::build_cwbvh_from_tris, cwbvh::CwBvh, ray::RayHit, triangle::Triangle};
+    use raystream::ray::{Hit, Ray};
+
+    pub struct Obvhs {
+        bvh: CwBvh,
+        tris: Vec<Triangle>,
+    }
+
+    impl Obvhs {
+        /// Builds the tree; prints the build time.
+        pub fn new(tris: &[[Vec3; 3]]) -> Obvhs {
+            let tris: Vec<Triangle> =
+                tris.iter().map(|t| Triangle { v0: t[0].into(), v1: t[1].into(), v2: t[2].into() }).collect();
+            let t0 = std::time::Instant::now();
+            let bvh = build_cwbvh_from_tris(&tris, obvhs::BvhBuildParams::medium_build(), &mut Default::default());
+            println!("obvhs: medium build {:.3} s", t0.elapsed().as_secs_f64());
+            Obvhs { bvh, tris }
+        }
+
+        /// Closest hits of `rays` into `hits`, or (`shadow`) their occlusion into `occ`.
+        pub fn run(&self, rays: &[Ray], shadow: bool, hits: &mut [Hit], occ: &mut [bool]) {
+            let (bvh, tris) = (&self.bvh, &self.tris);
+            let ray = |r: &Ray| obvhs::ray::Ray::new(r.origin.into(), r.direction.into(), r.tnear, r.tfar);
+            if shadow {
+                for (o, r) in occ.iter_mut().zip(rays) {
+                    *o = !bvh
+                        .ray_traverse_miss(ray(r), |ray, id| tris[bvh.primitive_indices[id] as usize].intersect(ray));
+                }
+            } else {
+                for (h, r) in hits.iter_mut().zip(rays) {
+                    let mut hit = RayHit::none();
+                    *h = if bvh.ray_traverse(ray(r), &mut hit, |ray, id| {
+                        tris[bvh.primitive_indices[id] as usize].intersect(ray)
+                    }) {
+                        Hit { t: hit.t, prim: bvh.primitive_indices[hit.primitive_id as usize] }
+                    } else {
+                        Hit::NONE
+                    };
                 }
             }
         }
