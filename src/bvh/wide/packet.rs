@@ -748,9 +748,9 @@ fn mixed_signs(rays: &PacketRays) -> bool {
     mixed(rays.dx) | mixed(rays.dy) | mixed(rays.dz)
 }
 
-/// Fills `sc` with the per-ray data of `rays` (no hits yet) and, with `lanes`, their lane columns in groups of
-/// `W` and each group's uniformity, in one pass over the rays.
-fn setup<const W: usize>(bvh: &Bvh8, rays: &PacketRays, lanes: bool, sc: &mut PacketScratch) {
+/// Fills `sc` with the per-ray data of `rays` (no hits yet), their lane columns in groups of `W` and each group's
+/// uniformity, in one pass over the rays.
+fn setup<const W: usize>(bvh: &Bvh8, rays: &PacketRays, sc: &mut PacketScratch) {
     let n = rays.len();
     assert!(n <= MAX_PACKET, "a packet holds at most MAX_PACKET rays");
     sc.pre.clear();
@@ -768,22 +768,20 @@ fn setup<const W: usize>(bvh: &Bvh8, rays: &PacketRays, lanes: bool, sc: &mut Pa
             tfar: tf[i],
         };
         let p = RayCore::new::<Conservative>(&r, bvh.scale);
-        if lanes {
-            for a in 0..3 {
-                cols[col::ORG_NEAR + a][i] = p.org_near[a];
-                cols[col::ORG_FAR + a][i] = p.org_far[a];
-                cols[col::RCP + a][i] = p.rcp[a];
-                cols[col::ORG_K + a][i] = p.org[p.k[a]];
-                cols[col::SHEAR + a][i] = p.shear[a];
-            }
-            cols[col::CULL_LO][i] = p.cull_lo;
-            cols[col::CULL_HI][i] = p.cull_hi;
-            cols[col::TNEAR][i] = p.tnear;
-            cols[col::TFAR][i] = p.tfar;
+        for a in 0..3 {
+            cols[col::ORG_NEAR + a][i] = p.org_near[a];
+            cols[col::ORG_FAR + a][i] = p.org_far[a];
+            cols[col::RCP + a][i] = p.rcp[a];
+            cols[col::ORG_K + a][i] = p.org[p.k[a]];
+            cols[col::SHEAR + a][i] = p.shear[a];
         }
+        cols[col::CULL_LO][i] = p.cull_lo;
+        cols[col::CULL_HI][i] = p.cull_hi;
+        cols[col::TNEAR][i] = p.tnear;
+        cols[col::TFAR][i] = p.tfar;
         sc.pre.push(p);
     }
-    if !lanes || n == 0 {
+    if n == 0 {
         return;
     }
     // The last group's lanes past the packet: copies of the first ray, so that the bounds read from whole groups
@@ -881,6 +879,50 @@ fn lane_bounds<S: Lanes<W>, const W: usize>(s: S, cols: &Cols, n: usize, neg: [b
     })
 }
 
+/// A packet that goes ray by ray from the root: each ray exactly as the single-ray batch kernel takes it (its
+/// per-ray values computed and used at once, nothing stored for lanes, no best hit carried in), into `sc.best`.
+/// Measured (callgrind, conference diffuse rays, hybrid 8x8): built through `setup` (the stored `RayCore`s,
+/// compiled apart without the SIMD path's features) and continued like a stacked entry of the packet walk, the
+/// same walk cost 1,495 instructions per ray against the batch kernel's 1,294; this way 1,342
+/// (docs/kernels.md, "The hybrid, session 7").
+#[inline(always)]
+fn single_from_root<S: Simd, const ANY: bool, const COUNT: bool>(
+    s: S,
+    bvh: &Bvh8,
+    rays: &PacketRays,
+    sc: &mut PacketScratch,
+    c: &mut TraversalCounters,
+) {
+    let n = rays.len();
+    assert!(n <= MAX_PACKET, "a packet holds at most MAX_PACKET rays");
+    sc.best.clear();
+    sc.best.resize(n, Hit::NONE);
+    if bvh.blocks.is_empty() {
+        return;
+    }
+    let (ox, oy, oz) = (&rays.ox[..n], &rays.oy[..n], &rays.oz[..n]);
+    let (dx, dy, dz) = (&rays.dx[..n], &rays.dy[..n], &rays.dz[..n]);
+    let (tn, tf) = (&rays.tnear[..n], &rays.tfar[..n]);
+    let stack = &mut *sc.single;
+    for (i, best) in sc.best.iter_mut().enumerate() {
+        let ray = Ray {
+            origin: glam::Vec3::new(ox[i], oy[i], oz[i]),
+            direction: glam::Vec3::new(dx[i], dy[i], dz[i]),
+            tnear: tn[i],
+            tfar: tf[i],
+        };
+        let r = OneRay::from_core(&RayCore::new::<Conservative>(&ray, bvh.scale));
+        if ANY {
+            if occluded_from::<S, N, COUNT>(s, bvh, &r, ChildRef::node(0), stack, c) {
+                // As the packet walk closes an occluded ray: a triangle index, not necessarily the nearest.
+                best.prim = 0;
+            }
+        } else {
+            *best = closest_from::<S, N, COUNT>(s, bvh, &r, ChildRef::node(0), Hit::NONE, r.cull_hi, stack, c);
+        }
+    }
+}
+
 /// One packet (at most [`MAX_PACKET`] rays) through the tree; the answers are left in `sc.best` (any hit: a
 /// triangle index, not necessarily the nearest, for each occluded ray).
 #[inline(always)]
@@ -896,14 +938,18 @@ fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT
     // The hybrid's coherence test: a packet whose directions differ in sign on some axis (where the interval
     // test cannot run) goes ray by ray from the root, as does one of at most `single_at` rays; neither needs lanes.
     let mixed = mixed_signs(rays);
-    let few = single_at > 0 && (mixed || n as u32 <= single_at);
-    setup::<W>(bvh, rays, !few, sc);
+    if single_at > 0 && (mixed || n as u32 <= single_at) {
+        single_from_root::<S, ANY, COUNT>(s, bvh, rays, sc, c);
+        return;
+    }
+    setup::<W>(bvh, rays, sc);
     if n == 0 || bvh.blocks.is_empty() {
         return;
     }
-    let bounds = if few || mixed { None } else { lane_bounds::<S, W>(s, &sc.cols, n, sc.pre[0].neg) };
-    // Non-finite bounds (NaN or infinite origins or directions) send the packet ray by ray too.
-    let single_from_root = few || (single_at > 0 && bounds.is_none());
+    let bounds = if mixed { None } else { lane_bounds::<S, W>(s, &sc.cols, n, sc.pre[0].neg) };
+    // Non-finite bounds (NaN or infinite origins or directions) send the packet ray by ray too (from its stored
+    // per-ray values: rare enough not to matter).
+    let singly = single_at > 0 && bounds.is_none();
     let stack = &mut sc.stack;
     stack.clear();
     let root = Entry {
@@ -923,9 +969,9 @@ fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT
         single: &mut sc.single,
         done: RayMask::default(),
         open: n,
-        lanes: !single_from_root,
+        lanes: !singly,
     };
-    if single_from_root {
+    if singly {
         walk.singles::<S, ANY, COUNT>(s, &root, c);
         return;
     }
