@@ -282,6 +282,34 @@ fn counters_are_exact_on_a_hand_made_tree() {
                 Some(&mut c),
             );
             assert_eq!(c, single, "{isa}/{width}: hybrid below its threshold is the single-ray kernel");
+            // A packet of mixed direction signs (two rays along +x, two along -x from beyond the last wall) fails
+            // the hybrid's coherence test and goes ray by ray from the root at the default switch point: exactly
+            // the single-ray counts and answers, closest hit and any hit (the nearest wall for each direction).
+            let mixed: Vec<Ray> = (0..4)
+                .map(|k| match k {
+                    0 | 1 => ray(Vec3::new(-5.0, 0.1 * k as f32, 0.0), Vec3::new(1.0, 0.0, 0.0)),
+                    _ => ray(Vec3::new(75.0, 0.1 * k as f32, 0.0), Vec3::new(-1.0, 0.0, 0.0)),
+                })
+                .collect();
+            let msoa = RaySoa::new(&mixed);
+            let opts = PacketOptions { width, single_at: 2 };
+            let (mut single, mut single_any) = (TraversalCounters::default(), TraversalCounters::default());
+            for r in &mixed {
+                tree.intersect_counted(r, &mut single);
+                tree.occluded_counted(r, &mut single_any);
+            }
+            let mut c = TraversalCounters::default();
+            let mut sc = PacketScratch::default();
+            tree.intersect_packets(msoa.packet(0..4), 4, &mut t, &mut p, opts, &mut sc, Some(&mut c));
+            assert_eq!(p, [0, 0, 7, 7], "{isa}/{width}: mixed signs, the nearest wall each way");
+            let want: Vec<u32> = mixed.iter().map(|r| tree.intersect(r).t.to_bits()).collect();
+            assert_eq!(t.map(f32::to_bits).to_vec(), want, "{isa}/{width}: mixed signs, the single-ray distances");
+            assert_eq!(c, single, "{isa}/{width}: mixed signs go ray by ray from the root, closest hit");
+            let mut c = TraversalCounters::default();
+            let mut occ = [false; 4];
+            tree.occluded_packets(msoa.packet(0..4), 4, &mut occ, opts, &mut sc, Some(&mut c));
+            assert_eq!(occ, [true; 4], "{isa}/{width}: mixed signs, occlusion");
+            assert_eq!(c, single_any, "{isa}/{width}: mixed signs go ray by ray from the root, any hit");
         }
     }
 }
