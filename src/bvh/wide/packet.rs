@@ -749,7 +749,9 @@ fn mixed_signs(rays: &PacketRays) -> bool {
 }
 
 /// Fills `sc` with the per-ray data of `rays` (no hits yet), their lane columns in groups of `W` and each group's
-/// uniformity, in one pass over the rays.
+/// uniformity, in one pass over the rays. Inlined into the `#[target_feature]` entry, so that `RayCore::new` and
+/// the column stores compile for the ISA the kernel runs (as a plain function they were baseline SSE2 code).
+#[inline(always)]
 fn setup<const W: usize>(bvh: &Bvh8, rays: &PacketRays, sc: &mut PacketScratch) {
     let n = rays.len();
     assert!(n <= MAX_PACKET, "a packet holds at most MAX_PACKET rays");
