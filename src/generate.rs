@@ -332,12 +332,14 @@ impl CameraBatches {
                     if rays.len() + (w * h) as usize > self.batch {
                         return;
                     }
-                    let start = rays.len() as u32;
-                    for y in tile.y0 + by..tile.y0 + by + h {
-                        for x in tile.x0 + bx..tile.x0 + bx + w {
-                            rays.push(self.ray::<LENS, TIME>(view, x, y, sample, packets.len() as u32));
+                    let (start, packet) = (rays.len() as u32, packets.len() as u32);
+                    rays.append_with((w * h) as usize, |rays| {
+                        for y in tile.y0 + by..tile.y0 + by + h {
+                            for x in tile.x0 + bx..tile.x0 + bx + w {
+                                rays.push(self.ray::<LENS, TIME>(view, x, y, sample, packet));
+                            }
                         }
-                    }
+                    });
                     packets.push(Packet { start, len: rays.len() as u32 - start });
                     self.cursor = if block + 1 == cols * rows { (sample + 1, 0) } else { (sample, block + 1) };
                 }
@@ -351,10 +353,12 @@ impl CameraBatches {
                         return;
                     }
                     let (x, y) = (tile.x0 + pixel % tile.width, tile.y0 + pixel / tile.width);
-                    let start = rays.len() as u32;
-                    for sample in first..first + n {
-                        rays.push(self.ray::<LENS, TIME>(view, x, y, sample, packets.len() as u32));
-                    }
+                    let (start, packet) = (rays.len() as u32, packets.len() as u32);
+                    rays.append_with(n as usize, |rays| {
+                        for sample in first..first + n {
+                            rays.push(self.ray::<LENS, TIME>(view, x, y, sample, packet));
+                        }
+                    });
                     packets.push(Packet { start, len: n });
                     self.cursor = if first + n == self.samples.end {
                         (pixel + 1, self.samples.start)

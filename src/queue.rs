@@ -10,7 +10,7 @@
 
 use bumpalo::Bump;
 
-use crate::stream::{RayRecord, RayStream, RayType};
+use crate::stream::{RayAppender, RayRecord, RayStream, RayType};
 
 /// The queued ray types, in the order a depth's queues are drained: shadow types first (they free their room
 /// without spawning), then reflection and refraction kinds.
@@ -49,6 +49,18 @@ impl<'a> RayQueue<'a> {
     pub fn push(&mut self, ray: RayRecord) {
         assert!(self.rays.len() < self.capacity, "ray queue overflow: the deepest-first invariant was broken");
         self.rays.push(ray);
+    }
+
+    /// Appends up to `room` rays (at most what the queue can still take) through [`RayStream::append_with`]:
+    /// the queue's check is made once for the whole batch, and each ray costs one check and a store per column.
+    ///
+    /// # Panics
+    /// When `fill` pushes more rays than the queue can take: as for [`RayQueue::push`], a bug, not an input
+    /// problem.
+    #[inline]
+    pub fn append_with<R>(&mut self, room: usize, fill: impl FnOnce(&mut RayAppender<'_>) -> R) -> R {
+        let room = room.min(self.remaining());
+        self.rays.append_with(room, fill)
     }
 
     /// Moves the last `count` rays (or all, if fewer) into `batch`, which is cleared first, keeping their order:

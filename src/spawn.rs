@@ -125,26 +125,28 @@ pub fn spawn_shadows(
     let (position, normal, extent, target) =
         (shaded.position(), shaded.normal(), shaded.extent(), shaded.light_target());
     let slot = shadow_slot(l, j);
-    for (i, &w) in weights.iter().enumerate().filter(|(_, w)| **w != Vec3::ZERO) {
-        let origin = offset_origin_scaled(position[i], normal[i], extent[i]);
-        let run = runs[i].wrapping_mul(lights as u32).wrapping_add(l as u32).wrapping_mul(samples).wrapping_add(j);
-        queue.push(RayRecord {
-            origin,
-            direction: target[i] - origin,
-            tnear: 0.0,
-            tfar: SHADOW_TFAR,
-            weight: w,
-            pixel: parents.pixel()[i],
-            sample: parents.sample()[i],
-            depth: depth as u16,
-            kind,
-            medium: parents.medium()[i],
-            run,
-            key: parents.key()[i].child(kind, slot),
-            lobe_pdf: 0.0,
-            time: parents.time()[i],
-        });
-    }
+    queue.append_with(count, |rays| {
+        for (i, &w) in weights.iter().enumerate().filter(|(_, w)| **w != Vec3::ZERO) {
+            let origin = offset_origin_scaled(position[i], normal[i], extent[i]);
+            let run = runs[i].wrapping_mul(lights as u32).wrapping_add(l as u32).wrapping_mul(samples).wrapping_add(j);
+            rays.push(RayRecord {
+                origin,
+                direction: target[i] - origin,
+                tnear: 0.0,
+                tfar: SHADOW_TFAR,
+                weight: w,
+                pixel: parents.pixel()[i],
+                sample: parents.sample()[i],
+                depth: depth as u16,
+                kind,
+                medium: parents.medium()[i],
+                run,
+                key: parents.key()[i].child(kind, slot),
+                lobe_pdf: 0.0,
+                time: parents.time()[i],
+            });
+        }
+    });
     Ok(())
 }
 
@@ -158,6 +160,41 @@ fn first_spawn(n: usize, kind: RayType, queues: &QueueSet<'_>, spawns: impl Fn(u
         return None;
     }
     (0..n).position(spawns)
+}
+
+/// What a batch's children inherit from their parents: [`Family::child`] makes child slot `k` of parent `i`.
+struct Family<'p, 'a> {
+    parents: &'p RayStream<'a>,
+    runs: &'p [u32],
+    /// The children's depth.
+    depth: u16,
+    k: u32,
+}
+
+impl Family<'_, '_> {
+    /// The reflection or refraction child of parent `i`. A function and not a closure of
+    /// [`spawn_children`]'s, so that it is inlined into the loop inside [`RayQueue::append_with`]'s closure, where
+    /// the compiler kept a closure of the enclosing function out of line (returning the record through memory).
+    #[inline(always)]
+    fn child(&self, i: usize, kind: RayType, origin: Vec3, direction: Vec3, weight: Vec3) -> RayRecord {
+        let parents = self.parents;
+        RayRecord {
+            origin,
+            direction,
+            tnear: 0.0,
+            tfar: f32::INFINITY,
+            weight,
+            pixel: parents.pixel()[i],
+            sample: parents.sample()[i],
+            depth: self.depth,
+            kind,
+            medium: parents.medium()[i],
+            run: self.runs[i],
+            key: parents.key()[i].child(kind, self.k),
+            lobe_pdf: 0.0,
+            time: parents.time()[i],
+        }
+    }
 }
 
 /// Spawns the reflection and refraction rays of child slot `k` that [`crate::shade::scatter`] left in `shaded`,
@@ -178,21 +215,9 @@ pub fn spawn_children(
     }
     let cutoff = limits.tree.cutoff;
     let (material, position, normal, extent) = (shaded.material(), shaded.position(), shaded.normal(), shaded.extent());
-    let child = |i: usize, kind: RayType, origin: Vec3, direction: Vec3, weight: Vec3| RayRecord {
-        origin,
-        direction,
-        tnear: 0.0,
-        tfar: f32::INFINITY,
-        weight,
-        pixel: parents.pixel()[i],
-        sample: parents.sample()[i],
-        depth: (depth + 1) as u16,
-        kind,
-        medium: parents.medium()[i],
-        run: runs[i],
-        key: parents.key()[i].child(kind, k),
-        lobe_pdf: 0.0,
-        time: parents.time()[i],
+    let family = Family { parents, runs, depth: (depth + 1) as u16, k };
+    let child = |i: usize, kind: RayType, origin: Vec3, direction: Vec3, weight: Vec3| {
+        family.child(i, kind, origin, direction, weight)
     };
     let (dir, weight, kinds, pdf) =
         (shaded.reflect_dir(), shaded.reflect_weight(), shaded.reflect_kind(), shaded.reflect_pdf());
@@ -202,12 +227,14 @@ pub fn spawn_children(
             continue;
         };
         let queue = queues.queue(depth + 1, kind);
-        for i in (first..parents.len()).filter(|&i| spawns(i)) {
-            let origin = offset_origin_scaled(position[i], normal[i], extent[i]);
-            let mut ray = child(i, kind, origin, dir[i], weight[i]);
-            ray.lobe_pdf = pdf[i];
-            queue.push(ray);
-        }
+        queue.append_with(parents.len() - first, |rays| {
+            for i in (first..parents.len()).filter(|&i| spawns(i)) {
+                let origin = offset_origin_scaled(position[i], normal[i], extent[i]);
+                let mut ray = child(i, kind, origin, dir[i], weight[i]);
+                ray.lobe_pdf = pdf[i];
+                rays.push(ray);
+            }
+        });
     }
     let (dir, weight, kinds, medium) =
         (shaded.refract_dir(), shaded.refract_weight(), shaded.refract_kind(), shaded.refract_medium());
@@ -217,11 +244,13 @@ pub fn spawn_children(
             continue;
         };
         let queue = queues.queue(depth + 1, kind);
-        for i in (first..parents.len()).filter(|&i| spawns(i)) {
-            let origin = offset_origin_scaled(position[i], -normal[i], extent[i]);
-            let mut ray = child(i, kind, origin, dir[i], weight[i]);
-            ray.medium = medium[i];
-            queue.push(ray);
-        }
+        queue.append_with(parents.len() - first, |rays| {
+            for i in (first..parents.len()).filter(|&i| spawns(i)) {
+                let origin = offset_origin_scaled(position[i], -normal[i], extent[i]);
+                let mut ray = child(i, kind, origin, dir[i], weight[i]);
+                ray.medium = medium[i];
+                rays.push(ray);
+            }
+        });
     }
 }

@@ -118,16 +118,19 @@ impl MediumStack {
 /// `split` fields are `Vec3`s stored as three `f32` columns (what the traversal kernels read as slices), with an
 /// accessor of the field's name for ray `i` and slice accessors of the columns' names; `columns` are stored as one
 /// column of their own type, with a slice accessor of the field's name. `len` names the column that gives the
-/// stream's length (all have it).
+/// stream's length (all have it). Each column names the value its unwritten room is filled with
+/// (`= fill`), which [`RayStream::append_with`] writes before the rays and nothing ever reads.
 macro_rules! soa_stream {
     (
         $(#[$smeta:meta])*
         pub struct $stream:ident;
         $(#[$rmeta:meta])*
         pub struct $record:ident;
+        $(#[$ameta:meta])*
+        pub struct $appender:ident;
         len: $len:ident;
         split { $( $(#[$vmeta:meta])* $vfield:ident: [$x:ident, $y:ident, $z:ident], )* }
-        columns { $( $(#[$cmeta:meta])* $cfield:ident: $cty:ty, )* }
+        columns { $( $(#[$cmeta:meta])* $cfield:ident: $cty:ty = $fill:expr, )* }
     ) => {
         $(#[$rmeta])*
         #[derive(Clone, Copy, Debug, PartialEq)]
@@ -141,6 +144,31 @@ macro_rules! soa_stream {
             arena: &'a Bump,
             $( $x: BVec<'a, f32>, $y: BVec<'a, f32>, $z: BVec<'a, f32>, )*
             $( $cfield: BVec<'a, $cty>, )*
+        }
+
+        $(#[$ameta])*
+        pub struct $appender<'s> {
+            $( $x: &'s mut [f32], $y: &'s mut [f32], $z: &'s mut [f32], )*
+            $( $cfield: &'s mut [$cty], )*
+            room: usize,
+            written: usize,
+        }
+
+        impl $appender<'_> {
+            /// Appends one ray: one check against the room, then a store per column. Every column is a slice of
+            /// exactly `room` entries cut in [`RayStream::append_with`], so once the appender is inlined there the
+            /// compiler sees one length for all of them and drops the columns' own bounds checks.
+            ///
+            /// # Panics
+            /// Past the room the appender was made with (for a queue: the deepest-first invariant was broken).
+            #[inline(always)]
+            pub fn push(&mut self, r: $record) {
+                let i = self.written;
+                assert!(i < self.room, "ray stream append past its room: the deepest-first invariant was broken");
+                $( self.$x[i] = r.$vfield.x; self.$y[i] = r.$vfield.y; self.$z[i] = r.$vfield.z; )*
+                $( self.$cfield[i] = r.$cfield; )*
+                self.written = i + 1;
+            }
         }
 
         impl<'a> $stream<'a> {
@@ -205,6 +233,33 @@ macro_rules! soa_stream {
             pub fn push(&mut self, r: $record) {
                 $( self.$x.push(r.$vfield.x); self.$y.push(r.$vfield.y); self.$z.push(r.$vfield.z); )*
                 $( self.$cfield.push(r.$cfield); )*
+            }
+
+            /// Appends up to `room` rays, which `fill` pushes through the appender it is given, and returns what
+            /// `fill` returns. The columns grow by `room` together (one length and capacity check each per call,
+            /// not per ray), each append is one check and a store per column, and the room `fill` leaves unused
+            /// is cut off again: for batches of rays made together (a packet of camera rays, one kind of child of
+            /// a whole batch), where [`Self::push`] would check every column's length and capacity per ray.
+            #[inline]
+            pub fn append_with<R>(&mut self, room: usize, fill: impl FnOnce(&mut $appender<'_>) -> R) -> R {
+                let start = self.len();
+                let end = start + room;
+                $( self.$x.resize(end, 0.0); self.$y.resize(end, 0.0); self.$z.resize(end, 0.0); )*
+                $( self.$cfield.resize(end, $fill); )*
+                let mut appender = $appender {
+                    $(
+                        $x: &mut self.$x[start..end],
+                        $y: &mut self.$y[start..end],
+                        $z: &mut self.$z[start..end],
+                    )*
+                    $( $cfield: &mut self.$cfield[start..end], )*
+                    room,
+                    written: 0,
+                };
+                let result = fill(&mut appender);
+                let written = appender.written;
+                self.truncate(start + written);
+                result
             }
 
             /// Ray `i` as a record.
@@ -275,6 +330,9 @@ soa_stream! {
     pub struct RayStream;
     /// One ray with everything the pipeline carries for it, as pushed into or read from a [`RayStream`].
     pub struct RayRecord;
+    /// Room for a batch of rays at the end of a [`RayStream`], written one record at a time:
+    /// [`RayStream::append_with`].
+    pub struct RayAppender;
     len: kind;
     split {
         /// Origin.
@@ -284,36 +342,36 @@ soa_stream! {
     }
     columns {
         /// Interval start.
-        tnear: f32,
+        tnear: f32 = 0.0,
         /// Interval end.
-        tfar: f32,
+        tfar: f32 = 0.0,
         /// Throughput: the weight of this ray's radiance in its pixel. For shadow rays, the whole contribution the
         /// light makes if the ray is unoccluded.
-        weight: Vec3,
+        weight: Vec3 = Vec3::ZERO,
         /// Pixel index `y * width + x`.
-        pixel: u32,
+        pixel: u32 = 0,
         /// Sample index within the pixel.
-        sample: u32,
+        sample: u32 = 0,
         /// Bounce depth: camera rays are 0; a shadow ray has its parent hit's depth.
-        depth: u16,
+        depth: u16 = 0,
         /// The ray's type.
-        kind: RayType,
+        kind: RayType = RayType::Primary,
         /// The dielectrics the ray travels inside.
-        medium: MediumStack,
+        medium: MediumStack = MediumStack::VACUUM,
         /// Run key: rays spawned from one run of same-material hits in one packet share it (Manta's runs).
-        run: u32,
+        run: u32 = 0,
         /// Path key: the camera ray's [`PathKey::ROOT`], then the parent's key and the child's slot hashed, set
         /// when the ray is spawned and never changed by a policy. Random numbers are keyed by it.
-        key: PathKey,
+        key: PathKey = PathKey::ROOT,
         /// For multiple importance sampling where the ray meets an emitter: the solid-angle density with which its
         /// direction was sampled from a glossy lobe, times the number of such children its parent sent; 0 for a
         /// direction no light sample could also have produced (camera rays, mirrors, glass), which then sees an
         /// emitter with weight 1.
-        lobe_pdf: f32,
+        lobe_pdf: f32 = 0.0,
         /// The instant the ray is traced at, in frames, within the shutter `[open, close]`: drawn once per camera
         /// sample ([`crate::rng::Dimension::Time`]) when something moves over an open shutter, and inherited by
         /// every ray of the path; the frame's time otherwise (then nothing reads it).
-        time: f32,
+        time: f32 = 0.0,
     }
 }
 
@@ -432,5 +490,40 @@ mod tests {
         assert_eq!((s.len(), out.len(), out.get(1)), (2, 2, ray(0)));
         s.truncate(1);
         assert_eq!((s.len(), s.tfar().len(), s.lobe_pdf().len()), (1, 1, 1));
+    }
+
+    /// An append keeps only the rays pushed, in order after those already there, and every column as long as the
+    /// stream; room left unused is cut off, and a push past the room panics.
+    #[test]
+    fn appends_keep_what_was_pushed_and_no_more() {
+        let arena = Bump::new();
+        let mut s = RayStream::with_capacity_in(2, &arena);
+        let ray = |k: u32| RayRecord {
+            origin: Vec3::new(k as f32, 1.0, 2.0),
+            direction: Vec3::new(3.0, k as f32, 4.0),
+            tnear: 0.5,
+            tfar: k as f32,
+            weight: Vec3::splat(k as f32),
+            pixel: k,
+            sample: k + 7,
+            depth: 3,
+            kind: RayType::Refraction,
+            medium: MediumStack::VACUUM.push(k),
+            run: k * 3,
+            key: PathKey::ROOT.child(RayType::Refraction, k),
+            lobe_pdf: 0.25,
+            time: 0.75,
+        };
+        s.push(ray(0));
+        let returned = s.append_with(5, |a| (1..4).for_each(|k| a.push(ray(k))));
+        assert_eq!(returned, ());
+        assert_eq!((s.len(), s.ox().len(), s.dz().len(), s.time().len(), s.key().len()), (4, 4, 4, 4, 4));
+        assert_eq!((0..4).map(|k| s.get(k)).collect::<Vec<_>>(), (0..4).map(ray).collect::<Vec<_>>());
+        s.append_with(3, |_| {});
+        assert_eq!((s.len(), s.medium().len()), (4, 4));
+        let overflow = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            s.append_with(1, |a| (0..2).for_each(|k| a.push(ray(k))));
+        }));
+        assert!(overflow.is_err(), "a push past the room must panic");
     }
 }
