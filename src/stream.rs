@@ -515,8 +515,11 @@ mod tests {
             time: 0.75,
         };
         s.push(ray(0));
-        let returned = s.append_with(5, |a| (1..4).for_each(|k| a.push(ray(k))));
-        assert_eq!(returned, ());
+        let returned = s.append_with(5, |a| {
+            (1..4).for_each(|k| a.push(ray(k)));
+            "filled"
+        });
+        assert_eq!(returned, "filled");
         assert_eq!((s.len(), s.ox().len(), s.dz().len(), s.time().len(), s.key().len()), (4, 4, 4, 4, 4));
         assert_eq!((0..4).map(|k| s.get(k)).collect::<Vec<_>>(), (0..4).map(ray).collect::<Vec<_>>());
         s.append_with(3, |_| {});
