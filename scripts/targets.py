@@ -173,7 +173,8 @@ def main():
 
     scaling = None
     if args.scaling:
-        out = sh([sys.executable, "scripts/thread_scaling.py", "--rounds", "3", "--width", "1024", "--height", "768"])
+        out = sh([sys.executable, "scripts/thread_scaling.py", "--rounds", "3", "--width", "1024", "--height", "768",
+                  "--rays", dirs["conference"]])
         scaling = out
         for line in out.splitlines():
             m = re.match(r"\| ((?:render|trace) [^|]*?) \|.*?\*\*([0-9.]+)x\*\*", line)

@@ -34,7 +34,9 @@ import sys
 
 BIN = "target/release/raystream"
 SHARED = "../shared"
-RAYS = "/work/rays/conference"
+# The conference room's ray sets from ../shared/anchors/embree-rays (scripts/targets.py makes them under
+# target/rays/ on first use); --rays overrides.
+RAYS = "target/rays/conference"
 
 
 def load():
@@ -69,15 +71,17 @@ def commands(args):
                        "--threads", str(t), "--kernel", "wide", "-o", "/tmp/scaling.png"],
             "render",
         ))
-        if os.path.exists(os.path.join(RAYS, "primary.rays")):
-            for kind in ["primary", "diffuse"]:
-                cmds.append((
-                    f"trace conference {kind} rays (786,432), kernel auto, fastest of 3",
-                    lambda t, kind=kind: [BIN, "trace", os.path.join(SHARED, "scenes/conference/conference.obj"),
-                                          "--rays", os.path.join(RAYS, f"{kind}.rays"), "--hits",
-                                          "/tmp/scaling.hits", "--threads", str(t), "--repeat", "3"],
-                    "trace",
-                ))
+        if not os.path.exists(os.path.join(args.rays, "primary.rays")):
+            sys.exit(f"{args.rays}/primary.rays is absent: make the ray sets with scripts/targets.py (or "
+                     "../shared/anchors/embree-rays), or pass --rays DIR")
+        for kind in ["primary", "diffuse"]:
+            cmds.append((
+                f"trace conference {kind} rays (786,432), kernel auto, fastest of 3",
+                lambda t, kind=kind: [BIN, "trace", os.path.join(SHARED, "scenes/conference/conference.obj"),
+                                      "--rays", os.path.join(args.rays, f"{kind}.rays"), "--hits",
+                                      "/tmp/scaling.hits", "--threads", str(t), "--repeat", "3"],
+                "trace",
+            ))
     cmds.append((
         f"render whitted {args.width}x{args.height} WRT, ray type 8x8, kernel auto (hybrid)",
         lambda t: [BIN, "render", "scenes/whitted.toml", "--width", str(args.width), "--height", str(args.height),
@@ -108,6 +112,7 @@ def main():
     ap.add_argument("--height", type=int, default=384)
     ap.add_argument("--stages", action="store_true", help="also split the renders' time by stage (see above)")
     ap.add_argument("--out", default=None, help="also write the Markdown table here")
+    ap.add_argument("--rays", default=RAYS, help="the conference room's ray sets (primary.rays, diffuse.rays)")
     args = ap.parse_args()
     n = args.threads
     rows = []
