@@ -216,9 +216,6 @@ pub fn spawn_children(
     let cutoff = limits.tree.cutoff;
     let (material, position, normal, extent) = (shaded.material(), shaded.position(), shaded.normal(), shaded.extent());
     let family = Family { parents, runs, depth: (depth + 1) as u16, k };
-    let child = |i: usize, kind: RayType, origin: Vec3, direction: Vec3, weight: Vec3| {
-        family.child(i, kind, origin, direction, weight)
-    };
     let (dir, weight, kinds, pdf) =
         (shaded.reflect_dir(), shaded.reflect_weight(), shaded.reflect_kind(), shaded.reflect_pdf());
     for kind in [RayType::Reflection, RayType::GlossyReflection] {
@@ -230,7 +227,7 @@ pub fn spawn_children(
         queue.append_with(parents.len() - first, |rays| {
             for i in (first..parents.len()).filter(|&i| spawns(i)) {
                 let origin = offset_origin_scaled(position[i], normal[i], extent[i]);
-                let mut ray = child(i, kind, origin, dir[i], weight[i]);
+                let mut ray = family.child(i, kind, origin, dir[i], weight[i]);
                 ray.lobe_pdf = pdf[i];
                 rays.push(ray);
             }
@@ -247,7 +244,7 @@ pub fn spawn_children(
         queue.append_with(parents.len() - first, |rays| {
             for i in (first..parents.len()).filter(|&i| spawns(i)) {
                 let origin = offset_origin_scaled(position[i], -normal[i], extent[i]);
-                let mut ray = child(i, kind, origin, dir[i], weight[i]);
+                let mut ray = family.child(i, kind, origin, dir[i], weight[i]);
                 ray.medium = medium[i];
                 rays.push(ray);
             }
