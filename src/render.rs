@@ -829,9 +829,12 @@ fn trace_shadows<P: AssemblyPolicy, const COUNT: bool>(
         record.lock().expect("no tile panics holding the record").push(batch);
     }
     let rays = &queue.rays;
-    for i in (0..rays.len()).filter(|&i| !scratch.occluded[i]) {
-        // An unoccluded shadow ray's weight is the light's whole contribution.
-        out.film.add_ray(rays, i, glam::Vec3::ONE);
+    let n = rays.len();
+    let (occluded, pixel, weight) = (&scratch.occluded[..n], &rays.pixel()[..n], &rays.weight()[..n]);
+    for i in (0..n).filter(|&i| !occluded[i]) {
+        // An unoccluded shadow ray's weight is the light's whole contribution (what `add_ray` with a radiance
+        // of one adds, without the product).
+        out.film.add(pixel[i], weight[i]);
     }
     if COUNT {
         let b = out.stats.bounce_mut(depth, kind);

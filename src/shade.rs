@@ -48,9 +48,8 @@ use crate::{Error, Result};
 
 /// What shading needs of a scene, laid out for lookups by triangle.
 pub struct ShadingScene {
-    /// Unit geometric normal per triangle (zero for degenerate triangles, which are never hit), unflipped: the
-    /// front side, from which emitters emit.
-    pub normals: Vec<Vec3>,
+    /// Per triangle, its front normal and its extent, side by side so that a hit reads them from one line.
+    pub fronts: Vec<Front>,
     /// Unit shading normals of each triangle's corners, `[Vec3::ZERO; 3]` for a flat triangle; empty when no
     /// triangle has any.
     pub shading_normals: Vec<[Vec3; 3]>,
@@ -62,6 +61,9 @@ pub struct ShadingScene {
     pub materials: Vec<Material>,
     /// Emitted radiance per material (a table, so emission costs no match per ray).
     pub emission_of: Vec<Vec3>,
+    /// Per material: whether its shading reads the hit's mirror direction ([`Shaded::mirror`]), which [`shade`]
+    /// then computes once per hit for every light sample and child slot.
+    pub uses_mirror: Vec<bool>,
     /// The lights, prepared for sampling.
     pub lights: Lights,
     /// Radiance of escaping rays.
@@ -78,6 +80,23 @@ pub struct ShadingScene {
     pub spp: u32,
     /// The triangles that move over the open shutter, shaded at each ray's time; `None` when nothing does.
     pub moving: Option<MovingShading>,
+}
+
+/// A static triangle's front and scale, precomputed once per scene instead of once per hit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Front {
+    /// Unit geometric normal (zero for degenerate triangles, which are never hit), unflipped: the front side, from
+    /// which emitters emit.
+    pub normal: Vec3,
+    /// Largest coordinate magnitude of the corners ([`extent`]).
+    pub extent: f32,
+}
+
+/// Largest coordinate magnitude of a triangle's corners: the scale of a hit position's rounding error, which
+/// [`crate::spawn::offset_origin_scaled`] offsets by.
+#[inline]
+fn extent(corners: &[Vec3; 3]) -> f32 {
+    corners[0].abs().max(corners[1].abs()).max(corners[2].abs()).max_element()
 }
 
 /// What shading needs of the triangles that move over an open shutter: their corners and shading normals at the
@@ -153,10 +172,11 @@ impl ShadingScene {
     /// [`Error::Setting`] for an area light that cannot be sampled ([`Lights::new`]).
     pub fn new(scene: &Scene) -> Result<Self> {
         let g = &scene.geometry;
-        let (normals, corners) = (0..g.len())
+        let (fronts, corners) = (0..g.len())
             .map(|i| {
                 let [a, b, c] = g.triangle(i);
-                ((b - a).cross(c - a).normalize_or_zero(), [a, b, c])
+                let normal = (b - a).cross(c - a).normalize_or_zero();
+                (Front { normal, extent: extent(&[a, b, c]) }, [a, b, c])
             })
             .unzip();
         let shading_normals = if g.has_shading_normals() {
@@ -170,11 +190,12 @@ impl ShadingScene {
             return Err(Error::Setting(format!("{} lights: at most {} are supported", lights.len(), u16::MAX)));
         }
         Ok(ShadingScene {
-            normals,
+            fronts,
             shading_normals,
             corners,
             material_of: g.material_of.clone(),
             emission_of: materials.iter().map(Material::emission).collect(),
+            uses_mirror: materials.iter().map(uses_mirror).collect(),
             materials,
             lights,
             background: scene.background,
@@ -187,20 +208,21 @@ impl ShadingScene {
         })
     }
 
-    /// Triangle `prim` as a ray at time `time` meets it: its unit front normal, its corners and its corners'
-    /// shading normals (zero when flat, `None` when the scene has none). Static triangles are the same at every
-    /// time; moving ones are interpolated at `time`.
+    /// Triangle `prim` as a ray at time `time` meets it: its unit front normal and extent, its corners and its
+    /// corners' shading normals (zero when flat, `None` when the scene has none). Static triangles are the same
+    /// at every time; moving ones are interpolated at `time`.
     #[inline]
-    fn triangle_at(&self, prim: usize, time: f32) -> (Vec3, [Vec3; 3], Option<[Vec3; 3]>) {
+    fn triangle_at(&self, prim: usize, time: f32) -> (Front, [Vec3; 3], Option<[Vec3; 3]>) {
         if let Some(m) = &self.moving {
             let k = m.slot[prim];
             if k != u32::MAX {
                 let (corners, normals) = m.at(k as usize, time);
                 let [a, b, c] = corners;
-                return ((b - a).cross(c - a).normalize_or_zero(), corners, Some(normals));
+                let front = Front { normal: (b - a).cross(c - a).normalize_or_zero(), extent: extent(&corners) };
+                return (front, corners, Some(normals));
             }
         }
-        (self.normals[prim], self.corners[prim], self.shading_normals.get(prim).copied())
+        (self.fronts[prim], self.corners[prim], self.shading_normals.get(prim).copied())
     }
 
     fn ior_of(&self, medium: Option<u32>) -> f32 {
@@ -227,6 +249,17 @@ impl ShadingScene {
         } else {
             0
         }
+    }
+}
+
+/// Whether shading `m` reads the mirror direction: a highlight towards the lights (Phong, Glossy), a mirror child
+/// (Whitted's `kr`, mirrors, smooth glass) or a lobe about it (Glossy). Rough glass samples about the normal.
+fn uses_mirror(m: &Material) -> bool {
+    match m {
+        Material::Phong(p) => p.ks != Vec3::ZERO || p.kr != Vec3::ZERO,
+        Material::Glossy(g) => g.ks != Vec3::ZERO,
+        Material::Mirror(_) => true,
+        Material::Dielectric(d) => !d.is_rough(),
     }
 }
 
@@ -281,6 +314,10 @@ shaded_columns! {
     extent: f32 = 0.0,
     /// The ray's unit direction.
     incoming: Vec3 = Vec3::ZERO,
+    /// The mirror direction of [`Shaded::incoming`] about the shading normal, kept on the geometric side
+    /// ([`keep_side`]); filled only for materials that read it ([`ShadingScene::new`]'s `uses_mirror`): the
+    /// highlight of every light sample and the mirror children share one.
+    mirror: Vec3 = Vec3::ZERO,
     /// Light slot: the unoccluded contribution of the current light sample (zero: no shadow ray).
     light_weight: Vec3 = Vec3::ZERO,
     /// Light slot: the point the shadow ray goes to (the light, or the sampled light point moved off its surface).
@@ -379,26 +416,38 @@ pub fn shade(
 ) {
     let n = rays.len();
     out.reset(n);
+    // Every column cut to the batch's length once: with one length for all of them the compiler drops their
+    // bounds checks in the loop below.
+    let (ox, oy, oz) = (&rays.ox()[..n], &rays.oy()[..n], &rays.oz()[..n]);
+    let (dx, dy, dz) = (&rays.dx()[..n], &rays.dy()[..n], &rays.dz()[..n]);
+    let (time, lobe_pdf) = (&rays.time()[..n], &rays.lobe_pdf()[..n]);
+    let (hit_t, hit_prim) = (&hits.t[..n], &hits.prim[..n]);
+    let material = &mut out.material[..n];
+    let (position, extent) = (&mut out.position[..n], &mut out.extent[..n]);
+    let (normal, shading_normal) = (&mut out.normal[..n], &mut out.shading_normal[..n]);
+    let (incoming, mirror) = (&mut out.incoming[..n], &mut out.mirror[..n]);
     for i in 0..n {
-        let prim = hits.prim[i];
+        let prim = hit_prim[i];
         if prim == Hit::MISS {
             if scene.background != Vec3::ZERO {
                 film.add_ray(rays, i, scene.background);
             }
             continue;
         }
-        let d = rays.direction(i);
-        let (front, corners, shading_normals) = scene.triangle_at(prim as usize, rays.time()[i]);
+        let d = Vec3::new(dx[i], dy[i], dz[i]);
+        let (Front { normal: front, extent: scale }, corners, shading_normals) =
+            scene.triangle_at(prim as usize, time[i]);
         let m = scene.material_of[prim as usize];
-        out.material[i] = m;
-        let p = rays.origin(i) + hits.t[i] * d;
-        let (position, [v, w]) = on_triangle(p, &corners);
-        out.position[i] = position;
-        out.extent[i] = corners[0].abs().max(corners[1].abs()).max(corners[2].abs()).max_element();
-        out.incoming[i] = d.normalize();
+        material[i] = m;
+        let p = Vec3::new(ox[i], oy[i], oz[i]) + hit_t[i] * d;
+        let (on, [v, w]) = on_triangle(p, &corners);
+        position[i] = on;
+        extent[i] = scale;
+        let unit = d.normalize();
+        incoming[i] = unit;
         let n_geo = if front.dot(d) > 0.0 { -front } else { front };
-        out.normal[i] = n_geo;
-        out.shading_normal[i] = match shading_normals.and_then(|n| interpolate_normal(&n, v, w)) {
+        normal[i] = n_geo;
+        let n_shading = match shading_normals.and_then(|n| interpolate_normal(&n, v, w)) {
             Some(n) => {
                 let n = if n.dot(n_geo) < 0.0 { -n } else { n };
                 // Seen from behind its own tangent plane the shading normal would reflect into the surface and
@@ -411,18 +460,15 @@ pub fn shade(
             }
             None => n_geo,
         };
+        shading_normal[i] = n_shading;
+        if scene.uses_mirror[m as usize] {
+            mirror[i] = keep_side(reflect(unit, n_shading), n_geo);
+        }
         let emission = scene.emission_of[m as usize];
         if emission != Vec3::ZERO && front.dot(d) < 0.0 {
-            let lobe_pdf = rays.lobe_pdf()[i];
+            let lobe_pdf = lobe_pdf[i];
             let weight = if lobe_pdf > 0.0 {
-                lobe_share(
-                    scene,
-                    m,
-                    (prim, rays.time()[i]),
-                    lobe_pdf,
-                    hits.t[i] * d.length(),
-                    -front.dot(out.incoming[i]),
-                )
+                lobe_share(scene, m, (prim, time[i]), lobe_pdf, hit_t[i] * d.length(), -front.dot(unit))
             } else {
                 1.0
             };
@@ -619,10 +665,15 @@ fn light_point_light(
     rays: &RayStream<'_>,
     out: &mut Shaded<'_>,
 ) {
+    // One length for every column (see `shade`), so the compiler checks each ray's index once.
+    let n = out.len();
+    let (weight, position) = (&rays.weight()[..n], &out.position[..n]);
+    let (shading_normal, normal, mirror) = (&out.shading_normal[..n], &out.normal[..n], &out.mirror[..n]);
+    let (light_weight, light_target) = (&mut out.light_weight[..n], &mut out.light_target[..n]);
     for &i in group {
         let i = i as usize;
-        let (w, d, p, n) = (rays.weight()[i], out.incoming[i], out.position[i], out.shading_normal[i]);
-        let n_geo = out.normal[i];
+        let (w, p, n) = (weight[i], position[i], shading_normal[i]);
+        let n_geo = normal[i];
         let to_light = light.position - p;
         let r2 = to_light.length_squared();
         let wi = to_light / r2.sqrt();
@@ -632,11 +683,10 @@ fn light_point_light(
         }
         let mut brdf = f.diffuse;
         if f.has_specular {
-            let mirror = keep_side(reflect(d, n), n_geo);
-            brdf += f.specular * mirror.dot(wi).max(0.0).powf(f.ns);
+            brdf += f.specular * mirror[i].dot(wi).max(0.0).powf(f.ns);
         }
-        out.light_weight[i] = w * brdf * light.intensity * (cos / r2);
-        out.light_target[i] = light.position;
+        light_weight[i] = w * brdf * light.intensity * (cos / r2);
+        light_target[i] = light.position;
     }
 }
 
@@ -662,7 +712,7 @@ fn light_area_light(
         let index = rays.sample()[i].wrapping_mul(samples).wrapping_add(j);
         let (u, v) = scene.sampler.sample_2d(rays.pixel()[i], index, count, rays.key()[i], Dimension::Light(l as u32));
         let y = e.sample(u, v, rays.time()[i]);
-        let (w, d, p, n) = (rays.weight()[i], out.incoming[i], out.position[i], out.shading_normal[i]);
+        let (w, p, n) = (rays.weight()[i], out.position[i], out.shading_normal[i]);
         let n_geo = out.normal[i];
         let to_light = y.position - p;
         let r2 = to_light.length_squared();
@@ -675,8 +725,7 @@ fn light_area_light(
         let light_pdf = AreaEmitter::pdf_solid_angle(y.area, distance, cos_light);
         let mut brdf = f.diffuse;
         if f.has_specular {
-            let mirror = keep_side(reflect(d, n), n_geo);
-            let cos_alpha = mirror.dot(wi);
+            let cos_alpha = out.mirror[i].dot(wi);
             if cos_alpha > 0.0 {
                 let lobe = f.specular * cos_alpha.powf(f.ns);
                 let share = if f.children > 0 {
@@ -699,7 +748,7 @@ fn light_area_light(
 fn scatter_whitted(m: &Phong, group: &[u32], rays: &RayStream<'_>, out: &mut Shaded<'_>) {
     for &i in group {
         let i = i as usize;
-        out.reflect_dir[i] = keep_side(reflect(out.incoming[i], out.shading_normal[i]), out.normal[i]);
+        out.reflect_dir[i] = out.mirror[i];
         out.reflect_weight[i] = rays.weight()[i] * m.kr;
         out.reflect_kind[i] = RayType::Reflection;
         out.reflect_pdf[i] = 0.0;
@@ -709,7 +758,7 @@ fn scatter_whitted(m: &Phong, group: &[u32], rays: &RayStream<'_>, out: &mut Sha
 fn scatter_mirror(m: &Mirror, group: &[u32], rays: &RayStream<'_>, out: &mut Shaded<'_>) {
     for &i in group {
         let i = i as usize;
-        out.reflect_dir[i] = keep_side(reflect(out.incoming[i], out.shading_normal[i]), out.normal[i]);
+        out.reflect_dir[i] = out.mirror[i];
         out.reflect_weight[i] = rays.weight()[i] * m.kr;
         out.reflect_kind[i] = RayType::Reflection;
         out.reflect_pdf[i] = 0.0;
@@ -724,8 +773,7 @@ fn scatter_glossy(scene: &ShadingScene, m: &Glossy, k: u32, group: &[u32], rays:
     let share = 1.0 / children as f32;
     for &i in group {
         let i = i as usize;
-        let (d, n, n_geo) = (out.incoming[i], out.shading_normal[i], out.normal[i]);
-        let mirror = keep_side(reflect(d, n), n_geo);
+        let (n, n_geo, mirror) = (out.shading_normal[i], out.normal[i], out.mirror[i]);
         let index = rays.sample()[i].wrapping_mul(children).wrapping_add(k);
         let (u, v) = scene.sampler.sample_2d(rays.pixel()[i], index, count, rays.key()[i], Dimension::Bounce);
         let wo = bsdf::sample_phong_lobe(mirror, m.ns, u, v);
@@ -792,7 +840,7 @@ fn scatter_dielectric(
         let (w, d, n, n_geo) = (rays.weight()[i] * m.tint, out.incoming[i], out.shading_normal[i], out.normal[i]);
         let (n1, n2, beyond) = interface(scene, material, m.ior, rays.medium()[i]);
         let reflectance = fresnel_dielectric(-d.dot(n), n1, n2);
-        out.reflect_dir[i] = keep_side(reflect(d, n), n_geo);
+        out.reflect_dir[i] = out.mirror[i];
         out.reflect_weight[i] = w * reflectance;
         out.reflect_kind[i] = RayType::Reflection;
         out.reflect_pdf[i] = 0.0;
