@@ -758,9 +758,17 @@ fn setup<const W: usize>(bvh: &Bvh8, rays: &PacketRays, sc: &mut PacketScratch) 
     sc.pre.clear();
     sc.best.clear();
     sc.best.resize(n, Hit::NONE);
+    let (ox, oy, oz) = (&rays.ox[..n], &rays.oy[..n], &rays.oz[..n]);
+    let (dx, dy, dz) = (&rays.dx[..n], &rays.dy[..n], &rays.dz[..n]);
+    let (tn, tf) = (&rays.tnear[..n], &rays.tfar[..n]);
     let cols = &mut *sc.cols;
-    let pre = &mut sc.pre;
-    for_each_ray(rays, |i, r| {
+    for i in 0..n {
+        let r = Ray {
+            origin: glam::Vec3::new(ox[i], oy[i], oz[i]),
+            direction: glam::Vec3::new(dx[i], dy[i], dz[i]),
+            tnear: tn[i],
+            tfar: tf[i],
+        };
         let p = RayCore::new::<Conservative>(&r, bvh.scale);
         for a in 0..3 {
             cols[col::ORG_NEAR + a][i] = p.org_near[a];
@@ -773,8 +781,8 @@ fn setup<const W: usize>(bvh: &Bvh8, rays: &PacketRays, sc: &mut PacketScratch) 
         cols[col::CULL_HI][i] = p.cull_hi;
         cols[col::TNEAR][i] = p.tnear;
         cols[col::TFAR][i] = p.tfar;
-        pre.push(p);
-    });
+        sc.pre.push(p);
+    }
     if n == 0 {
         return;
     }
@@ -874,154 +882,68 @@ fn lane_bounds<S: Lanes<W>, const W: usize>(s: S, cols: &Cols, n: usize, neg: [b
 }
 
 /// A packet that goes ray by ray from the root: each ray exactly as the single-ray batch kernel takes it (its
-/// per-ray values computed and used at once, nothing stored for lanes, no best hit carried in), its answer
-/// written straight to `out` (the caller's answers for this packet, ray `i` at `i`): no scratch, no copy.
+/// per-ray values computed and used at once, nothing stored for lanes, no best hit carried in), into `sc.best`.
 /// Measured (callgrind, conference diffuse rays, hybrid 8x8): built through `setup` (the stored `RayCore`s,
 /// compiled apart without the SIMD path's features) and continued like a stacked entry of the packet walk, the
-/// same walk cost 1,495 instructions per ray against the batch kernel's 1,294; through the scratch as here 1,342
-/// (docs/kernels.md, "The hybrid, session 7"); written straight out, see "The hybrid, session 8".
+/// same walk cost 1,495 instructions per ray against the batch kernel's 1,294; this way 1,342
+/// (docs/kernels.md, "The hybrid, session 7").
 #[inline(always)]
-fn single_from_root<S: Simd, O: Answers, const ANY: bool, const COUNT: bool>(
+fn single_from_root<S: Simd, const ANY: bool, const COUNT: bool>(
     s: S,
     bvh: &Bvh8,
     rays: &PacketRays,
-    out: &mut O,
-    stack: &mut kernel::Stack,
+    sc: &mut PacketScratch,
     c: &mut TraversalCounters,
 ) {
     let n = rays.len();
+    assert!(n <= MAX_PACKET, "a packet holds at most MAX_PACKET rays");
+    sc.best.clear();
+    sc.best.resize(n, Hit::NONE);
     if bvh.blocks.is_empty() {
-        for i in 0..n {
-            out.set(i, Hit::NONE);
-        }
         return;
     }
-    for_each_ray(rays, |i, ray| {
-        let r = OneRay::from_core(&RayCore::new::<Conservative>(&ray, bvh.scale));
-        let hit = if ANY {
-            // As the packet walk closes an occluded ray: a triangle index, not necessarily the nearest.
-            let occluded = occluded_from::<S, N, COUNT>(s, bvh, &r, ChildRef::node(0), stack, c);
-            Hit { t: f32::INFINITY, prim: if occluded { 0 } else { Hit::MISS } }
-        } else {
-            closest_from::<S, N, COUNT>(s, bvh, &r, ChildRef::node(0), Hit::NONE, r.cull_hi, stack, c)
-        };
-        out.set(i, hit);
-    });
-}
-
-/// Calls `f(i, ray i)` for every ray of `rays`, in order: the one place a [`Ray`] is built from a packet's
-/// columns. Each column is sliced to the packet's length once, so the loop's loads carry no bounds checks.
-#[inline(always)]
-fn for_each_ray(rays: &PacketRays, mut f: impl FnMut(usize, Ray)) {
-    let n = rays.len();
     let (ox, oy, oz) = (&rays.ox[..n], &rays.oy[..n], &rays.oz[..n]);
     let (dx, dy, dz) = (&rays.dx[..n], &rays.dy[..n], &rays.dz[..n]);
     let (tn, tf) = (&rays.tnear[..n], &rays.tfar[..n]);
-    for i in 0..n {
+    let stack = &mut *sc.single;
+    for (i, best) in sc.best.iter_mut().enumerate() {
         let ray = Ray {
             origin: glam::Vec3::new(ox[i], oy[i], oz[i]),
             direction: glam::Vec3::new(dx[i], dy[i], dz[i]),
             tnear: tn[i],
             tfar: tf[i],
         };
-        f(i, ray);
+        let r = OneRay::from_core(&RayCore::new::<Conservative>(&ray, bvh.scale));
+        if ANY {
+            if occluded_from::<S, N, COUNT>(s, bvh, &r, ChildRef::node(0), stack, c) {
+                // As the packet walk closes an occluded ray: a triangle index, not necessarily the nearest.
+                best.prim = 0;
+            }
+        } else {
+            *best = closest_from::<S, N, COUNT>(s, bvh, &r, ChildRef::node(0), Hit::NONE, r.cull_hi, stack, c);
+        }
     }
 }
 
-/// Where the packet kernels write their answers: ray `i`'s [`Hit`] (closest hit: distance and triangle; any hit:
-/// occluded when the triangle is not [`Hit::MISS`]).
-trait Answers {
-    /// The answers of the rays `range`, ray `range.start` at 0.
-    type Part<'b>: Answers
-    where
-        Self: 'b;
-    /// The answers of the rays `range` (within the answers' length).
-    fn part(&mut self, range: std::ops::Range<usize>) -> Self::Part<'_>;
-    /// Stores ray `i`'s answer.
-    fn set(&mut self, i: usize, hit: Hit);
-}
-
-/// Closest hits: distances and triangles in two columns.
-struct ClosestOut<'a> {
-    t: &'a mut [f32],
-    prim: &'a mut [u32],
-}
-
-impl Answers for ClosestOut<'_> {
-    type Part<'b>
-        = ClosestOut<'b>
-    where
-        Self: 'b;
-    #[inline(always)]
-    fn part(&mut self, range: std::ops::Range<usize>) -> ClosestOut<'_> {
-        ClosestOut { t: &mut self.t[range.clone()], prim: &mut self.prim[range] }
-    }
-    #[inline(always)]
-    fn set(&mut self, i: usize, hit: Hit) {
-        self.t[i] = hit.t;
-        self.prim[i] = hit.prim;
-    }
-}
-
-/// Occlusion, one flag per ray.
-struct OccludedOut<'a>(&'a mut [bool]);
-
-impl Answers for OccludedOut<'_> {
-    type Part<'b>
-        = OccludedOut<'b>
-    where
-        Self: 'b;
-    #[inline(always)]
-    fn part(&mut self, range: std::ops::Range<usize>) -> OccludedOut<'_> {
-        OccludedOut(&mut self.0[range])
-    }
-    #[inline(always)]
-    fn set(&mut self, i: usize, hit: Hit) {
-        self.0[i] = hit.prim != Hit::MISS;
-    }
-}
-
-/// One packet (at most [`MAX_PACKET`] rays) through the tree, its answers to `out` (ray `i` at `i`; any hit: a
+/// One packet (at most [`MAX_PACKET`] rays) through the tree; the answers are left in `sc.best` (any hit: a
 /// triangle index, not necessarily the nearest, for each occluded ray).
 #[inline(always)]
-fn trace_packet<S: Simd + Lanes<W>, O: Answers, const W: usize, const ANY: bool, const COUNT: bool>(
+fn trace_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT: bool>(
     s: S,
     bvh: &Bvh8,
     rays: &PacketRays,
     single_at: u32,
     sc: &mut PacketScratch,
-    out: &mut O,
     c: &mut TraversalCounters,
 ) {
     let n = rays.len();
-    assert!(n <= MAX_PACKET, "a packet holds at most MAX_PACKET rays");
     // The hybrid's coherence test: a packet whose directions differ in sign on some axis (where the interval
-    // test cannot run) goes ray by ray from the root, as does one of at most `single_at` rays; neither needs lanes
-    // nor the scratch's answers.
+    // test cannot run) goes ray by ray from the root, as does one of at most `single_at` rays; neither needs lanes.
     let mixed = mixed_signs(rays);
     if single_at > 0 && (mixed || n as u32 <= single_at) {
-        single_from_root::<S, O, ANY, COUNT>(s, bvh, rays, out, &mut sc.single, c);
+        single_from_root::<S, ANY, COUNT>(s, bvh, rays, sc, c);
         return;
     }
-    walk_packet::<S, W, ANY, COUNT>(s, bvh, rays, mixed, single_at, sc, c);
-    for (i, h) in sc.best.iter().enumerate() {
-        out.set(i, *h);
-    }
-}
-
-/// One packet through the tree as a packet (with the hybrid's switch when `single_at > 0`); the answers are left
-/// in `sc.best`. `mixed`: the rays' directions differ in sign on some axis.
-#[inline(always)]
-fn walk_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT: bool>(
-    s: S,
-    bvh: &Bvh8,
-    rays: &PacketRays,
-    mixed: bool,
-    single_at: u32,
-    sc: &mut PacketScratch,
-    c: &mut TraversalCounters,
-) {
-    let n = rays.len();
     setup::<W>(bvh, rays, sc);
     if n == 0 || bvh.blocks.is_empty() {
         return;
@@ -1166,40 +1088,32 @@ fn walk_packet<S: Simd + Lanes<W>, const W: usize, const ANY: bool, const COUNT:
 }
 
 /// Packets of a batch, closest hits or occlusion, with one dispatch.
-struct Packets<'a, 'r, O, const ANY: bool, const COUNT: bool> {
+struct Packets<'a, 'r, const ANY: bool, const COUNT: bool> {
     bvh: &'a Bvh8,
     rays: PacketRays<'r>,
     size: usize,
     opts: PacketOptions,
     scratch: &'a mut PacketScratch,
     counters: &'a mut TraversalCounters,
-    out: O,
+    answer: &'a mut dyn FnMut(usize, &[Hit]),
 }
 
-impl<O: Answers, const ANY: bool, const COUNT: bool> Packets<'_, '_, O, ANY, COUNT> {
+impl<const ANY: bool, const COUNT: bool> Packets<'_, '_, ANY, COUNT> {
     #[inline(always)]
-    fn go<S: Simd + Lanes<W>, const W: usize>(mut self, s: S) {
+    fn go<S: Simd + Lanes<W>, const W: usize>(self, s: S) {
         let n = self.rays.len();
         let mut start = 0;
         while start < n {
             let end = (start + self.size).min(n);
             let sub = self.rays.range(start..end);
-            let mut out = self.out.part(start..end);
-            trace_packet::<S, _, W, ANY, COUNT>(
-                s,
-                self.bvh,
-                &sub,
-                self.opts.single_at,
-                self.scratch,
-                &mut out,
-                self.counters,
-            );
+            trace_packet::<S, W, ANY, COUNT>(s, self.bvh, &sub, self.opts.single_at, self.scratch, self.counters);
+            (self.answer)(start, &self.scratch.best);
             start = end;
         }
     }
 }
 
-impl<O: Answers, const ANY: bool, const COUNT: bool> Kernel for Packets<'_, '_, O, ANY, COUNT> {
+impl<const ANY: bool, const COUNT: bool> Kernel for Packets<'_, '_, ANY, COUNT> {
     type Output = ();
     #[inline(always)]
     fn run<S: Simd>(self, s: S) {
@@ -1231,7 +1145,13 @@ impl Bvh8 {
         counters: Option<&mut TraversalCounters>,
     ) {
         assert!(t.len() == rays.len() && prim.len() == rays.len(), "one answer per ray");
-        self.packets::<_, false>(rays, size, opts, scratch, counters, ClosestOut { t, prim });
+        let mut answer = |start: usize, best: &[Hit]| {
+            for (k, h) in best.iter().enumerate() {
+                t[start + k] = h.t;
+                prim[start + k] = h.prim;
+            }
+        };
+        self.packets::<false>(rays, size, opts, scratch, counters, &mut answer);
     }
 
     /// Occlusion of `rays` in consecutive packets of `size` rays by the SIMD packet kernel or the hybrid:
@@ -1249,26 +1169,31 @@ impl Bvh8 {
         counters: Option<&mut TraversalCounters>,
     ) {
         assert_eq!(occluded.len(), rays.len(), "one answer per ray");
-        self.packets::<_, true>(rays, size, opts, scratch, counters, OccludedOut(occluded));
+        let mut answer = |start: usize, best: &[Hit]| {
+            for (k, h) in best.iter().enumerate() {
+                occluded[start + k] = h.prim != Hit::MISS;
+            }
+        };
+        self.packets::<true>(rays, size, opts, scratch, counters, &mut answer);
     }
 
-    fn packets<O: Answers, const ANY: bool>(
+    fn packets<const ANY: bool>(
         &self,
         rays: PacketRays,
         size: usize,
         opts: PacketOptions,
         scratch: &mut PacketScratch,
         counters: Option<&mut TraversalCounters>,
-        out: O,
+        answer: &mut dyn FnMut(usize, &[Hit]),
     ) {
         let size = size.clamp(1, MAX_PACKET);
         match counters {
             Some(counters) => {
-                self.arch.run(Packets::<O, ANY, true> { bvh: self, rays, size, opts, scratch, counters, out })
+                self.arch.run(Packets::<ANY, true> { bvh: self, rays, size, opts, scratch, counters, answer })
             }
             None => {
                 let counters = &mut TraversalCounters::default();
-                self.arch.run(Packets::<O, ANY, false> { bvh: self, rays, size, opts, scratch, counters, out })
+                self.arch.run(Packets::<ANY, false> { bvh: self, rays, size, opts, scratch, counters, answer })
             }
         }
     }
