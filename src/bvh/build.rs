@@ -43,8 +43,6 @@ pub(super) struct Config {
     /// log2 of the number of triangles the SAH counts as one leaf test: 0 counts every triangle, 2 counts blocks
     /// of four (the wide leaves' [`BLOCK`](super::wide) layout: three triangles cost what four do).
     pub(super) log_block: u32,
-    /// SAH cost of one such block test, relative to a traversal step.
-    pub(super) block_cost: f32,
     /// Spatial splits, and the most references per triangle they may make (`None`: object splits only).
     pub(super) spatial: Option<f32>,
 }
@@ -52,22 +50,16 @@ pub(super) struct Config {
 impl Config {
     pub(super) fn of(quality: BuildQuality) -> Config {
         match quality {
-            // EXPERIMENT (h-leaf, to be removed): a block cost between fast and medium.
-            BuildQuality::Fast if std::env::var_os("RAYSTREAM_EXP_LEAF").is_some() => Config {
-                log_block: 2,
-                block_cost: std::env::var("RAYSTREAM_EXP_LEAF").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0),
-                spatial: None,
-            },
-            BuildQuality::Fast => Config { log_block: 0, block_cost: 1.0, spatial: None },
-            BuildQuality::Medium => Config { log_block: 2, block_cost: 1.0, spatial: None },
-            BuildQuality::High => Config { log_block: 2, block_cost: 1.0, spatial: Some(spatial::MAX_REPLICATION) },
+            BuildQuality::Fast => Config { log_block: 0, spatial: None },
+            BuildQuality::Medium => Config { log_block: 2, spatial: None },
+            BuildQuality::High => Config { log_block: 2, spatial: Some(spatial::MAX_REPLICATION) },
         }
     }
 
     /// Leaf tests for `n` triangles: `n` rounded up to whole blocks, in blocks.
     #[inline]
     pub(super) fn blocks(&self, n: usize) -> f32 {
-        ((n + (1 << self.log_block) - 1) >> self.log_block) as f32 * self.block_cost
+        ((n + (1 << self.log_block) - 1) >> self.log_block) as f32
     }
 }
 

@@ -510,33 +510,6 @@ pub(crate) fn refine_t_from(org: &[f32; 3], dir: &[f32; 3], tri: &Tri, t: f32) -
     (num / denom) as f32 + 0.0
 }
 
-/// The double-precision normal `(b - a) x (c - a)` of `tri`'s plane, operation for operation as
-/// [`refine_t_from`] computes it, so [`refine_t_plane`] with it gives [`refine_t_from`]'s bits. The wide trees
-/// store it per triangle at build time: the refinement of an accepted hit then costs two dot products.
-#[inline(always)]
-pub(crate) fn plane_normal(tri: &Tri) -> [f64; 3] {
-    let v = |k: usize| tri.v[k].map(f64::from);
-    let (a, b, c) = (v(0), v(1), v(2));
-    let e1 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-    let e2 = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-    [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]]
-}
-
-/// [`refine_t_from`] for the triangle whose first corner is `a` and whose [`plane_normal`] is `n`: the same
-/// operations after the normal, so the same bits.
-#[inline(always)]
-pub(crate) fn refine_t_plane(org: &[f32; 3], dir: &[f32; 3], a: [f32; 3], n: &[f64; 3], t: f32) -> f32 {
-    let a = a.map(f64::from);
-    let (o, d) = (org.map(f64::from), dir.map(f64::from));
-    let denom = d[0] * n[0] + d[1] * n[1] + d[2] * n[2];
-    if denom == 0.0 {
-        return t;
-    }
-    let num = (a[0] - o[0]) * n[0] + (a[1] - o[1]) * n[1] + (a[2] - o[2]) * n[2];
-    // Adding +0.0 turns a -0.0 into +0.0, so equal distances are equal bits.
-    (num / denom) as f32 + 0.0
-}
-
 /// For a hit accepted only because the triangle lies wholly in front of the origin ([`z_error_bound`]): the
 /// refined distance `refined` if it lies within the corners' distances along the ray, `z`, widened by their error
 /// `dz`, else the single-precision `t`. Such a hit has passed no bound on its edge functions' error, and a ray
@@ -685,66 +658,6 @@ impl TriTest for MollerTrumbore {
             Some(t)
         } else {
             None
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// xorshift64: a fixed, dependency-free stream for the test's random triangles.
-    struct Xorshift(u64);
-
-    impl Xorshift {
-        fn next_f32(&mut self) -> f32 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            (self.0 >> 40) as f32 / (1u64 << 24) as f32
-        }
-    }
-
-    /// The refinement from a stored normal ([`plane_normal`], [`refine_t_plane`]) gives the reference's bits
-    /// ([`refine_t_from`], which computes the normal itself) on random triangles and rays, at scales from 1e-6
-    /// to 1e6 and with slivers, and on hand-made hard cases (axis-aligned, huge, tiny, nearly parallel rays).
-    #[test]
-    fn stored_normal_refinement_matches_the_reference() {
-        let mut rng = Xorshift(0x1eaf_2026);
-        let mut f = |scale: f32| (rng.next_f32() * 2.0 - 1.0) * scale;
-        let mut cases: Vec<([[f32; 3]; 3], [f32; 3], [f32; 3])> = Vec::new();
-        for i in 0..20_000 {
-            let scale = 10f32.powi(i % 13 - 6);
-            let off = if i % 3 == 0 { 1000.0 * scale } else { 0.0 };
-            let mut p = || [f(scale) + off, f(scale), f(scale) - off];
-            let (a, b, mut c) = (p(), p(), p());
-            if i % 5 == 0 {
-                // A sliver: the third corner close to the first edge.
-                c = [0, 1, 2].map(|k| a[k] + (b[k] - a[k]) * 0.5 + c[k] * 1e-6);
-            }
-            cases.push(([a, b, c], p(), p()));
-        }
-        let unit = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
-        for tri in [
-            unit,
-            [[1e30, 0.0, 0.0], [0.0, 1e30, 0.0], [0.0, 0.0, 1e30]],
-            [[1e-30, 0.0, 0.0], [0.0, 1e-30, 0.0], [0.0, 0.0, 1e-30]],
-        ] {
-            for (o, d) in [
-                ([0.25, 0.25, 1.0], [0.0, 0.0, -1.0]),
-                ([0.25, 0.25, 1.0], [1.0, 0.0, 0.0]),
-                ([0.25, 0.25, 1e-7], [1.0, 1e-30, -1e-38]),
-                ([-5.0, 3.0, 2.0], [0.3, -0.2, -0.1]),
-            ] {
-                cases.push((tri, o, d));
-            }
-        }
-        for (v, o, d) in cases {
-            let tri = Tri { v, id: 0 };
-            let n = plane_normal(&tri);
-            let want = refine_t_from(&o, &d, &tri, 0.5);
-            let got = refine_t_plane(&o, &d, tri.v[0], &n, 0.5);
-            assert_eq!(got.to_bits(), want.to_bits(), "triangle {v:?}, ray {o:?} {d:?}");
         }
     }
 }

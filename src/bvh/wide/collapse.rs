@@ -1,6 +1,6 @@
 //! Collapsing the binary SAH tree into a wide one.
 
-use super::{BlockNormals, ChildRef, CollapseOptions, TriBlock, WideBvh, WideNode, WideStats, BLOCK};
+use super::{ChildRef, CollapseOptions, TriBlock, WideBvh, WideNode, WideStats, BLOCK};
 use crate::bvh::aabb::Aabb;
 use crate::bvh::triangle::Tri;
 use crate::bvh::{Bvh, Node};
@@ -194,7 +194,6 @@ pub(super) fn collapse<const N: usize>(bvh: &Bvh, arch: Arch, options: &Collapse
         c.nodes.push(WideNode::EMPTY);
         c.fill(0, 0, 0);
     }
-    let normals = BlockNormals::all(&c.blocks);
     let stats = WideStats {
         width: N,
         nodes: c.nodes.len(),
@@ -205,5 +204,5 @@ pub(super) fn collapse<const N: usize>(bvh: &Bvh, arch: Arch, options: &Collapse
         max_depth: c.max_depth,
         collapse_time: start.elapsed(),
     };
-    WideBvh { nodes: c.nodes, blocks: c.blocks, normals, scale: bvh.scale, arch, stats }
+    WideBvh { nodes: c.nodes, blocks: c.blocks, scale: bvh.scale, arch, stats }
 }

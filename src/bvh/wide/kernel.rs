@@ -5,7 +5,7 @@
 //! pushed), three or more are insertion-sorted onto the stack, nearest on top, and the top is popped at once.
 
 use super::lanes::{watertight, One, TriLanes, TriRay, Two};
-use super::{BlockNormals, ChildRef, TriBlock, WideBvh, WideNode, BLOCK};
+use super::{ChildRef, TriBlock, WideBvh, WideNode, BLOCK};
 use crate::bvh::aabb::{BoxRule, Conservative};
 use crate::bvh::triangle::{better, widen, RayCore};
 use crate::bvh::{TraversalCounters, MAX_DEPTH};
@@ -207,36 +207,20 @@ fn lanes(left: u32, width: usize) -> u32 {
     (1u32 << left.min(width as u32)) - 1
 }
 
-/// A leaf's blocks and their normals (`normals[i]` those of `blocks[i]`; both empty for [`ChildRef::EMPTY`]).
-#[derive(Clone, Copy)]
-pub(super) struct Leaf<'a> {
-    pub(super) blocks: &'a [TriBlock],
-    pub(super) normals: &'a [BlockNormals],
-}
-
-impl Leaf<'_> {
-    /// True when the leaf names no block ([`ChildRef::EMPTY`]).
-    #[inline(always)]
-    pub(super) fn is_empty(&self) -> bool {
-        self.blocks.is_empty()
-    }
-}
-
 /// Closest hit among a leaf's `count` triangles, two blocks at a time, then one.
 #[inline(always)]
-pub(super) fn leaf_closest<S: Simd>(s: S, leaf: Leaf<'_>, count: u32, r: &TriRay, best: &mut Hit) -> bool {
+pub(super) fn leaf_closest<S: Simd>(s: S, blocks: &[TriBlock], count: u32, r: &TriRay, best: &mut Hit) -> bool {
     let mut improved = false;
     let mut left = count;
-    let mut pairs = leaf.blocks.chunks_exact(2);
-    let mut npairs = leaf.normals.chunks_exact(2);
-    for (pair, np) in (&mut pairs).zip(&mut npairs) {
-        let l = Two([&pair[0], &pair[1]], [&np[0], &np[1]]);
+    let mut pairs = blocks.chunks_exact(2);
+    for pair in &mut pairs {
+        let l = Two(&pair[0], &pair[1]);
         let (m, t) = watertight(s, &l, r, lanes(left, 2 * BLOCK));
         left = left.saturating_sub(2 * BLOCK as u32);
         improved |= take::<S, _>(&l, m, t.as_ref(), best);
     }
-    if let ([b], [n]) = (pairs.remainder(), npairs.remainder()) {
-        let l = One(b, n);
+    if let [b] = pairs.remainder() {
+        let l = One(b);
         let (m, t) = watertight(s, &l, r, lanes(left, BLOCK));
         improved |= take::<S, _>(&l, m, t.as_ref(), best);
     }
@@ -248,42 +232,41 @@ pub(super) fn leaf_closest<S: Simd>(s: S, leaf: Leaf<'_>, count: u32, r: &TriRay
 #[inline(always)]
 pub(super) fn leaf_any<S: Simd, const COUNT: bool>(
     s: S,
-    leaf: Leaf<'_>,
+    blocks: &[TriBlock],
     count: u32,
     r: &TriRay,
     c: &mut TraversalCounters,
 ) -> bool {
     let mut left = count;
-    let mut pairs = leaf.blocks.chunks_exact(2);
-    let mut npairs = leaf.normals.chunks_exact(2);
-    for (pair, np) in (&mut pairs).zip(&mut npairs) {
+    let mut pairs = blocks.chunks_exact(2);
+    for pair in &mut pairs {
         let valid = lanes(left, 2 * BLOCK);
         if COUNT {
             c.prim_tests += valid.count_ones() as u64;
         }
         left = left.saturating_sub(2 * BLOCK as u32);
-        if watertight(s, &Two([&pair[0], &pair[1]], [&np[0], &np[1]]), r, valid).0 != 0 {
+        if watertight(s, &Two(&pair[0], &pair[1]), r, valid).0 != 0 {
             return true;
         }
     }
-    if let ([b], [n]) = (pairs.remainder(), npairs.remainder()) {
+    if let [b] = pairs.remainder() {
         let valid = lanes(left, BLOCK);
         if COUNT {
             c.prim_tests += valid.count_ones() as u64;
         }
-        if watertight(s, &One(b, n), r, valid).0 != 0 {
+        if watertight(s, &One(b), r, valid).0 != 0 {
             return true;
         }
     }
     false
 }
 
-/// A leaf's blocks and normals, or none for [`ChildRef::EMPTY`].
+/// A leaf's blocks, or none for [`ChildRef::EMPTY`].
 #[inline(always)]
-pub(super) fn leaf_blocks<const N: usize>(bvh: &WideBvh<N>, leaf: ChildRef) -> Leaf<'_> {
+pub(super) fn leaf_blocks<const N: usize>(bvh: &WideBvh<N>, leaf: ChildRef) -> &[TriBlock] {
     let first = leaf.index() as usize;
-    let range = first..first.saturating_add((leaf.count() as usize).div_ceil(BLOCK));
-    Leaf { blocks: bvh.blocks.get(range.clone()).unwrap_or(&[]), normals: bvh.normals.get(range).unwrap_or(&[]) }
+    let n = (leaf.count() as usize).div_ceil(BLOCK);
+    bvh.blocks.get(first..first.saturating_add(n)).unwrap_or(&[])
 }
 
 /// Pushes the children of `mask` (at least two) and returns the one to visit next: the nearest by entry distance

@@ -11,16 +11,15 @@
 //! - lanes pass the same two ways as in the scalar test: `t` above the pbrt-style error bound, or every corner
 //!   in front of the origin by more than its own error (then the refined distance is checked against the
 //!   corners' distances, as `within_corners` does);
-//! - accepted lanes get the same double-precision refinement (from the plane normal the tree stores, computed as
-//!   the scalar refinement computes it), then the same final interval test.
+//! - accepted lanes get the same double-precision refinement, then the same final interval test.
 //!
 //! `min`/`max` here are the SSE form (`a > b ? a : b`), as in the binary kernels' 4-lane test; they differ from
 //! `f32::max` only when an operand is NaN, and whenever `t` is finite (the only case in which the bound decides)
 //! every operand is finite: a NaN corner or edge function makes `det` or the scaled distance, and so `t`, NaN.
 
-use super::{BlockNormals, TriBlock, BLOCK};
+use super::{TriBlock, BLOCK};
 use crate::bvh::triangle::{
-    error_bounds_lanes, refine_t_plane, within_corners, RayCore, RayPre, Tri, TriTest, Watertight,
+    error_bounds_lanes, refine_t_from, within_corners, RayCore, RayPre, Tri, TriTest, Watertight,
 };
 use crate::simd::{F32s, Mask, Simd};
 
@@ -34,15 +33,13 @@ pub(super) trait TriLanes<S: Simd> {
     fn splat(s: S, x: f32) -> Self::V;
     /// The block of lane `k` and the lane within it.
     fn block(&self, k: usize) -> (&TriBlock, usize);
-    /// Lane `k`'s plane normal ([`BlockNormals`]).
-    fn normal(&self, k: usize) -> &[f64; 3];
 }
 
-/// One block (four lanes) and its normals.
-pub(super) struct One<'a>(pub(super) &'a TriBlock, pub(super) &'a BlockNormals);
+/// One block: four lanes.
+pub(super) struct One<'a>(pub(super) &'a TriBlock);
 
-/// Two blocks (eight lanes, the first block in lanes 0..4) and their normals.
-pub(super) struct Two<'a>(pub(super) [&'a TriBlock; 2], pub(super) [&'a BlockNormals; 2]);
+/// Two blocks: eight lanes, the first block in lanes 0..4.
+pub(super) struct Two<'a>(pub(super) &'a TriBlock, pub(super) &'a TriBlock);
 
 impl<S: Simd> TriLanes<S> for One<'_> {
     type V = S::F4;
@@ -59,17 +56,13 @@ impl<S: Simd> TriLanes<S> for One<'_> {
         // `k < 4`; the modulo shows the compiler the block's bound, so the lane is read unchecked.
         (self.0, k % BLOCK)
     }
-    #[inline(always)]
-    fn normal(&self, k: usize) -> &[f64; 3] {
-        &self.1 .0[k % BLOCK]
-    }
 }
 
 impl<S: Simd> TriLanes<S> for Two<'_> {
     type V = S::F8;
     #[inline(always)]
     fn load(&self, s: S, corner: usize, axis: usize) -> S::F8 {
-        s.load4x2(&self.0[0].v[corner][axis], &self.0[1].v[corner][axis])
+        s.load4x2(&self.0.v[corner][axis], &self.1.v[corner][axis])
     }
     #[inline(always)]
     fn splat(s: S, x: f32) -> S::F8 {
@@ -79,12 +72,7 @@ impl<S: Simd> TriLanes<S> for Two<'_> {
     fn block(&self, k: usize) -> (&TriBlock, usize) {
         // `k < 8`; lane `k` is lane `k % 4` of the first or the second block (the modulo, as for one block, spares
         // the bounds check).
-        (if k < BLOCK { self.0[0] } else { self.0[1] }, k % BLOCK)
-    }
-    #[inline(always)]
-    fn normal(&self, k: usize) -> &[f64; 3] {
-        let n = if k < BLOCK { self.1[0] } else { self.1[1] };
-        &n.0[k % BLOCK]
+        (if k < BLOCK { self.0 } else { self.1 }, k % BLOCK)
     }
 }
 
@@ -155,8 +143,6 @@ pub(super) trait LanePairs {
     fn ray(&self, k: usize) -> (&[f32; 3], &[f32; 3], f32, f32);
     /// Lane `k`'s triangle.
     fn tri(&self, k: usize) -> Tri;
-    /// Lane `k`'s triangle as the refinement reads it: its first corner and its plane normal.
-    fn plane(&self, k: usize) -> ([f32; 3], &[f64; 3]);
     /// The scalar watertight test of lane `k`'s pair (the double-precision fallback on a zero edge function).
     fn scalar(&self, k: usize) -> Option<f32>;
 }
@@ -220,8 +206,7 @@ pub(super) fn watertight_lanes<P: LanePairs>(p: &P, r: &LaneRays<P::V>, valid: u
         let k = m.trailing_zeros() as usize;
         m &= m - 1;
         let (org, dir, tnear, tfar) = p.ray(k);
-        let (a, n) = p.plane(k);
-        let refined = refine_t_plane(org, dir, a, n, tv[k]);
+        let refined = refine_t_from(org, dir, &p.tri(k), tv[k]);
         let tk = if front_only & (1 << k) == 0 {
             refined
         } else {
@@ -268,11 +253,6 @@ impl<S: Simd, L: TriLanes<S>> LanePairs for OneRayPairs<'_, S, L> {
     fn tri(&self, k: usize) -> Tri {
         let (b, j) = self.l.block(k);
         b.tri(j)
-    }
-    #[inline(always)]
-    fn plane(&self, k: usize) -> ([f32; 3], &[f64; 3]) {
-        let (b, j) = self.l.block(k);
-        ([b.v[0][0][j], b.v[0][1][j], b.v[0][2][j]], self.l.normal(k))
     }
     #[inline(always)]
     fn scalar(&self, k: usize) -> Option<f32> {

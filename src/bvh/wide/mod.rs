@@ -67,7 +67,7 @@ mod refit;
 
 pub use packet::{PacketOptions, PacketScratch, PacketWidth, HYBRID_SINGLE_AT};
 
-use super::triangle::{plane_normal, Tri};
+use super::triangle::Tri;
 use super::{Bvh, TraversalCounters};
 use crate::ray::{Hit, PacketRays, Ray};
 use crate::simd::{Arch, Isa};
@@ -174,26 +174,6 @@ impl TriBlock {
     }
 }
 
-/// The double-precision plane normals of a block's four triangles ([`plane_normal`]), lane by lane: what the
-/// refinement of an accepted hit reads besides the lane's first corner. Kept apart from the blocks (one per
-/// block, same index) so the leaf test, which reads every block of a leaf, does not read them; only accepted
-/// hits do (see docs/kernels.md, "The leaf, session 8").
-#[repr(C, align(32))]
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct BlockNormals(pub(crate) [[f64; 3]; BLOCK]);
-
-impl BlockNormals {
-    /// The normals of `b`'s lanes.
-    pub(crate) fn of(b: &TriBlock) -> BlockNormals {
-        BlockNormals(std::array::from_fn(|k| plane_normal(&b.tri(k))))
-    }
-
-    /// The normals of every block of `blocks`, in order.
-    pub(crate) fn all(blocks: &[TriBlock]) -> Vec<BlockNormals> {
-        blocks.iter().map(BlockNormals::of).collect()
-    }
-}
-
 /// How [`WideBvh::from_bvh_with`] collapses the binary tree.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct CollapseOptions {
@@ -234,8 +214,6 @@ pub struct WideStats {
 pub struct WideBvh<const N: usize> {
     nodes: Vec<WideNode<N>>,
     blocks: Vec<TriBlock>,
-    /// `normals[i]`: the plane normals of `blocks[i]`'s triangles, for the refinement of accepted hits.
-    normals: Vec<BlockNormals>,
     /// The binary tree's coordinate scale, for the culling slack (the same per-ray data as its kernels).
     scale: f32,
     arch: Arch,
@@ -429,61 +407,3 @@ macro_rules! wide_kernels {
 
 wide_kernels!(4, Bvh4);
 wide_kernels!(8, Bvh8);
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use glam::Vec3;
-
-    /// Triangles of every scale and shape: random ones from 1e-6 to 1e6 units, slivers, and the hard cases'
-    /// kinds (huge, tiny, far from the origin, axis-aligned), from a fixed stream.
-    fn triangles(seed: u64) -> Vec<[Vec3; 3]> {
-        let mut x = seed;
-        let mut f = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
-        };
-        let mut out = Vec::new();
-        for i in 0..3000 {
-            let scale = 10f32.powi(i % 13 - 6);
-            let c = Vec3::new(f(), f(), f()) * 100.0;
-            let mut p = || c + Vec3::new(f(), f(), f()) * scale;
-            let (a, b, mut d) = (p(), p(), p());
-            if i % 7 == 0 {
-                d = (a + b) * 0.5 + (d - c) * 1e-5;
-            }
-            out.push([a, b, d]);
-        }
-        out.push([Vec3::new(-1e6, 0.0, -1e6), Vec3::new(1e6, 0.0, -1e6), Vec3::new(0.0, 0.0, 1e6)]);
-        out.push([Vec3::new(5e4, 5e4, 5e4), Vec3::new(5e4 + 1e-2, 5e4, 5e4), Vec3::new(5e4, 5e4 + 1e-2, 5e4)]);
-        out.push([Vec3::ZERO, Vec3::X, Vec3::Y]);
-        out
-    }
-
-    /// Every stored normal is the one the scalar refinement computes for its lane's triangle, bit for bit, after
-    /// the collapse and after a refit.
-    fn check(w: &Bvh8) {
-        assert_eq!(w.normals.len(), w.blocks.len());
-        for (b, n) in w.blocks.iter().zip(&w.normals) {
-            for k in 0..BLOCK {
-                let want = plane_normal(&b.tri(k)).map(f64::to_bits);
-                assert_eq!(n.0[k].map(f64::to_bits), want, "triangle {}", b.id[k]);
-            }
-        }
-    }
-
-    #[test]
-    fn stored_normals_are_the_refinements() {
-        let tris = triangles(0x5eed_1eaf);
-        let mut bvh = Bvh::build(&tris);
-        check(bvh.wide());
-        let moved: Vec<[Vec3; 3]> = tris.iter().map(|t| t.map(|v| v * 1.5 + Vec3::new(0.25, -3.0, 7.0))).collect();
-        bvh.refit(&moved).expect("same triangle count");
-        check(bvh.wide());
-        let mut w = Bvh8::from_bvh(&Bvh::build(&tris));
-        w.refit(&moved).expect("same triangle count");
-        check(&w);
-    }
-}

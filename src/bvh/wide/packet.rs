@@ -454,7 +454,7 @@ fn group_rays<S: Lanes<W>, const W: usize>(s: S, cols: &Cols, g: usize, k: [usiz
     }
 }
 
-/// The watertight test of one triangle (block `b`, lane `j`, its normal `n`) against a uniform group's rays in lanes: the lanes of
+/// The watertight test of one triangle (block `b`, lane `j`) against a uniform group's rays in lanes: the lanes of
 /// `valid` that hit and their distances: the single-ray kernels' lane test ([`watertight_lanes`]) with the triangle
 /// broadcast and the rays in lanes, so each lane has the scalar bits; lanes with a zero edge function, and the
 /// accepted ones' refinement, take the scalar code with the lane's own ray (`pre[base + lane]`).
@@ -464,11 +464,11 @@ fn group_tri<S: Lanes<W>, const W: usize>(
     r: &LaneRays<<S as Lanes<W>>::V>,
     pre: &[RayCore],
     base: usize,
-    (b, n): (&TriBlock, &[f64; 3]),
+    b: &TriBlock,
     j: usize,
     valid: u32,
 ) -> (u32, <<S as Lanes<W>>::V as F32s>::Array) {
-    watertight_lanes(&GroupPairs { s, pre: &pre[base..], b, n, j }, r, valid)
+    watertight_lanes(&GroupPairs { s, pre: &pre[base..], b, j }, r, valid)
 }
 
 /// One triangle (block `b`, lane `j`) against a group of rays (`pre[lane]`): the pairs of [`group_tri`].
@@ -476,7 +476,6 @@ struct GroupPairs<'a, S, const W: usize> {
     s: S,
     pre: &'a [RayCore],
     b: &'a TriBlock,
-    n: &'a [f64; 3],
     j: usize,
 }
 
@@ -494,11 +493,6 @@ impl<S: Lanes<W>, const W: usize> LanePairs for GroupPairs<'_, S, W> {
     #[inline(always)]
     fn tri(&self, _k: usize) -> Tri {
         self.b.tri(self.j)
-    }
-    #[inline(always)]
-    fn plane(&self, _k: usize) -> ([f32; 3], &[f64; 3]) {
-        let (v, j) = (&self.b.v, self.j);
-        ([v[0][0][j], v[0][1][j], v[0][2][j]], self.n)
     }
     #[inline(always)]
     fn scalar(&self, k: usize) -> Option<f32> {
@@ -692,11 +686,11 @@ impl Walk<'_> {
             if meta.uniform {
                 let rays = group_rays::<S, W>(s, self.cols, g, meta.k);
                 for j in 0..count {
-                    let (b, n) = (&blocks.blocks[j / BLOCK], &blocks.normals[j / BLOCK].0[j % BLOCK]);
+                    let b = &blocks[j / BLOCK];
                     if COUNT {
                         c.prim_tests += u64::from(bits.count_ones());
                     }
-                    let (mut hit, t) = group_tri::<S, W>(s, &rays, self.pre, base, (b, n), j % BLOCK, bits);
+                    let (mut hit, t) = group_tri::<S, W>(s, &rays, self.pre, base, b, j % BLOCK, bits);
                     let t = t.as_ref();
                     let id = b.id[j % BLOCK];
                     if ANY {

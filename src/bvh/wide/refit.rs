@@ -1,7 +1,7 @@
 //! Refitting a wide tree to moved vertices: the topology stays, the blocks take the new corners and every child
 //! box is recomputed bottom up from them (see `bvh::refit` for why the hits stay exact).
 
-use super::{BlockNormals, ChildRef, WideBvh, BLOCK};
+use super::{ChildRef, WideBvh, BLOCK};
 use crate::bvh::build::Box3;
 use crate::bvh::refit::{box_of, scale_of, stored, RefitError};
 use glam::{Vec3, Vec3A};
@@ -41,8 +41,6 @@ impl<const N: usize> WideBvh<N> {
                 }
             }
         });
-        // The refinement's normals follow the corners.
-        self.normals.par_iter_mut().zip(self.blocks.par_iter()).for_each(|(n, b)| *n = BlockNormals::of(b));
         // Children before parents: a node's interior children always come after it (the collapse appends them).
         for i in (0..self.nodes.len()).rev() {
             for lane in 0..N {
